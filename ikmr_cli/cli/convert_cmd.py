@@ -1,0 +1,44 @@
+"""``ikmr convert``: a whole motion dataset to G1 trajectories, streamed, resumable, in several formats."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ikmr_cli import paths
+from ikmr_cli.cli.app import app
+from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
+from ikmr_cli.pipeline.outputs import FORMATS, parse_formats
+
+
+@app.command()
+def convert(
+    src: Path = typer.Argument(..., help="A motion file or a dataset folder (AMASS layout, BVH, ASF/AMC)."),
+    out_dir: Path = typer.Argument(..., help="Output folder; its tree mirrors the source tree."),
+    method: str = typer.Option("ikmr", "--method", help="ikmr (the network), ik (mink IK baseline) or direct."),
+    fmt: str = typer.Option("npz", "--format", help=f"Comma-separated formats: {', '.join(FORMATS)}."),
+    checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint (ikmr)."),
+    batch: int = typer.Option(1024, "--batch", help="Windows per model call."),
+    device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
+    dtype: str = typer.Option("float32", "--dtype", help="float32 or bfloat16."),
+    fps: float = typer.Option(50.0, "--fps", help="Rate of the BeyondMimic and holosoma exports."),
+    check: bool = typer.Option(False, "--check", help="Run the MuJoCo feasibility checks per file."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Redo files that are already done."),
+    workers: int = typer.Option(2, "--workers", help="Reader threads (ikmr) or IK processes (ik, direct)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar over frames."),
+) -> None:
+    """Convert motion files to G1 trajectories; exit 0 only if every file converted."""
+    try:
+        opts = ConvertOptions(method=method, formats=parse_formats(fmt), checkpoint=checkpoint, batch=batch,
+                              device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
+                              workers=workers, progress=progress)
+        summary = convert_dataset(src, out_dir, opts, echo=typer.echo)
+    except (ValueError, FileNotFoundError) as err:  # CheckpointError is a ValueError
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(2) from err
+    for rec in summary.records:
+        if rec.status != "ok":
+            typer.echo(f"failed: {rec.error}", err=True)
+    if summary.failed:
+        raise typer.Exit(1)

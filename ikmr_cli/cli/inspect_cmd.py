@@ -1,0 +1,47 @@
+"""``ikmr inspect``: what is in motion files (format, frames, fps, duration, body height, root travel)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import typer
+
+from ikmr_cli.cli.app import app
+from ikmr_cli.human.motion import NUM_JOINTS
+from ikmr_cli.human.skeleton import BodyModelError
+from ikmr_cli.io.readers import FileReport, inspect_paths
+
+
+def _line(report: FileReport) -> str:
+    joints = len(report.joints_present or ())
+    return (f"{report.path}: {report.format}, {report.frames} frames at {report.fps:g} fps "
+            f"({report.duration_s:.2f} s), body height {report.body_height_m:.2f} m (head to foot joints), "
+            f"root travel {report.root_travel_m:.2f} m, joints {joints}/{NUM_JOINTS}")
+
+
+@app.command()
+def inspect(
+    files: list[Path] = typer.Argument(..., help="Motion files or directories (searched recursively)."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per file."),
+    body_model: Path | None = typer.Option(None, "--body-model", help="Your SMPL-H/SMPL-X model .npz."),
+) -> None:
+    """Show what is in motion files: format, frames, fps, duration, body height, root travel."""
+    try:
+        reports = inspect_paths(files, body_model=body_model)
+    except BodyModelError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(2) from err
+    if as_json:
+        typer.echo(json.dumps([dataclasses.asdict(r) for r in reports], indent=1))
+    else:
+        for r in reports:
+            if r.error is not None:
+                typer.echo(f"error: {r.error}", err=True)
+            elif r.notice is not None:
+                typer.echo(f"notice: {r.notice}", err=True)
+            else:
+                typer.echo(_line(r))
+    if any(r.error is not None for r in reports):
+        raise typer.Exit(1)

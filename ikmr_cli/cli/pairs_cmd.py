@@ -1,0 +1,35 @@
+"""``ikmr pairs``: label a motion dataset with the IK teacher (the paired training set)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ikmr_cli.cli.app import app
+from ikmr_cli.model.features import MODEL_FPS
+from ikmr_cli.teacher.pairs import build_pairs
+
+
+@app.command()
+def pairs(
+    src_dir: Path = typer.Argument(..., help="Motion dataset folder (AMASS npz, BVH, ...), searched recursively."),
+    out_dir: Path = typer.Argument(..., help="Where the pairs go (<clip_id>.npz + index.jsonl)."),
+    workers: int = typer.Option(1, "--workers", min=1, help="Processes (one clip each at a time)."),
+    fps: float = typer.Option(MODEL_FPS, "--fps", min=1.0, help="Rate the pairs are stored at."),
+    limit: int | None = typer.Option(None, "--limit", min=1, help="Label at most this many new clips."),
+) -> None:
+    """Run the IK teacher over a dataset; reruns skip clips already in OUT_DIR/index.jsonl."""
+    try:
+        summary = build_pairs(src_dir, out_dir, workers=workers, fps=fps, limit=limit)
+    except FileNotFoundError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from exc
+    for path, reason in summary.failed:
+        typer.echo(f"failed: {path}: {reason}", err=True)
+    typer.echo(
+        f"pairs: {summary.clips} clips, {summary.frames} frames in {summary.seconds:.1f} s "
+        f"({summary.frames_per_s:.0f} frames/s), {summary.skipped} skipped, {len(summary.failed)} failed"
+    )
+    if summary.failed:
+        raise typer.Exit(1)

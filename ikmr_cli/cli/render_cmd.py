@@ -1,0 +1,38 @@
+"""``ikmr render``: offscreen MuJoCo video (.mp4, .gif) or key-frame strip (.png) of a trajectory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ikmr_cli.cli.app import app
+
+
+@app.command()
+def render(
+    traj: Path = typer.Argument(..., help="Native trajectory NPZ."),
+    out: Path = typer.Argument(..., help="Output .mp4, .gif or .png (a strip of key frames)."),
+    source: Path | None = typer.Option(None, "--source", help="Source human motion file to overlay."),
+    robot_xml: Path | None = typer.Option(None, "--robot-xml", help="Another G1 MJCF (e.g. with meshes)."),
+    fps: float | None = typer.Option(
+        None, "--fps", help="Video frame rate (default: the trajectory's, max 50)."
+    ),
+    width: int = typer.Option(480, "--width", min=16, help="Image width in pixels."),
+    height: int = typer.Option(480, "--height", min=16, help="Image height in pixels."),
+    frames: int = typer.Option(6, "--frames", min=1, help="Key frames in a .png strip."),
+) -> None:
+    """Render a trajectory with a tracking camera, no display needed (EGL or OSMesa)."""
+    from ikmr_cli.io.native import TrajectoryReadError, read_native
+    from ikmr_cli.io.readers import MotionReadError, NotAMotion, read_motion
+    from ikmr_cli.physics.render import RenderConfig, RenderError, render_trajectory
+
+    try:
+        motion, _ = read_native(traj)
+        human = read_motion(source) if source is not None else None
+        cfg = RenderConfig(width=width, height=height, fps=fps, strip_frames=frames)
+        path = render_trajectory(motion, out, cfg, human=human, xml=robot_xml)
+    except (TrajectoryReadError, MotionReadError, NotAMotion, RenderError, ValueError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from exc
+    typer.echo(f"wrote {path}")

@@ -1,0 +1,165 @@
+"""Locomotion for the synthesiser: a phase-driven gait model (walk, jog, run, backwards, turns) and
+side-stepping.
+
+Joint curves are periodic splines over the stride phase (0 = left heel strike) through keypoints of
+clinical gait data (sagittal hip, knee, ankle and toe angles of normal walking and of running, e.g.
+Perry & Burnfield, Gait Analysis; Novacheck 1998), in the angle convention of synth_pose. The right
+leg runs half a stride later; the arms swing opposite the legs; the pelvis bobs (from the legs),
+sways (stance-hip adduction), rolls and turns, the trunk counter-rotates. Cadence and amplitude grow
+with speed; a walk-to-run blend lowers the stance fraction until flight phases appear. Root
+translation is not made here: the synthesiser solves it from the stance foot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ikmr_cli.human.synth_pose import (
+    MIRROR,
+    J,
+    Track,
+    ease,
+    flatten_feet,
+    mirror_pose,
+    periodic,
+    smooth_noise,
+)
+
+# Left-leg / left-arm keypoints (phase, degrees) of a normal walk (about 1.2 m/s) ...
+_WALK_LEFT = {
+    ("hip", 0): [(0, -20), (.1, -18), (.3, 0), (.5, 20), (.6, 15), (.7, -5), (.85, -22)],
+    ("knee", 0): [(0, 5), (.15, 18), (.35, 5), (.45, 6), (.6, 38), (.72, 62), (.85, 35), (.95, 6)],
+    ("ankle", 0): [(0, 0), (.07, 6), (.3, -5), (.45, -10), (.55, -5), (.62, 18), (.72, 8), (.85, 0)],
+    ("foot", 0): [(0, 0), (.45, -5), (.55, -20), (.62, -30), (.7, -5), (.85, 0)],
+    ("hip", 2): [(0, -2), (.15, -6), (.4, -3), (.6, 3), (.8, 2)],
+    ("shoulder", 0): [(0, 15), (.25, 0), (.5, -15), (.75, 0)],
+    ("elbow", 1): [(0, 0), (.25, -6), (.5, -12), (.75, -6)],
+}
+# ... and of a run (about 3 m/s; stance 0 .. 0.38, flight after toe-off).
+_RUN_LEFT = {
+    ("hip", 0): [(0, -25), (.15, -10), (.38, 15), (.5, 5), (.65, -25), (.8, -40), (.92, -32)],
+    ("knee", 0): [(0, 22), (.12, 42), (.38, 20), (.55, 80), (.68, 105), (.85, 55), (.95, 28)],
+    ("ankle", 0): [(0, -5), (.12, -20), (.38, 25), (.5, 12), (.75, -5), (.9, -8)],
+    ("foot", 0): [(0, 0), (.3, -15), (.38, -25), (.48, -5), (.6, 0)],
+    ("hip", 2): [(0, -3), (.15, -7), (.38, -2), (.6, 4), (.85, 2)],
+    ("shoulder", 0): [(0, 30), (.25, 0), (.5, -35), (.75, 0)],
+    ("elbow", 1): [(0, -70), (.25, -80), (.5, -90), (.75, -80)],
+}
+# Whole-body curves (pelvis posture, trunk counter-rotation), phase of the left leg.
+_WALK_BODY = {
+    ("pelvis", 0): [(0, 1.5), (.25, -1.5), (.5, 1.5), (.75, -1.5)],
+    ("pelvis", 1): [(0, -4), (.25, 0), (.5, 4), (.75, 0)],
+    ("pelvis", 2): [(.2, 4), (.45, 0), (.7, -4), (.95, 0)],
+    ("spine2", 1): [(0, 3), (.25, 0), (.5, -3), (.75, 0)],
+    ("spine3", 1): [(0, 3), (.25, 0), (.5, -3), (.75, 0)],
+}
+_RUN_BODY = {
+    ("pelvis", 0): [(0, 6), (.25, 3), (.5, 6), (.75, 3)],
+    ("pelvis", 1): [(0, -6), (.25, 0), (.5, 6), (.75, 0)],
+    ("pelvis", 2): [(.15, 5), (.4, 0), (.65, -5), (.9, 0)],
+    ("spine1", 0): [(0, 2), (.5, 2)],
+    ("spine2", 1): [(0, 5), (.25, 0), (.5, -5), (.75, 0)],
+    ("spine3", 1): [(0, 5), (.25, 0), (.5, -5), (.75, 0)],
+}
+_WALK_DUTY, _RUN_DUTY = 0.62, 0.38  # stance fraction of the stride
+
+# Side-step to the left, left-side convention for both legs (abduction > 0): the left leg steps out,
+# weight shifts, the right leg closes in.
+_SIDE = {
+    "left_hip": {0: [(0, 0), (.15, -15), (.3, 0), (.6, 0)], 2: [(0, 3), (.15, 12), (.3, 18), (.5, 11), (.65, 6), (.8, 3)]},
+    "right_hip": {0: [(0, 0), (.5, 0), (.65, -15), (.8, 0)], 2: [(0, 3), (.3, 3), (.5, 11), (.65, 7), (.8, 3)]},
+    "left_knee": {0: [(0, 5), (.15, 25), (.3, 6), (.6, 5)]},
+    "right_knee": {0: [(0, 5), (.5, 5), (.65, 25), (.8, 6)]},
+    "left_shoulder": {2: [(0, 0), (.3, 8), (.6, 0)]},
+    "right_shoulder": {2: [(0, 0), (.5, 0), (.8, 8)]},
+}
+
+
+def _table(left: dict, body: dict) -> list[tuple[int, int, float, object]]:
+    """(joint index, axis, sign, curve) rows: left curves, their right twins half a stride later
+    (mirrored), and the whole-body curves."""
+    rows = []
+    for (joint, axis), pts in left.items():
+        rows.append((J[f"left_{joint}"], axis, 1.0, periodic(pts)))
+        rows.append((J[f"right_{joint}"], axis, MIRROR[axis], periodic(pts, shift=0.5)))
+    for (joint, axis), pts in body.items():
+        rows.append((J[joint], axis, 1.0, periodic(pts)))
+    return rows
+
+
+_WALK_ROWS, _RUN_ROWS = _table(_WALK_LEFT, _WALK_BODY), _table(_RUN_LEFT, _RUN_BODY)
+_SIDE_ROWS = [(J[name], axis, MIRROR[axis] if name.startswith("right") else 1.0, periodic(pts))
+              for name, axes in _SIDE.items() for axis, pts in axes.items()]
+
+
+def _evaluate(rows: list, phase: np.ndarray) -> np.ndarray:
+    out = np.zeros((phase.size, len(J), 3))
+    for joint, axis, sign, curve in rows:
+        out[:, joint, axis] = sign * curve(phase)
+    return out
+
+
+@dataclass
+class GaitPlan:
+    """Time-varying gait parameters, one value per frame: ``speed`` 0 (slow) .. 1 (fast) within the
+    gait, ``run`` 0 (walk) .. 1 (run), ``move`` 0 (standing) .. 1 (full stride), ``turn`` heading
+    rate (rad/s); ``backwards`` plays the stride in reverse."""
+
+    speed: np.ndarray
+    run: np.ndarray
+    move: np.ndarray
+    turn: np.ndarray
+    backwards: bool = False
+
+
+def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator) -> Track:
+    """A gait track from a plan; ``base`` is the person's standing pose (22, 3)."""
+    n = plan.speed.size
+    freq = (1 - plan.run) * (0.78 + 0.25 * plan.speed) + plan.run * (1.3 + 0.2 * plan.speed)  # strides/s
+    amp = plan.move * ((1 - plan.run) * (0.55 + 0.55 * plan.speed) + plan.run * (0.75 + 0.35 * plan.speed))
+    step = np.cumsum(freq) / fps
+    phase = rng.uniform() + (-step if plan.backwards else step)
+    curves = (1 - plan.run)[:, None, None] * _evaluate(_WALK_ROWS, phase) \
+        + plan.run[:, None, None] * _evaluate(_RUN_ROWS, phase)
+    angles = base + amp[:, None, None] * curves
+    duty = (1 - plan.run) * _WALK_DUTY + plan.run * _RUN_DUTY
+    airborne = (np.mod(phase, 0.5) > duty) & (duty < 0.5) & (amp > 0.6)
+    yaw = yaw0 + np.cumsum(plan.turn) / fps
+    return Track(angles, yaw, airborne, np.full(n, np.nan))
+
+
+def sidestep(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator) -> Track:
+    """Side-steps to the left or right at 0.6 .. 1 cycles per second."""
+    freq = rng.uniform(0.6, 1.0) * (1 + smooth_noise(rng, n, fps, (), 2.0, 0.05))
+    phase = rng.uniform() + np.cumsum(freq) / fps
+    move = ease(np.arange(n) / fps / 0.6) * rng.uniform(0.7, 1.2)
+    curves = _evaluate(_SIDE_ROWS, phase) * move[:, None, None]
+    if rng.uniform() < 0.5:
+        curves = mirror_pose(curves)
+    return Track.grounded(flatten_feet(base + curves), yaw0)
+
+
+def locomotion_plan(kind: str, n: int, fps: float, rng: np.random.Generator) -> GaitPlan:
+    """The plan of one locomotion kind: a speed with slow drift, a start from standing (sometimes a
+    stop at the end), and the heading rate of turns."""
+    t = np.arange(n) / fps
+    speed0, run0, turn = {
+        "walk": (rng.uniform(0.35, 0.65), 0.0, 0.0),
+        "walk_slow": (rng.uniform(0.0, 0.3), 0.0, 0.0),
+        "walk_fast": (rng.uniform(0.75, 1.0), 0.0, 0.0),
+        "jog": (rng.uniform(0.0, 0.4), rng.uniform(0.7, 0.85), 0.0),
+        "run": (rng.uniform(0.4, 1.0), 1.0, 0.0),
+        "backwards": (rng.uniform(0.0, 0.4), 0.0, 0.0),
+        "turn": (rng.uniform(0.2, 0.6), 0.0, np.radians(rng.uniform(20, 60)) * rng.choice([-1, 1])),
+        "turn_in_place": (0.0, 0.0, np.radians(rng.uniform(45, 90)) * rng.choice([-1, 1])),
+    }[kind]
+    speed = np.clip(speed0 + smooth_noise(rng, n, fps, (), 1.5, 0.06), 0.0, 1.0)
+    move = ease(t / rng.uniform(0.6, 1.2)) if rng.uniform() < 0.6 else np.ones(n)
+    if rng.uniform() < 0.3:
+        move = move * ease((t[-1] - t) / 0.8)
+    if kind == "turn_in_place":
+        move = move * 0.35
+    turn_rate = turn * np.ones(n) * np.minimum(move / max(move.max(), 1e-9), 1.0)
+    return GaitPlan(speed, np.full(n, run0), move, turn_rate, backwards=(kind == "backwards"))

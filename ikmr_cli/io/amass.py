@@ -1,0 +1,134 @@
+"""AMASS-layout motions (.npz): SMPL-H, SMPL-X stage-ii and plain SMPL, into :class:`HumanMotion`.
+
+Only the 22 body joints are read (hands, jaw and eyes are ignored). AMASS is z-up: the root
+orientation maps SMPL's y-up body into the world, and SMPL places the pelvis at ``trans + J_0``
+(the pelvis rest position, added unrotated). Files load with ``allow_pickle=False``.
+"""
+
+from __future__ import annotations
+
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
+from ikmr_cli.io.readers import MotionReadError, NotAMotion, is_shape_file
+
+MAX_FPS = 1000.0
+FPS_KEYS = ("mocap_framerate", "mocap_frame_rate", "fps")
+POSE_LAYOUTS = {156: "amass-smplh", 165: "amass-smplx", 72: "smpl"}  # poses width -> format
+_BODY = 3 * NUM_JOINTS  # root + 21 body joints, axis-angle
+
+
+def _get(path: Path, npz: np.lib.npyio.NpzFile, key: str) -> np.ndarray:
+    try:
+        return npz[key]
+    except ValueError as err:
+        if "allow_pickle" in str(err):  # numpy refuses object arrays without pickle
+            raise MotionReadError(f"{path}: '{key}' is an object array that would need pickle (refused)") from err
+        raise MotionReadError(f"{path}: cannot read '{key}': {err}") from err
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+        raise MotionReadError(f"{path}: cannot read '{key}': {err}") from err
+
+
+def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """A finite float64 array of ``shape`` (None: any size) stored under ``key``."""
+    if key not in npz.files:
+        raise MotionReadError(f"{path}: missing key '{key}'")
+    arr = _get(path, npz, key)
+    if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+        raise MotionReadError(f"{path}: '{key}' must be numeric, got dtype {arr.dtype}")
+    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)):
+        want = "(" + ", ".join("T" if s is None else str(s) for s in shape) + ")"
+        raise MotionReadError(f"{path}: '{key}' has shape {arr.shape}, expected {want}")
+    arr = arr.astype(np.float64)
+    if not np.isfinite(arr).all():
+        raise MotionReadError(f"{path}: '{key}' holds NaN/Inf values")
+    return arr
+
+
+def _body_pose(path: Path, npz: np.lib.npyio.NpzFile) -> tuple[np.ndarray, str]:
+    """Axis-angle of the 22 body joints (T, 66) and the format name."""
+    if "pose_body" in npz.files or "root_orient" in npz.files:
+        body = _numeric(path, npz, "pose_body", (None, _BODY - 3))
+        root = _numeric(path, npz, "root_orient", (body.shape[0], 3))
+        return np.concatenate([root, body], axis=1), "amass-smplx"
+    if "poses" not in npz.files:
+        raise MotionReadError(f"{path}: missing key 'poses' (or 'pose_body' + 'root_orient')")
+    poses = _numeric(path, npz, "poses", (None, None))
+    if poses.shape[1] not in POSE_LAYOUTS:
+        raise MotionReadError(f"{path}: 'poses' has shape {poses.shape}, expected (T, 156) SMPL-H, "
+                              "(T, 165) SMPL-X or (T, 72) SMPL")
+    return poses[:, :_BODY], POSE_LAYOUTS[poses.shape[1]]
+
+
+def _fps(path: Path, npz: np.lib.npyio.NpzFile) -> float:
+    key = next((k for k in FPS_KEYS if k in npz.files), None)
+    if key is None:
+        raise MotionReadError(f"{path}: missing key 'mocap_framerate' (or {', '.join(FPS_KEYS[1:])})")
+    fps = _numeric(path, npz, key, (None,) * _get(path, npz, key).ndim)
+    if fps.size != 1:
+        raise MotionReadError(f"{path}: '{key}' must be one number, got shape {fps.shape}")
+    fps = float(fps.item())
+    if not 0.0 < fps <= MAX_FPS:
+        raise MotionReadError(f"{path}: frame rate {fps:g} fps is not in (0, {MAX_FPS:g}]")
+    return fps
+
+
+def _betas(path: Path, npz: np.lib.npyio.NpzFile) -> np.ndarray:
+    """Shape coefficients (N,), also accepted as (1, N); zeros (the mean shape) when absent."""
+    if "betas" not in npz.files:
+        return np.zeros(16)
+    betas = _numeric(path, npz, "betas", (None,) * _get(path, npz, "betas").ndim)
+    if betas.ndim not in (1, 2) or betas.ndim == 2 and betas.shape[0] != 1:
+        raise MotionReadError(f"{path}: 'betas' has shape {betas.shape}, expected (N,) or (1, N)")
+    return betas.reshape(-1)
+
+
+def _gender(path: Path, npz: np.lib.npyio.NpzFile) -> str:
+    if "gender" not in npz.files:
+        return "neutral"
+    raw = _get(path, npz, "gender")
+    try:
+        return normalize_gender(raw)
+    except ValueError as err:
+        raise MotionReadError(f"{path}: {err}") from err
+
+
+def read_amass(path: str | Path, *, body_model: str | Path | None = None) -> HumanMotion:
+    """Read an AMASS-layout .npz into a :class:`HumanMotion` (skeleton from betas, see human.skeleton)."""
+    path = Path(path)
+    if is_shape_file(path):
+        raise NotAMotion(f"{path}: an AMASS body-shape file, not a motion (skipped)")
+    if not path.is_file():
+        raise MotionReadError(f"{path}: no such file")
+    try:
+        with path.open("rb") as f:
+            magic = f.read(4)
+    except OSError as err:
+        raise MotionReadError(f"{path}: cannot read: {err.strerror}") from err
+    if magic != b"PK\x03\x04":
+        raise MotionReadError(f"{path}: not an .npz archive")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            pose, fmt = _body_pose(path, npz)
+            frames = pose.shape[0]
+            if frames < 2:
+                raise MotionReadError(f"{path}: {frames} frame(s); a motion needs at least 2")
+            trans = _numeric(path, npz, "trans", (frames, 3))
+            fps, betas, gender = _fps(path, npz), _betas(path, npz), _gender(path, npz)
+    except (OSError, EOFError, zipfile.BadZipFile) as err:
+        raise MotionReadError(f"{path}: unreadable .npz (truncated or corrupt): {err}") from err
+    try:
+        offsets = rest_offsets(gender, betas, body_model)
+    except BodyModelError:
+        raise
+    except ValueError as err:
+        raise MotionReadError(f"{path}: {err}") from err
+    quats = Rotation.from_rotvec(pose.reshape(-1, 3)).as_quat(scalar_first=True).reshape(frames, NUM_JOINTS, 4)
+    return HumanMotion(fps=fps, root_pos=trans + offsets[0], quats=quats, offsets=offsets, source=str(path),
+                       format=fmt, gender=gender, betas=betas, joints_present=SMPL_JOINTS)

@@ -1,0 +1,114 @@
+"""One entry point for every motion format: ``read_motion`` dispatches by suffix to its reader.
+
+Readers raise :class:`MotionReadError` (one line naming the file and the reason) for bad input and
+:class:`NotAMotion` for files that belong to a dataset but hold no motion (AMASS body-shape files),
+which callers skip with a notice. Format readers are imported on first use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.human.skeleton import body_height
+
+SUPPORTED_SUFFIXES: tuple[str, ...] = (".npz", ".bvh", ".amc")
+
+
+class MotionReadError(ValueError):
+    """A motion file that cannot be read; the message is one line naming the file and the problem."""
+
+
+class NotAMotion(Exception):
+    """A dataset file that holds no motion (``*_stagei.npz``, ``shape.npz``): skip it with a notice."""
+
+
+def is_shape_file(path: str | Path) -> bool:
+    """AMASS body-shape files that sit beside the motions: ``*_stagei.npz`` and ``shape.npz``."""
+    name = Path(path).name.lower()
+    return name == "shape.npz" or name.endswith("_stagei.npz")
+
+
+def read_motion(path: str | Path, *, body_model: str | Path | None = None,
+                joint_map: str | Path | None = None, asf: str | Path | None = None) -> HumanMotion:
+    """Read one motion file into a :class:`HumanMotion` on the SMPL 22-joint topology.
+
+    ``body_model`` is the user's SMPL-H/SMPL-X model .npz (exact skeleton from betas);
+    ``joint_map`` maps an unknown BVH/ASF rig to SMPL joints; ``asf`` is the skeleton of an .amc file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MotionReadError(f"{path}: no such file")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        from ikmr_cli.io.amass import read_amass
+
+        return read_amass(path, body_model=body_model)
+    if suffix == ".bvh":
+        from ikmr_cli.io.bvh import read_bvh
+
+        return read_bvh(path, joint_map=joint_map, body_model=body_model)
+    if suffix == ".amc":
+        from ikmr_cli.io.asf_amc import read_amc
+
+        return read_amc(path, asf=asf, joint_map=joint_map, body_model=body_model)
+    raise MotionReadError(f"{path}: unsupported file type '{path.suffix}' (supported: "
+                          f"{', '.join(SUPPORTED_SUFFIXES)})")
+
+
+def find_motion_files(root: str | Path) -> list[Path]:
+    """Motion files under ``root`` (recursively, sorted), skipping body-shape files; a file is kept as is."""
+    root = Path(root)
+    if not root.is_dir():
+        return [root]
+    return sorted(p for p in root.rglob("*")
+                  if p.suffix.lower() in SUPPORTED_SUFFIXES and p.is_file() and not is_shape_file(p))
+
+
+@dataclass
+class FileReport:
+    """What ``ikmr inspect`` says about one file; ``error`` is None when the file read fine."""
+
+    path: str
+    format: str | None = None
+    frames: int | None = None
+    fps: float | None = None
+    duration_s: float | None = None
+    body_height_m: float | None = None
+    root_travel_m: float | None = None
+    joints_present: list[str] | None = None
+    notice: str | None = None
+    error: str | None = None
+
+
+def root_travel(motion: HumanMotion) -> float:
+    """Horizontal path length (m) of the pelvis over the clip."""
+    return float(np.linalg.norm(np.diff(motion.root_pos[:, :2], axis=0), axis=1).sum())
+
+
+def inspect_file(path: str | Path, *, body_model: str | Path | None = None) -> FileReport:
+    """Read one file and summarise it; read errors and non-motions end up in the report, not raised."""
+    try:
+        motion = read_motion(path, body_model=body_model)
+    except NotAMotion as note:
+        return FileReport(path=str(path), notice=str(note))
+    except MotionReadError as err:
+        return FileReport(path=str(path), error=str(err))
+    return FileReport(path=str(path), format=motion.format, frames=motion.num_frames, fps=motion.fps,
+                      duration_s=motion.duration_s, body_height_m=body_height(motion.offsets),
+                      root_travel_m=root_travel(motion), joints_present=list(motion.joints_present))
+
+
+def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = None) -> list[FileReport]:
+    """Reports for files and for every motion file under directories (an empty directory is an error)."""
+    reports = []
+    for path in map(Path, paths):
+        files = find_motion_files(path)
+        if not files:
+            reports.append(FileReport(path=str(path), error=f"{path}: no motion files "
+                                      f"({', '.join(SUPPORTED_SUFFIXES)}) in this directory"))
+        reports.extend(inspect_file(f, body_model=body_model) for f in files)
+    return reports

@@ -1,0 +1,129 @@
+"""Checkpoints: ``<name>.safetensors`` (weights and normalisation buffers, never pickle) beside a
+``<name>.json`` card (architecture, skeletons, window and rate, feature layout and normalisation,
+training summary, metrics, version). A card that does not match this code is refused."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import torch
+from safetensors import SafetensorsError
+from safetensors.torch import load_file, save_file
+
+from ikmr_cli import __version__, paths
+from ikmr_cli.model import features as ft
+from ikmr_cli.model import topology as topo
+from ikmr_cli.model.ikmr import ARCHITECTURE, IKMR, IKMRConfig
+from ikmr_cli.robot.g1 import DOF_ORDER
+
+CARD_FORMAT = "ikmr-checkpoint-v1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used with this code (one line naming the file and the reason)."""
+
+
+def card_path(path: Path) -> Path:
+    return Path(path).with_suffix(".json")
+
+
+def feature_layout() -> dict:
+    """What the code's feature arrays look like; a card must carry exactly this."""
+    return {"human_dim": ft.HUMAN_DIM, "robot_dim": ft.ROBOT_DIM, "model_fps": ft.MODEL_FPS,
+            "anchor_tau_s": ft.ANCHOR_TAU_S, "robot_joints": list(DOF_ORDER)}
+
+
+def write_json(path: Path, data: dict) -> None:
+    """Atomic JSON write (temp name + rename)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+def save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
+    """Atomic safetensors write."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
+    os.replace(tmp, path)
+
+
+def save_checkpoint(path: Path, model: IKMR, *, window: int, overlap: int, extra: dict | None = None) -> Path:
+    """Write weights and card; ``extra`` adds training summary, command, metrics, curve."""
+    path = Path(path).with_suffix(".safetensors")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    card = {
+        "format": CARD_FORMAT,
+        "ikmr_version": __version__,
+        "architecture": model.cfg.to_dict(),
+        "features": feature_layout(),
+        "skeletons": topo.describe(),
+        "window": {"length": window, "overlap": overlap, "fps": ft.MODEL_FPS},
+        "normalisation": model.normalisation().to_dict(),
+        **(extra or {}),
+    }
+    save_tensors(path, model.state_dict())
+    write_json(card_path(path), card)
+    return path
+
+
+def read_card(path: Path) -> dict:
+    cpath = card_path(path)
+    try:
+        return json.loads(cpath.read_text())
+    except FileNotFoundError as exc:
+        raise CheckpointError(f"{cpath}: checkpoint card missing") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{cpath}: checkpoint card is not JSON ({exc})") from exc
+
+
+def check_card(card: dict, path: Path) -> IKMRConfig:
+    """The card's config, or CheckpointError saying why the card does not fit this code."""
+    where = card_path(path)
+    if card.get("format") != CARD_FORMAT:
+        raise CheckpointError(f"{where}: card format {card.get('format')!r}, this ikmr reads {CARD_FORMAT!r}")
+    arch = card.get("architecture", {})
+    if arch.get("architecture") != ARCHITECTURE:
+        raise CheckpointError(f"{where}: architecture {arch.get('architecture')!r}, this ikmr has {ARCHITECTURE!r}")
+    if card.get("features") != feature_layout():
+        raise CheckpointError(f"{where}: feature layout differs from this ikmr's (retrain or use a matching version)")
+    if card.get("skeletons", {}).get("primal") != topo.describe()["primal"]:
+        raise CheckpointError(f"{where}: primal skeleton differs from this ikmr's")
+    try:
+        return IKMRConfig.from_dict(arch)
+    except (KeyError, TypeError) as exc:
+        raise CheckpointError(f"{where}: architecture config incomplete ({exc})") from exc
+
+
+def load_checkpoint(path: Path | str = paths.DEFAULT_CHECKPOINT, device: str | torch.device = "cpu",
+                    dtype: torch.dtype = torch.float32) -> tuple[IKMR, dict]:
+    """The model (eval mode, on ``device`` in ``dtype``) and its card."""
+    path = Path(path).with_suffix(".safetensors")
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    card = read_card(path)
+    model = IKMR(check_card(card, path))
+    try:
+        state = load_file(str(path))
+    except (SafetensorsError, OSError) as exc:
+        raise CheckpointError(f"{path}: unreadable weights ({exc})") from exc
+    missing, unexpected = set(model.state_dict()) - set(state), set(state) - set(model.state_dict())
+    if missing or unexpected:
+        raise CheckpointError(f"{path}: weights do not match the card's architecture "
+                              f"(missing {sorted(missing)[:3]}, unexpected {sorted(unexpected)[:3]})")
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path}: weight shapes do not match the card ({str(exc).splitlines()[-1].strip()})") from exc
+    return model.to(device=device, dtype=dtype).eval(), card
+
+
+def checkpoint_sha256(path: Path | str = paths.DEFAULT_CHECKPOINT) -> str:
+    """SHA-256 of the weights file (the provenance written into every converted trajectory)."""
+    digest = hashlib.sha256()
+    with open(Path(path).with_suffix(".safetensors"), "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()

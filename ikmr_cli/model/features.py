@@ -1,0 +1,198 @@
+"""Feature arrays the network reads and writes, and the decode of robot features back to a RobotMotion.
+
+Human features (T, 137) per frame: the 6D rotation of each of the 22 SMPL joints relative to its
+parent (the root's replaced by its pitch/roll part in the heading frame), then root height, root
+linear velocity in the heading frame (3) and yaw rate. Robot features (T, 40): the 29 joint angles
+normalised by their limits to [-1, 1], root height, root orientation in the heading frame (6D), root
+velocity in the heading frame (3), yaw rate. The root goes through the network as rates, so that noise
+on the source root is filtered by it rather than copied; ``decode_robot`` integrates the rates over the
+whole clip and anchors the result to the scaled source root with a complementary filter (low
+frequencies from the source, high frequencies from the network) so that it cannot drift.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import mujoco
+import numpy as np
+import pytorch_kinematics.transforms as tf
+import torch
+from scipy.signal import lfilter
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.robot import g1
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.teacher.scaling import compute_scaling
+
+MODEL_FPS = 30.0
+ANCHOR_TAU_S = 1.0  # complementary-filter time constant: drift slower than this follows the source root
+NUM_DOF = len(g1.DOF_ORDER)
+
+# Human feature layout.
+H_ROT = slice(0, 6 * NUM_JOINTS)
+H_HEIGHT = 6 * NUM_JOINTS
+H_VEL = slice(H_HEIGHT + 1, H_HEIGHT + 4)
+H_YAW_RATE = H_HEIGHT + 4
+HUMAN_DIM = H_YAW_RATE + 1
+# Robot feature layout.
+R_DOF = slice(0, NUM_DOF)
+R_HEIGHT = NUM_DOF
+R_ROT = slice(R_HEIGHT + 1, R_HEIGHT + 7)
+R_VEL = slice(R_HEIGHT + 7, R_HEIGHT + 10)
+R_YAW_RATE = R_HEIGHT + 10
+ROBOT_DIM = R_YAW_RATE + 1
+
+# The body axis that points forward: SMPL's body frame faces +z, the G1's pelvis faces +x.
+HUMAN_FORWARD_AXIS = 2
+ROBOT_FORWARD_AXIS = 0
+
+
+@dataclass(frozen=True)
+class FeatureNorm:
+    """Per-channel mean/std of the training features; the robot joint channels keep (0, 1) because
+    they are already limit-normalised and the decoder's tanh must map onto exactly that range."""
+
+    mean_a: np.ndarray  # (HUMAN_DIM,)
+    std_a: np.ndarray
+    mean_b: np.ndarray  # (ROBOT_DIM,)
+    std_b: np.ndarray
+
+    @classmethod
+    def fit(cls, human: list[np.ndarray], robot: list[np.ndarray], floor: float = 1e-2) -> FeatureNorm:
+        xa, yb = np.concatenate(human), np.concatenate(robot)
+        mean_b, std_b = yb.mean(0), np.maximum(yb.std(0), floor)
+        mean_b[R_DOF], std_b[R_DOF] = 0.0, 1.0
+        return cls(xa.mean(0), np.maximum(xa.std(0), floor), mean_b, std_b)
+
+    @classmethod
+    def identity(cls) -> FeatureNorm:
+        return cls(np.zeros(HUMAN_DIM), np.ones(HUMAN_DIM), np.zeros(ROBOT_DIM), np.ones(ROBOT_DIM))
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {k: np.asarray(getattr(self, k), dtype=np.float64).tolist() for k in ("mean_a", "std_a", "mean_b", "std_b")}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, list[float]]) -> FeatureNorm:
+        return cls(*(np.asarray(d[k], dtype=np.float64) for k in ("mean_a", "std_a", "mean_b", "std_b")))
+
+
+def _rot6d(mat: np.ndarray) -> np.ndarray:
+    return tf.matrix_to_rotation_6d(torch.from_numpy(np.ascontiguousarray(mat))).numpy()
+
+
+def _from_rot6d(d6: np.ndarray) -> np.ndarray:
+    return tf.rotation_6d_to_matrix(torch.from_numpy(np.asarray(d6, dtype=np.float64))).numpy()
+
+
+def heading_yaw(rot: np.ndarray, forward_axis: int) -> np.ndarray:
+    """Unwrapped yaw (T,) of a body's forward axis projected on the ground plane."""
+    fwd = rot[:, :, forward_axis]
+    return np.unwrap(np.arctan2(fwd[:, 1], fwd[:, 0]))
+
+
+def _rates(x: np.ndarray, fps: float) -> np.ndarray:
+    """Forward differences times fps, the last one repeated, so that x[t+1] = x[t] + rate[t] / fps."""
+    if len(x) < 2:
+        return np.zeros_like(x)
+    d = np.diff(x, axis=0) * fps
+    return np.concatenate([d, d[-1:]], axis=0)
+
+
+def _root_features(root_pos: np.ndarray, root_rot: np.ndarray, forward_axis: int, fps: float):
+    """(height (T,), pitch/roll rotation in the heading frame (T,3,3), heading velocity (T,3), yaw rate (T,))."""
+    yaw = heading_yaw(root_rot, forward_axis)
+    heading_inv = Rotation.from_euler("z", -yaw[:, None])
+    tilt = (heading_inv * Rotation.from_matrix(root_rot)).as_matrix()
+    vel = heading_inv.apply(_rates(root_pos, fps))
+    return root_pos[:, 2], tilt, vel, _rates(yaw, fps)
+
+
+def _check_rate(fps: float) -> None:
+    if abs(fps - MODEL_FPS) > 1e-6:
+        raise ValueError(f"features need the model rate {MODEL_FPS:g} fps, got {fps:g} fps: resample first")
+
+
+def human_features(motion: HumanMotion) -> np.ndarray:
+    """(T, HUMAN_DIM) float32 features of a clip already at the model rate."""
+    _check_rate(motion.fps)
+    t = motion.num_frames
+    rot = Rotation.from_quat(motion.quats.reshape(-1, 4), scalar_first=True).as_matrix().reshape(t, NUM_JOINTS, 3, 3)
+    height, tilt, vel, yaw_rate = _root_features(motion.root_pos, rot[:, 0], HUMAN_FORWARD_AXIS, motion.fps)
+    rot[:, 0] = tilt
+    out = np.empty((t, HUMAN_DIM))
+    out[:, H_ROT] = _rot6d(rot).reshape(t, -1)
+    out[:, H_HEIGHT], out[:, H_VEL], out[:, H_YAW_RATE] = height, vel, yaw_rate
+    return out.astype(np.float32)
+
+
+def robot_features(motion: RobotMotion, spec: g1.G1Spec) -> np.ndarray:
+    """(T, ROBOT_DIM) float32 features of a G1 clip at the model rate (joints clipped into their limits)."""
+    _check_rate(motion.fps)
+    rot = Rotation.from_quat(motion.root_quat, scalar_first=True).as_matrix()
+    height, tilt, vel, yaw_rate = _root_features(motion.root_pos, rot, ROBOT_FORWARD_AXIS, motion.fps)
+    out = np.empty((motion.num_frames, ROBOT_DIM))
+    out[:, R_DOF] = np.clip(2.0 * (motion.dof_pos - spec.lower) / (spec.upper - spec.lower) - 1.0, -1.0, 1.0)
+    out[:, R_HEIGHT], out[:, R_ROT], out[:, R_VEL], out[:, R_YAW_RATE] = height, _rot6d(tilt), vel, yaw_rate
+    return out.astype(np.float32)
+
+
+@cache
+def _g1_model() -> mujoco.MjModel:
+    return g1.load_mj_model(scene=False)
+
+
+def root_scale(offsets: np.ndarray) -> float:
+    """G1 / human leg-length ratio, the teacher's root scaling, so the anchor agrees with the targets."""
+    return compute_scaling(np.asarray(offsets, dtype=np.float64), _g1_model()).leg_ratio
+
+
+def _anchor(increments: np.ndarray, source: np.ndarray, fps: float) -> np.ndarray:
+    """Complementary filter x[t+1] = (1 - a)(x[t] + inc[t]) + a src[t+1], x[0] = src[0], a = dt / (tau + dt).
+
+    A first-order low-pass (time constant ANCHOR_TAU_S) on the source plus the complementary high-pass
+    on the integrated increments, computed as one linear recursion (scipy lfilter) over the clip.
+    """
+    dt = 1.0 / fps
+    a = dt / (ANCHOR_TAU_S + dt)
+    if len(source) < 2:
+        return source.copy()
+    u = (1.0 - a) * increments[:-1] + a * source[1:]
+    zi = (1.0 - a) * source[0]
+    rest, _ = lfilter([1.0], [1.0, -(1.0 - a)], u, axis=0, zi=zi[None])
+    return np.concatenate([source[:1], rest], axis=0)
+
+
+def _remove_yaw(tilt: np.ndarray, forward_axis: int) -> Rotation:
+    """The network's heading-frame orientation with any residual yaw taken out."""
+    yaw = heading_yaw(tilt, forward_axis)
+    return Rotation.from_euler("z", -yaw[:, None]) * Rotation.from_matrix(tilt)
+
+
+def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float = MODEL_FPS) -> RobotMotion:
+    """Robot features (T, ROBOT_DIM) of a whole stitched clip -> RobotMotion.
+
+    Yaw rate and heading-frame velocity are integrated from the scaled source root's start and kept on
+    the scaled source root trajectory by the complementary filter of ``_anchor`` (horizontal position
+    and heading; the height is the network's). Joint channels are mapped from [-1, 1] onto the limits.
+    """
+    yb = np.asarray(yb, dtype=np.float64)
+    if yb.ndim != 2 or yb.shape[1] != ROBOT_DIM or len(yb) != human.num_frames:
+        raise ValueError(f"robot features must be ({human.num_frames}, {ROBOT_DIM}), got {yb.shape}")
+    _check_rate(fps)
+    src_pos = human.root_pos * root_scale(human.offsets)
+    src_rot = Rotation.from_quat(human.quats[:, 0], scalar_first=True).as_matrix()
+    src_yaw = heading_yaw(src_rot, HUMAN_FORWARD_AXIS)
+    yaw = _anchor(yb[:, R_YAW_RATE] / fps, src_yaw, fps)
+    heading = Rotation.from_euler("z", yaw[:, None])
+    root_pos = np.empty_like(src_pos)
+    root_pos[:, :2] = _anchor(heading.apply(yb[:, R_VEL])[:, :2] / fps, src_pos[:, :2], fps)
+    root_pos[:, 2] = yb[:, R_HEIGHT]
+    root_rot = heading * _remove_yaw(_from_rot6d(yb[:, R_ROT]), ROBOT_FORWARD_AXIS)
+    u = np.clip(yb[:, R_DOF], -1.0, 1.0)
+    dof = spec.lower + 0.5 * (u + 1.0) * (spec.upper - spec.lower)
+    quat = root_rot.as_quat(scalar_first=True)
+    quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
+    return RobotMotion(fps=fps, root_pos=root_pos, root_quat=quat, dof_pos=dof, source=human.source)

@@ -1,0 +1,226 @@
+"""One MuJoCo pass over a G1 trajectory: contacts, foot soles and joint torques for every frame.
+
+The per-frame work (kinematics, collision, inverse dynamics, foot Jacobians) runs in MuJoCo's C code on
+one ``MjData`` per model; everything else is vectorised numpy over frames.
+
+Torques. Velocities and accelerations are finite differences of the trajectory (central inside, one-sided
+at the ends; the free joint's angular rate from the relative rotation of neighbouring frames).
+``mj_inverse`` (constraints off) gives the generalised force the motion needs, including the free joint's
+six "residual" components, which no motor can supply. That residual wrench is assigned to the feet that
+touch the ground: the minimum-norm pair of foot wrenches (force and moment at each foot's sole site)
+whose effect on the free joint equals the residual, and their effect on the actuated joints is
+subtracted. So a standing robot's legs carry its weight, as they do, and a pose is infeasible only when
+the motors themselves cannot produce it. Frames with no foot on the ground keep the full inverse-dynamics
+torques (the base is then assumed to be unsupported or held by another contact, e.g. the hands in a
+cartwheel: an approximation documented in docs/validate.md). Friction cones and the support polygon are
+not checked.
+
+Self-collision. MuJoCo already skips parent/child pairs and the MJCF's ``<exclude>`` pairs. Bodies that
+are adjacent once geom-less links are collapsed (pelvis and torso through the waist yaw/roll links,
+torso and upper arm through the shoulder pitch/roll links, elbow and wrist through the wrist roll link)
+are skipped too: their capsules overlap by construction around the joint, so a contact there says nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli import metrics
+from ikmr_cli.robot.g1 import FOOT_BODIES, G1Spec
+from ikmr_cli.robot.motion import RobotMotion
+
+FOOT_SITES: dict[str, str] = {"left": "left_foot", "right": "right_foot"}
+
+
+@dataclass(frozen=True)
+class SelfContact:
+    """One self-collision contact: frame, the two bodies (sorted names) and penetration depth (m, > 0)."""
+
+    frame: int
+    body1: str
+    body2: str
+    depth: float
+
+
+@dataclass
+class Sweep:
+    """Per-frame quantities of one trajectory (T frames)."""
+
+    dof_vel: np.ndarray  # (T, 29) rad/s, finite differences
+    torque: np.ndarray  # (T, 29) N m, actuated joints, with the base wrench carried by the feet
+    floor_dist: np.ndarray  # (T,) m, signed distance of the lowest robot geom to the floor (< 0 inside)
+    floor_body: list[str]  # (T,) body of that lowest geom
+    support: np.ndarray  # (T,) bool, some robot geom within the contact band of the floor
+    feet_down: np.ndarray  # (T, 2) bool, left/right foot in contact (metrics.foot_contact)
+    sole_height: np.ndarray  # (T, 2) m, lowest sole point of the left and right foot
+    foot_pos: np.ndarray  # (T, 2, 3) m, left and right foot sole sites
+    self_contacts: list[SelfContact]
+
+
+def motion_qpos(model: mujoco.MjModel, spec: G1Spec, motion: RobotMotion) -> np.ndarray:
+    """(T, nq) MuJoCo qpos of a trajectory: free joint (position, wxyz quaternion) then the hinges."""
+    qpos = np.zeros((motion.num_frames, model.nq))
+    qpos[:, 0:3] = motion.root_pos
+    qpos[:, 3:7] = motion.root_quat / np.linalg.norm(motion.root_quat, axis=1, keepdims=True)
+    qpos[:, _hinge_qpos(model, spec)] = motion.dof_pos
+    return qpos
+
+
+def _hinge_qpos(model: mujoco.MjModel, spec: G1Spec) -> np.ndarray:
+    return np.array([model.jnt_qposadr[model.joint(n).id] for n in spec.joint_names])
+
+
+def _hinge_dofs(model: mujoco.MjModel, spec: G1Spec) -> np.ndarray:
+    return np.array([model.jnt_dofadr[model.joint(n).id] for n in spec.joint_names])
+
+
+def _central(half_step: np.ndarray, fps: float, num_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Frame velocities and accelerations from half-step velocities (T-1, n)."""
+    if num_frames < 2:
+        zeros = np.zeros((num_frames, half_step.shape[1]))
+        return zeros, zeros
+    vel = np.concatenate([half_step[:1], 0.5 * (half_step[1:] + half_step[:-1]), half_step[-1:]])
+    if num_frames < 3:
+        return vel, np.zeros_like(vel)
+    inner = (half_step[1:] - half_step[:-1]) * fps
+    return vel, np.concatenate([inner[:1], inner, inner[-1:]])
+
+
+def finite_difference_qvel_qacc(motion: RobotMotion) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 6+29) qvel and qacc in MuJoCo's convention (free joint: world linear, body-frame angular)."""
+    fps, T = motion.fps, motion.num_frames
+    rot = Rotation.from_quat(motion.root_quat, scalar_first=True)
+    ang = (rot[:-1].inv() * rot[1:]).as_rotvec() * fps if T > 1 else np.zeros((0, 3))
+    half = np.concatenate(
+        [np.diff(motion.root_pos, axis=0) * fps, ang, np.diff(motion.dof_pos, axis=0) * fps], 1
+    )
+    return _central(half, fps, T)
+
+
+def _geom_parent(model: mujoco.MjModel, body: int) -> int:
+    """The nearest ancestor of ``body`` that has geoms (0, the world, if none)."""
+    parent = model.body_parentid[body]
+    while parent > 0 and model.body_geomnum[parent] == 0:
+        parent = model.body_parentid[parent]
+    return int(parent)
+
+
+def collapsed_adjacent_pairs(model: mujoco.MjModel) -> set[tuple[int, int]]:
+    """Body pairs adjacent once geom-less bodies are collapsed (sorted id pairs)."""
+    pairs = set()
+    for b in range(1, model.nbody):
+        if model.body_geomnum[b]:
+            p = _geom_parent(model, b)
+            if p > 0:
+                pairs.add((min(b, p), max(b, p)))
+    return pairs
+
+
+def _sole_heights(spec: G1Spec, body_pos: np.ndarray, body_mat: np.ndarray) -> np.ndarray:
+    """(T, 2) lowest sole point of each foot from the foot bodies' world poses (T, 2, 3), (T, 2, 3, 3)."""
+    heights = []
+    for k, side in enumerate(FOOT_BODIES):
+        sole = spec.soles[side]
+        z = body_pos[:, k, None, 2] + np.einsum("tj,kj->tk", body_mat[:, k, 2, :], sole.points) - sole.radius
+        heights.append(z.min(axis=1))
+    return np.stack(heights, axis=1)
+
+
+def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: float):
+    """Per frame: kinematics and collision. Floor contacts are reported up to ``band`` above the floor."""
+    floor = model.geom_bodyid == 0
+    model.geom_margin[floor] = band
+    skip = collapsed_adjacent_pairs(model)
+    data = mujoco.MjData(model)
+    feet = [model.body(b).id for b in FOOT_BODIES.values()]
+    sites = [model.site(s).id for s in FOOT_SITES.values()]
+    T = qpos.shape[0]
+    floor_dist, floor_geom = np.full(T, np.inf), np.zeros(T, dtype=int)
+    body_pos, body_mat, foot_pos = np.zeros((T, 2, 3)), np.zeros((T, 2, 3, 3)), np.zeros((T, 2, 3))
+    self_contacts: list[SelfContact] = []
+    for t in range(T):
+        data.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        body_pos[t] = data.xpos[feet]
+        body_mat[t] = data.xmat[feet].reshape(2, 3, 3)
+        foot_pos[t] = data.site_xpos[sites]
+        if data.ncon == 0:
+            continue
+        geom, dist = data.contact.geom, data.contact.dist
+        on_floor = floor[geom[:, 0]] | floor[geom[:, 1]]
+        if on_floor.any():
+            i = np.argmin(np.where(on_floor, dist, np.inf))
+            floor_dist[t] = dist[i]
+            floor_geom[t] = geom[i, 1] if floor[geom[i, 0]] else geom[i, 0]
+        for (g1, g2), d in zip(geom[~on_floor], dist[~on_floor], strict=True):
+            b1, b2 = sorted((int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])))
+            if d < 0 and (b1, b2) not in skip:
+                self_contacts.append(
+                    SelfContact(t, *sorted((model.body(b1).name, model.body(b2).name)), -float(d))
+                )
+    floor_body = [
+        model.body(model.geom_bodyid[g]).name if np.isfinite(fd) else ""
+        for g, fd in zip(floor_geom, floor_dist, strict=True)
+    ]
+    return floor_dist, floor_body, _sole_heights(spec, body_pos, body_mat), foot_pos, self_contacts
+
+
+def _torques(
+    motion: RobotMotion, spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, feet_down: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T, 29) joint velocities and actuated torques with the base wrench carried by the feet in contact."""
+    qvel, qacc = finite_difference_qvel_qacc(motion)
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    data = mujoco.MjData(model)
+    sites = [model.site(s).id for s in FOOT_SITES.values()]
+    T, nv = qpos.shape[0], model.nv
+    qfrc, jac = np.zeros((T, nv)), np.zeros((T, 12, nv))
+    for t in range(T):
+        data.qpos[:], data.qvel[:], data.qacc[:] = qpos[t], qvel[t], qacc[t]
+        mujoco.mj_inverse(model, data)
+        qfrc[t] = data.qfrc_inverse
+        for k, s in enumerate(sites):
+            if feet_down[t, k]:
+                mujoco.mj_jacSite(model, data, jac[t, 6 * k : 6 * k + 3], jac[t, 6 * k + 3 : 6 * k + 6], s)
+    # Minimum-norm foot wrenches w with J_base^T w = residual; then tau = qfrc_act - J_act^T w.
+    jt = jac.transpose(0, 2, 1)  # (T, nv, 12)
+    wrench = np.einsum("tij,tj->ti", np.linalg.pinv(jt[:, :6, :]), qfrc[:, :6])
+    dofs = _hinge_dofs(model, spec)
+    torque = qfrc[:, dofs] - np.einsum("tij,tj->ti", jt[:, dofs, :], wrench)
+    return qvel[:, dofs], torque
+
+
+def sweep(
+    motion: RobotMotion,
+    spec: G1Spec,
+    collision_model: mujoco.MjModel,
+    dynamics_model: mujoco.MjModel,
+    *,
+    contact_band: float,
+    contact_vz: float,
+) -> Sweep:
+    """Run both MuJoCo passes. Both models are adjusted in place: ``collision_model`` (with the floor) gets
+    the floor margin ``contact_band``, ``dynamics_model`` has its constraints switched off. A foot is down
+    when its lowest sole point is within ``contact_band`` of the floor, moving slower than ``contact_vz``."""
+    qpos = motion_qpos(collision_model, spec, motion)
+    floor_dist, floor_body, sole_h, foot_pos, self_contacts = _contacts_pass(
+        spec, collision_model, qpos, contact_band
+    )
+    feet_down = metrics.foot_contact(sole_h, motion.fps, contact_band, contact_vz)
+    dof_vel, torque = _torques(motion, spec, dynamics_model, qpos, feet_down)
+    return Sweep(
+        dof_vel=dof_vel,
+        torque=torque,
+        floor_dist=floor_dist,
+        floor_body=floor_body,
+        support=floor_dist <= contact_band,
+        feet_down=feet_down,
+        sole_height=sole_h,
+        foot_pos=foot_pos,
+        self_contacts=self_contacts,
+    )

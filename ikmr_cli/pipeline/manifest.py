@@ -1,0 +1,91 @@
+"""The conversion manifest: ``out_dir/manifest.jsonl``, one JSON record per source file.
+
+A record is appended (and flushed to disk) only after every output of its file was renamed into place,
+so a converter killed at any moment leaves either a finished file with its record or no record (the
+file is then redone). A half-written last line, the trace of such a kill, is ignored on load. At the
+end of a run the manifest is rewritten atomically with one record per source file, the latest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+MANIFEST_NAME = "manifest.jsonl"
+
+
+@dataclass
+class Record:
+    """What happened to one source file (paths relative to the source root and out_dir)."""
+
+    source: str
+    status: str  # "ok" | "failed"
+    frames: int = 0  # output frames at the model rate
+    seconds: float = 0.0  # duration of the clip
+    outputs: list[str] = field(default_factory=list)
+    checkpoint: str = ""  # sha256 of the checkpoint (or the method name for ik/direct)
+    options: str = ""  # options_hash of the run
+    error: str | None = None
+    checks: dict | None = None  # physics.checks report, with --check
+
+
+def options_hash(options: dict) -> str:
+    """A short, stable hash of the options that change what is written."""
+    blob = json.dumps(options, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def file_sha256(path: Path) -> str:
+    """sha256 of a file, read in chunks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+class Manifest:
+    """Append-only JSONL log of records, keyed by source path (the last record of a source wins)."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.path = Path(out_dir) / MANIFEST_NAME
+        self.records: dict[str, Record] = {}
+        if self.path.exists():
+            text = self.path.read_text(encoding="utf-8")
+            if text and not text.endswith("\n"):  # cut an interrupted last line before appending
+                text = text[: text.rfind("\n") + 1]
+                os.truncate(self.path, len(text.encode("utf-8")))
+            for line in text.splitlines():
+                try:
+                    rec = Record(**json.loads(line))
+                except (json.JSONDecodeError, TypeError):
+                    continue  # the half-written line of an interrupted run
+                self.records[rec.source] = rec
+
+    def is_done(self, source: str, checkpoint: str, options: str, out_dir: Path) -> bool:
+        """True when ``source`` was converted with this checkpoint and options and its outputs exist."""
+        rec = self.records.get(source)
+        return (rec is not None and rec.status == "ok" and rec.checkpoint == checkpoint
+                and rec.options == options and all((Path(out_dir) / o).is_file() for o in rec.outputs))
+
+    def append(self, rec: Record) -> None:
+        """Add a record and force it to disk (one line; a kill can at worst truncate this line)."""
+        self.records[rec.source] = rec
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(asdict(rec)) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def compact(self) -> None:
+        """Rewrite the file atomically with one record per source file."""
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            for source in sorted(self.records):
+                fh.write(json.dumps(asdict(self.records[source])) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.path)

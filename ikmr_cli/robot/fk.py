@@ -1,0 +1,124 @@
+"""Batched G1 forward kinematics in torch (any leading batch shape, float32/float64, CPU or CUDA).
+
+The chain is read straight from the compiled MjModel (``body_pos``, ``body_quat``, ``jnt_axis``), so the
+result equals MuJoCo's ``xpos``/``xquat`` (float64: ~1e-15 m; float32: ~1e-6 m).
+
+pytorch-kinematics 0.10.0 was tried first and cannot be used here: its MJCF parser compiles the model
+but then looks every joint up in ``JOINT_TYPE_MAP``, keyed by ``mujoco.mjtJoint`` members, and under
+mujoco 3.17 ``joint.type[0]`` is a numpy int32 that does not compare equal to them. Loading the G1
+fails with ``KeyError: np.int32(0)`` (the free joint) and, rooted at the pelvis
+(``build_chain_from_mjcf(xml, body="pelvis")``), with ``KeyError: np.int32(3)`` (the first hinge).
+Only its ``transforms`` module is used.
+
+Speed: each step of the chain is a polynomial in the parent's world quaternion q. Composing with a
+hinge's local rotation ``off ⊗ (cos θ/2, sin θ/2·axis)`` is linear in q, and rotating the child's fixed
+offset ``q ⊗ (0, v) ⊗ q̄`` is quadratic in q, so both are small constant matrices (built once from
+``pytorch_kinematics.transforms``) applied to q's components (or their pairwise products). State is
+kept component-major ((4, N) per body) so that every operation is a dense GEMM or a contiguous
+element-wise op; the result is differentiable (the decoder's FK loss needs gradients).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import torch
+from pytorch_kinematics import transforms as tf
+
+from ikmr_cli import paths
+from ikmr_cli.robot.g1 import G1Spec, load_mj_model, spec_from_model
+
+
+class G1Kinematics:
+    """World poses of every G1 body from root pose (wxyz) and the 29 joint angles in ``DOF_ORDER``."""
+
+    def __init__(self, xml: str | Path | None = None, device: str | torch.device = "cpu",
+                 dtype: torch.dtype = torch.float32) -> None:
+        model = load_mj_model(xml, scene=False)
+        self.spec: G1Spec = spec_from_model(model, Path(xml) if xml is not None else paths.G1_XML)
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.body_names: tuple[str, ...] = self.spec.body_names
+        self._build(model)
+
+    def _build(self, model: mujoco.MjModel) -> None:
+        """Per body below the pelvis (MJCF order, parents first): parent, dof index, constant maps."""
+        xml = self.spec.xml
+        if model.body_jntnum[1] != 1 or model.jnt_type[model.body_jntadr[1]] != mujoco.mjtJoint.mjJNT_FREE:
+            raise ValueError(f"{xml}: the first body must carry the free joint")
+        dof_index = {name: i for i, name in enumerate(self.spec.joint_names)}
+        parents, dofs = [], []
+        for b in range(2, model.nbody):
+            name, jid = model.body(b).name, model.body_jntadr[b]
+            if model.body_jntnum[b] != 1 or model.body_parentid[b] < 1:
+                raise ValueError(f"{xml}: body {name!r} must hang below the pelvis on one hinge")
+            if np.any(model.jnt_pos[jid] != 0.0):
+                raise ValueError(f"{xml}: hinge {model.joint(jid).name!r} is off its body origin")
+            parents.append(int(model.body_parentid[b] - 1))
+            dofs.append(dof_index[model.joint(jid).name])
+        self._parents = parents
+        self._dof = torch.tensor(dofs, device=self.device)
+        f64 = torch.float64
+        off_quat = torch.tensor(model.body_quat[2:], dtype=f64)
+        axis_quat = torch.nn.functional.pad(torch.tensor(model.jnt_axis[model.body_jntadr[2:]], dtype=f64), (1, 0))
+        self._compose = torch.cat([_right_product_matrix(off_quat),
+                                   _right_product_matrix(tf.quaternion_raw_multiply(off_quat, axis_quat))],
+                                  dim=1).to(self.device, self.dtype)  # (J,8,4): cos part, sin part
+        self._rotate = _rotation_quadratic(torch.tensor(model.body_pos[2:], dtype=f64)).to(self.device,
+                                                                                           self.dtype)
+
+    def body_index(self, name: str) -> int:
+        return self.body_names.index(name)
+
+    def tensor(self, x: np.ndarray | torch.Tensor) -> torch.Tensor:
+        """An array as a tensor on this kinematics' device and dtype."""
+        return torch.as_tensor(x, device=self.device, dtype=self.dtype)
+
+    def forward(self, root_pos: torch.Tensor, root_quat: torch.Tensor, dof_pos: torch.Tensor
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(…,3), (…,4) wxyz, (…,29) -> body positions (…,B,3) and orientations (…,B,4) wxyz."""
+        lead = dof_pos.shape[:-1]
+        n = lead.numel()
+        half = 0.5 * dof_pos.reshape(n, -1)[:, self._dof].T  # (J,N)
+        cos, sin = torch.cos(half), torch.sin(half)
+        q_root = root_quat.reshape(n, 4).T
+        quats = [q_root / torch.linalg.vector_norm(q_root, dim=0)]  # (4,N) per body
+        poss = [root_pos.reshape(n, 3).T]  # (3,N) per body
+        pairs: dict[int, torch.Tensor] = {}
+        for j, p in enumerate(self._parents):
+            qp = quats[p]
+            if p not in pairs:
+                pairs[p] = (qp[:, None] * qp[None]).reshape(16, -1)
+            r = self._compose[j] @ qp
+            quats.append(cos[j] * r[:4] + sin[j] * r[4:])
+            poss.append(poss[p] + self._rotate[j] @ pairs[p])
+        pos = torch.stack(poss).permute(2, 0, 1).contiguous().reshape(*lead, len(poss), 3)
+        quat = torch.stack(quats).permute(2, 0, 1).contiguous().reshape(*lead, len(quats), 4)
+        return pos, quat
+
+    def points(self, body_pos: torch.Tensor, body_quat: torch.Tensor, bodies: list[int],
+               local: torch.Tensor) -> torch.Tensor:
+        """World positions (…,K,3) of points ``local`` (K,3) fixed in ``bodies`` (K indices), from
+        ``forward`` output (sites, foot sole points)."""
+        idx = torch.as_tensor(bodies, device=body_pos.device)
+        return body_pos[..., idx, :] + tf.quaternion_apply(body_quat[..., idx, :], local)
+
+
+def _right_product_matrix(b: torch.Tensor) -> torch.Tensor:
+    """(J,4) -> (J,4,4) matrices M with M @ a = a ⊗ b: column i is e_i ⊗ b."""
+    basis = torch.eye(4, dtype=b.dtype)
+    return tf.quaternion_raw_multiply(basis[None, :, :], b[:, None, :]).transpose(1, 2)
+
+
+def _rotation_quadratic(v: torch.Tensor) -> torch.Tensor:
+    """(J,3) -> (J,3,16) matrices W with W @ (q_i q_k)_{i,k} = q ⊗ (0, v) ⊗ q̄, by polarisation of
+    ``quaternion_apply`` (a homogeneous quadratic form in q with symmetric matrix S)."""
+    basis = torch.eye(4, dtype=v.dtype)
+    pair_sum = (basis[:, None, :] + basis[None, :, :]).reshape(16, 4)
+    single = tf.quaternion_apply(basis[None], v[:, None, :])  # (J,4,3): f(e_i) = S_ii
+    both = tf.quaternion_apply(pair_sum[None], v[:, None, :]).reshape(-1, 4, 4, 3)  # f(e_i + e_k)
+    cross = 0.5 * (both - single[:, :, None, :] - single[:, None, :, :])  # S_ik for i != k
+    sym = torch.where(torch.eye(4, dtype=torch.bool)[None, :, :, None], single[:, :, None, :], cross)
+    return sym.reshape(-1, 16, 3).transpose(1, 2)

@@ -1,0 +1,146 @@
+"""Training pairs: every clip of a dataset through the IK teacher, stored as docs/architecture.md
+"Training pairs" says (one npz per clip plus ``index.jsonl``), resumable and written atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ikmr_cli.human.resample import resample
+from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
+from ikmr_cli.model.features import MODEL_FPS
+from ikmr_cli.teacher.ik import retarget_ik
+from ikmr_cli.teacher.parallel import ClipError, map_clips
+
+INDEX = "index.jsonl"
+
+
+@dataclass(frozen=True)
+class PairJob:
+    """One source clip to label: where it is, its pair id, where the pair goes, at what rate."""
+
+    path: Path
+    clip_id: str
+    out_dir: Path
+    fps: float
+
+
+@dataclass
+class PairsSummary:
+    """What a run did: clips and frames labelled, wall time, clips skipped (already done or not
+    motions) and failures with their reasons."""
+
+    clips: int = 0
+    frames: int = 0
+    seconds: float = 0.0
+    skipped: int = 0
+    failed: list[tuple[Path, str]] = field(default_factory=list)
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+
+def clip_id(path: Path, root: Path) -> str:
+    """The pair's file stem: the path under ``root`` without suffix, folders joined by ``__``."""
+    rel = path.relative_to(root) if root.is_dir() else Path(path.name)
+    return "__".join(rel.with_suffix("").parts)
+
+
+def is_synth(path: Path) -> bool:
+    """A clip from the synthesiser: its path runs through a ``synth`` folder or its npz has ``ikmr_synth``."""
+    if "/synth/" in path.resolve().as_posix():
+        return True
+    if path.suffix.lower() != ".npz":
+        return False
+    with np.load(path, allow_pickle=False) as data:
+        return "ikmr_synth" in data.files
+
+
+def finished_ids(out_dir: Path) -> set[str]:
+    """Ids in ``index.jsonl`` whose npz exists (a line cut short by a crash is ignored)."""
+    index = out_dir / INDEX
+    if not index.is_file():
+        return set()
+    done = set()
+    for line in index.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if (out_dir / f"{rec['id']}.npz").is_file():
+            done.add(rec["id"])
+    return done
+
+
+def _save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+    os.replace(tmp, path)
+
+
+def label_clip(job: PairJob) -> dict:
+    """Read, resample, retarget and store one clip; returns its index record."""
+    motion = resample(read_motion(job.path), job.fps)
+    robot = retarget_ik(motion)
+    _save_atomic(
+        job.out_dir / f"{job.clip_id}.npz",
+        {
+            "fps": np.float64(job.fps),
+            "source": np.str_(str(job.path)),
+            "human_quats": motion.quats.astype(np.float32),
+            "human_root_pos": motion.root_pos.astype(np.float32),
+            "human_offsets": np.asarray(motion.offsets, dtype=np.float32),
+            "robot_dof_pos": robot.dof_pos.astype(np.float32),
+            "robot_root_pos": robot.root_pos.astype(np.float32),
+            "robot_root_quat": robot.root_quat.astype(np.float32),
+        },
+    )
+    return {
+        "id": job.clip_id,
+        "source": str(job.path),
+        "frames": motion.num_frames,
+        "fps": job.fps,
+        "seconds": motion.num_frames / job.fps,
+        "kind": "synth" if is_synth(job.path) else "real",
+    }
+
+
+def build_pairs(src: Path, out_dir: Path, workers: int = 1, fps: float = MODEL_FPS, limit: int | None = None) -> PairsSummary:
+    """Label every motion file under ``src`` into ``out_dir``; clips already in the index are skipped."""
+    src, out_dir = Path(src), Path(out_dir)
+    if not src.exists():
+        raise FileNotFoundError(f"{src}: no such file or directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    summary = PairsSummary()
+    done = finished_ids(out_dir)
+    jobs = []
+    for path in find_motion_files(src):
+        cid = clip_id(path, src)
+        if cid in done:
+            summary.skipped += 1
+        else:
+            jobs.append(PairJob(path, cid, out_dir, fps))
+    jobs = jobs[:limit] if limit is not None else jobs
+    start = time.perf_counter()
+    with open(out_dir / INDEX, "a") as index:
+        for job, result in map_clips(label_clip, jobs, workers, desc="pairs"):
+            if isinstance(result, ClipError):
+                if result.message.startswith(f"{NotAMotion.__name__}:"):
+                    summary.skipped += 1
+                else:
+                    summary.failed.append((job.path, result.message))
+                continue
+            index.write(json.dumps(result) + "\n")
+            index.flush()
+            os.fsync(index.fileno())
+            summary.clips += 1
+            summary.frames += result["frames"]
+    summary.seconds = time.perf_counter() - start
+    return summary

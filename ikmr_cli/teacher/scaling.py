@@ -1,0 +1,126 @@
+"""Human keypoints scaled to G1 proportions, segment by segment, from the two rest skeletons.
+
+Each key body of the G1 is paired with one SMPL joint. A keypoint's scaled position is its scaled
+parent's position plus the human bone vector times that segment's length ratio (G1 rest length over
+SMPL rest length), so bone directions are the human's and bone lengths the robot's. The pelvis is
+the scaled root: the human pelvis position times the leg-length ratio (pelvis-to-ankle rest distance
+of the G1 over the human's), so the root height and the stride both shrink to the robot's size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.human.fk import human_fk
+from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.skeleton import rest_joints
+from ikmr_cli.robot.g1 import KEY_BODIES
+
+# SMPL's rest body frame (+x left, +y up, +z forward) into the z-up world facing +x (+y left):
+# the human's global root orientation when it stands at rest facing the G1's forward axis.
+SMPL_REST_TO_WORLD = Rotation.from_matrix([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class KeyPoint:
+    """One G1 key body (``robot.g1.KEY_BODIES``) paired with one SMPL joint; ``parent`` is the
+    keypoint its scaled segment hangs from (shoulders hang from the pelvis: the pelvis-to-shoulder
+    vector is one segment, so a bending spine moves them without a spine model on the robot)."""
+
+    name: str
+    joint: str
+    parent: str | None
+
+    @property
+    def body(self) -> str:
+        return KEY_BODIES[self.name]
+
+
+KEYPOINTS: tuple[KeyPoint, ...] = (
+    KeyPoint("pelvis", "pelvis", None),
+    KeyPoint("left_hip", "left_hip", "pelvis"),
+    KeyPoint("left_knee", "left_knee", "left_hip"),
+    KeyPoint("left_ankle", "left_ankle", "left_knee"),
+    KeyPoint("right_hip", "right_hip", "pelvis"),
+    KeyPoint("right_knee", "right_knee", "right_hip"),
+    KeyPoint("right_ankle", "right_ankle", "right_knee"),
+    KeyPoint("torso", "spine3", "pelvis"),
+    KeyPoint("left_shoulder", "left_shoulder", "pelvis"),
+    KeyPoint("left_elbow", "left_elbow", "left_shoulder"),
+    KeyPoint("left_wrist", "left_wrist", "left_elbow"),
+    KeyPoint("right_shoulder", "right_shoulder", "pelvis"),
+    KeyPoint("right_elbow", "right_elbow", "right_shoulder"),
+    KeyPoint("right_wrist", "right_wrist", "right_elbow"),
+)
+KEY_NAMES: tuple[str, ...] = tuple(k.name for k in KEYPOINTS)
+KEY_LINKS: tuple[str, ...] = tuple(k.body for k in KEYPOINTS)
+KEY_JOINTS: np.ndarray = np.array([SMPL_JOINTS.index(k.joint) for k in KEYPOINTS])
+KEY_PARENTS: np.ndarray = np.array([-1 if k.parent is None else KEY_NAMES.index(k.parent) for k in KEYPOINTS])
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """Per-keypoint segment length ratios (G1 / human) and the root's leg-length ratio."""
+
+    segment_ratio: np.ndarray  # (K,), entry 0 (pelvis) unused
+    leg_ratio: float
+
+
+def human_rest_positions(offsets: np.ndarray) -> np.ndarray:
+    """World positions (22, 3) of the SMPL joints at rest, pelvis at the origin, facing +x."""
+    joints = rest_joints(offsets)
+    return SMPL_REST_TO_WORLD.apply(joints - joints[0])
+
+
+def g1_rest_positions(model: mujoco.MjModel) -> np.ndarray:
+    """World positions (K, 3) of the key bodies with every joint at zero (legs straight)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return np.stack([data.body(b).xpos.copy() for b in KEY_LINKS])
+
+
+def _leg_length(pos: np.ndarray, pelvis: int, ankles: tuple[int, int]) -> float:
+    return float(np.mean([np.linalg.norm(pos[a] - pos[pelvis]) for a in ankles]))
+
+
+def compute_scaling(offsets: np.ndarray, model: mujoco.MjModel) -> Scaling:
+    """Length ratios between the G1's rest key bodies and the human's rest joints (no tuned tables)."""
+    human = human_rest_positions(offsets)[KEY_JOINTS]
+    robot = g1_rest_positions(model)
+    child = np.arange(1, len(KEYPOINTS))
+    ratio = np.ones(len(KEYPOINTS))
+    ratio[child] = np.linalg.norm(robot[child] - robot[KEY_PARENTS[child]], axis=-1) / np.linalg.norm(
+        human[child] - human[KEY_PARENTS[child]], axis=-1
+    )
+    ankles = (KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle"))
+    leg = _leg_length(robot, 0, ankles) / _leg_length(human, 0, ankles)
+    return Scaling(segment_ratio=ratio, leg_ratio=leg)
+
+
+def scale_positions(human_pos: np.ndarray, root_pos: np.ndarray, scaling: Scaling) -> np.ndarray:
+    """Scaled keypoints (T, K, 3) from human keypoints (T, K, 3) and the pelvis position (T, 3)."""
+    out = np.empty_like(human_pos)
+    out[:, 0] = root_pos * scaling.leg_ratio
+    for k in range(1, len(KEYPOINTS)):  # KEYPOINTS lists parents before children
+        p = KEY_PARENTS[k]
+        out[:, k] = out[:, p] + scaling.segment_ratio[k] * (human_pos[:, k] - human_pos[:, p])
+    return out
+
+
+def human_keypoints(motion: HumanMotion) -> tuple[np.ndarray, np.ndarray]:
+    """The human's key joints: world positions (T, K, 3) and global rotations (T, K, 3, 3)."""
+    pos, rot = human_fk(
+        np.asarray(motion.quats, dtype=np.float64), np.asarray(motion.root_pos, dtype=np.float64), motion.offsets
+    )
+    return pos[:, KEY_JOINTS], rot[:, KEY_JOINTS]
+
+
+def scaled_keypoints(motion: HumanMotion, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled keypoint positions (T, K, 3) and the human's key-joint global rotations (T, K, 3, 3)."""
+    pos, rot = human_keypoints(motion)
+    scaling = compute_scaling(motion.offsets, model)
+    return scale_positions(pos, motion.root_pos, scaling), rot

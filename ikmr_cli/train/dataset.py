@@ -1,0 +1,158 @@
+"""The paired training set: PAIRS_DIR/index.jsonl + one npz per clip (docs/architecture.md), as
+features, a train/held-out split by clip id, and random windows of T_w frames.
+
+Each clip's features are computed once when the set is loaded; windows are then gathered from one
+concatenated array per domain with a vectorised index, so sampling costs nothing next to a step.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.model import features as ft
+from ikmr_cli.robot.g1 import G1Spec
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.train.losses import Batch
+
+PAIR_KEYS = {
+    "fps": (), "human_quats": (None, NUM_JOINTS, 4), "human_root_pos": (None, 3),
+    "human_offsets": (NUM_JOINTS, 3), "robot_dof_pos": (None, ft.NUM_DOF), "robot_root_pos": (None, 3),
+    "robot_root_quat": (None, 4),
+}
+
+
+class PairsError(ValueError):
+    """A pairs directory or pair file that cannot be used (one line naming the file and the reason)."""
+
+
+@dataclass
+class PairClip:
+    """One paired clip as features at the model rate."""
+
+    id: str
+    kind: str
+    xa: np.ndarray  # (T, HUMAN_DIM)
+    yb: np.ndarray  # (T, ROBOT_DIM)
+    sa: np.ndarray  # (22, 3)
+
+    @property
+    def frames(self) -> int:
+        return len(self.xa)
+
+
+def read_index(pairs_dir: Path) -> list[dict]:
+    """The finished clips listed in PAIRS_DIR/index.jsonl (the last line of an id wins)."""
+    path = Path(pairs_dir) / "index.jsonl"
+    if not path.is_file():
+        raise PairsError(f"{path}: no index.jsonl (is this an `ikmr pairs` output directory?)")
+    entries: dict[str, dict] = {}
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            entry = json.loads(line)
+            entries[str(entry["id"])] = entry
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            raise PairsError(f"{path}: line {n} is not an index entry ({exc})") from exc
+    return list(entries.values())
+
+
+def _array(path: Path, data: np.lib.npyio.NpzFile, key: str, shape: tuple) -> np.ndarray:
+    if key not in data.files:
+        raise PairsError(f"{path}: missing array {key!r}")
+    arr = data[key]
+    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
+        raise PairsError(f"{path}: {key!r} has shape {arr.shape}, expected {shape}")
+    if not np.issubdtype(arr.dtype, np.number) or not np.all(np.isfinite(arr)):
+        raise PairsError(f"{path}: {key!r} is not finite numbers")
+    return arr.astype(np.float64)
+
+
+def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "") -> PairClip:
+    """Read one pair npz (never unpickling) and compute its human and robot features."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            a = {k: _array(path, data, k, shape) for k, shape in PAIR_KEYS.items()}
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, PairsError):
+            raise
+        raise PairsError(f"{path}: not a readable npz ({exc})") from exc
+    frames = {len(a[k]) for k in PAIR_KEYS if k not in ("fps", "human_offsets")}
+    if len(frames) != 1 or frames == {0}:
+        raise PairsError(f"{path}: human and robot arrays disagree on the frame count ({sorted(frames)})")
+    fps = float(a["fps"])
+    human = HumanMotion(fps=fps, root_pos=a["human_root_pos"], quats=a["human_quats"], offsets=a["human_offsets"])
+    robot = RobotMotion(fps=fps, root_pos=a["robot_root_pos"], root_quat=a["robot_root_quat"], dof_pos=a["robot_dof_pos"])
+    try:
+        xa, yb = ft.human_features(human), ft.robot_features(robot, spec)
+    except ValueError as exc:
+        raise PairsError(f"{path}: {exc}") from exc
+    return PairClip(id=clip_id or path.stem, kind=kind, xa=xa, yb=yb, sa=a["human_offsets"].astype(np.float32))
+
+
+def load_pairs(pairs_dir: Path, spec: G1Spec, ids: list[str] | None = None) -> list[PairClip]:
+    """Every finished clip of the index (or only ``ids``), in index order."""
+    index = read_index(pairs_dir)
+    wanted = None if ids is None else set(ids)
+    return [load_pair(Path(pairs_dir) / f"{e['id']}.npz", spec, str(e["id"]), str(e.get("kind", "")))
+            for e in index if wanted is None or str(e["id"]) in wanted]
+
+
+def read_holdout(value: str | None) -> tuple[str, ...]:
+    """Held-out clip ids from a file (one id a line, # comments) or a comma-separated list."""
+    if not value:
+        return ()
+    path = Path(value)
+    if path.is_file():
+        lines = (line.split("#", 1)[0].strip() for line in path.read_text().splitlines())
+        return tuple(line for line in lines if line)
+    return tuple(v.strip() for v in value.split(",") if v.strip())
+
+
+class WindowSampler:
+    """Random (or all non-overlapping) windows of ``window`` frames from a list of clips.
+
+    Clips shorter than a window are padded by repeating their last frame, as the converter does.
+    """
+
+    def __init__(self, clips: list[PairClip], window: int):
+        if not clips:
+            raise PairsError("no clips to sample windows from")
+        self.window = window
+        padded = [self._pad(c) for c in clips]
+        self.xa = torch.from_numpy(np.concatenate([x for x, _ in padded]))
+        self.yb = torch.from_numpy(np.concatenate([y for _, y in padded]))
+        self.sa = torch.from_numpy(np.stack([c.sa for c in clips]))
+        lengths = np.array([len(x) for x, _ in padded])
+        self.begin = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        self.starts = lengths - window + 1  # valid start positions per clip
+        self.weight = self.starts / self.starts.sum()
+
+    def _pad(self, clip: PairClip) -> tuple[np.ndarray, np.ndarray]:
+        extra = max(0, self.window - clip.frames)
+        return (np.pad(clip.xa, ((0, extra), (0, 0)), mode="edge"), np.pad(clip.yb, ((0, extra), (0, 0)), mode="edge"))
+
+    def _gather(self, clip: np.ndarray, start: np.ndarray) -> Batch:
+        idx = torch.from_numpy(self.begin[clip] + start)[:, None] + torch.arange(self.window)
+        return Batch(xa=self.xa[idx], yb=self.yb[idx], sa=self.sa[torch.from_numpy(clip)])
+
+    def sample(self, batch: int, rng: np.random.Generator) -> Batch:
+        """``batch`` windows, clips drawn in proportion to their number of windows."""
+        clip = rng.choice(len(self.starts), size=batch, p=self.weight)
+        return self._gather(clip, rng.integers(0, self.starts[clip]))
+
+    def tiles(self, limit: int | None = None) -> Batch:
+        """Non-overlapping windows covering every clip (at most ``limit``, spread over the clips)."""
+        clip = np.concatenate([np.full(-(-s // self.window), i) for i, s in enumerate(self.starts)])
+        start = np.concatenate([np.minimum(np.arange(0, s, self.window), s - 1) for s in self.starts])
+        if limit is not None and len(clip) > limit:
+            keep = np.linspace(0, len(clip) - 1, limit).round().astype(int)
+            clip, start = clip[keep], start[keep]
+        return self._gather(clip, start)

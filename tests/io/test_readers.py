@@ -1,0 +1,97 @@
+"""Dispatch by suffix, dataset file discovery, and the per-file summary behind ``ikmr inspect``."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.human.skeleton import body_height, rest_offsets
+from ikmr_cli.io.readers import (
+    SUPPORTED_SUFFIXES,
+    MotionReadError,
+    NotAMotion,
+    find_motion_files,
+    inspect_file,
+    inspect_paths,
+    read_motion,
+    root_travel,
+)
+
+
+def test_find_motion_files_in_the_shared_motions(motions_dir):
+    files = find_motion_files(motions_dir)
+    assert files == sorted(files)
+    by_suffix = {s: sum(f.suffix == s for f in files) for s in SUPPORTED_SUFFIXES}
+    assert by_suffix == {".npz": 44, ".bvh": 5, ".amc": 35}
+
+
+def test_find_motion_files_skips_shape_files(tmp_path):
+    (tmp_path / "sub" / "deeper").mkdir(parents=True)
+    for name in ("a_poses.npz", "sub/shape.npz", "sub/b_stagei.npz", "sub/c_stageii.npz", "sub/deeper/d.BVH",
+                 "e.amc", "e.asf", "notes.txt"):
+        (tmp_path / name).write_bytes(b"")
+    names = [p.relative_to(tmp_path).as_posix() for p in find_motion_files(tmp_path)]
+    assert names == ["a_poses.npz", "e.amc", "sub/c_stageii.npz", "sub/deeper/d.BVH"]
+    assert find_motion_files(tmp_path / "e.asf") == [tmp_path / "e.asf"]  # a file is kept as given
+
+
+def test_read_motion_dispatches_npz(motions_dir):
+    motion = read_motion(motions_dir / "amass_like" / "cmu_02_01_walk_poses.npz")
+    assert isinstance(motion, HumanMotion) and motion.format == "amass-smplh"
+
+
+def test_read_motion_errors(tmp_path):
+    with pytest.raises(MotionReadError, match="no such file"):
+        read_motion(tmp_path / "absent.bvh")
+    (tmp_path / "clip.fbx").write_bytes(b"Kaydara FBX Binary")
+    with pytest.raises(MotionReadError, match="unsupported file type '.fbx'"):
+        read_motion(tmp_path / "clip.fbx")
+    (tmp_path / "shape.npz").write_bytes(b"")
+    with pytest.raises(NotAMotion):
+        read_motion(tmp_path / "shape.npz")
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ikmr_cli.io.bvh") is None, reason="the BVH reader is absent")
+def test_read_motion_dispatches_bvh(motions_dir):
+    motion = read_motion(motions_dir / "cmu_bvh" / "cmu_02_01_walk.bvh")
+    assert motion.num_frames > 1 and motion.quats.shape[1:] == (NUM_JOINTS, 4)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("ikmr_cli.io.asf_amc") is None, reason="the ASF/AMC reader is absent")
+def test_read_motion_dispatches_amc(motions_dir):
+    motion = read_motion(motions_dir / "cmu_asf_amc" / "02" / "02_02.amc")
+    assert motion.num_frames > 1 and motion.quats.shape[1:] == (NUM_JOINTS, 4)
+
+
+def test_root_travel_is_the_horizontal_path_length():
+    t = np.linspace(0.0, 1.0, 101)
+    # out 3 m along x, back 1 m, bobbing in z: 4 m of horizontal path
+    x = np.where(t <= 0.75, 4.0 * t, 3.0 - 4.0 * (t - 0.75))
+    root = np.stack([x, np.zeros_like(t), 0.9 + 0.05 * np.sin(20 * t)], axis=1)
+    motion = HumanMotion(fps=100.0, root_pos=root, quats=np.zeros((101, NUM_JOINTS, 4)), offsets=rest_offsets())
+    assert root_travel(motion) == pytest.approx(4.0)
+
+
+def test_inspect_file_summary(motions_dir):
+    path = motions_dir / "amass_like" / "cmu_02_01_walk_poses.npz"
+    report = inspect_file(path)
+    motion = read_motion(path)
+    assert report.error is None and report.format == "amass-smplh" and report.frames == motion.num_frames
+    assert report.fps == motion.fps and report.duration_s == pytest.approx(motion.num_frames / motion.fps)
+    assert report.body_height_m == pytest.approx(body_height(rest_offsets()))
+    assert 2.0 < report.root_travel_m < 5.0 and len(report.joints_present) == NUM_JOINTS
+
+
+def test_inspect_paths_reports_errors_and_notices(tmp_path, motions_dir):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "bad_poses.npz").write_text("not a zip")
+    (tmp_path / "01_stagei.npz").write_bytes(b"")
+    good = motions_dir / "amass_like" / "amp_humanoid_run_poses.npz"
+    reports = inspect_paths([good, tmp_path / "bad_poses.npz", tmp_path / "01_stagei.npz", tmp_path / "empty"])
+    assert [r.error is None for r in reports] == [True, False, True, False]
+    assert "not an .npz archive" in reports[1].error and "bad_poses.npz" in reports[1].error
+    assert reports[2].notice is not None and reports[2].frames is None
+    assert "no motion files" in reports[3].error

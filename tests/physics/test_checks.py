@@ -1,0 +1,131 @@
+"""Feasibility checks on crafted G1 trajectories (the home keyframe, with one thing broken each time)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ikmr_cli.physics.checks import FAIL, PASS, SKIP, CheckThresholds, check_trajectory, frame_ranges
+from ikmr_cli.physics.sweep import finite_difference_qvel_qacc
+from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
+from ikmr_cli.robot.motion import RobotMotion
+
+J = {name: i for i, name in enumerate(DOF_ORDER)}
+T = 40
+
+
+@pytest.fixture(scope="module")
+def home_qpos() -> np.ndarray:
+    return load_mj_model().key("home").qpos.copy()
+
+
+def standing(home_qpos: np.ndarray, frames: int = T, fps: float = 30.0) -> RobotMotion:
+    q = home_qpos
+    return RobotMotion(
+        fps, np.tile(q[:3], (frames, 1)), np.tile(q[3:7], (frames, 1)), np.tile(q[7:], (frames, 1)), "crafted"
+    )
+
+
+def test_home_pose_passes_every_check(home_qpos):
+    report = check_trajectory(standing(home_qpos))
+    assert [r.status for r in report.results] == [PASS] * len(report.results), report.table()
+    assert report.passed
+    # The legs carry the robot's weight: standing torques are real but well inside the limits.
+    torque = report.result("joint_torque")
+    assert 0.02 < torque.value < 0.5
+    assert np.abs(report.series["torque"][:, J["left_ankle_pitch_joint"]]).min() > 1.0
+    json.dumps(report.to_dict())
+
+
+def test_joint_past_its_limit_in_frames_10_to_20_is_reported_exactly_there(home_qpos):
+    motion = standing(home_qpos)
+    upper = 2.0944  # left elbow
+    motion.dof_pos[10:21, J["left_elbow_joint"]] = upper + 0.05
+    report = check_trajectory(motion)
+    limits = report.result("joint_limits")
+    assert limits.status == FAIL
+    assert limits.frames == [(10, 20)]
+    assert list(limits.details) == ["left_elbow_joint"]
+    assert limits.details["left_elbow_joint"]["frames"] == [(10, 20)]
+    assert limits.value == pytest.approx(0.05, abs=1e-6)
+
+
+def test_pelvis_pushed_5cm_into_the_floor_is_penetration(home_qpos):
+    motion = standing(home_qpos)
+    motion.root_pos[:, 2] -= 0.05
+    ground = check_trajectory(motion).result("ground_penetration")
+    assert ground.status == FAIL
+    assert ground.value == pytest.approx(0.05, abs=0.002)
+    assert ground.frames == [(0, T - 1)]
+
+
+def test_wrist_pushed_into_the_torso_is_a_self_collision(home_qpos):
+    motion = standing(home_qpos)
+    motion.dof_pos[10:21, J["left_shoulder_pitch_joint"]] = -0.3
+    motion.dof_pos[10:21, J["left_shoulder_roll_joint"]] = -0.8
+    motion.dof_pos[10:21, J["left_elbow_joint"]] = 1.5
+    selfc = check_trajectory(motion).result("self_collision")
+    assert selfc.status == FAIL
+    assert selfc.frames == [(10, 20)]
+    assert "left_wrist_pitch_link/torso_link" in selfc.details
+    assert selfc.value > 0.02
+
+
+def test_floating_and_foot_skating(home_qpos):
+    fps = 30.0
+    motion = standing(home_qpos, frames=60, fps=fps)
+    motion.root_pos[20:45, 2] += 0.3  # 25 frames (0.83 s) in the air
+    report = check_trajectory(motion)
+    floating = report.result("floating")
+    assert floating.status == FAIL and floating.frames == [(20, 44)]
+    assert floating.value == pytest.approx(25 / fps)
+    # Sliding the whole standing robot 1 cm per frame: both feet skate at 30 cm/s.
+    sliding = standing(home_qpos, frames=60, fps=fps)
+    sliding.root_pos[:, 0] += 0.01 * np.arange(60)
+    skate = check_trajectory(sliding).result("foot_skating")
+    assert skate.status == FAIL
+    assert skate.value == pytest.approx(30.0, rel=1e-3)
+
+
+def test_velocity_limit_and_discontinuity(home_qpos):
+    motion = standing(home_qpos)
+    motion.dof_pos[25:, J["left_knee_joint"]] += 0.9  # a 0.9 rad step in one frame at 30 fps
+    report = check_trajectory(motion)
+    jump = report.result("discontinuity")
+    assert jump.status == FAIL and jump.frames == [(25, 25)]
+    assert list(jump.details) == ["left_knee_joint"]
+    vel = report.result("joint_velocity")
+    # Central differences around the step: 0.45 rad per frame = 13.5 rad/s against the knee's 20 rad/s.
+    assert vel.value == pytest.approx(13.5 / 20.0, rel=1e-6) and vel.status == PASS
+    assert check_trajectory(motion, CheckThresholds(vel_scale=0.5)).result("joint_velocity").frames == [(24, 25)]
+
+
+def test_non_finite_and_non_unit_quaternions(home_qpos):
+    motion = standing(home_qpos)
+    motion.dof_pos[5, 3] = np.nan
+    report = check_trajectory(motion)
+    assert report.result("finite").frames == [(5, 5)]
+    assert report.result("joint_torque").status == SKIP
+    motion = standing(home_qpos)
+    motion.root_quat[7:9] *= 1.1
+    quat = check_trajectory(motion).result("root_quaternion")
+    assert quat.status == FAIL and quat.frames == [(7, 8)]
+
+
+def test_free_joint_velocity_from_finite_differences(home_qpos):
+    motion = standing(home_qpos)
+    yaw = 0.5 * np.arange(T) / motion.fps  # 0.5 rad/s about z
+    motion.root_quat = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
+    motion.root_pos[:, 0] = 0.5 * 2.0 * (np.arange(T) / motion.fps) ** 2  # 2 m/s^2
+    qvel, qacc = finite_difference_qvel_qacc(motion)
+    assert qvel[:, 5] == pytest.approx(np.full(T, 0.5))
+    assert qacc[:, 0] == pytest.approx(np.full(T, 2.0))
+
+
+def test_frame_ranges():
+    mask = np.zeros(12, bool)
+    mask[[0, 1, 5, 9, 10, 11]] = True
+    assert frame_ranges(mask) == [(0, 1), (5, 5), (9, 11)]
+    assert frame_ranges(np.zeros(3, bool)) == []
