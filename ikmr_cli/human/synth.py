@@ -44,11 +44,11 @@ _CONTACT_SIGMA_M = 0.01  # soles within about this height of the lowest one shar
 _ALIGN = Rotation.from_euler("x", 90, degrees=True)  # SMPL y-up body frame -> z-up world
 
 
-def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float,
-              rng: np.random.Generator) -> Track:
-    """The raw track of one kind (transitions chain the other kinds)."""
+def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
+              leg: tuple[float, float]) -> Track:
+    """The raw track of one kind (transitions chain the other kinds); ``leg``: thigh, shank (m)."""
     if kind in LOCOMOTION:
-        return gait(locomotion_plan(kind, n, fps, rng), fps, base, yaw0, rng)
+        return gait(locomotion_plan(kind, n, fps, rng), fps, base, yaw0, rng, leg)
     if kind == "sidestep":
         return sidestep(n, fps, base, yaw0, rng)
     if kind in ACTIONS:
@@ -58,12 +58,12 @@ def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float,
     if kind == "random":
         return random_poses(n, fps, base, yaw0, rng)
     if kind == "transition":
-        return _transition(n, fps, base, yaw0, rng)
+        return _transition(n, fps, base, yaw0, rng, leg)
     raise ValueError(f"unknown motion kind '{kind}' (known: {', '.join(KINDS)})")
 
 
 def _transition(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
-                blend_s: float = 0.5) -> Track:
+                leg: tuple[float, float], blend_s: float = 0.5) -> Track:
     """Two to four kinds one after another, each cross-faded into the next over ``blend_s``."""
     parts = [k for k in KINDS if k not in ("transition", "random", "turn_in_place")]
     count = int(np.clip(rng.integers(2, 5), 1, max(1, n // int(2.5 * fps))))
@@ -73,7 +73,7 @@ def _transition(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.rando
     lengths = np.diff(np.r_[0, np.round(cuts * n), n]).astype(int) + k * (np.arange(count) > 0)
     out: Track | None = None
     for kind, length in zip(kinds, lengths, strict=True):
-        seg = _generate(str(kind), int(length), fps, base, out.yaw[-1] if out else yaw0, rng)
+        seg = _generate(str(kind), int(length), fps, base, out.yaw[-1] if out else yaw0, rng, leg)
         out = seg if out is None else _crossfade(out, seg, k)
     return out
 
@@ -88,6 +88,7 @@ def _crossfade(a: Track, b: Track, k: int) -> Track:
         np.concatenate([a.yaw[:-k], yaw_mid, b.yaw[k:] - b.yaw[0] + a.yaw[-1]]),
         np.concatenate([a.airborne[:-k], a.airborne[-k:] | b.airborne[:k], b.airborne[k:]]),
         np.concatenate([a.air_speed[:-k], np.fmax(a.air_speed[-k:], b.air_speed[:k]), b.air_speed[k:]]),
+        np.concatenate([a.support[:-k], np.maximum(a.support[-k:], b.support[:k]), b.support[k:]]),
     )
 
 
@@ -129,12 +130,15 @@ def solve_root(track: Track, offsets: np.ndarray, fps: float) -> tuple[np.ndarra
     joint_pos, global_rot = human_fk(quats, np.zeros(3), offsets)
     soles = sole_points(joint_pos, global_rot, offsets)
     height = soles[..., 2]
-    lowest = height.min(axis=1)
-    weight = np.exp(-(height - lowest[:, None]) / _CONTACT_SIGMA_M) * ~track.airborne[:, None]
+    support = np.repeat(track.support, 2, axis=1)  # heel and toe of each foot
+    lowest = np.where(support > 0, height, np.inf).min(axis=1)
+    lowest = np.where(np.isfinite(lowest), lowest, height.min(axis=1))
+    weight = np.exp(-np.maximum(height - lowest[:, None], 0) / _CONTACT_SIGMA_M) * support
+    weight = np.where(weight.sum(1, keepdims=True) > 0, weight, 1.0) * ~track.airborne[:, None]
     pair = weight[1:] + weight[:-1]
     motion = np.diff(soles[..., :2], axis=0)
     step = -(pair[..., None] * motion).sum(1) / np.maximum(pair.sum(1), 1e-12)[:, None]
-    z = -lowest
+    z = -height.min(axis=1)
     air_steps = track.airborne[1:] | track.airborne[:-1]
     t = np.arange(track.yaw.size) / fps
     for a, b in _flight_segments(air_steps):
@@ -184,9 +188,10 @@ def synthesize_clip(kind: str, seed: int, duration_s: float, fps: float = 30.0,
         body_betas[: given.size] = given
     gender = body_gender if gender is None else normalize_gender(gender)
     n = max(2, int(round(duration_s * fps)))
-    track = _generate(kind, n, fps, standing(rng), rng.uniform(0, 2 * np.pi), rng)
-    track.angles = track.angles + _living(rng, n, fps)
     offsets = rest_offsets(gender, body_betas)
+    leg = tuple(float(np.linalg.norm(offsets[J[f"left_{j}"]])) for j in ("knee", "ankle"))
+    track = _generate(kind, n, fps, standing(rng), rng.uniform(0, 2 * np.pi), rng, leg)
+    track.angles = track.angles + _living(rng, n, fps)
     root, quats = solve_root(track, offsets, fps)
     poses = np.zeros((n, 156))
     poses[:, : 3 * NUM_JOINTS] = Rotation.from_quat(quats.reshape(-1, 4), scalar_first=True).as_rotvec().reshape(n, -1)

@@ -266,7 +266,7 @@ def jumps(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Gene
         inside = (t > t0 + start) & (t < t0 + start + duration)
         airborne |= inside
         air_speed[inside] = speed
-    return Track(angles, np.full(n, yaw0), airborne, air_speed)
+    return Track(angles, np.full(n, yaw0), airborne, air_speed, np.ones((n, 2)))
 
 
 def random_poses(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator) -> Track:

@@ -29,9 +29,7 @@ from ikmr_cli.human.synth_pose import (
 
 # Left-leg / left-arm keypoints (phase, degrees) of a normal walk (about 1.2 m/s) ...
 _WALK_LEFT = {
-    ("hip", 0): [(0, -20), (.1, -18), (.3, 0), (.5, 20), (.6, 15), (.7, -5), (.85, -22)],
     ("knee", 0): [(0, 5), (.15, 18), (.35, 5), (.45, 6), (.6, 38), (.72, 62), (.85, 35), (.95, 6)],
-    ("ankle", 0): [(0, 0), (.07, 6), (.3, -5), (.45, -10), (.55, -5), (.62, 18), (.72, 8), (.85, 0)],
     ("foot", 0): [(0, 0), (.45, -5), (.55, -20), (.62, -30), (.7, -5), (.85, 0)],
     ("hip", 2): [(0, -2), (.15, -6), (.4, -3), (.6, 3), (.8, 2)],
     ("shoulder", 0): [(0, 15), (.25, 0), (.5, -15), (.75, 0)],
@@ -39,9 +37,7 @@ _WALK_LEFT = {
 }
 # ... and of a run (about 3 m/s; stance 0 .. 0.38, flight after toe-off).
 _RUN_LEFT = {
-    ("hip", 0): [(0, -25), (.15, -10), (.38, 15), (.5, 5), (.65, -25), (.8, -40), (.92, -32)],
     ("knee", 0): [(0, 22), (.12, 42), (.38, 20), (.55, 80), (.68, 105), (.85, 55), (.95, 28)],
-    ("ankle", 0): [(0, -5), (.12, -20), (.38, 25), (.5, 12), (.75, -5), (.9, -8)],
     ("foot", 0): [(0, 0), (.3, -15), (.38, -25), (.48, -5), (.6, 0)],
     ("hip", 2): [(0, -3), (.15, -7), (.38, -2), (.6, 4), (.85, 2)],
     ("shoulder", 0): [(0, 30), (.25, 0), (.5, -35), (.75, 0)],
@@ -64,6 +60,10 @@ _RUN_BODY = {
     ("spine3", 1): [(0, 5), (.25, 0), (.5, -5), (.75, 0)],
 }
 _WALK_DUTY, _RUN_DUTY = 0.62, 0.38  # stance fraction of the stride
+# Foot pitch to the ground (degrees, > 0 heel up): heel strike toes-up, flat foot, heel rise, push-off.
+_WALK_PITCH = periodic([(0, -18), (.08, -2), (.12, 0), (.35, 1), (.5, 15), (.62, 45), (.7, 45), (.8, 15), (.9, -12)])
+_RUN_PITCH = periodic([(0, -5), (.1, 0), (.2, 2), (.38, 45), (.5, 60), (.7, 30), (.85, -5)])
+_FOOT_AHEAD_M = 0.02  # mean ankle position ahead of the hip during the stride
 
 # Side-step to the left, left-side convention for both legs (abduction > 0): the left leg steps out,
 # weight shifts, the right leg closes in.
@@ -114,20 +114,59 @@ class GaitPlan:
     backwards: bool = False
 
 
-def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator) -> Track:
-    """A gait track from a plan; ``base`` is the person's standing pose (22, 3)."""
+def _foot_path(phase: np.ndarray, stride: np.ndarray, duty: np.ndarray) -> np.ndarray:
+    """Ankle position ahead of the hip (m) over the stride: in stance it moves back at constant
+    speed (the body walks over a planted foot), in swing a cubic Hermite brings it forward, matching
+    the stance speed at lift-off and touch-down."""
+    p = np.mod(phase, 1.0)
+    stance = p < duty
+    u = np.clip((p - duty) / np.maximum(1 - duty, 1e-6), 0.0, 1.0)
+    back, ahead, slope = -stride * duty / 2, stride * duty / 2, -stride * (1 - duty)
+    swing = ((2 * u**3 - 3 * u**2 + 1) * back + (u**3 - 2 * u**2 + u) * slope
+             + (3 * u**2 - 2 * u**3) * ahead + (u**3 - u**2) * slope)
+    return np.where(stance, stride * (duty / 2 - p), swing) + _FOOT_AHEAD_M
+
+
+def _thigh_angle(ahead: np.ndarray, knee: np.ndarray, leg: tuple[float, float]) -> np.ndarray:
+    """Forward thigh angle (rad) that puts the ankle ``ahead`` of the hip for a knee flexion, from
+    the sagittal two-link chain: ahead = a sin(t) + b sin(t - knee) = r sin(t - e)."""
+    a, b = leg
+    r = np.hypot(a + b * np.cos(knee), b * np.sin(knee))
+    e = np.arctan2(b * np.sin(knee), a + b * np.cos(knee))
+    return e + np.arcsin(np.clip(ahead / r, -0.95, 0.95))
+
+
+def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
+         leg: tuple[float, float]) -> Track:
+    """A gait track from a plan; ``base`` is the person's standing pose (22, 3), ``leg`` the thigh
+    and shank lengths (m). Hips are solved so that each ankle follows its foot path."""
     n = plan.speed.size
-    freq = (1 - plan.run) * (0.78 + 0.25 * plan.speed) + plan.run * (1.3 + 0.2 * plan.speed)  # strides/s
-    amp = plan.move * ((1 - plan.run) * (0.55 + 0.55 * plan.speed) + plan.run * (0.75 + 0.35 * plan.speed))
+    g = plan.run
+    freq = (1 - g) * (0.78 + 0.25 * plan.speed) + g * (1.3 + 0.2 * plan.speed)  # strides per second
+    amp = plan.move * ((1 - g) * (0.55 + 0.55 * plan.speed) + g * (0.75 + 0.35 * plan.speed))
+    velocity = plan.move * ((1 - g) * (0.8 + 0.8 * plan.speed) + g * (2.2 + 1.8 * plan.speed))
+    velocity = velocity * (0.7 if plan.backwards else 1.0)
+    duty = (1 - g) * _WALK_DUTY + g * _RUN_DUTY
     step = np.cumsum(freq) / fps
     phase = rng.uniform() + (-step if plan.backwards else step)
-    curves = (1 - plan.run)[:, None, None] * _evaluate(_WALK_ROWS, phase) \
-        + plan.run[:, None, None] * _evaluate(_RUN_ROWS, phase)
+    curves = (1 - g)[:, None, None] * _evaluate(_WALK_ROWS, phase) + g[:, None, None] * _evaluate(_RUN_ROWS, phase)
     angles = base + amp[:, None, None] * curves
-    duty = (1 - plan.run) * _WALK_DUTY + plan.run * _RUN_DUTY
+    # Swing clearance (knee flexion, foot pitch) shrinks less with speed than the stride does.
+    lift = np.sqrt(plan.move) * (0.85 + 0.25 * plan.speed)
+    pelvis = angles[:, J["pelvis"], 0]
+    support = np.zeros((n, 2))
+    for i, (side, shift) in enumerate((("left", 0.0), ("right", 0.5))):
+        knee = base[J[f"{side}_knee"], 0] + lift * curves[:, J[f"{side}_knee"], 0]
+        thigh = _thigh_angle(_foot_path(phase + shift, velocity / freq, duty), knee, leg)
+        pitch = lift * ((1 - g) * _WALK_PITCH(phase + shift) + g * _RUN_PITCH(phase + shift))
+        angles[:, J[f"{side}_knee"], 0] = knee
+        angles[:, J[f"{side}_hip"], 0] = -thigh - pelvis
+        angles[:, J[f"{side}_ankle"], 0] = pitch + thigh - knee
+        p = np.mod(phase + shift, 1.0)
+        support[:, i] = (p < duty + 0.03) | (p > 0.97) | (plan.move < 0.05)
     airborne = (np.mod(phase, 0.5) > duty) & (duty < 0.5) & (amp > 0.6)
     yaw = yaw0 + np.cumsum(plan.turn) / fps
-    return Track(angles, yaw, airborne, np.full(n, np.nan))
+    return Track(angles, yaw, airborne, np.full(n, np.nan), support)
 
 
 def sidestep(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator) -> Track:

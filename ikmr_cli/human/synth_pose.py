@@ -67,23 +67,26 @@ RANGES = _ranges()
 
 @dataclass
 class Track:
-    """What a motion generator makes: body angles, heading, and the flight phases of jumps/runs.
+    """What a motion generator makes: body angles, heading, flight phases, supporting feet.
 
     ``yaw`` (T,) is the heading (rad, 0 faces world +x, counter-clockwise); ``airborne`` (T,) marks
     frames with no foot on the ground; ``air_speed`` (T,) is the forward speed (m/s, along the
-    heading) during a flight, NaN where the flight keeps the speed it had on the ground.
+    heading) during a flight, NaN where the flight keeps the speed it had on the ground;
+    ``support`` (T, 2) says which feet (left, right) may carry the body (a gait's swing foot may
+    not, however close to the ground it passes).
     """
 
     angles: np.ndarray
     yaw: np.ndarray
     airborne: np.ndarray
     air_speed: np.ndarray
+    support: np.ndarray
 
     @classmethod
     def grounded(cls, angles: np.ndarray, yaw: np.ndarray | float) -> Track:
         n = angles.shape[0]
         return cls(angles, np.broadcast_to(np.asarray(yaw, dtype=np.float64), (n,)).copy(),
-                   np.zeros(n, dtype=bool), np.full(n, np.nan))
+                   np.zeros(n, dtype=bool), np.full(n, np.nan), np.ones((n, 2)))
 
 
 def deg(**joints: tuple[float, float, float]) -> np.ndarray:

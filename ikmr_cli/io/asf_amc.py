@@ -184,7 +184,7 @@ def parse_amc(path: Path, skeleton: AsfSkeleton) -> tuple[dict[str, np.ndarray],
     return values, degrees
 
 
-def _motion(skeleton: AsfSkeleton, values: dict[str, np.ndarray], degrees: bool, fps: float) -> SourceMotion:
+def source_motion(skeleton: AsfSkeleton, values: dict[str, np.ndarray], degrees: bool, fps: float) -> SourceMotion:
     """The ASF tree as a rest-identity skeleton with the AMC's global rotations."""
     frames = next(iter(values.values())).shape[0]
     bones, parents = skeleton.bones, skeleton.parents
@@ -231,6 +231,6 @@ def read_amc(path: str | Path, *, asf: str | Path | None = None, joint_map: Join
         raise MotionReadError(f"{path}: no such file")
     skeleton = parse_asf(Path(asf) if asf is not None else find_asf(path))
     values, degrees = parse_amc(path, skeleton)
-    src = _motion(skeleton, values, degrees, fps)
+    src = source_motion(skeleton, values, degrees, fps)
     return to_human_motion(path, src, fmt="amc", joint_map=as_joint_map(joint_map), unit_scale=skeleton.unit_m,
                            body_model=body_model)

@@ -22,19 +22,39 @@ MJCF joint and body order) at the rate that format wants and writes atomically (
 
 from __future__ import annotations
 
+import os
 import pickle
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ikmr_cli.io.native import atomic
 from ikmr_cli.robot.g1 import load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 
 CSV_FPS = 30.0
 BEYONDMIMIC_FPS = 50.0
+TEMP_SUFFIX = ".tmp"
+
+
+@contextmanager
+def atomic(path: Path) -> Iterator[Path]:
+    """A temporary path beside ``path`` (``.<name>.<random>.tmp``), renamed onto ``path`` when the block
+    succeeds and removed when it fails, so ``path`` is either absent, the old file or the complete new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def resample_robot(motion: RobotMotion, fps: float) -> RobotMotion:
@@ -43,7 +63,7 @@ def resample_robot(motion: RobotMotion, fps: float) -> RobotMotion:
     if n < 2 or abs(fps - motion.fps) < 1e-9:
         return RobotMotion(fps, motion.root_pos, motion.root_quat, motion.dof_pos, motion.source)
     times = np.arange(n) / motion.fps
-    t_out = np.arange(0.0, times[-1] + 1e-9, 1.0 / fps)
+    t_out = np.minimum(np.arange(0.0, times[-1] + 1e-9, 1.0 / fps), times[-1])
     u = t_out * motion.fps
     i0 = np.minimum(np.floor(u).astype(int), n - 2)
     a = (u - i0)[:, None]

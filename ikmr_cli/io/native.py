@@ -45,8 +45,14 @@ class TrajectoryReadError(ValueError):
     """A native trajectory file that cannot be used; the message names the file and the reason."""
 
 
-def write_native(path: str | Path, motion: RobotMotion, *, provenance: dict[str, str],
-                 kin: G1Kinematics | None = None, spec: G1Spec | None = None) -> Path:
+def write_native(
+    path: str | Path,
+    motion: RobotMotion,
+    *,
+    provenance: dict[str, str],
+    kin: G1Kinematics | None = None,
+    spec: G1Spec | None = None,
+) -> Path:
     """Write ``motion`` with its velocities and body poses to ``path`` atomically; returns the path."""
     path = Path(path)
     missing = [k for k in PROVENANCE_KEYS if k not in provenance]
@@ -92,7 +98,9 @@ def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
         _check_array(path, key, data[key], tuple(dims.get(d, d) for d in shape))
     norm = np.linalg.norm(data["root_quat"], axis=-1)
     if np.abs(norm - 1.0).max() > 1e-3:
-        raise TrajectoryReadError(f"{path}: root_quat is not unit length (norm {norm.min():.4g}..{norm.max():.4g})")
+        raise TrajectoryReadError(
+            f"{path}: root_quat is not unit length (norm {norm.min():.4g}..{norm.max():.4g})"
+        )
     provenance = {}
     for key, value in data.items():
         if key in _NAMES or key in _ARRAYS or key in _OPTIONAL_ARRAYS or key == "fps":
@@ -113,16 +121,17 @@ def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
 def _load(path: Path) -> dict[str, np.ndarray]:
     """All entries of an npz without unpickling anything; every failure is a TrajectoryReadError."""
     try:
-        npz = np.load(path, allow_pickle=False)
-        if not isinstance(npz, np.lib.npyio.NpzFile):
-            raise TrajectoryReadError(f"{path}: a single .npy array, not an npz archive")
-        with npz:
+        with path.open("rb") as f:
+            magic = f.read(4)
+        if magic != b"PK\x03\x04":
+            raise TrajectoryReadError(f"{path}: not an npz archive (no zip header)")
+        with np.load(path, allow_pickle=False) as npz:
             return {key: npz[key] for key in npz.files}
     except TrajectoryReadError:
         raise
     except FileNotFoundError:
         raise TrajectoryReadError(f"{path}: no such file") from None
-    except ValueError as exc:  # object arrays, or a pickle file, refused without allow_pickle
+    except ValueError as exc:  # object arrays, refused without allow_pickle
         raise TrajectoryReadError(f"{path}: unreadable without pickle ({_first_line(exc)})") from None
     except (OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
         raise TrajectoryReadError(f"{path}: not a readable npz ({_first_line(exc)})") from None

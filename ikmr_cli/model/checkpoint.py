@@ -10,7 +10,7 @@ import os
 from pathlib import Path
 
 import torch
-from safetensors import SafetensorsError
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from ikmr_cli import __version__, paths
@@ -107,7 +107,7 @@ def load_checkpoint(path: Path | str = paths.DEFAULT_CHECKPOINT, device: str | t
     model = IKMR(check_card(card, path))
     try:
         state = load_file(str(path))
-    except (SafetensorsError, OSError) as exc:
+    except (SafetensorError, OSError) as exc:
         raise CheckpointError(f"{path}: unreadable weights ({exc})") from exc
     missing, unexpected = set(model.state_dict()) - set(state), set(state) - set(model.state_dict())
     if missing or unexpected:

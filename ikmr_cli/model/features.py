@@ -191,8 +191,7 @@ def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float
     root_pos[:, :2] = _anchor(heading.apply(yb[:, R_VEL])[:, :2] / fps, src_pos[:, :2], fps)
     root_pos[:, 2] = yb[:, R_HEIGHT]
     root_rot = heading * _remove_yaw(_from_rot6d(yb[:, R_ROT]), ROBOT_FORWARD_AXIS)
-    u = np.clip(yb[:, R_DOF], -1.0, 1.0)
-    dof = spec.lower + 0.5 * (u + 1.0) * (spec.upper - spec.lower)
+    dof = np.clip(spec.lower + 0.5 * (yb[:, R_DOF] + 1.0) * (spec.upper - spec.lower), spec.lower, spec.upper)
     quat = root_rot.as_quat(scalar_first=True)
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
     return RobotMotion(fps=fps, root_pos=root_pos, root_quat=quat, dof_pos=dof, source=human.source)

@@ -3,8 +3,9 @@
 The per-frame work (kinematics, collision, inverse dynamics, foot Jacobians) runs in MuJoCo's C code on
 one ``MjData`` per model; everything else is vectorised numpy over frames.
 
-Torques. Velocities and accelerations are finite differences of the trajectory (central inside, one-sided
-at the ends; the free joint's angular rate from the relative rotation of neighbouring frames).
+Torques. Velocities are the central differences of ``robot.post`` (one-sided at the ends; the free
+joint's angular rate from the relative rotation of neighbouring frames), accelerations the same
+difference of the velocities.
 ``mj_inverse`` (constraints off) gives the generalised force the motion needs, including the free joint's
 six "residual" components, which no motor can supply. That residual wrench is assigned to the feet that
 touch the ground: the minimum-norm pair of foot wrenches (force and moment at each foot's sole site)
@@ -32,6 +33,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli import metrics
 from ikmr_cli.robot.g1 import FOOT_BODIES, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import angular_velocity, linear_velocity
 
 FOOT_SITES: dict[str, str] = {"left": "left_foot", "right": "right_foot"}
 
@@ -78,27 +80,16 @@ def _hinge_dofs(model: mujoco.MjModel, spec: G1Spec) -> np.ndarray:
     return np.array([model.jnt_dofadr[model.joint(n).id] for n in spec.joint_names])
 
 
-def _central(half_step: np.ndarray, fps: float, num_frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """Frame velocities and accelerations from half-step velocities (T-1, n)."""
-    if num_frames < 2:
-        zeros = np.zeros((num_frames, half_step.shape[1]))
-        return zeros, zeros
-    vel = np.concatenate([half_step[:1], 0.5 * (half_step[1:] + half_step[:-1]), half_step[-1:]])
-    if num_frames < 3:
-        return vel, np.zeros_like(vel)
-    inner = (half_step[1:] - half_step[:-1]) * fps
-    return vel, np.concatenate([inner[:1], inner, inner[-1:]])
-
-
 def finite_difference_qvel_qacc(motion: RobotMotion) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 6+29) qvel and qacc in MuJoCo's convention (free joint: world linear, body-frame angular)."""
-    fps, T = motion.fps, motion.num_frames
-    rot = Rotation.from_quat(motion.root_quat, scalar_first=True)
-    ang = (rot[:-1].inv() * rot[1:]).as_rotvec() * fps if T > 1 else np.zeros((0, 3))
-    half = np.concatenate(
-        [np.diff(motion.root_pos, axis=0) * fps, ang, np.diff(motion.dof_pos, axis=0) * fps], 1
+    """(T, 6+29) qvel and qacc in MuJoCo's convention (free joint: world linear, body-frame angular),
+    by the central differences of ``robot.post`` applied once for velocity and again for acceleration."""
+    fps = motion.fps
+    world_ang = angular_velocity(motion.root_quat, fps)
+    body_ang = Rotation.from_quat(motion.root_quat, scalar_first=True).inv().apply(world_ang)
+    qvel = np.concatenate(
+        [linear_velocity(motion.root_pos, fps), body_ang, linear_velocity(motion.dof_pos, fps)], 1
     )
-    return _central(half, fps, T)
+    return qvel, linear_velocity(qvel, fps)
 
 
 def _geom_parent(model: mujoco.MjModel, body: int) -> int:

@@ -30,6 +30,7 @@ from tqdm import tqdm
 from ikmr_cli import __version__, paths
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.resample import resample
+from ikmr_cli.io.exports import TEMP_SUFFIX
 from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
@@ -59,6 +60,7 @@ class ConvertOptions:
     device: str = "cpu"
     dtype: str = "float32"
     fps: float = 50.0  # rate of the BeyondMimic / holosoma exports
+    window: int | None = None  # window length; default the checkpoint's
     check: bool = False
     overwrite: bool = False
     workers: int = 2  # reader threads (ikmr) or teacher processes (ik, direct)
@@ -73,7 +75,7 @@ class ConvertOptions:
             raise ValueError("batch and workers must be at least 1")
 
     def hashed(self) -> dict:
-        keep = ("method", "formats", "dtype", "fps", "check")
+        keep = ("method", "formats", "dtype", "fps", "check", "window")
         return {k: v for k, v in asdict(self).items() if k in keep}
 
 
@@ -154,6 +156,14 @@ class _Run:
                            checkpoint=self.checkpoint, options=self.options, checks=checks))
 
 
+def remove_stale_temps(out_dir: Path) -> int:
+    """Delete the temporary files (``.<name>.<random>.tmp``) that an interrupted run left in out_dir."""
+    stale = [p for p in Path(out_dir).rglob(f".*{TEMP_SUFFIX}") if p.is_file()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return len(stale)
+
+
 def plan(src: Path, out_dir: Path, opts: ConvertOptions, manifest: Manifest, checkpoint: str,
          options: str) -> tuple[list[Job], int]:
     """The files to convert (mirrored output paths) and how many are skipped as already done."""
@@ -204,7 +214,7 @@ class _Bounded:
 def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
     opts = run.opts
     model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
-    spec = WindowSpec(int(card["window"]["length"]), int(card["window"]["overlap"]))
+    spec = WindowSpec(opts.window or int(card["window"]["length"]), int(card["window"]["overlap"]))
     fps = float(card["window"]["fps"])
     packer = WindowPacker(batch=opts.batch, spec=spec)
     clips: dict[Path, _Clip] = {}
@@ -297,6 +307,7 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     if not src.exists():
         raise FileNotFoundError(f"{src}: no such file or directory")
     out_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(out_dir)
     checkpoint = checkpoint_sha256(opts.checkpoint) if opts.method == "ikmr" else opts.method
     options = options_hash(opts.hashed())
     manifest = Manifest(out_dir)

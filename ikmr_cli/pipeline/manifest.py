@@ -14,6 +14,8 @@ import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from ikmr_cli.io.exports import atomic
+
 MANIFEST_NAME = "manifest.jsonl"
 
 
@@ -82,10 +84,8 @@ class Manifest:
 
     def compact(self) -> None:
         """Rewrite the file atomically with one record per source file."""
-        tmp = self.path.with_name(f".{self.path.name}.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
+        with atomic(self.path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
             for source in sorted(self.records):
                 fh.write(json.dumps(asdict(self.records[source])) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, self.path)

@@ -64,7 +64,7 @@ class ClipWriter:
     def write(self, fmt: str, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         if fmt == "npz":
-            write_native(path, self.motion, provenance=self.provenance)
+            write_native(path, self.motion, provenance=self.provenance, kin=self.kin)
         elif fmt == "mcap":
             write_mcap(path, self.arrays())
         elif fmt == "beyondmimic":

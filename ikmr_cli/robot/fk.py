@@ -34,8 +34,12 @@ from ikmr_cli.robot.g1 import G1Spec, load_mj_model, spec_from_model
 class G1Kinematics:
     """World poses of every G1 body from root pose (wxyz) and the 29 joint angles in ``DOF_ORDER``."""
 
-    def __init__(self, xml: str | Path | None = None, device: str | torch.device = "cpu",
-                 dtype: torch.dtype = torch.float32) -> None:
+    def __init__(
+        self,
+        xml: str | Path | None = None,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ) -> None:
         model = load_mj_model(xml, scene=False)
         self.spec: G1Spec = spec_from_model(model, Path(xml) if xml is not None else paths.G1_XML)
         self.device = torch.device(device)
@@ -62,12 +66,19 @@ class G1Kinematics:
         self._dof = torch.tensor(dofs, device=self.device)
         f64 = torch.float64
         off_quat = torch.tensor(model.body_quat[2:], dtype=f64)
-        axis_quat = torch.nn.functional.pad(torch.tensor(model.jnt_axis[model.body_jntadr[2:]], dtype=f64), (1, 0))
-        self._compose = torch.cat([_right_product_matrix(off_quat),
-                                   _right_product_matrix(tf.quaternion_raw_multiply(off_quat, axis_quat))],
-                                  dim=1).to(self.device, self.dtype)  # (J,8,4): cos part, sin part
-        self._rotate = _rotation_quadratic(torch.tensor(model.body_pos[2:], dtype=f64)).to(self.device,
-                                                                                           self.dtype)
+        axis_quat = torch.nn.functional.pad(
+            torch.tensor(model.jnt_axis[model.body_jntadr[2:]], dtype=f64), (1, 0)
+        )
+        self._compose = torch.cat(
+            [
+                _right_product_matrix(off_quat),
+                _right_product_matrix(tf.quaternion_raw_multiply(off_quat, axis_quat)),
+            ],
+            dim=1,
+        ).to(self.device, self.dtype)  # (J,8,4): cos part, sin part
+        self._rotate = _rotation_quadratic(torch.tensor(model.body_pos[2:], dtype=f64)).to(
+            self.device, self.dtype
+        )
 
     def body_index(self, name: str) -> int:
         return self.body_names.index(name)
@@ -76,8 +87,9 @@ class G1Kinematics:
         """An array as a tensor on this kinematics' device and dtype."""
         return torch.as_tensor(x, device=self.device, dtype=self.dtype)
 
-    def forward(self, root_pos: torch.Tensor, root_quat: torch.Tensor, dof_pos: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, root_pos: torch.Tensor, root_quat: torch.Tensor, dof_pos: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """(…,3), (…,4) wxyz, (…,29) -> body positions (…,B,3) and orientations (…,B,4) wxyz."""
         lead = dof_pos.shape[:-1]
         n = lead.numel()
@@ -98,8 +110,9 @@ class G1Kinematics:
         quat = torch.stack(quats).permute(2, 0, 1).contiguous().reshape(*lead, len(quats), 4)
         return pos, quat
 
-    def points(self, body_pos: torch.Tensor, body_quat: torch.Tensor, bodies: list[int],
-               local: torch.Tensor) -> torch.Tensor:
+    def points(
+        self, body_pos: torch.Tensor, body_quat: torch.Tensor, bodies: list[int], local: torch.Tensor
+    ) -> torch.Tensor:
         """World positions (…,K,3) of points ``local`` (K,3) fixed in ``bodies`` (K indices), from
         ``forward`` output (sites, foot sole points)."""
         idx = torch.as_tensor(bodies, device=body_pos.device)

@@ -212,7 +212,9 @@ def _sole_points(model: mujoco.MjModel, body: str, xml: Path) -> SolePoints:
         raise ValueError(f"{xml}: foot body {body!r} has no collision capsules")
     points, radius = [], []
     for g in geoms:
-        half = Rotation.from_quat(model.geom_quat[g], scalar_first=True).apply([0.0, 0.0, model.geom_size[g, 1]])
+        half = Rotation.from_quat(model.geom_quat[g], scalar_first=True).apply(
+            [0.0, 0.0, model.geom_size[g, 1]]
+        )
         points += [model.geom_pos[g] + half, model.geom_pos[g] - half]
         radius += [model.geom_size[g, 0]] * 2
     return SolePoints(body, np.array(points), np.array(radius))

@@ -30,8 +30,9 @@ def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.n
     """World positions (T,B,3) and wxyz orientations (T,B,4) of every body, float64."""
     check_motion(motion)
     with torch.no_grad():
-        pos, quat = kin.forward(kin.tensor(motion.root_pos), kin.tensor(motion.root_quat),
-                                kin.tensor(motion.dof_pos))
+        pos, quat = kin.forward(
+            kin.tensor(motion.root_pos), kin.tensor(motion.root_quat), kin.tensor(motion.dof_pos)
+        )
     return pos.cpu().double().numpy(), quat.cpu().double().numpy()
 
 
@@ -43,7 +44,9 @@ def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
         bodies += [kin.body_index(sole.body)] * len(sole.points)
         local.append(sole.points)
         radius.append(sole.radius)
-    pts = kin.points(torch.from_numpy(pos), torch.from_numpy(quat), bodies, torch.from_numpy(np.concatenate(local)))
+    pts = kin.points(
+        torch.from_numpy(pos), torch.from_numpy(quat), bodies, torch.from_numpy(np.concatenate(local))
+    )
     return (pts[..., 2].numpy() - np.concatenate(radius)).min(axis=-1)
 
 
@@ -86,8 +89,9 @@ def finite_difference_velocities(motion: RobotMotion) -> Velocities:
     )
 
 
-def trajectory_arrays(motion: RobotMotion, kin: G1Kinematics, spec: G1Spec | None = None
-                      ) -> dict[str, np.ndarray]:
+def trajectory_arrays(
+    motion: RobotMotion, kin: G1Kinematics, spec: G1Spec | None = None
+) -> dict[str, np.ndarray]:
     """Every array of the native trajectory NPZ (DESIGN.md), plus body_lin_vel_w / body_ang_vel_w:
     float32 trajectories, float64 ``fps``, unicode name arrays."""
     spec = spec if spec is not None else kin.spec
@@ -120,7 +124,9 @@ def check_motion(motion: RobotMotion) -> None:
     for name, shape in shapes.items():
         arr = getattr(motion, name)
         if arr.shape != shape or t < 1:
-            raise ValueError(f"{motion.source or 'motion'}: {name} has shape {arr.shape}, expected (T, {shape[1]})")
+            raise ValueError(
+                f"{motion.source or 'motion'}: {name} has shape {arr.shape}, expected (T, {shape[1]})"
+            )
         if not np.isfinite(arr).all():
             raise ValueError(f"{motion.source or 'motion'}: {name} holds NaN or Inf")
     if not (np.isfinite(motion.fps) and motion.fps > 0):

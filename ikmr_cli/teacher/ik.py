@@ -29,6 +29,7 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import clamp_to_limits, ground_align
+from ikmr_cli.teacher.contact import plant_feet
 from ikmr_cli.teacher.scaling import (
     KEY_LINKS,
     KEY_NAMES,
@@ -107,7 +108,7 @@ class IKSolver:
         # in ``solve`` through ``_collision_gain`` so that a step closes at most half the gap.
         self.collision = mink.CollisionAvoidanceLimit(
             model=self.model, geom_pairs=pairs, minimum_distance_from_collisions=cfg.arm_clearance,
-            collision_detection_distance=0.05,
+            collision_detection_distance=0.1,
         )
 
     def _set_targets(self, pos: np.ndarray, rot: np.ndarray) -> None:
@@ -214,11 +215,14 @@ def ik_targets(motion: HumanMotion, solver: IKSolver) -> tuple[np.ndarray, np.nd
 
 
 def retarget_ik(motion: HumanMotion, cfg: IKConfig = IKConfig()) -> RobotMotion:
-    """G1 trajectory at the motion's fps: IK on the scaled keypoints, then ground and limits."""
+    """G1 trajectory at the motion's fps: IK on the scaled keypoints (planted feet held, see
+    ``contact``), then joint limits and the per-clip ground (lowest sole point on z = 0)."""
     if motion.num_frames < 1:
         raise ValueError(f"{motion.source}: the clip has no frames")
     solver = ik_solver(cfg)
     pos, rot = ik_targets(motion, solver)
+    ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
+    pos[:, ankles], _ = plant_feet(pos[:, ankles], motion.fps)
     qpos = np.empty((motion.num_frames, solver.model.nq))
     solver.start(pos[0, 0], rot[0, 0])
     qpos[0] = solver.solve(pos[0], rot[0], cfg.first_iters, None)

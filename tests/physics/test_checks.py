@@ -99,7 +99,9 @@ def test_velocity_limit_and_discontinuity(home_qpos):
     vel = report.result("joint_velocity")
     # Central differences around the step: 0.45 rad per frame = 13.5 rad/s against the knee's 20 rad/s.
     assert vel.value == pytest.approx(13.5 / 20.0, rel=1e-6) and vel.status == PASS
-    assert check_trajectory(motion, CheckThresholds(vel_scale=0.5)).result("joint_velocity").frames == [(24, 25)]
+    assert check_trajectory(motion, CheckThresholds(vel_scale=0.5)).result("joint_velocity").frames == [
+        (24, 25)
+    ]
 
 
 def test_non_finite_and_non_unit_quaternions(home_qpos):
@@ -120,8 +122,10 @@ def test_free_joint_velocity_from_finite_differences(home_qpos):
     motion.root_quat = np.stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)], axis=1)
     motion.root_pos[:, 0] = 0.5 * 2.0 * (np.arange(T) / motion.fps) ** 2  # 2 m/s^2
     qvel, qacc = finite_difference_qvel_qacc(motion)
-    assert qvel[:, 5] == pytest.approx(np.full(T, 0.5))
-    assert qacc[:, 0] == pytest.approx(np.full(T, 2.0))
+    assert qvel[:, 5] == pytest.approx(np.full(T, 0.5))  # body-frame yaw rate
+    assert qvel[1:-1, 0] == pytest.approx(2.0 * np.arange(1, T - 1) / motion.fps)
+    assert qacc[2:-2, 0] == pytest.approx(np.full(T - 4, 2.0))  # central differences, exact inside
+    assert qacc[:, 3:] == pytest.approx(np.zeros((T, 32)), abs=1e-9)
 
 
 def test_frame_ranges():

@@ -1,0 +1,33 @@
+"""``ikmr synth``: write a synthetic motion dataset (AMASS SMPL-H layout) for training, demos and tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from ikmr_cli.cli.app import app
+from ikmr_cli.human.synth import DATASET, KINDS, synthesize_dataset
+
+
+@app.command()
+def synth(
+    out_dir: Path = typer.Argument(..., help="Output folder; clips go to OUT_DIR/IKMRSynth/S<nn>/."),
+    clips: int = typer.Option(24, "--clips", help="Number of clips."),
+    seed: int = typer.Option(0, "--seed", help="Random seed: the same seed writes the same motions."),
+    minutes: float = typer.Option(4.0, "--minutes", help="Total minutes of motion, shared by the clips."),
+    kinds: str = typer.Option(",".join(KINDS), "--kinds", help="Comma-separated motion kinds, dealt in turn."),
+    fps: float = typer.Option(30.0, "--fps", help="Frame rate of the clips (30 or 60 are usual)."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar over clips."),
+) -> None:
+    """Synthesise varied human motion (walks, runs, turns, reaches, kicks, squats, jumps, ...)."""
+    wanted = [k.strip() for k in kinds.split(",") if k.strip()]
+    try:
+        summary = synthesize_dataset(out_dir, n_clips=clips, seed=seed, minutes=minutes, kinds=wanted,
+                                     fps=fps, progress=progress)
+    except ValueError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(2) from err
+    kinds_line = ", ".join(f"{k} {n}" for k, n in sorted(summary.per_kind.items()))
+    typer.echo(f"wrote {len(summary.files)} clips, {summary.frames} frames, {summary.seconds:.1f} s of motion "
+               f"to {Path(out_dir) / DATASET} ({kinds_line})")

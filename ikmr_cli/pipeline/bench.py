@@ -1,0 +1,172 @@
+"""``ikmr bench``: throughput of the shipped model, of the whole converter, and of the IK baseline.
+
+Three figures, in one run on one machine:
+- model-only: ``model.transfer`` on a batch of ``batch`` windows of ``window`` frames (frames through
+  the network per second; ``model_fps_effective`` counts only the frames that are new after overlap);
+- end to end: ``convert_dataset`` on a generated dataset (the synthesiser's AMASS-layout clips at
+  120 fps, like captured data): read, resample, infer, stitch, post, write native NPZ; output frames at
+  the model rate per second of wall time;
+- the IK baseline end to end (``convert --method ik``, one process) on the first clips of the same
+  dataset, each cut to its first ``ik_seconds`` (IK is slow: a subset of frames, said in the output).
+Plus peak RSS and the seam jerk ratio of the model's output with the default overlap blend and with a
+hard cut (no blending), on the same clips.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ikmr_cli import metrics, paths
+from ikmr_cli.human.resample import resample
+from ikmr_cli.human.skeleton import rest_offsets
+from ikmr_cli.human.synth import synthesize_dataset
+from ikmr_cli.io.readers import find_motion_files, read_motion
+from ikmr_cli.model import features as ft
+from ikmr_cli.model.checkpoint import load_checkpoint
+from ikmr_cli.pipeline.convert import DTYPES, ConvertOptions, convert_dataset
+from ikmr_cli.pipeline.stitch import stitch
+from ikmr_cli.pipeline.windows import WindowSpec, cut_windows, window_starts
+from ikmr_cli.robot.g1 import load_spec
+
+BUNDLED_SECONDS_PER_CLIP = 12.3  # ../shared/motions/amass_like: 44 clips, about 9 minutes
+SOURCE_FPS = 120.0  # the rate of the captured clips
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    batch: int = 4096
+    window: int = 64
+    device: str = "cpu"
+    dtype: str = "float32"
+    clips: int = 44  # generated clips (44 ~ the bundled dataset; 440 ~ ten times it)
+    checkpoint: Path = paths.DEFAULT_CHECKPOINT
+    repeats: int = 5
+    ik_clips: int = 4
+    ik_seconds: float = 2.0
+    seam_clips: int = 8
+    workers: int = 2
+    seed: int = 0
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process (MB; Linux reports kB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+@torch.inference_mode()
+def model_throughput(opts: BenchOptions, spec: WindowSpec) -> dict:
+    """Median seconds of ``transfer`` on one batch, as frames/s (warm-up call excluded)."""
+    model, _ = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
+    gen = torch.Generator().manual_seed(opts.seed)
+    xa = torch.randn(opts.batch, opts.window, ft.HUMAN_DIM, generator=gen)
+    xa = (xa * model.std_a.float().cpu() + model.mean_a.float().cpu()).to(opts.device, DTYPES[opts.dtype])
+    sa = torch.as_tensor(rest_offsets(), dtype=DTYPES[opts.dtype]).expand(opts.batch, -1, -1).to(opts.device)
+    model.transfer(xa, sa)
+    _sync(opts.device)
+    times = []
+    for _ in range(opts.repeats):
+        start = time.perf_counter()
+        model.transfer(xa, sa)
+        _sync(opts.device)
+        times.append(time.perf_counter() - start)
+    sec = float(np.median(times))
+    stride = opts.window - spec.overlap
+    return {"model_fps": opts.batch * opts.window / sec, "model_fps_effective": opts.batch * stride / sec,
+            "model_batch_s": sec}
+
+
+def _trim_copy(src: Path, dst: Path, seconds: float) -> None:
+    """The first ``seconds`` of a generated AMASS-layout clip, written to ``dst``."""
+    with np.load(src, allow_pickle=False) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    n = int(round(seconds * float(arrays["mocap_framerate"])))
+    frames = arrays["poses"].shape[0]
+    arrays = {k: v[:n] if v.ndim and v.shape[0] == frames else v for k, v in arrays.items()}
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(dst, **arrays)
+
+
+@torch.inference_mode()
+def seam_jerk(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> dict:
+    """Mean seam jerk ratio of the model's joint output over clips, blended and hard-cut."""
+    model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
+    fps = float(card["window"]["fps"])
+    g1 = load_spec()
+    ratios: dict[str, list[float]] = {"blend": [], "hard": []}
+    for path in files:
+        motion = resample(read_motion(path), fps)
+        n = motion.num_frames
+        starts = window_starts(n, spec)
+        seams = starts[1:] + spec.overlap // 2
+        if len(seams) == 0 or n < 4 * spec.length:
+            continue
+        wins = cut_windows(ft.human_features(motion), spec)
+        sa = torch.as_tensor(np.asarray(motion.offsets), dtype=DTYPES[opts.dtype]).expand(len(wins), -1, -1)
+        xa = torch.from_numpy(wins).to(opts.device, DTYPES[opts.dtype])
+        yb = model.transfer(xa, sa.to(opts.device)).float().cpu().numpy()
+        for key, blend in (("blend", True), ("hard", False)):
+            robot = ft.decode_robot(stitch(yb, n, spec, blend=blend), motion, g1, fps)
+            ratios[key].append(metrics.seam_jerk_ratio(robot.dof_pos, fps, seams.tolist(), spec.overlap))
+    if not ratios["blend"]:
+        raise ValueError(f"no clip is long enough (>= {4 * spec.length} frames) to measure seams")
+    return {"seam_jerk_ratio": float(np.mean(ratios["blend"])),
+            "seam_jerk_ratio_no_blend": float(np.mean(ratios["hard"])), "seam_clips": len(ratios["blend"])}
+
+
+def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
+    """Every figure of ``ikmr bench`` as one dict (see the module docstring)."""
+    with tempfile.TemporaryDirectory(prefix="ikmr-bench-", dir=work_dir) as tmp:
+        tmp = Path(tmp)
+        synth = synthesize_dataset(tmp / "src", n_clips=opts.clips, seed=opts.seed, fps=SOURCE_FPS,
+                                   minutes=opts.clips * BUNDLED_SECONDS_PER_CLIP / 60.0)
+        files = find_motion_files(tmp / "src")
+        _, card = load_checkpoint(opts.checkpoint)
+        spec = WindowSpec(opts.window, int(card["window"]["overlap"]))
+        conv = ConvertOptions(checkpoint=opts.checkpoint, batch=opts.batch, device=opts.device, dtype=opts.dtype,
+                              workers=opts.workers, progress=False, window=opts.window)
+        e2e = convert_dataset(tmp / "src", tmp / "out", conv, echo=lambda _: None)
+        if e2e.failed:
+            raise RuntimeError(f"end-to-end run failed on {e2e.failed} generated clips: {e2e.records[0].error}")
+        e2e_rss = peak_rss_mb()
+        for path in files[: opts.ik_clips]:
+            _trim_copy(path, tmp / "ik_src" / path.relative_to(tmp / "src"), opts.ik_seconds)
+        ik = convert_dataset(tmp / "ik_src", tmp / "ik_out", replace(conv, method="ik", workers=1),
+                             echo=lambda _: None)
+        model = model_throughput(opts, spec)
+        seams = seam_jerk(opts, files[: opts.seam_clips], spec)
+    out = {
+        **model,
+        "end_to_end_fps": e2e.frames_per_s,
+        "end_to_end_frames": e2e.frames,
+        "end_to_end_files": e2e.ok,
+        "source_minutes": synth.seconds / 60.0,
+        "ik_fps": ik.frames_per_s,
+        "ik_frames": ik.frames,
+        "ik_note": f"IK on the first {opts.ik_seconds:g} s of {ik.ok} of the same clips, one process",
+        "ratio_end_to_end": e2e.frames_per_s / ik.frames_per_s if ik.frames_per_s else float("inf"),
+        "ratio_model": model["model_fps"] / ik.frames_per_s if ik.frames_per_s else float("inf"),
+        **seams,
+        "end_to_end_peak_rss_mb": e2e_rss,
+        "peak_rss_mb": peak_rss_mb(),
+        "batch": opts.batch,
+        "window": opts.window,
+        "overlap": spec.overlap,
+        "device": opts.device if opts.device != "cuda" else f"cuda ({torch.cuda.get_device_name()})",
+        "dtype": opts.dtype,
+        "cpu_threads": torch.get_num_threads(),
+        "cpus": os.cpu_count(),
+    }
+    return out

@@ -1,0 +1,161 @@
+"""Ground alignment, joint limits, finite-difference velocities and the native trajectory arrays."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.g1 import load_mj_model, load_spec
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import (
+    clamp_to_limits,
+    finite_difference_velocities,
+    ground_align,
+    sole_heights,
+    trajectory_arrays,
+)
+
+NATIVE_KEYS = {
+    "fps",
+    "joint_names",
+    "dof_pos",
+    "dof_vel",
+    "root_pos",
+    "root_quat",
+    "root_lin_vel",
+    "root_ang_vel",
+    "body_names",
+    "body_pos_w",
+    "body_quat_w",
+}
+
+
+@pytest.fixture(scope="module")
+def kin() -> G1Kinematics:
+    return G1Kinematics(dtype=torch.float64)
+
+
+def _swaying_clip(t: int = 90, fps: float = 30.0) -> RobotMotion:
+    """A smooth clip: knees and hips bend, the pelvis pitches and bobs, arms swing (within limits)."""
+    spec = load_spec()
+    time = np.arange(t) / fps
+    mid, amp = (spec.lower + spec.upper) / 2, (spec.upper - spec.lower) / 4
+    phase = np.linspace(0.0, 2 * np.pi, 29, endpoint=False)
+    dof_pos = mid + amp * np.sin(2 * np.pi * 0.5 * time[:, None] + phase)
+    root_pos = np.stack([0.3 * time, 0.05 * np.sin(time), 0.75 + 0.05 * np.cos(3 * time)], axis=1)
+    root_quat = Rotation.from_euler(
+        "xyz", np.stack([0.1 * np.sin(time), 0.2 * np.sin(2 * time), time], 1)
+    ).as_quat(scalar_first=True)
+    return RobotMotion(fps=fps, root_pos=root_pos, root_quat=root_quat, dof_pos=dof_pos, source="synthetic")
+
+
+def _mujoco_lowest_sole(motion: RobotMotion) -> float:
+    """Lowest point of every foot collision capsule over the clip, computed by MuJoCo."""
+    model = load_mj_model(scene=False)
+    data = mujoco.MjData(model)
+    geoms = [g for g in range(model.ngeom) if "foot" in model.geom(g).name]
+    lowest = np.inf
+    for p, q, d in zip(motion.root_pos, motion.root_quat, motion.dof_pos, strict=True):
+        data.qpos[:] = np.concatenate([p, q, d])
+        mujoco.mj_kinematics(model, data)
+        for g in geoms:
+            half = data.geom_xmat[g].reshape(3, 3)[2, 2] * model.geom_size[g, 1]
+            lowest = min(lowest, data.geom_xpos[g, 2] - abs(half) - model.geom_size[g, 0])
+    return lowest
+
+
+def test_ground_align_puts_the_lowest_sole_point_on_the_floor(kin: G1Kinematics) -> None:
+    motion = _swaying_clip()
+    assert abs(_mujoco_lowest_sole(motion)) > 0.01
+    aligned = ground_align(motion, kin)
+    assert _mujoco_lowest_sole(aligned) == pytest.approx(0.0, abs=1e-9)
+    assert sole_heights(aligned, kin).min() == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(aligned.root_pos[:, :2], motion.root_pos[:, :2])
+    np.testing.assert_allclose(np.diff(aligned.root_pos[:, 2] - motion.root_pos[:, 2]), 0.0, atol=1e-12)
+
+
+def test_ground_align_of_the_zero_pose_keeps_the_standing_height(kin: G1Kinematics, shared_dir: Path) -> None:
+    """Standing straight, the pelvis sits at the fact sheet's 0.793 m (soles 1.1 mm above the floor)."""
+    facts = json.loads((shared_dir / "robots" / "g1_29dof.json").read_text())
+    motion = RobotMotion(
+        30.0, np.array([[0.0, 0.0, 2.0]] * 3), np.array([[1.0, 0.0, 0.0, 0.0]] * 3), np.zeros((3, 29))
+    )
+    height = ground_align(motion, kin).root_pos[:, 2]
+    np.testing.assert_allclose(height, facts["standing_pelvis_height_m"], atol=2e-3)
+
+
+def test_clamp_to_limits() -> None:
+    spec = load_spec()
+    dof_pos = np.stack([spec.lower - 0.5, spec.upper + 0.5, (spec.lower + spec.upper) / 2])
+    motion = RobotMotion(30.0, np.zeros((3, 3)), np.tile([1.0, 0, 0, 0], (3, 1)), dof_pos)
+    clamped = clamp_to_limits(motion, spec).dof_pos
+    np.testing.assert_array_equal(clamped[0], spec.lower)
+    np.testing.assert_array_equal(clamped[1], spec.upper)
+    np.testing.assert_array_equal(clamped[2], dof_pos[2])
+
+
+def test_finite_differences_are_exact_for_constant_velocities() -> None:
+    fps, t = 50.0, 40
+    time = np.arange(t) / fps
+    joint_rate = np.linspace(-1.5, 1.5, 29)
+    lin = np.array([0.4, -0.2, 0.1])
+    omega = np.array([0.3, -0.8, 1.7])  # rad/s, world frame
+    start = Rotation.from_euler("xyz", [0.4, -0.3, 1.0])
+    root_quat = (Rotation.from_rotvec(time[:, None] * omega) * start).as_quat(scalar_first=True)
+    root_quat[::3] *= -1.0  # the sign of a quaternion is irrelevant
+    motion = RobotMotion(fps, 0.5 + time[:, None] * lin, root_quat, 0.1 + time[:, None] * joint_rate)
+    vel = finite_difference_velocities(motion)
+    np.testing.assert_allclose(vel.dof_vel, np.tile(joint_rate, (t, 1)), atol=1e-9)
+    np.testing.assert_allclose(vel.root_lin_vel, np.tile(lin, (t, 1)), atol=1e-9)
+    np.testing.assert_allclose(vel.root_ang_vel, np.tile(omega, (t, 1)), atol=1e-9)
+
+
+def test_finite_differences_are_central() -> None:
+    """x = t^2: central differences are exact inside (2t), one-sided at the ends."""
+    fps = 10.0
+    time = np.arange(5) / fps
+    motion = RobotMotion(
+        fps, np.zeros((5, 3)), np.tile([1.0, 0, 0, 0], (5, 1)), np.tile(time[:, None] ** 2, (1, 29))
+    )
+    dof_vel = finite_difference_velocities(motion).dof_vel[:, 0]
+    np.testing.assert_allclose(dof_vel[1:-1], 2 * time[1:-1], atol=1e-12)
+    np.testing.assert_allclose(dof_vel[[0, -1]], [0.1, 0.7], atol=1e-12)
+    single = RobotMotion(fps, np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), np.zeros((1, 29)))
+    assert not finite_difference_velocities(single).root_ang_vel.any()
+
+
+def test_trajectory_arrays_hold_the_native_contract(kin: G1Kinematics) -> None:
+    motion = _swaying_clip(t=20)
+    arrays = trajectory_arrays(motion, kin)
+    assert NATIVE_KEYS | {"body_lin_vel_w", "body_ang_vel_w"} == set(arrays)
+    assert arrays["fps"].shape == () and float(arrays["fps"]) == 30.0
+    assert arrays["joint_names"].dtype.kind == "U" and tuple(arrays["joint_names"]) == kin.spec.joint_names
+    assert tuple(arrays["body_names"]) == kin.body_names
+    assert arrays["body_pos_w"].shape == (20, 30, 3) and arrays["body_quat_w"].shape == (20, 30, 4)
+    assert all(arrays[k].dtype == np.float32 for k in NATIVE_KEYS - {"fps", "joint_names", "body_names"})
+    pelvis = kin.body_index("pelvis")
+    np.testing.assert_allclose(arrays["body_pos_w"][:, pelvis], motion.root_pos, atol=1e-6)
+    np.testing.assert_allclose(arrays["body_lin_vel_w"][:, pelvis], arrays["root_lin_vel"], atol=1e-5)
+    np.testing.assert_allclose(arrays["body_ang_vel_w"][:, pelvis], arrays["root_ang_vel"], atol=1e-5)
+    # The torso turns with the pelvis plus the waist: its angular velocity differs from the root's.
+    torso = kin.body_index("torso_link")
+    assert np.abs(arrays["body_ang_vel_w"][:, torso] - arrays["root_ang_vel"]).max() > 0.1
+
+
+def test_bad_motion_is_rejected(kin: G1Kinematics) -> None:
+    motion = _swaying_clip(t=5)
+    motion.dof_pos[2, 3] = np.nan
+    with pytest.raises(ValueError, match="synthetic: dof_pos holds NaN"):
+        trajectory_arrays(motion, kin)
+    short = RobotMotion(
+        30.0, np.zeros((4, 3)), np.tile([1.0, 0, 0, 0], (4, 1)), np.zeros((4, 28)), "clip.npz"
+    )
+    with pytest.raises(ValueError, match="clip.npz: dof_pos has shape"):
+        finite_difference_velocities(short)
