@@ -4,7 +4,8 @@
 
 Per clip (30 fps): frames outside joint limits, peak joint speed over its limit, key-body error against
 the scaled human keypoints (mean / p95 cm, after removing the per-clip ground shift, a constant z),
-worst foot penetration (cm), foot skating in contact (cm/s) of the robot and of the scaled source,
+worst foot penetration (cm), foot skating in contact (cm/s) of the robot's and the scaled source's
+ankles (contact: the ankle within 3 cm of its lowest height in the clip, slow vertically),
 frames with an arm inside the torso/pelvis/thighs. Then frames/s single process and with N workers.
 """
 
@@ -17,11 +18,11 @@ from pathlib import Path
 import matplotlib
 import mujoco
 import numpy as np
-import torch
 
 from ikmr_cli import metrics
 from ikmr_cli.human.resample import resample
 from ikmr_cli.io.readers import find_motion_files, read_motion
+from ikmr_cli.robot.post import body_poses, sole_heights
 from ikmr_cli.teacher.ik import ARM_GEOMS, BODY_GEOMS, ik_kinematics, ik_solver, ik_targets, retarget_ik
 from ikmr_cli.teacher.parallel import ClipError, map_clips
 from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
@@ -40,22 +41,6 @@ def convert(path: Path) -> int:
     return retarget_ik(load(path)).num_frames
 
 
-def robot_bodies(robot):
-    kin = ik_kinematics()
-    pos, rot = kin.forward(*(torch.as_tensor(a, dtype=kin.dtype) for a in (robot.root_pos, robot.root_quat, robot.dof_pos)))
-    return kin, pos.double().numpy(), rot.double().numpy()
-
-
-def lowest_sole(kin, pos, quat, side: str) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    sole = kin.spec.soles[side]
-    b = kin.body_index(sole.body)
-    r = Rotation.from_quat(quat[:, b], scalar_first=True)
-    pts = pos[:, b, None, :] + np.stack([r.apply(p) for p in sole.points], axis=1)
-    return (pts[..., 2] - sole.radius).min(axis=1)
-
-
 def arm_collisions(robot) -> int:
     model = ik_solver().model
     data = mujoco.MjData(model)
@@ -69,6 +54,13 @@ def arm_collisions(robot) -> int:
     return hits
 
 
+def skating(ankles: np.ndarray) -> float:
+    """Skating (cm/s) of ankle tracks (T, 2, 3), contact = ankle height above its clip minimum (the
+    same detector for the robot and the scaled source)."""
+    height = ankles[..., 2] - ankles[..., 2].min(axis=0)
+    return metrics.foot_skating(ankles, metrics.foot_contact(height, FPS), FPS)
+
+
 def clip_row(path: Path) -> tuple[dict, float, tuple]:
     motion = load(path)
     start = time.perf_counter()
@@ -76,18 +68,16 @@ def clip_row(path: Path) -> tuple[dict, float, tuple]:
     seconds = time.perf_counter() - start
     spec = ik_solver().spec
     target, _ = ik_targets(motion, ik_solver())
-    kin, pos, quat = robot_bodies(robot)
+    kin = ik_kinematics()
+    pos, _ = body_poses(robot, kin)
     key = pos[:, [kin.body_index(b) for b in KEY_LINKS]]
     target = target + np.array([0.0, 0.0, np.median(key[:, 0, 2] - target[:, 0, 2])])
     err = metrics.key_body_error(key, target)
     lim = metrics.joint_limit_violations(robot.dof_pos, spec.lower, spec.upper)
     speed = np.abs(np.diff(robot.dof_pos, axis=0)) * FPS / spec.vel_limit if robot.num_frames > 1 else np.zeros(1)
-    low = np.stack([lowest_sole(kin, pos, quat, s) for s in ("left", "right")], axis=1)
-    pen = metrics.ground_penetration(low.min(axis=1))
+    pen = metrics.ground_penetration(sole_heights(robot, kin))
     ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
-    robot_skate = metrics.foot_skating(key[:, ankles], metrics.foot_contact(low, FPS), FPS)
-    src_h = target[:, ankles, 2] - target[:, ankles, 2].min(axis=0)
-    src_skate = metrics.foot_skating(target[:, ankles], metrics.foot_contact(src_h, FPS), FPS)
+    robot_skate, src_skate = (skating(p[:, ankles]) for p in (key, target))
     row = {
         "clip": path.stem.removesuffix("_poses"),
         "frames": robot.num_frames,

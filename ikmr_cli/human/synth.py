@@ -24,7 +24,7 @@ from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS
 from ikmr_cli.human.skeleton import GENDERS, normalize_gender, rest_offsets
 from ikmr_cli.human.synth_actions import ACTIONS, GRAVITY, action, jumps, random_poses
-from ikmr_cli.human.synth_gait import gait, locomotion_plan, sidestep
+from ikmr_cli.human.synth_gait import Leg, gait, locomotion_plan
 from ikmr_cli.human.synth_pose import (
     RANGES,
     J,
@@ -36,8 +36,8 @@ from ikmr_cli.human.synth_pose import (
     to_quats,
 )
 
-LOCOMOTION = ("walk", "walk_slow", "walk_fast", "jog", "run", "backwards", "turn", "turn_in_place")
-KINDS: tuple[str, ...] = (*LOCOMOTION, "sidestep", *ACTIONS, "jump", "jump_forward", "transition", "random")
+LOCOMOTION = ("walk", "walk_slow", "walk_fast", "jog", "run", "backwards", "sidestep", "turn", "turn_in_place")
+KINDS: tuple[str, ...] = (*LOCOMOTION, *ACTIONS, "jump", "jump_forward", "transition", "random")
 DATASET = "IKMRSynth"
 SOLE_POINTS = ("left_heel", "left_toe", "right_heel", "right_toe")
 _CONTACT_SIGMA_M = 0.01  # soles within about this height of the lowest one share the ground contact
@@ -45,12 +45,10 @@ _ALIGN = Rotation.from_euler("x", 90, degrees=True)  # SMPL y-up body frame -> z
 
 
 def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
-              leg: tuple[float, float]) -> Track:
-    """The raw track of one kind (transitions chain the other kinds); ``leg``: thigh, shank (m)."""
+              leg: Leg) -> Track:
+    """The raw track of one kind (transitions chain the other kinds)."""
     if kind in LOCOMOTION:
         return gait(locomotion_plan(kind, n, fps, rng), fps, base, yaw0, rng, leg)
-    if kind == "sidestep":
-        return sidestep(n, fps, base, yaw0, rng)
     if kind in ACTIONS:
         return action(kind, n, fps, base, yaw0, rng)
     if kind in ("jump", "jump_forward"):
@@ -63,7 +61,7 @@ def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float, rng:
 
 
 def _transition(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
-                leg: tuple[float, float], blend_s: float = 0.5) -> Track:
+                leg: Leg, blend_s: float = 0.5) -> Track:
     """Two to four kinds one after another, each cross-faded into the next over ``blend_s``."""
     parts = [k for k in KINDS if k not in ("transition", "random", "turn_in_place")]
     count = int(np.clip(rng.integers(2, 5), 1, max(1, n // int(2.5 * fps))))
@@ -99,13 +97,25 @@ def global_rotations(yaw: np.ndarray, pelvis_quat: np.ndarray) -> np.ndarray:
     return (heading * _ALIGN * pelvis).as_quat(scalar_first=True)
 
 
+def _heel(toe_offset: np.ndarray) -> np.ndarray:
+    """The heel point in the ankle frame: behind the ankle, at the toe joint's height."""
+    return np.array([0.0, toe_offset[1], -0.4 * toe_offset[2]])
+
+
+def leg_geometry(offsets: np.ndarray) -> Leg:
+    """The left leg's geometry for the gait model (the right one mirrors it)."""
+    toe = offsets[J["left_foot"]]
+    return Leg(thigh=float(np.linalg.norm(offsets[J["left_knee"]])),
+               shank=float(np.linalg.norm(offsets[J["left_ankle"]])),
+               drop=float(-toe[1]), heel=float(-_heel(toe)[2]), toe=float(toe[2]))
+
+
 def sole_points(joint_pos: np.ndarray, global_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(T, 4, 3) heel and toe points of both feet (SOLE_POINTS order): the toe is the SMPL foot joint,
     the heel a point behind the ankle at the toe's height in the foot frame."""
     points = []
     for side in ("left", "right"):
-        toe_offset = offsets[J[f"{side}_foot"]]
-        heel_local = np.array([0.0, toe_offset[1], -0.4 * toe_offset[2]])
+        heel_local = _heel(offsets[J[f"{side}_foot"]])
         ankle = J[f"{side}_ankle"]
         points += [joint_pos[:, ankle] + global_rot[:, ankle] @ heel_local, joint_pos[:, J[f"{side}_foot"]]]
     return np.stack(points, axis=1)
@@ -189,8 +199,7 @@ def synthesize_clip(kind: str, seed: int, duration_s: float, fps: float = 30.0,
     gender = body_gender if gender is None else normalize_gender(gender)
     n = max(2, int(round(duration_s * fps)))
     offsets = rest_offsets(gender, body_betas)
-    leg = tuple(float(np.linalg.norm(offsets[J[f"left_{j}"]])) for j in ("knee", "ankle"))
-    track = _generate(kind, n, fps, standing(rng), rng.uniform(0, 2 * np.pi), rng, leg)
+    track = _generate(kind, n, fps, standing(rng), rng.uniform(0, 2 * np.pi), rng, leg_geometry(offsets))
     track.angles = track.angles + _living(rng, n, fps)
     root, quats = solve_root(track, offsets, fps)
     poses = np.zeros((n, 156))

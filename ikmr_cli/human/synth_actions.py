@@ -165,7 +165,7 @@ def _kick(rng: np.random.Generator, base: np.ndarray) -> Event:
     ready = _side(ready, "knee", (12, 0, 0))
     ready = flatten_feet(_side(ready, "hip", (-10, 0, 3)))
     if rng.uniform() < 0.6:  # front kick
-        height = rng.uniform(60, 100)
+        height = rng.uniform(70, 110)
         chamber = _put(ready, left_hip=(-height + 10, 0, 5), left_knee=(110, 0, 0), left_ankle=(20, 0, 0))
         strike = _put(chamber, left_hip=(-height, 0, 5), left_knee=(rng.uniform(5, 20), 0, 0),
                       left_ankle=(-10, 0, 0), spine1=(-5, 0, 0), spine2=(-5, 0, 0))

@@ -21,8 +21,6 @@ from ikmr_cli.human.synth_pose import (
     J,
     Track,
     ease,
-    flatten_feet,
-    mirror_pose,
     periodic,
     smooth_noise,
 )
@@ -65,18 +63,6 @@ _WALK_PITCH = periodic([(0, -18), (.08, -2), (.12, 0), (.35, 1), (.5, 15), (.62,
 _RUN_PITCH = periodic([(0, -5), (.1, 0), (.2, 2), (.38, 45), (.5, 60), (.7, 30), (.85, -5)])
 _FOOT_AHEAD_M = 0.02  # mean ankle position ahead of the hip during the stride
 
-# Side-step to the left, left-side convention for both legs (abduction > 0): the left leg steps out,
-# weight shifts, the right leg closes in.
-_SIDE = {
-    "left_hip": {0: [(0, 0), (.15, -15), (.3, 0), (.6, 0)], 2: [(0, 3), (.15, 12), (.3, 18), (.5, 11), (.65, 6), (.8, 3)]},
-    "right_hip": {0: [(0, 0), (.5, 0), (.65, -15), (.8, 0)], 2: [(0, 3), (.3, 3), (.5, 11), (.65, 7), (.8, 3)]},
-    "left_knee": {0: [(0, 5), (.15, 25), (.3, 6), (.6, 5)]},
-    "right_knee": {0: [(0, 5), (.5, 5), (.65, 25), (.8, 6)]},
-    "left_shoulder": {2: [(0, 0), (.3, 8), (.6, 0)]},
-    "right_shoulder": {2: [(0, 0), (.5, 0), (.8, 8)]},
-}
-
-
 def _table(left: dict, body: dict) -> list[tuple[int, int, float, object]]:
     """(joint index, axis, sign, curve) rows: left curves, their right twins half a stride later
     (mirrored), and the whole-body curves."""
@@ -90,8 +76,6 @@ def _table(left: dict, body: dict) -> list[tuple[int, int, float, object]]:
 
 
 _WALK_ROWS, _RUN_ROWS = _table(_WALK_LEFT, _WALK_BODY), _table(_RUN_LEFT, _RUN_BODY)
-_SIDE_ROWS = [(J[name], axis, MIRROR[axis] if name.startswith("right") else 1.0, periodic(pts))
-              for name, axes in _SIDE.items() for axis, pts in axes.items()]
 
 
 def _evaluate(rows: list, phase: np.ndarray) -> np.ndarray:
@@ -101,83 +85,104 @@ def _evaluate(rows: list, phase: np.ndarray) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True)
+class Leg:
+    """Leg geometry (m): thigh and shank lengths; the sole points below the ankle (``drop``), the
+    heel behind it and the toe ahead of it, in the foot frame."""
+
+    thigh: float
+    shank: float
+    drop: float
+    heel: float
+    toe: float
+
+
 @dataclass
 class GaitPlan:
     """Time-varying gait parameters, one value per frame: ``speed`` 0 (slow) .. 1 (fast) within the
     gait, ``run`` 0 (walk) .. 1 (run), ``move`` 0 (standing) .. 1 (full stride), ``turn`` heading
-    rate (rad/s); ``backwards`` plays the stride in reverse."""
+    rate (rad/s); ``backwards`` plays the stride in reverse; ``side`` +1 / -1 side-steps to the
+    left / right instead of walking forward; ``advance`` scales the distance made per stride (small
+    for turning on the spot)."""
 
     speed: np.ndarray
     run: np.ndarray
     move: np.ndarray
     turn: np.ndarray
     backwards: bool = False
+    side: float = 0.0
+    advance: float = 1.0
 
 
 def _foot_path(phase: np.ndarray, stride: np.ndarray, duty: np.ndarray) -> np.ndarray:
-    """Ankle position ahead of the hip (m) over the stride: in stance it moves back at constant
-    speed (the body walks over a planted foot), in swing a cubic Hermite brings it forward, matching
-    the stance speed at lift-off and touch-down."""
+    """Foot offset from its stride-mean over the stride (``stride`` per stride: metres ahead of the
+    hip, or radians of foot yaw): in stance it moves back at constant speed (the body moves over a
+    planted foot), in swing a cubic Hermite brings it forward, matching the stance speed at
+    lift-off and touch-down."""
     p = np.mod(phase, 1.0)
     stance = p < duty
     u = np.clip((p - duty) / np.maximum(1 - duty, 1e-6), 0.0, 1.0)
     back, ahead, slope = -stride * duty / 2, stride * duty / 2, -stride * (1 - duty)
     swing = ((2 * u**3 - 3 * u**2 + 1) * back + (u**3 - 2 * u**2 + u) * slope
              + (3 * u**2 - 2 * u**3) * ahead + (u**3 - u**2) * slope)
-    return np.where(stance, stride * (duty / 2 - p), swing) + _FOOT_AHEAD_M
+    return np.where(stance, stride * (duty / 2 - p), swing)
 
 
-def _thigh_angle(ahead: np.ndarray, knee: np.ndarray, leg: tuple[float, float]) -> np.ndarray:
+def _rocker(pitch: np.ndarray, leg: Leg) -> np.ndarray:
+    """How far the foot's ground point (heel while toes are up, toe while the heel is up) moves
+    ahead of the ankle as the foot pitches, relative to the flat foot: the ankle path is shifted
+    by it so that the ground point, not the ankle, keeps the stance speed (heel and toe rockers)."""
+    ahead = np.where(pitch < 0, -leg.heel, leg.toe)
+    return -leg.drop * np.sin(pitch) + ahead * (np.cos(pitch) - 1)
+
+
+def _thigh_angle(ahead: np.ndarray, knee: np.ndarray, leg: Leg) -> np.ndarray:
     """Forward thigh angle (rad) that puts the ankle ``ahead`` of the hip for a knee flexion, from
     the sagittal two-link chain: ahead = a sin(t) + b sin(t - knee) = r sin(t - e)."""
-    a, b = leg
+    a, b = leg.thigh, leg.shank
     r = np.hypot(a + b * np.cos(knee), b * np.sin(knee))
     e = np.arctan2(b * np.sin(knee), a + b * np.cos(knee))
     return e + np.arcsin(np.clip(ahead / r, -0.95, 0.95))
 
 
 def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
-         leg: tuple[float, float]) -> Track:
-    """A gait track from a plan; ``base`` is the person's standing pose (22, 3), ``leg`` the thigh
-    and shank lengths (m). Hips are solved so that each ankle follows its foot path."""
+         leg: Leg) -> Track:
+    """A gait track from a plan; ``base`` is the person's standing pose (22, 3). Hips are solved so that each ankle follows its foot path, and twist so
+    that a planted foot keeps its yaw while the body turns."""
     n = plan.speed.size
     g = plan.run
     freq = (1 - g) * (0.78 + 0.25 * plan.speed) + g * (1.3 + 0.2 * plan.speed)  # strides per second
     amp = plan.move * ((1 - g) * (0.55 + 0.55 * plan.speed) + g * (0.75 + 0.35 * plan.speed))
     velocity = plan.move * ((1 - g) * (0.8 + 0.8 * plan.speed) + g * (2.2 + 1.8 * plan.speed))
-    velocity = velocity * (0.7 if plan.backwards else 1.0)
+    velocity = velocity * plan.advance * (0.7 if plan.backwards else 0.45 if plan.side else 1.0)
     duty = (1 - g) * _WALK_DUTY + g * _RUN_DUTY
     step = np.cumsum(freq) / fps
     phase = rng.uniform() + (-step if plan.backwards else step)
     curves = (1 - g)[:, None, None] * _evaluate(_WALK_ROWS, phase) + g[:, None, None] * _evaluate(_RUN_ROWS, phase)
-    angles = base + amp[:, None, None] * curves
+    angles = base + (0.0 * amp if plan.side else amp)[:, None, None] * curves
     # Swing clearance (knee flexion, foot pitch) shrinks less with speed than the stride does.
-    lift = np.sqrt(plan.move) * (0.85 + 0.25 * plan.speed)
+    lift = plan.move**0.3 * (0.85 + 0.25 * plan.speed)
     pelvis = angles[:, J["pelvis"], 0]
     support = np.zeros((n, 2))
     for i, (side, shift) in enumerate((("left", 0.0), ("right", 0.5))):
         knee = base[J[f"{side}_knee"], 0] + lift * curves[:, J[f"{side}_knee"], 0]
-        thigh = _thigh_angle(_foot_path(phase + shift, velocity / freq, duty), knee, leg)
+        path = _foot_path(phase + shift, velocity / freq, duty)
         pitch = lift * ((1 - g) * _WALK_PITCH(phase + shift) + g * _RUN_PITCH(phase + shift))
+        ahead = 0.0 if plan.side else path - _rocker(pitch, leg)
+        thigh = _thigh_angle(_FOOT_AHEAD_M + ahead, knee, leg)
+        hip, ankle = angles[:, J[f"{side}_hip"]], angles[:, J[f"{side}_ankle"]]
         angles[:, J[f"{side}_knee"], 0] = knee
-        angles[:, J[f"{side}_hip"], 0] = -thigh - pelvis
-        angles[:, J[f"{side}_ankle"], 0] = pitch + thigh - knee
+        hip[:, 0] = -thigh - pelvis
+        hip[:, 1] += _foot_path(phase + shift, plan.turn / freq, duty)
+        ankle[:, 0] = (0.0 if plan.side else pitch) + thigh - knee
+        if plan.side:
+            hip[:, 2] += np.arcsin(np.clip(plan.side * path / (leg.thigh + leg.shank), -0.5, 0.5))
+            ankle[:, 2] = -(angles[:, J["pelvis"], 2] + hip[:, 2])
         p = np.mod(phase + shift, 1.0)
         support[:, i] = (p < duty + 0.03) | (p > 0.97) | (plan.move < 0.05)
     airborne = (np.mod(phase, 0.5) > duty) & (duty < 0.5) & (amp > 0.6)
     yaw = yaw0 + np.cumsum(plan.turn) / fps
     return Track(angles, yaw, airborne, np.full(n, np.nan), support)
-
-
-def sidestep(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator) -> Track:
-    """Side-steps to the left or right at 0.6 .. 1 cycles per second."""
-    freq = rng.uniform(0.6, 1.0) * (1 + smooth_noise(rng, n, fps, (), 2.0, 0.05))
-    phase = rng.uniform() + np.cumsum(freq) / fps
-    move = ease(np.arange(n) / fps / 0.6) * rng.uniform(0.7, 1.2)
-    curves = _evaluate(_SIDE_ROWS, phase) * move[:, None, None]
-    if rng.uniform() < 0.5:
-        curves = mirror_pose(curves)
-    return Track.grounded(flatten_feet(base + curves), yaw0)
 
 
 def locomotion_plan(kind: str, n: int, fps: float, rng: np.random.Generator) -> GaitPlan:
@@ -192,13 +197,16 @@ def locomotion_plan(kind: str, n: int, fps: float, rng: np.random.Generator) -> 
         "run": (rng.uniform(0.4, 1.0), 1.0, 0.0),
         "backwards": (rng.uniform(0.0, 0.4), 0.0, 0.0),
         "turn": (rng.uniform(0.2, 0.6), 0.0, np.radians(rng.uniform(20, 60)) * rng.choice([-1, 1])),
-        "turn_in_place": (0.0, 0.0, np.radians(rng.uniform(45, 90)) * rng.choice([-1, 1])),
+        "turn_in_place": (0.0, 0.0, np.radians(rng.uniform(30, 60)) * rng.choice([-1, 1])),
+        "sidestep": (rng.uniform(0.0, 1.0), 0.0, 0.0),
     }[kind]
     speed = np.clip(speed0 + smooth_noise(rng, n, fps, (), 1.5, 0.06), 0.0, 1.0)
     move = ease(t / rng.uniform(0.6, 1.2)) if rng.uniform() < 0.6 else np.ones(n)
     if rng.uniform() < 0.3:
         move = move * ease((t[-1] - t) / 0.8)
     if kind == "turn_in_place":
-        move = move * 0.35
+        move = move * 0.5
     turn_rate = turn * np.ones(n) * np.minimum(move / max(move.max(), 1e-9), 1.0)
-    return GaitPlan(speed, np.full(n, run0), move, turn_rate, backwards=(kind == "backwards"))
+    side = float(rng.choice([-1.0, 1.0])) if kind == "sidestep" else 0.0
+    return GaitPlan(speed, np.full(n, run0), move, turn_rate, backwards=(kind == "backwards"), side=side,
+                    advance=0.1 if kind == "turn_in_place" else 1.0)

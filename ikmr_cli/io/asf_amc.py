@@ -143,23 +143,20 @@ def parse_asf(path: str | Path) -> AsfSkeleton:
 
 
 def parse_amc(path: Path, skeleton: AsfSkeleton) -> tuple[dict[str, np.ndarray], bool]:
-    """Per bone named in the AMC, its values (T, dof); and whether angles are in degrees."""
+    """Per bone named in the AMC, its values (T, dof); and whether angles are in degrees.
+
+    Frame 1 fixes the layout (bone lines and value counts); every frame must repeat it, which lets the
+    whole body be split once and read as one (T, tokens) array.
+    """
     try:
         lines = path.read_text(errors="strict").splitlines()
     except (OSError, UnicodeDecodeError) as err:
         raise MotionReadError(f"{path}: cannot read as AMC text: {getattr(err, 'strerror', None) or err}") from err
-    header = [ln.strip().upper() for ln in lines if ln.startswith(":")]
+    start = next((i for i, ln in enumerate(lines) if ln.strip().isdigit()), len(lines))
+    header = [ln.strip().upper() for ln in lines[:start]]
     degrees = ":RADIANS" not in header and (":DEGREES" in header or skeleton.degrees)
-    body = [ln.split() for ln in lines if ln.strip() and not ln.startswith((":", "#"))]
-    marks = np.flatnonzero([len(w) == 1 and w[0].isdigit() for w in body])
-    if marks.size < 2 or marks[0] != 0:
-        raise MotionReadError(f"{path}: not an AMC motion (needs at least 2 numbered frames)")
-    per = int(marks[1])
-    if not np.array_equal(marks, np.arange(marks.size) * per) or len(body) != marks.size * per:
-        bad = int(np.flatnonzero(np.diff(marks) != per)[0]) + 1 if np.any(np.diff(marks) != per) else marks.size - 1
-        raise MotionReadError(f"{path}: frame {body[marks[bad]][0]} does not list the same bones as frame 1")
-    first = body[1:per]
-    names = [w[0] for w in first]
+    stop = next((i for i in range(start + 1, len(lines)) if lines[i].strip().isdigit()), len(lines))
+    first = [ln.split() for ln in lines[start + 1:stop] if ln.strip()]
     known = {b.name: b for b in skeleton.bones}
     for w in first:
         if w[0] not in known:
@@ -168,15 +165,19 @@ def parse_amc(path: Path, skeleton: AsfSkeleton) -> tuple[dict[str, np.ndarray],
             raise MotionReadError(f"{path}: bone '{w[0]}' has {len(w) - 1} values, the ASF gives it "
                                   f"{len(known[w[0]].dof)} dof")
     widths = np.cumsum([1] + [len(w) for w in first])
-    tokens = np.array([t for w in body for t in w], dtype=object)
-    if tokens.size != marks.size * widths[-1]:
-        raise MotionReadError(f"{path}: frames hold different numbers of values than frame 1")
-    tokens = tokens.reshape(marks.size, -1)
-    name_cols = widths[:-1]
-    if not (tokens[:, name_cols] == np.array(names, dtype=object)).all():
-        raise MotionReadError(f"{path}: frames do not list the bones in the same order as frame 1")
+    tokens = np.array("\n".join(lines[start:]).split())
+    frames = tokens.size // widths[-1]
+    if not first or -(-tokens.size // widths[-1]) < 2:
+        raise MotionReadError(f"{path}: not an AMC motion (needs at least 2 numbered frames)")
+    layout = tokens[:frames * widths[-1]].reshape(frames, -1)
+    names = np.array([w[0] for w in first])
+    ok = (layout[:, widths[:-1]] == names).all(axis=1) & np.char.isdigit(layout[:, 0])
+    if not ok.all() or tokens.size != frames * widths[-1]:
+        bad = int(np.argmin(ok)) if not ok.all() else frames
+        raise MotionReadError(f"{path}: frame {bad + 1} does not list the same bones and values as frame 1")
     try:
-        values = {n: tokens[:, s + 1:e].astype(np.float64) for n, s, e in zip(names, name_cols, widths[1:], strict=True)}
+        values = {str(n): layout[:, s + 1:e].astype(np.float64) for n, s, e in zip(names, widths[:-1], widths[1:],
+                                                                                  strict=True)}
     except ValueError as err:
         raise MotionReadError(f"{path}: motion data holds a non-number") from err
     if not all(np.isfinite(v).all() for v in values.values()):

@@ -21,8 +21,10 @@ def plot_report(motion: RobotMotion, report: CheckReport, spec: G1Spec, out: str
     out = Path(out)
     t = np.arange(motion.num_frames) / motion.fps
     rows = -(-len(spec.joint_names) // COLS)
-    fig = Figure(figsize=(3.0 * COLS, 2.0 * rows + 3.5), layout="constrained")
-    grid = fig.add_gridspec(rows + 2, COLS)
+    fig = Figure(figsize=(3.0 * COLS, 2.0 * rows + 3.5))
+    grid = fig.add_gridspec(
+        rows + 2, COLS, hspace=0.6, wspace=0.25, left=0.08, right=0.97, top=0.95, bottom=0.05
+    )
     for j, name in enumerate(spec.joint_names):
         ax = fig.add_subplot(grid[j // COLS, j % COLS])
         q = motion.dof_pos[:, j]

@@ -218,8 +218,11 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
     fps = float(card["window"]["fps"])
     packer = WindowPacker(batch=opts.batch, spec=spec)
     clips: dict[Path, _Clip] = {}
-    with ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-read") as readers, \
-            ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-write") as writers:
+    # Per-clip work is small: one torch thread each (OpenMP thread counts are per thread), so that
+    # the model's batches keep the intra-op threads and small ops do not spin against each other.
+    single = {"initializer": torch.set_num_threads, "initargs": (1,)}
+    with ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-read", **single) as readers, \
+            ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-write", **single) as writers:
         backlog = _Bounded(2 * opts.workers)
         ahead: deque[tuple[Job, Future]] = deque()
         todo = iter(jobs)

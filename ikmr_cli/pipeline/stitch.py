@@ -10,7 +10,6 @@ the seam metric compares blending against.
 from __future__ import annotations
 
 import numpy as np
-import torch
 
 from ikmr_cli.pipeline.windows import WindowSpec, window_starts
 
@@ -28,20 +27,35 @@ def window_weights(n_windows: int, spec: WindowSpec, *, blend: bool = True) -> n
 
 
 def stitch(windows: np.ndarray, n_frames: int, spec: WindowSpec, *, blend: bool = True) -> np.ndarray:
-    """Blend windows (W, length, ...) cut by ``cut_windows`` back into one clip (n_frames, ...)."""
+    """Blend windows (W, length, ...) cut by ``cut_windows`` back into one clip (n_frames, ...).
+
+    Windows ``m`` apart (``m * stride >= length``) do not overlap, so each of the ``m`` interleaved sets
+    is laid end to end (zero-padded to ``m * stride`` frames) and added in one slice: ``m`` vectorised
+    adds per clip, no per-window loop.
+    """
     n_win, length = windows.shape[:2]
     if length != spec.length:
         raise ValueError(f"windows have length {length}, the spec says {spec.length}")
-    starts = window_starts(n_frames, spec)
-    if starts.shape[0] != n_win:
-        raise ValueError(f"{n_win} windows cannot make a clip of {n_frames} frames ({starts.shape[0]} needed)")
+    need = window_starts(n_frames, spec).shape[0]
+    if need != n_win:
+        raise ValueError(f"{n_win} windows cannot make a clip of {n_frames} frames ({need} needed)")
     w = window_weights(n_win, spec, blend=blend)
-    idx = (starts[:, None] + np.arange(length)[None, :]).ravel()
-    keep = idx < n_frames  # the padding of the last window is dropped
-    wk = w.ravel()[keep]
-    flat = torch.from_numpy(windows.reshape(n_win * length, -1)[keep] * wk[:, None])
-    acc = torch.zeros((n_frames, flat.shape[1]), dtype=torch.float64)
-    acc.index_add_(0, torch.from_numpy(idx[keep]), flat)  # torch: ~10x faster than np.add.at
-    norm = np.bincount(idx[keep], weights=wk, minlength=n_frames)
-    out = acc.numpy() / norm[:, None]
+    flat = windows.reshape(n_win, length, -1)
+    stride = spec.stride
+    sets = -(-length // stride)
+    period = sets * stride
+    total = (n_win + sets) * stride + period
+    acc = np.zeros((total, flat.shape[2]))
+    norm = np.zeros(total)
+    for r in range(min(sets, n_win)):
+        part, wr = flat[r::sets], w[r::sets]
+        k = part.shape[0]
+        pad = np.zeros((k, period, flat.shape[2]))
+        pad[:, :length] = part * wr[..., None]
+        padw = np.zeros((k, period))
+        padw[:, :length] = wr
+        start = r * stride
+        acc[start : start + k * period] += pad.reshape(k * period, -1)
+        norm[start : start + k * period] += padw.ravel()
+    out = acc[:n_frames] / norm[:n_frames, None]
     return out.astype(windows.dtype, copy=False).reshape(n_frames, *windows.shape[2:])

@@ -99,11 +99,11 @@ class BodyPoint:
 
 @dataclass(frozen=True)
 class SolePoints:
-    """The foot's collision capsules as segment end points plus radii: the lowest point of a capsule is
-    its lowest end point minus its radius, so these describe the sole exactly."""
+    """A foot's collision shapes as points plus radii: the lowest point of a capsule is its lowest end
+    point minus its radius (a sphere: its centre minus its radius), so these describe the sole exactly."""
 
     body: str
-    points: np.ndarray  # (K, 3) capsule end points in the body frame
+    points: np.ndarray  # (K, 3) capsule end points / sphere centres in the body frame
     radius: np.ndarray  # (K,)
 
 
@@ -124,6 +124,10 @@ class G1Spec:
 
     @property
     def palms(self) -> dict[str, BodyPoint]:
+        """The palm centres ("left"/"right"); the project's MJCF has them, other G1 MJCFs may not."""
+        missing = [name for name in PALM_SITES.values() if name not in self.sites]
+        if missing:
+            raise ValueError(f"{self.xml}: G1 MJCF has no site {', '.join(missing)}")
         return {side: self.sites[name] for side, name in PALM_SITES.items()}
 
 
@@ -159,9 +163,6 @@ def spec_from_model(model: mujoco.MjModel, xml: Path) -> G1Spec:
         model.site(s).name: BodyPoint(model.body(model.site_bodyid[s]).name, model.site_pos[s].copy())
         for s in range(model.nsite)
     }
-    for name in PALM_SITES.values():
-        if name not in sites:
-            raise ValueError(f"{xml}: G1 MJCF has no site {name!r}")
     return G1Spec(
         xml=xml,
         joint_names=DOF_ORDER,
@@ -200,21 +201,22 @@ def _effort_limit(model: mujoco.MjModel, jid: int, xml: Path) -> float:
 
 
 def _sole_points(model: mujoco.MjModel, body: str, xml: Path) -> SolePoints:
-    """End points and radii of the colliding capsules on a foot body, in the body frame."""
+    """The colliding capsules and spheres of a foot body (the G1 MJCFs use one or the other) as
+    capsule end points / sphere centres plus radii, in the body frame."""
     bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-    geoms = [
-        g
-        for g in np.flatnonzero(model.geom_bodyid == bid)
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
-        and (model.geom_contype[g] or model.geom_conaffinity[g])
-    ]
-    if not geoms:
-        raise ValueError(f"{xml}: foot body {body!r} has no collision capsules")
     points, radius = [], []
-    for g in geoms:
-        half = Rotation.from_quat(model.geom_quat[g], scalar_first=True).apply(
-            [0.0, 0.0, model.geom_size[g, 1]]
-        )
-        points += [model.geom_pos[g] + half, model.geom_pos[g] - half]
-        radius += [model.geom_size[g, 0]] * 2
+    for g in np.flatnonzero(model.geom_bodyid == bid):
+        if not (model.geom_contype[g] or model.geom_conaffinity[g]):
+            continue
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            half = Rotation.from_quat(model.geom_quat[g], scalar_first=True).apply(
+                [0.0, 0.0, model.geom_size[g, 1]]
+            )
+            points += [model.geom_pos[g] + half, model.geom_pos[g] - half]
+            radius += [model.geom_size[g, 0]] * 2
+        elif model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE:
+            points.append(model.geom_pos[g])
+            radius.append(model.geom_size[g, 0])
+    if not points:
+        raise ValueError(f"{xml}: foot body {body!r} has no collision capsules or spheres")
     return SolePoints(body, np.array(points), np.array(radius))

@@ -72,7 +72,7 @@ class IKConfig:
     tol: float = 1e-4
     posture_cost: float = 1e-2
     damping: float = 1e-3
-    arm_clearance: float = 0.01  # m kept between arm and torso/pelvis/thigh capsules
+    arm_clearance: float = 0.03  # m kept between arm and torso/pelvis/thigh capsules
     collisions: bool = True
     solver: str = "daqp"
 

@@ -70,21 +70,27 @@ def _motion(frames: int = 6, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_bvh(path: Path, names: dict[str, str | None], *, unit_m: float = 1.0, z_up: bool = False,
-              orders: str | list[str] = "ZYX", seed: int = 0, six_channels: bool = False) -> Path:
+              orders: str | list[str] = "ZYX", seed: int = 0, six_channels: bool = False,
+              rest_turn: np.ndarray | None = None) -> Path:
     """A BVH of the small human with the rig's names: joints the rig lacks are merged into their child
-    (and hold no rotation), lengths in ``unit_m`` metres, y-up or z-up, any rotation channel order."""
+    (and hold no rotation), lengths in ``unit_m`` metres, y-up or z-up, any rotation channel order.
+    ``rest_turn`` Q turns the rest skeleton (offsets Q o) and the rotations with it (root L Q^T, the
+    others Q L Q^T), so the posed motion stays the same while the rest pose is not upright."""
     local, path_m = _motion(seed=seed)
     frame = Y_TO_Z if z_up else np.eye(3)
+    turn = np.eye(3) if rest_turn is None else rest_turn
+    local[:, 0] = local[:, 0] @ turn.T
+    local[:, 1:] = turn @ local[:, 1:] @ turn.T
     present = [k for k, (j, _, _) in enumerate(HUMAN) if names[j] is not None]
     index = {j: k for k, (j, _, _) in enumerate(HUMAN)}
     local[:, [k for k in range(len(HUMAN)) if k not in present]] = np.eye(3)
     children: dict[str | None, list[int]] = {}
     offsets = {}
-    for k, (j, parent, off) in enumerate(HUMAN):
+    for k, (_, parent, off) in enumerate(HUMAN):
         while parent is not None and names[parent] is None:  # merged into the grandparent
             off = np.add(off, HUMAN[index[parent]][2])
             parent = HUMAN[index[parent]][1]
-        offsets[k] = frame @ np.asarray(off, dtype=float) / unit_m
+        offsets[k] = frame @ turn @ np.asarray(off, dtype=float) / unit_m
         if k in present:
             children.setdefault(parent, []).append(k)
     order_of = {k: orders if isinstance(orders, str) else orders[n % len(orders)] for n, k in enumerate(present)}
@@ -102,7 +108,7 @@ def write_bvh(path: Path, names: dict[str, str | None], *, unit_m: float = 1.0, 
         for c in children.get(j, []):
             emit(c, depth + 1)
         if j in ENDS:
-            end = frame @ np.asarray(ENDS[j], dtype=float) / unit_m
+            end = frame @ turn @ np.asarray(ENDS[j], dtype=float) / unit_m
             lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {' '.join(map(str, end))}", f"{pad}  }}"])
         lines.append(f"{pad}}}")
 
@@ -169,6 +175,14 @@ def test_z_up_and_any_channel_order_give_the_same_motion(tmp_path: Path) -> None
     ref = read_bvh(write_bvh(tmp_path / "ref.bvh", RIGS["mixamo"]))
     other = read_bvh(write_bvh(tmp_path / "z.bvh", RIGS["mixamo"], z_up=True, orders=["XYZ", "YZX", "ZXY", "XZY"],
                                six_channels=True))
+    np.testing.assert_allclose(_positions(other), _positions(ref), atol=1e-6)
+    np.testing.assert_allclose(np.abs(np.sum(other.quats * ref.quats, -1)), 1.0, atol=1e-6)
+
+
+def test_a_rest_pose_that_is_not_upright_gives_the_same_motion(tmp_path: Path) -> None:
+    ref = read_bvh(write_bvh(tmp_path / "ref.bvh", RIGS["lafan1"], unit_m=0.01))
+    lying = Rotation.from_euler("x", 80, degrees=True).as_matrix()  # about the hips' left axis
+    other = read_bvh(write_bvh(tmp_path / "lying.bvh", RIGS["lafan1"], unit_m=0.01, rest_turn=lying))
     np.testing.assert_allclose(_positions(other), _positions(ref), atol=1e-6)
     np.testing.assert_allclose(np.abs(np.sum(other.quats * ref.quats, -1)), 1.0, atol=1e-6)
 

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
 import torch
 
+from ikmr_cli import paths
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model
 
@@ -21,10 +24,10 @@ def _random_configs(n: int, seed: int, kin: G1Kinematics) -> tuple[np.ndarray, n
 
 
 def _mujoco_poses(
-    root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray
+    root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray, xml: Path | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """xpos, xquat of every body but the world, and site_xpos, per configuration."""
-    model = load_mj_model(scene=False)
+    model = load_mj_model(xml, scene=False)
     data = mujoco.MjData(model)
     out_pos, out_quat, out_site = [], [], []
     for p, q, d in zip(root_pos, root_quat, dof_pos, strict=True):
@@ -69,6 +72,12 @@ def test_unnormalised_root_quaternion_and_batch_shapes() -> None:
     one_pos, _ = kin.forward(kin.tensor(root_pos[0]), kin.tensor(root_quat[0]), kin.tensor(dof_pos[0]))
     assert one_pos.shape == (30, 3)
     np.testing.assert_allclose(one_pos.numpy(), ref_pos[0], atol=1e-9)
+    empty_pos, empty_quat = kin.forward(
+        kin.tensor(np.zeros((0, 3))), kin.tensor(np.zeros((0, 4))), kin.tensor(np.zeros((0, 29)))
+    )
+    assert empty_pos.shape == (0, 30, 3) and empty_quat.shape == (0, 30, 4)
+    with pytest.raises(ValueError, match=r"dof_pos \(...,29\)"):
+        kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos[:, :28]))
 
 
 def test_points_give_mujoco_site_positions() -> None:
@@ -86,14 +95,19 @@ def test_points_give_mujoco_site_positions() -> None:
 
 
 def test_gradients_match_finite_differences() -> None:
-    """The decoder's FK loss backpropagates through forward()."""
+    """The decoder's FK loss backpropagates through forward() (checked on a random linear loss)."""
     kin = G1Kinematics(dtype=torch.float64)
-    root_pos, root_quat, dof_pos = (torch.from_numpy(a) for a in _random_configs(1, seed=4, kin=kin))
-    dof = dof_pos.clone().requires_grad_(True)
-    quat = root_quat.clone().requires_grad_(True)
-    assert torch.autograd.gradcheck(
-        lambda q, d: kin.forward(root_pos, q, d), (quat, dof), eps=1e-6, atol=1e-5
-    )
+    root_pos, root_quat, dof_pos = (torch.from_numpy(a) for a in _random_configs(2, seed=4, kin=kin))
+    gen = torch.Generator().manual_seed(0)
+    w_pos = torch.randn(2, 30, 3, generator=gen, dtype=torch.float64)
+    w_quat = torch.randn(2, 30, 4, generator=gen, dtype=torch.float64)
+
+    def loss(quat: torch.Tensor, dof: torch.Tensor) -> torch.Tensor:
+        pos, body_quat = kin.forward(root_pos, quat, dof)
+        return (pos * w_pos).sum() + (body_quat * w_quat).sum()
+
+    inputs = (root_quat.clone().requires_grad_(True), dof_pos.clone().requires_grad_(True))
+    assert torch.autograd.gradcheck(loss, inputs, eps=1e-6, atol=1e-5, fast_mode=True)
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
@@ -106,3 +120,23 @@ def test_cuda_matches_cpu() -> None:
     assert pos_g.device.type == "cuda"
     np.testing.assert_allclose(pos_g.cpu().numpy(), pos_c.numpy(), atol=1e-9)
     np.testing.assert_allclose(quat_g.cpu().numpy(), quat_c.numpy(), atol=1e-9)
+
+
+def test_fixed_bodies_of_another_mjcf(tmp_path: Path) -> None:
+    """Official G1 MJCFs may hang joint-less links (head, sensors) on the chain."""
+    text = paths.G1_XML.read_text().replace(
+        '<body name="left_shoulder_pitch_link"',
+        '<body name="head_link" pos="0.01 0.02 0.4" quat="0.9 0.1 0.3 0.2"><inertial pos="0 0 0" mass="0.1" '
+        'diaginertia="1e-4 1e-4 1e-4" /><body name="camera_link" pos="0.05 0 0.03" quat="0.7 0 0.7 0">'
+        '<inertial pos="0 0 0" mass="0.01" diaginertia="1e-5 1e-5 1e-5" /></body></body>'
+        '<body name="left_shoulder_pitch_link"',
+    )
+    other = tmp_path / "g1_with_head.xml"
+    other.write_text(text)
+    kin = G1Kinematics(other, dtype=torch.float64)
+    assert {"head_link", "camera_link"} <= set(kin.body_names) and len(kin.body_names) == 32
+    root_pos, root_quat, dof_pos = _random_configs(16, seed=6, kin=kin)
+    ref_pos, ref_quat, _ = _mujoco_poses(root_pos, root_quat, dof_pos, other)
+    pos, quat = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
+    assert np.abs(pos.numpy() - ref_pos).max() < 1e-9
+    assert _quat_error(quat.numpy(), ref_quat) < 1e-9

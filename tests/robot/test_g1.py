@@ -123,3 +123,21 @@ def test_bad_xml_names_the_file(tmp_path: Path) -> None:
     no_arm.write_text(paths.G1_XML.read_text().replace('"left_elbow_joint"', '"left_elbow"'))
     with pytest.raises(ValueError, match="no_arm.xml.*left_elbow_joint"):
         load_spec(no_arm)
+
+
+def test_sphere_feet_and_missing_palms(tmp_path: Path) -> None:
+    """Unitree's own G1 MJCF has sphere feet and no palm sites; the spec still loads."""
+    text = re.sub(
+        r'(name="\w+_foot\d_collision") type="capsule" size="([\d.]+) [\d.]+"',
+        r'\1 type="sphere" size="\2"',
+        paths.G1_XML.read_text(),
+    )
+    text = re.sub(r'<site name="\w+_palm"[^/]*/>', "", text)
+    other = tmp_path / "unitree_like.xml"
+    other.write_text(text)
+    spec = load_spec(other)
+    for side, sole in spec.soles.items():
+        assert len(sole.points) == 7, side
+        np.testing.assert_allclose(sole.radius, 0.01)
+    with pytest.raises(ValueError, match="unitree_like.xml.*left_palm"):
+        _ = spec.palms

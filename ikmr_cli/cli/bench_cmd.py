@@ -1,0 +1,49 @@
+"""``ikmr bench``: model-only, end-to-end and IK-baseline throughput on this machine, with the ratios."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from ikmr_cli import paths
+from ikmr_cli.cli.app import app
+from ikmr_cli.pipeline.bench import BenchOptions, run_bench
+
+
+def _table(r: dict) -> str:
+    rows = [
+        ("model only", f"{r['model_fps']:,.0f} frames/s (batch {r['batch']} x {r['window']}; "
+                       f"{r['model_fps_effective']:,.0f} new frames/s after overlap)"),
+        ("end to end", f"{r['end_to_end_fps']:,.0f} frames/s ({r['end_to_end_files']} files, "
+                       f"{r['end_to_end_frames']} frames, {r['source_minutes']:.1f} min of motion)"),
+        ("IK baseline", f"{r['ik_fps']:,.0f} frames/s ({r['ik_note']})"),
+        ("ratio", f"end to end {r['ratio_end_to_end']:.1f}x IK, model only {r['ratio_model']:.1f}x IK"),
+        ("seam jerk", f"{r['seam_jerk_ratio']:.3f} blended (overlap {r['overlap']}), "
+                      f"{r['seam_jerk_ratio_no_blend']:.3f} hard cut ({r['seam_clips']} clips)"),
+        ("peak RSS", f"{r['peak_rss_mb']:,.0f} MB (end to end {r['end_to_end_peak_rss_mb']:,.0f} MB)"),
+        ("device", f"{r['device']} {r['dtype']}, {r['cpu_threads']} torch threads, {r['cpus']} CPUs"),
+    ]
+    return "\n".join(f"{k:<12}{v}" for k, v in rows)
+
+
+@app.command()
+def bench(
+    batch: int = typer.Option(4096, "--batch", help="Windows per model call."),
+    window: int = typer.Option(64, "--window", help="Window length (frames at the model rate)."),
+    device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
+    dtype: str = typer.Option("float32", "--dtype", help="float32 or bfloat16."),
+    clips: int = typer.Option(44, "--clips", help="Generated clips (44 ~ the bundled dataset, 440 ~ 10x)."),
+    checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint."),
+    workers: int = typer.Option(2, "--workers", help="Reader/writer threads of the converter."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Throughput of the model, of `ikmr convert`, and of the IK baseline, measured in the same run."""
+    try:
+        result = run_bench(BenchOptions(batch=batch, window=window, device=device, dtype=dtype, clips=clips,
+                                        checkpoint=checkpoint, workers=workers))
+    except (ValueError, FileNotFoundError) as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(2) from err
+    typer.echo(json.dumps(result) if as_json else _table(result))

@@ -1,0 +1,108 @@
+"""``ikmr convert`` as a user runs it: exit codes, and a SIGKILL mid-run followed by a rerun."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ikmr_cli.cli import app
+from ikmr_cli.model.checkpoint import save_checkpoint
+from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
+from ikmr_cli.pipeline.manifest import MANIFEST_NAME
+
+CLIPS = ("amp_humanoid_run_poses.npz", "cmu_09_06_poses.npz", "amp_humanoid_walk_poses.npz",
+         "cmu_02_02_poses.npz", "cmu_02_01_walk_poses.npz")
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "rand.safetensors", IKMR(), window=64, overlap=16)
+
+
+def _src(motions_dir: Path, root: Path, names: tuple[str, ...] = CLIPS) -> Path:
+    for i, name in enumerate(names):
+        link = root / f"S{i % 2}" / name  # two subject folders: the output must mirror them
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to(motions_dir / "amass_like" / name)
+    return root
+
+
+def _records(out: Path) -> list[dict]:
+    path = out / MANIFEST_NAME
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.endswith("}")]
+
+
+def test_exit_codes_and_failure_names(motions_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    src = _src(motions_dir, tmp_path / "src", CLIPS[:2])
+    runner = CliRunner()
+    args = ["convert", str(src), str(tmp_path / "out"), "--checkpoint", str(checkpoint), "--no-progress"]
+    ok = runner.invoke(app, args)
+    assert ok.exit_code == 0, ok.output
+    assert "files ok" in ok.output and "frames/s" in ok.output
+    (src / "S0" / "broken_poses.npz").write_bytes(b"\x00" * 10)
+    bad = runner.invoke(app, args)
+    assert bad.exit_code == 1
+    assert "broken_poses.npz" in bad.output and "files skipped" in bad.output
+    refused = runner.invoke(app, [*args, "--format", "npz,fbx"])
+    assert refused.exit_code == 2 and "fbx" in refused.output
+
+
+def _convert_cmd(src: Path, out: Path, checkpoint: Path) -> list[str]:
+    return [sys.executable, "-c", "from ikmr_cli.cli import main; main()", "convert", str(src), str(out),
+            "--checkpoint", str(checkpoint), "--batch", "1", "--workers", "1", "--no-progress",
+            "--format", "npz,beyondmimic"]
+
+
+def _outputs(out: Path) -> dict[str, dict[str, np.ndarray]]:
+    files = {}
+    for p in sorted(out.rglob("*.npz")):
+        with np.load(p, allow_pickle=False) as z:
+            files[str(p.relative_to(out))] = {k: z[k] for k in z.files}
+    return files
+
+
+def test_sigkill_then_rerun_finishes_every_clip_once(motions_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    src, out = _src(motions_dir, tmp_path / "src"), tmp_path / "out"
+    proc = subprocess.Popen(_convert_cmd(src, out, checkpoint), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 240
+    while not _records(out) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    done_before = {r["source"] for r in _records(out)}
+    assert 1 <= len(done_before) < len(CLIPS)  # killed mid-run
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and not p.name.startswith(".")
+              and p.name != MANIFEST_NAME}
+
+    rerun = subprocess.run(_convert_cmd(src, out, checkpoint), capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    records = _records(out)
+    assert sorted(r["source"] for r in records) == sorted(f"S{i % 2}/{n}" for i, n in enumerate(CLIPS))
+    assert all(r["status"] == "ok" for r in records)
+    assert not [p for p in out.rglob("*") if p.name.startswith(".")]  # no temporary or partial files
+    for p, ns in stamps.items():  # finished files were not redone
+        if str(p.relative_to(out)).replace(".beyondmimic", "") in done_before:
+            assert p.stat().st_mtime_ns == ns
+
+    clean = tmp_path / "clean"  # the same options in this process, uninterrupted
+    opts = ConvertOptions(checkpoint=checkpoint, batch=1, workers=1, progress=False, formats=("npz", "beyondmimic"))
+    assert convert_dataset(src, clean, opts, echo=lambda _: None).ok == len(CLIPS)
+    a, b = _outputs(out), _outputs(clean)
+    assert sorted(a) == sorted(b) and len(a) == 2 * len(CLIPS)
+    for name in a:
+        assert sorted(a[name]) == sorted(b[name])
+        for key in a[name]:
+            assert np.array_equal(a[name][key], b[name][key]), (name, key)

@@ -1,0 +1,102 @@
+"""The streaming converter on real clips: every format, mirrored tree, resumption, broken files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from ikmr_cli.io.native import read_native
+from ikmr_cli.model.checkpoint import save_checkpoint
+from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
+from ikmr_cli.pipeline.manifest import MANIFEST_NAME
+from ikmr_cli.pipeline.outputs import FORMATS, output_paths
+
+CLIPS = ("amass_like/amp_humanoid_run_poses.npz", "amass_like/cmu_09_06_poses.npz",
+         "amass_like/cmu_02_02_poses.npz")  # 41, 35 and 75 frames at 30 fps: two shorter than a window
+BVH = "cmu_bvh/cmu_02_01_walk.bvh"
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A randomly initialised model saved through the checkpoint API (the pipeline does not care)."""
+    return save_checkpoint(tmp_path_factory.mktemp("ckpt") / "rand.safetensors", IKMR(), window=64, overlap=16)
+
+
+def _tree(motions_dir: Path, root: Path, names: tuple[str, ...]) -> Path:
+    """A dataset tree of links to real clips (nothing copied): root/<folder>/<file>."""
+    for name in names:
+        link = root / name
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to(motions_dir / name)
+    return root
+
+
+def test_every_format_mirrored_and_rerun_skips(motions_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    src = _tree(motions_dir, tmp_path / "src", (*CLIPS[:2], BVH))
+    out = tmp_path / "out"
+    opts = ConvertOptions(checkpoint=checkpoint, formats=FORMATS, progress=False, batch=8)
+    summary = convert_dataset(src, out, opts, echo=lambda _: None)
+    assert (summary.ok, summary.failed, summary.skipped) == (3, 0, 0)
+    for name in (*CLIPS[:2], BVH):
+        paths = {fmt: out / p for fmt, p in output_paths(Path(name), FORMATS).items()}
+        assert all(p.is_file() for p in paths.values()), paths
+        motion, prov = read_native(paths["npz"])
+        assert prov["checkpoint_sha256"] and motion.fps == 30.0
+        with np.load(paths["beyondmimic"], allow_pickle=False) as bm:
+            assert sorted(bm.files) == sorted(["fps", "joint_pos", "joint_vel", "body_pos_w", "body_quat_w",
+                                               "body_lin_vel_w", "body_ang_vel_w"])
+            t50 = bm["joint_pos"].shape[0]
+            assert bm["fps"].tolist() == [50] and bm["body_quat_w"].shape == (t50, 30, 4)
+            assert abs(t50 - 1 - (motion.num_frames - 1) * 50 / 30) < 1
+        with open(paths["mcap"], "rb") as fh:
+            stats = make_reader(fh).get_summary().statistics
+        assert stats.message_count == 2 * motion.num_frames
+        assert np.loadtxt(paths["csv"], delimiter=",").reshape(-1, 36).shape[0] == motion.num_frames
+    records = [json.loads(line) for line in (out / MANIFEST_NAME).read_text().splitlines()]
+    assert sorted(r["source"] for r in records) == sorted((*CLIPS[:2], BVH))
+    assert all(r["status"] == "ok" and r["frames"] > 0 and len(r["outputs"]) == len(FORMATS) for r in records)
+    stamp = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and p.name != MANIFEST_NAME}
+
+    again = convert_dataset(src, out, opts, echo=lambda _: None)
+    assert (again.ok, again.failed, again.skipped) == (0, 0, 3)
+    assert stamp == {p: p.stat().st_mtime_ns for p in stamp}
+    changed = convert_dataset(src, out, ConvertOptions(checkpoint=checkpoint, formats=("npz",), progress=False),
+                              echo=lambda _: None)
+    assert changed.ok == 3  # other options: redone
+
+
+def test_broken_files_are_named_and_the_rest_convert(motions_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    src = _tree(motions_dir, tmp_path / "src", CLIPS[:2])
+    (src / "amass_like" / "garbage_poses.npz").write_bytes(b"not a zip at all")
+    np.savez(src / "amass_like" / "nokeys_poses.npz", foo=np.zeros(3))
+    summary = convert_dataset(src, tmp_path / "out", ConvertOptions(checkpoint=checkpoint, progress=False),
+                              echo=lambda _: None)
+    assert (summary.ok, summary.failed) == (2, 2)
+    errors = {r.source: r.error for r in summary.records if r.status == "failed"}
+    assert set(errors) == {"amass_like/garbage_poses.npz", "amass_like/nokeys_poses.npz"}
+    assert all(str(src / s) in e and "\n" not in e for s, e in errors.items())
+    assert not list((tmp_path / "out").rglob("garbage*")) and not list((tmp_path / "out").rglob(".*.tmp"))
+
+
+def test_short_clip_and_batch_size_do_not_change_the_result(motions_dir: Path, checkpoint: Path,
+                                                            tmp_path: Path) -> None:
+    src = _tree(motions_dir, tmp_path / "src", CLIPS)
+    outs = []
+    for batch in (1, 5):
+        out = tmp_path / f"out{batch}"
+        s = convert_dataset(src, out, ConvertOptions(checkpoint=checkpoint, progress=False, batch=batch),
+                            echo=lambda _: None)
+        assert s.ok == 3
+        outs.append(out)
+    short, _ = read_native(outs[0] / "amass_like" / "amp_humanoid_run_poses.npz")
+    assert short.num_frames == 41  # shorter than one window
+    for name in CLIPS:
+        a, _ = read_native(outs[0] / output_paths(Path(name), ("npz",))["npz"])
+        b, _ = read_native(outs[1] / output_paths(Path(name), ("npz",))["npz"])
+        np.testing.assert_allclose(a.dof_pos, b.dof_pos, atol=1e-5)
+        np.testing.assert_allclose(a.root_pos, b.root_pos, atol=1e-5)

@@ -1,0 +1,56 @@
+"""Keypoint scaling: segment ratios from the two rest skeletons, root by leg length, sides kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ikmr_cli.human.skeleton import rest_offsets
+from ikmr_cli.robot.g1 import load_mj_model
+from ikmr_cli.teacher.scaling import (
+    KEY_JOINTS,
+    KEY_NAMES,
+    KEY_PARENTS,
+    compute_scaling,
+    g1_rest_positions,
+    human_rest_positions,
+    scale_positions,
+)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_mj_model()
+
+
+def test_scaled_rest_segments_have_g1_lengths(model):
+    offsets = rest_offsets()
+    scaling = compute_scaling(offsets, model)
+    human = human_rest_positions(offsets)[KEY_JOINTS][None]
+    scaled = scale_positions(human, human[:, 0], scaling)[0]
+    robot = g1_rest_positions(model)
+    child = np.arange(1, len(KEY_NAMES))
+    seg_scaled = np.linalg.norm(scaled[child] - scaled[KEY_PARENTS[child]], axis=-1)
+    seg_robot = np.linalg.norm(robot[child] - robot[KEY_PARENTS[child]], axis=-1)
+    np.testing.assert_allclose(seg_scaled, seg_robot, atol=1e-9)
+
+
+def test_leg_ratio_scales_the_root_and_follows_the_skeleton(model):
+    small = compute_scaling(rest_offsets() * 0.9, model)
+    base = compute_scaling(rest_offsets(), model)
+    assert 0.8 < base.leg_ratio < 0.95  # a 1.3 m robot from a 1.7 m mean human
+    assert small.leg_ratio == pytest.approx(base.leg_ratio / 0.9)
+    human = human_rest_positions(rest_offsets())[KEY_JOINTS][None]
+    root = np.array([[1.0, -2.0, 0.9]])
+    scaled = scale_positions(human + root[:, None], root, base)
+    np.testing.assert_allclose(scaled[0, 0], root[0] * base.leg_ratio)
+
+
+def test_rest_pose_faces_x_with_left_at_plus_y(model):
+    human = human_rest_positions(rest_offsets())
+    pos = dict(zip(KEY_NAMES, human[KEY_JOINTS], strict=True))
+    for part in ("hip", "shoulder", "wrist", "ankle"):
+        assert pos[f"left_{part}"][1] > 0.05 > -0.05 > pos[f"right_{part}"][1]
+    assert pos["torso"][2] > 0.2  # up is +z
+    robot = dict(zip(KEY_NAMES, g1_rest_positions(model), strict=True))
+    assert robot["left_ankle"][1] > 0 > robot["right_ankle"][1]
