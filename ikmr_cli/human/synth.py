@@ -167,9 +167,14 @@ def solve_root(track: Track, offsets: np.ndarray, fps: float) -> tuple[np.ndarra
     return np.column_stack([xy, z]), quats
 
 
+_LEGS = [J[f"{s}_{j}"] for s in ("left", "right") for j in ("hip", "knee", "ankle", "foot")]
+
+
 def _living(rng: np.random.Generator, n: int, fps: float) -> np.ndarray:
-    """A slow wobble of about a degree on every free joint axis (people never hold still)."""
+    """A slow wobble of about a degree on the free axes of the trunk, head and arms (people never
+    hold still); the legs are left as generated, so planted soles stay flat."""
     free = RANGES[..., 1] > RANGES[..., 0]
+    free[_LEGS] = False
     return smooth_noise(rng, n, fps, (NUM_JOINTS, 3), 0.8, np.radians(1.0)) * free
 
 

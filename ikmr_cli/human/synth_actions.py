@@ -56,8 +56,8 @@ def _timeline(rng: np.random.Generator, n: int, fps: float, base: np.ndarray,
         kt, kp = event(rng, base)
         if t + kt[-1] > end:
             break
-        times += [t + k for k in kt[1:]]
-        poses += kp[1:]
+        times += [t + k for k in kt]
+        poses += kp
         spans.append((t, t + kt[-1]))
         t += kt[-1] + rng.uniform(*gap)
     if times[-1] < end:
@@ -103,20 +103,29 @@ def _reach(rng: np.random.Generator, base: np.ndarray) -> Event:
 
 
 def _wave(rng: np.random.Generator, base: np.ndarray) -> Event:
-    """A raised arm (or both) waving side to side at 1.5 .. 2.5 Hz."""
+    """The left arm (or both) raised and waving side to side at 1.5 .. 2.5 Hz; mirrored half the
+    time for the right arm."""
+    both = rng.uniform() < 0.3
+    arms = ["left_shoulder", "right_shoulder"] if both else ["left_shoulder"]
+    elbows = ["left_elbow", "right_elbow"] if both else ["left_elbow"]
     up = _side(base, "shoulder", (rng.uniform(-30, 0), 0, rng.uniform(40, 80)))
-    up = _one_arm(_side(up, "elbow", (0, rng.uniform(-60, -20), 0)), base, rng)
+    up = _side(up, "elbow", (0, rng.uniform(-60, -20), 0))
+    if not both:
+        up[[J["right_shoulder"], J["right_elbow"]]] = base[[J["right_shoulder"], J["right_elbow"]]]
     half, swing = 0.5 / rng.uniform(1.5, 2.5), R(rng.uniform(10, 20))
     times, poses = [0.0, rng.uniform(0.5, 0.9)], [base, up]
     for k in range(int(rng.integers(3, 8))):
-        sign = 1 if k % 2 else -1
         pose = up.copy()
-        pose[[J["left_shoulder"], J["right_shoulder"]], 2] += swing * sign * np.array([1, -1])
-        pose[[J["left_elbow"], J["right_elbow"]], 1] += swing * sign * np.array([1, -1])
+        sign = np.array([1.0, -1.0])[: len(arms)] * (1 if k % 2 else -1)
+        pose[[J[a] for a in arms], 2] += swing * sign
+        pose[[J[e] for e in elbows], 1] += swing * sign
         times.append(times[-1] + half)
-        poses.append(_one_arm(pose, up, rng) if k == 0 else pose)
+        poses.append(pose)
     times += [times[-1] + half, times[-1] + half + rng.uniform(0.5, 0.9)]
-    return times, poses + [up, base]
+    poses += [up, base]
+    if rng.uniform() < 0.5:
+        poses = [base + mirror_pose(p - base) for p in poses]
+    return times, poses
 
 
 def _swing(rng: np.random.Generator, base: np.ndarray) -> Event:
@@ -181,7 +190,7 @@ def _kick(rng: np.random.Generator, base: np.ndarray) -> Event:
     keys = [base, ready, chamber, strike, strike, chamber, ready, base]
     times = np.cumsum([0, 0.4, t1, t2, t3, t4, 0.3, 0.5]).tolist()
     if rng.uniform() < 0.5:
-        keys = [base] + [mirror_pose(k - base) + base for k in keys[1:-1]] + [base]
+        keys = [base + mirror_pose(k - base) for k in keys]
     return times, keys
 
 

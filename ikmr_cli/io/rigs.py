@@ -99,6 +99,8 @@ def _scheme(pelvis: str, hip: str, knee: str, ankle: str, toe: str, spine: tuple
     return {k: tuple(v.split("|")) for k, v in out.items()}
 
 
+# Built-in naming schemes, matched without namespace and case. CMU rigs have two neck links: SMPL's neck
+# takes the upper one (cgspeed Neck1 / Neck, ASF upperneck), whose bone ends at the head.
 SCHEMES: dict[str, dict[str, tuple[str, ...]]] = {
     "cmu-cgspeed": _scheme("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase", ("LowerBack", "Spine", "Spine1"),
                            "Neck1", "Head", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand", ("Left", "Right")),

@@ -122,9 +122,11 @@ def _sole_heights(spec: G1Spec, body_pos: np.ndarray, body_mat: np.ndarray) -> n
 
 
 def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: float):
-    """Per frame: kinematics and collision. Floor contacts are reported up to ``band`` above the floor."""
+    """Per frame: kinematics and collision. The floor (z = 0) is raised by ``band`` in the collision model,
+    so every geom within ``band`` of the real floor touches it (MuJoCo's broadphase does not honour a
+    plane's margin reliably); distances are reported back relative to the real floor."""
     floor = model.geom_bodyid == 0
-    model.geom_margin[floor] = band
+    model.geom_pos[floor, 2] = band
     skip = collapsed_adjacent_pairs(model)
     data = mujoco.MjData(model)
     feet = [model.body(b).id for b in FOOT_BODIES.values()]
@@ -146,7 +148,7 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
         on_floor = floor[geom[:, 0]] | floor[geom[:, 1]]
         if on_floor.any():
             i = np.argmin(np.where(on_floor, dist, np.inf))
-            floor_dist[t] = dist[i]
+            floor_dist[t] = dist[i] + band
             floor_geom[t] = geom[i, 1] if floor[geom[i, 0]] else geom[i, 0]
         for (g1, g2), d in zip(geom[~on_floor], dist[~on_floor], strict=True):
             b1, b2 = sorted((int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])))
@@ -195,8 +197,8 @@ def sweep(
     contact_band: float,
     contact_vz: float,
 ) -> Sweep:
-    """Run both MuJoCo passes. Both models are adjusted in place: ``collision_model`` (with the floor) gets
-    the floor margin ``contact_band``, ``dynamics_model`` has its constraints switched off. A foot is down
+    """Run both MuJoCo passes. Both models are adjusted in place: ``collision_model``'s floor is raised by
+    ``contact_band``, ``dynamics_model`` has its constraints switched off. A foot is down
     when its lowest sole point is within ``contact_band`` of the floor, moving slower than ``contact_vz``."""
     qpos = motion_qpos(collision_model, spec, motion)
     floor_dist, floor_body, sole_h, foot_pos, self_contacts = _contacts_pass(

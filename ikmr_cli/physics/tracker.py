@@ -12,7 +12,9 @@ simulator) implements; see docs/tracker.md.
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
@@ -23,10 +25,13 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from ikmr_cli.io.native import read_native, write_native
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import angular_velocity, body_poses, check_motion, linear_velocity
+from ikmr_cli.teacher.pairs import INDEX, clip_id, finished_ids
+from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 
 @dataclass(frozen=True)
@@ -35,7 +40,7 @@ class TrackerConfig:
 
     max_dt: float = 0.005  # s: the physics step is 1 / (fps * substeps) <= this
     velocity_feedforward: bool = True  # feed the reference joint velocity through the actuators' kv
-    torque_feedforward: bool = True  # add the reference's inverse-dynamics torques (feet carry the weight)
+    inverse_dynamics: bool = True  # feed forward the reference's inverse dynamics (joints and assist)
     contact_height: float = 0.03  # m: a reference sole this close to the floor may carry load
     kp_pos: float = 3000.0  # N/m
     kd_pos: float = 300.0  # N s/m
@@ -110,12 +115,20 @@ class Tracker(Protocol):
 
 
 def assist_wrench(
-    pos_err: np.ndarray, vel_err: np.ndarray, rot_err: np.ndarray, ang_err: np.ndarray, cfg: TrackerConfig, weight: float
+    feedforward: np.ndarray,
+    pos_err: np.ndarray,
+    vel_err: np.ndarray,
+    rot_err: np.ndarray,
+    ang_err: np.ndarray,
+    cfg: TrackerConfig,
+    weight: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World force and torque (...,3) of the pelvis PD, each clipped in norm to its bound."""
-    force = _clip_norm(cfg.kp_pos * pos_err + cfg.kd_pos * vel_err, cfg.max_force_bw * weight)
-    torque = _clip_norm(cfg.kp_rot * rot_err + cfg.kd_rot * ang_err, cfg.max_torque)
-    return force, torque
+    """Pelvis assist as free-joint generalised forces: world force (...,3) at the pelvis origin and
+    pelvis-frame torque (...,3), each the feedforward (...,6) plus a PD term, clipped in norm to its
+    bound. ``rot_err``/``ang_err`` are in the pelvis frame."""
+    force = feedforward[..., :3] + cfg.kp_pos * pos_err + cfg.kd_pos * vel_err
+    torque = feedforward[..., 3:] + cfg.kp_rot * rot_err + cfg.kd_rot * ang_err
+    return _clip_norm(force, cfg.max_force_bw * weight), _clip_norm(torque, cfg.max_torque)
 
 
 def _clip_norm(v: np.ndarray, bound: float) -> np.ndarray:
@@ -125,10 +138,11 @@ def _clip_norm(v: np.ndarray, bound: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Plan:
-    """Per-substep targets of one clip: actuator controls, pelvis pose and velocity (world)."""
+    """Per-substep targets of one clip: actuator controls, assist feedforward, pelvis pose and velocity."""
 
     substeps: int
     ctrl: np.ndarray  # (N, 29)
+    wrench: np.ndarray  # (N, 6) free-joint feedforward: world force, pelvis-frame torque
     pos: np.ndarray  # (N, 3)
     vel: np.ndarray  # (N, 3)
     quat: np.ndarray  # (N, 4) wxyz
@@ -163,7 +177,6 @@ class MujocoTracker:
         self._id_data = mujoco.MjData(m)
         spec = self.kin.spec
         self._soles = [(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, s.body), s) for s in spec.soles.values()]
-        self._pelvis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "pelvis")
         self.key_bodies = tuple(self.kin.spec.key_bodies.values())
         self._key_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in self.key_bodies])
         self._key_idx = [self.kin.body_index(b) for b in self.key_bodies]
@@ -183,21 +196,25 @@ class MujocoTracker:
         key_pos = np.empty((t_frames, len(self._key_ids), 3))
         force = np.empty((len(plan.ctrl), 3))
         torque = np.empty_like(force)
-        rot_local, rot_err, ang_w = np.empty(3), np.empty(3), np.empty(3)
+        rot_err, ang_ref, inv = np.empty(3), np.empty(3), np.empty(4)
         start = time.perf_counter()
         for i in range(len(plan.ctrl)):
             if i % plan.substeps == 0:
                 qpos[i // plan.substeps] = d.qpos
                 key_pos[i // plan.substeps] = d.xpos[self._key_ids]
-            quat = d.qpos[3:7]
-            mujoco.mju_subQuat(rot_local, plan.quat[i], quat)
-            mujoco.mju_rotVecQuat(rot_err, rot_local, quat)
-            mujoco.mju_rotVecQuat(ang_w, d.qvel[3:6], quat)
+            mujoco.mju_subQuat(rot_err, plan.quat[i], d.qpos[3:7])
+            mujoco.mju_negQuat(inv, d.qpos[3:7])
+            mujoco.mju_rotVecQuat(ang_ref, plan.ang_vel[i], inv)
             force[i], torque[i] = assist_wrench(
-                plan.pos[i] - d.qpos[:3], plan.vel[i] - d.qvel[:3], rot_err, plan.ang_vel[i] - ang_w, self.cfg, self.weight
+                plan.wrench[i],
+                plan.pos[i] - d.qpos[:3],
+                plan.vel[i] - d.qvel[:3],
+                rot_err,
+                ang_ref - d.qvel[3:6],
+                self.cfg,
+                self.weight,
             )
-            d.xfrc_applied[self._pelvis, :3] = force[i]
-            d.xfrc_applied[self._pelvis, 3:] = torque[i]
+            d.qfrc_applied[:3], d.qfrc_applied[3:6] = force[i], torque[i]
             d.ctrl[self._act] = plan.ctrl[i]
             mujoco.mj_step(m, d)
         wall = time.perf_counter() - start
@@ -245,11 +262,12 @@ class MujocoTracker:
         return qvel
 
     def _feedforward(self, qpos: np.ndarray, qvel: np.ndarray, qacc: np.ndarray) -> np.ndarray:
-        """(T, 29) joint torques that realise the reference accelerations with the base wrench borne by
-        the reference's feet near the floor (least-squares foot wrenches, no foot pulling on the floor);
-        what the feet cannot bear (flight, a floating pelvis) is left to the assist."""
+        """(T, nv) generalised forces that realise the reference accelerations, with the base wrench
+        borne as far as possible by the reference's feet near the floor (least-squares foot wrenches, no
+        foot pulling on the floor): joint rows are the joint torques, the free-joint rows the residual
+        wrench the feet cannot bear (flight, a floating pelvis), left to the assist."""
         m, d = self.model, self._id_data
-        tau = np.empty((len(qpos), len(self._act)))
+        tau = np.empty((len(qpos), m.nv))
         jacp, jacr = np.empty((3, m.nv)), np.empty((3, m.nv))
         flags = m.opt.disableflags
         m.opt.disableflags = flags | int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
@@ -263,7 +281,7 @@ class MujocoTracker:
                     if (world[:, 2] - sole.radius).min() < self.cfg.contact_height:
                         mujoco.mj_jac(m, d, jacp, jacr, world.mean(axis=0), body)
                         jac.append(np.vstack([jacp, jacr * _MOMENT_ARM]))
-                tau[t] = (d.qfrc_inverse - _foot_load(jac, d.qfrc_inverse))[self._vadr]
+                tau[t] = d.qfrc_inverse - _foot_load(jac, d.qfrc_inverse)
         finally:
             m.opt.disableflags = flags
         return tau
@@ -282,12 +300,16 @@ class MujocoTracker:
         ctrl = ref.dof_pos.copy()
         if self.cfg.velocity_feedforward:
             ctrl += self._kv_over_kp * qvel[:, self._vadr]
-        if self.cfg.torque_feedforward:
-            ctrl += self._feedforward(self._qpos(ref), qvel, linear_velocity(qvel, ref.fps)) / self._kp
+        wrench = np.zeros((t, 6))
+        if self.cfg.inverse_dynamics:
+            ff = self._feedforward(self._qpos(ref), qvel, linear_velocity(qvel, ref.fps))
+            ctrl += ff[:, self._vadr] / self._kp
+            wrench = ff[:, :6]
         slerp = Slerp(np.arange(t), Rotation.from_quat(ref.root_quat, scalar_first=True))
         return _Plan(
             substeps=substeps,
             ctrl=lerp(ctrl),
+            wrench=lerp(wrench),
             pos=lerp(ref.root_pos),
             vel=lerp(qvel[:, :3]),
             quat=slerp(s).as_quat(scalar_first=True),
@@ -318,16 +340,67 @@ def track(reference: RobotMotion, cfg: TrackerConfig = TrackerConfig()) -> Track
     return _tracker(cfg).track(reference)
 
 
-def home_reference(seconds: float = 2.0, fps: float = 30.0, xml: str | Path | None = None) -> RobotMotion:
-    """The MJCF's ``home`` keyframe held still: a reference any tracker should follow unaided."""
-    model = load_mj_model(xml, scene=True)
-    qpos = model.key("home").qpos
-    joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in DOF_ORDER]
-    t = max(2, round(seconds * fps))
-    return RobotMotion(
-        fps=fps,
-        root_pos=np.tile(qpos[:3], (t, 1)),
-        root_quat=np.tile(qpos[3:7], (t, 1)),
-        dof_pos=np.tile(qpos[model.jnt_qposadr[joints]], (t, 1)),
-        source="home keyframe",
-    )
+@dataclass(frozen=True)
+class TrackJob:
+    """One reference file to track, its clip id and where its output goes."""
+
+    path: Path
+    clip_id: str
+    out_dir: Path
+    cfg: TrackerConfig
+
+
+@dataclass
+class TrackSummary:
+    """What a ``track_dataset`` run did: clips tracked (their index records), skipped, failed."""
+
+    records: list[dict] = field(default_factory=list)
+    skipped: int = 0
+    failed: list[tuple[Path, str]] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def frames(self) -> int:
+        return sum(r["frames"] for r in self.records)
+
+
+def track_clip(job: TrackJob) -> dict:
+    """Track one native trajectory file, write the simulated one atomically; returns its index record."""
+    reference, provenance = read_native(job.path)
+    result = track(reference, job.cfg)
+    out = job.out_dir / f"{job.clip_id}.npz"
+    provenance = {**provenance, "tracked_from": str(job.path), "tracker": "mujoco-pd"}
+    write_native(out, result.motion, provenance=provenance, kin=_tracker(job.cfg).kin)
+    return {"id": job.clip_id, "file": out.name, "reference": str(job.path), **result.stats().to_dict()}
+
+
+def track_dataset(
+    in_dir: str | Path, out_dir: str | Path, workers: int = 1, cfg: TrackerConfig = TrackerConfig()
+) -> TrackSummary:
+    """Track every native NPZ under ``in_dir`` into ``out_dir`` (``<clip_id>.npz`` plus one
+    ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped."""
+    in_dir, out_dir = Path(in_dir), Path(out_dir)
+    if not in_dir.is_dir():
+        raise FileNotFoundError(f"{in_dir}: no such directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done, summary, jobs = finished_ids(out_dir), TrackSummary(), []
+    for path in sorted(in_dir.rglob("*.npz")):
+        if out_dir.resolve() in path.resolve().parents:
+            continue
+        cid = clip_id(path, in_dir)
+        if cid in done:
+            summary.skipped += 1
+        else:
+            jobs.append(TrackJob(path, cid, out_dir, cfg))
+    start = time.perf_counter()
+    with open(out_dir / INDEX, "a") as index:
+        for job, result in map_clips(track_clip, jobs, workers, desc="track"):
+            if isinstance(result, ClipError):
+                summary.failed.append((job.path, result.message))
+                continue
+            index.write(json.dumps(result) + "\n")
+            index.flush()
+            os.fsync(index.fileno())
+            summary.records.append(result)
+    summary.seconds = time.perf_counter() - start
+    return summary

@@ -35,6 +35,7 @@ from ikmr_cli.pipeline.convert import DTYPES, ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import WindowSpec, cut_windows, window_starts
 from ikmr_cli.robot.g1 import load_spec
+from ikmr_cli.teacher.ik import ik_solver
 
 BUNDLED_SECONDS_PER_CLIP = 12.3  # ../shared/motions/amass_like: 44 clips, about 9 minutes
 SOURCE_FPS = 120.0  # the rate of the captured clips
@@ -141,6 +142,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         if e2e.failed:
             raise RuntimeError(f"end-to-end run failed on {e2e.failed} generated clips: {e2e.records[0].error}")
         e2e_rss = peak_rss_mb()
+        ik_solver()  # build the IK model and tasks before timing, as the model is loaded before
         for path in files[: opts.ik_clips]:
             _trim_copy(path, tmp / "ik_src" / path.relative_to(tmp / "src"), opts.ik_seconds)
         ik = convert_dataset(tmp / "ik_src", tmp / "ik_out", replace(conv, method="ik", workers=1),

@@ -171,6 +171,15 @@ def test_units_are_detected_from_the_height(tmp_path: Path, unit: str) -> None:
     assert np.ptp(ratio) < 1e-6 and 0.8 < ratio[0] < 1.2
 
 
+def test_an_implausible_height_asks_for_the_unit(tmp_path: Path) -> None:
+    bvh = write_bvh(tmp_path / "tiny.bvh", RIGS["lafan1"], unit_m=1e-4)  # 15000 units from head to ankle
+    with pytest.raises(MotionReadError, match="cannot tell the length unit .* set unit_scale"):
+        read_bvh(bvh)
+    (tmp_path / "unit.json").write_text(json.dumps({"unit_scale": 1e-4}))
+    ref = read_bvh(write_bvh(tmp_path / "m.bvh", RIGS["lafan1"]))
+    np.testing.assert_allclose(read_bvh(bvh, joint_map=tmp_path / "unit.json").root_pos, ref.root_pos, atol=1e-6)
+
+
 def test_z_up_and_any_channel_order_give_the_same_motion(tmp_path: Path) -> None:
     ref = read_bvh(write_bvh(tmp_path / "ref.bvh", RIGS["mixamo"]))
     other = read_bvh(write_bvh(tmp_path / "z.bvh", RIGS["mixamo"], z_up=True, orders=["XYZ", "YZX", "ZXY", "XZY"],
