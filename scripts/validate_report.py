@@ -4,13 +4,14 @@
 
 Each clip is resampled to ``--fps`` (the model rate, as ``ikmr pairs`` does), retargeted with
 ``retarget_ik``, written as a native trajectory under ``--out`` and checked with the default thresholds.
-The table (markdown) goes to stdout, with the checker's own frames/s (check time only, no IK).
+The table (markdown) goes to stdout, with the checker's own frames/s (check time only, no IK); every
+report goes to ``OUT/reports.jsonl``.
 """
 
 from __future__ import annotations
 
 import argparse
-import time
+import json
 from collections import Counter
 from pathlib import Path
 
@@ -57,6 +58,8 @@ def main() -> None:
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     frames, check_s, fails = 0, 0.0, Counter()
+    args.out.mkdir(parents=True, exist_ok=True)
+    jsonl = (args.out / "reports.jsonl").open("w")
     for path in find_motion_files(args.src):
         human = resample(read_motion(path), args.fps)
         robot = retarget_ik(human)
@@ -72,6 +75,7 @@ def main() -> None:
         check_s += report.seconds
         fails.update(r.name for r in report.results if r.status == FAIL)
         print(_row(path.stem, report), flush=True)
+        jsonl.write(json.dumps(report.to_dict()) + "\n")
     print(
         f"\nchecker: {frames} frames in {check_s:.1f} s = {metrics.throughput(frames, check_s):.0f} frames/s"
     )

@@ -26,10 +26,13 @@ def inspect(
     files: list[Path] = typer.Argument(..., help="Motion files or directories (searched recursively)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per file."),
     body_model: Path | None = typer.Option(None, "--body-model", help="Your SMPL-H/SMPL-X model .npz."),
+    joint_map: Path | None = typer.Option(
+        None, "--joint-map", help="JSON/YAML map of source joint -> SMPL joint for a BVH rig ikmr does not know."),
+    asf: Path | None = typer.Option(None, "--asf", help="ASF skeleton for .amc files (default: the subject's .asf beside them)."),
 ) -> None:
     """Show what is in motion files: format, frames, fps, duration, body height, root travel."""
     try:
-        reports = inspect_paths(files, body_model=body_model)
+        reports = inspect_paths(files, body_model=body_model, joint_map=joint_map, asf=asf)
     except BodyModelError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(2) from err

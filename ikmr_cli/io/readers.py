@@ -89,10 +89,11 @@ def root_travel(motion: HumanMotion) -> float:
     return float(np.linalg.norm(np.diff(motion.root_pos[:, :2], axis=0), axis=1).sum())
 
 
-def inspect_file(path: str | Path, *, body_model: str | Path | None = None) -> FileReport:
+def inspect_file(path: str | Path, *, body_model: str | Path | None = None, joint_map: str | Path | None = None,
+                 asf: str | Path | None = None) -> FileReport:
     """Read one file and summarise it; read errors and non-motions end up in the report, not raised."""
     try:
-        motion = read_motion(path, body_model=body_model)
+        motion = read_motion(path, body_model=body_model, joint_map=joint_map, asf=asf)
     except NotAMotion as note:
         return FileReport(path=str(path), notice=str(note))
     except MotionReadError as err:
@@ -102,7 +103,8 @@ def inspect_file(path: str | Path, *, body_model: str | Path | None = None) -> F
                       root_travel_m=root_travel(motion), joints_present=list(motion.joints_present))
 
 
-def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = None) -> list[FileReport]:
+def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = None,
+                  joint_map: str | Path | None = None, asf: str | Path | None = None) -> list[FileReport]:
     """Reports for files and for every motion file under directories (an empty directory is an error)."""
     reports = []
     for path in map(Path, paths):
@@ -110,5 +112,5 @@ def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = No
         if not files:
             reports.append(FileReport(path=str(path), error=f"{path}: no motion files "
                                       f"({', '.join(SUPPORTED_SUFFIXES)}) in this directory"))
-        reports.extend(inspect_file(f, body_model=body_model) for f in files)
+        reports.extend(inspect_file(f, body_model=body_model, joint_map=joint_map, asf=asf) for f in files)
     return reports

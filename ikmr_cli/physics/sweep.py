@@ -122,11 +122,10 @@ def _sole_heights(spec: G1Spec, body_pos: np.ndarray, body_mat: np.ndarray) -> n
 
 
 def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: float):
-    """Per frame: kinematics and collision. The floor (z = 0) is raised by ``band`` in the collision model,
-    so every geom within ``band`` of the real floor touches it (MuJoCo's broadphase does not honour a
-    plane's margin reliably); distances are reported back relative to the real floor."""
+    """Per frame: kinematics and collision, with the robot lowered by ``band`` so that every geom within
+    ``band`` of the floor (z = 0) touches it (MuJoCo's broadphase does not honour a plane's margin
+    reliably); heights and distances are reported back for the robot where it is."""
     floor = model.geom_bodyid == 0
-    model.geom_pos[floor, 2] = band
     skip = collapsed_adjacent_pairs(model)
     data = mujoco.MjData(model)
     feet = [model.body(b).id for b in FOOT_BODIES.values()]
@@ -137,6 +136,7 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
     self_contacts: list[SelfContact] = []
     for t in range(T):
         data.qpos[:] = qpos[t]
+        data.qpos[2] -= band
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
         body_pos[t] = data.xpos[feet]
@@ -160,6 +160,8 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
         model.body(model.geom_bodyid[g]).name if np.isfinite(fd) else ""
         for g, fd in zip(floor_geom, floor_dist, strict=True)
     ]
+    body_pos[..., 2] += band
+    foot_pos[..., 2] += band
     return floor_dist, floor_body, _sole_heights(spec, body_pos, body_mat), foot_pos, self_contacts
 
 
@@ -197,8 +199,7 @@ def sweep(
     contact_band: float,
     contact_vz: float,
 ) -> Sweep:
-    """Run both MuJoCo passes. Both models are adjusted in place: ``collision_model``'s floor is raised by
-    ``contact_band``, ``dynamics_model`` has its constraints switched off. A foot is down
+    """Run both MuJoCo passes (``dynamics_model`` gets its constraints switched off, in place). A foot is down
     when its lowest sole point is within ``contact_band`` of the floor, moving slower than ``contact_vz``."""
     qpos = motion_qpos(collision_model, spec, motion)
     floor_dist, floor_body, sole_h, foot_pos, self_contacts = _contacts_pass(

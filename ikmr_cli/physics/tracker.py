@@ -165,7 +165,9 @@ class MujocoTracker:
         self.weight = float(mujoco.mj_getTotalmass(self.model) * np.linalg.norm(self.model.opt.gravity))
         m = self.model
         joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in DOF_ORDER]
-        actuators = [int(np.flatnonzero((m.actuator_trnid[:, 0] == j) & (m.actuator_trntype == 0))[0]) for j in joints]
+        actuators = [
+            int(np.flatnonzero((m.actuator_trnid[:, 0] == j) & (m.actuator_trntype == 0))[0]) for j in joints
+        ]
         self._act = np.array(actuators)
         self._qadr = m.jnt_qposadr[joints]
         self._vadr = m.jnt_dofadr[joints]
@@ -176,7 +178,9 @@ class MujocoTracker:
         m.actuator_ctrllimited[self._act] = 0
         self._id_data = mujoco.MjData(m)
         spec = self.kin.spec
-        self._soles = [(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, s.body), s) for s in spec.soles.values()]
+        self._soles = [
+            (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, s.body), s) for s in spec.soles.values()
+        ]
         self.key_bodies = tuple(self.kin.spec.key_bodies.values())
         self._key_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in self.key_bodies])
         self._key_idx = [self.kin.body_index(b) for b in self.key_bodies]

@@ -233,7 +233,8 @@ def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfi
         opt.step()
         state.step += 1
         for k, v in losses.items():
-            running[k] = 0.9 * running.get(k, float(v)) + 0.1 * float(v)
+            x = v.item()
+            running[k] = 0.9 * running.get(k, x) + 0.1 * x
         state.elapsed_s += time.perf_counter() - t0
         bar.update(1)
         if state.step % 10 == 0:

@@ -20,7 +20,11 @@ PROVENANCE = {"source": "crafted", "ikmr_version": "test", "checkpoint_sha256": 
 def standing(frames: int = 30) -> RobotMotion:
     q = load_mj_model().key("home").qpos
     return RobotMotion(
-        30.0, np.tile(q[:3], (frames, 1)), np.tile(q[3:7], (frames, 1)), np.tile(q[7:], (frames, 1)), "crafted"
+        30.0,
+        np.tile(q[:3], (frames, 1)),
+        np.tile(q[3:7], (frames, 1)),
+        np.tile(q[7:], (frames, 1)),
+        "crafted",
     )
 
 
@@ -73,7 +77,9 @@ def test_folder_json_and_thresholds(files):
 def test_summary_and_plot(files, tmp_path):
     validation = validate_paths([files["root"] / "clips"])
     assert validation.exit_code == 1
-    assert validation.summary().startswith("2 trajectories: 1 pass, 1 fail, 0 unreadable; 1 non-native NPZ skipped")
+    assert validation.summary().startswith(
+        "2 trajectories: 1 pass, 1 fail, 0 unreadable; 1 non-native NPZ skipped"
+    )
     out = tmp_path / "plot.png"
     result = CliRunner().invoke(app, ["validate", str(files["good"]), "--plot", str(out)])
     assert result.exit_code == 0

@@ -81,6 +81,11 @@ def test_floating_and_foot_skating(home_qpos):
     floating = report.result("floating")
     assert floating.status == FAIL and floating.frames == [(20, 44)]
     assert floating.value == pytest.approx(25 / fps)
+    # Soles hovering 2 cm up are still in contact (inside the 3 cm band): no flight.
+    hover = standing(home_qpos, frames=60, fps=fps)
+    hover.root_pos[:, 2] += 0.02
+    report = check_trajectory(hover)
+    assert report.result("floating").status == PASS and report.series["feet_down"].all()
     # Sliding the whole standing robot 1 cm per frame: both feet skate at 30 cm/s.
     sliding = standing(home_qpos, frames=60, fps=fps)
     sliding.root_pos[:, 0] += 0.01 * np.arange(60)

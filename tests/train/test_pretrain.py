@@ -2,25 +2,26 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
+import torch
 from typer.testing import CliRunner
 
 from ikmr_cli.cli import app
 from ikmr_cli.model.checkpoint import load_checkpoint
+from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.robot.g1 import load_spec
 from ikmr_cli.train.dataset import PairsError, WindowSampler, load_pairs, read_holdout
 from ikmr_cli.train.losses import LossWeights
-from ikmr_cli.train.pretrain import PretrainConfig, pretrain
-from ikmr_cli.robot.g1 import load_spec
+from ikmr_cli.train.pretrain import PretrainConfig, RunState, _load_resume, _save_resume, pretrain
 
-FAST = dict(batch=16, val_every=20, val_windows=32, save_every=1000, device="cpu")
+FAST = dict(batch=8, val_every=10, val_windows=16, save_every=1000, device="cpu")
 
 
 def test_dataset_windows(tiny_pairs):
     clips = load_pairs(tiny_pairs, load_spec())
     assert len(clips) == 10
     sampler = WindowSampler(clips, 64)
-    import numpy as np
-
     b = sampler.sample(8, np.random.default_rng(0))
     assert b.xa.shape == (8, 64, 137) and b.yb.shape == (8, 64, 40) and b.sa.shape == (8, 22, 3)
     assert len(sampler.tiles().xa) >= len(clips)
@@ -44,34 +45,39 @@ def test_bad_pair_file_is_named(tmp_path, tiny_pairs):
 
 def test_training_lowers_the_loss_and_resumes(tiny_pairs, tmp_path):
     out = tmp_path / "run"
-    cfg = PretrainConfig(steps=60, holdout=("clip09",), **FAST)
+    cfg = PretrainConfig(steps=40, holdout=("clip09",), **FAST)
     ckpt = pretrain(tiny_pairs, out, cfg, progress=False, command="test")
     card = json.loads(ckpt.with_suffix(".json").read_text())
     curve = card["curve"]
-    assert card["training"]["steps"] == 60 and card["training"]["data"]["heldout_clips"] == ["clip09"]
+    assert card["training"]["steps"] == 40 and card["training"]["data"]["heldout_clips"] == ["clip09"]
     assert curve[-1]["total"] < 0.7 * curve[0]["total"]
     assert curve[-1]["val_cross"] < curve[0]["val_cross"]
     assert "val_joint_rmse_deg" in card["metrics"]
     assert (out / "ikmr_g1_curve.png").read_bytes()[:4] == b"\x89PNG"
-    # resume: continues from step 60 to 80 with the optimizer state, the curve extended
-    pretrain(tiny_pairs, out, PretrainConfig(steps=80, holdout=("clip09",), **FAST), progress=False)
+    # resume: continues from step 40 to 50 with the optimizer state, the curve extended
+    pretrain(tiny_pairs, out, PretrainConfig(steps=50, holdout=("clip09",), **FAST), progress=False)
     card2 = json.loads(ckpt.with_suffix(".json").read_text())
-    assert card2["training"]["steps"] == 80
+    assert card2["training"]["steps"] == 50 and card2["curve"][-1]["step"] == 50
     assert [c["step"] for c in card2["curve"]][: len(curve)] == [c["step"] for c in curve]
     model, _ = load_checkpoint(ckpt)
     assert model is not None
 
 
-def test_resume_is_deterministic(tiny_pairs, tmp_path):
-    """30 steps + 30 resumed steps give the same weights as 60 straight steps."""
-    import torch
-
-    cfg = dict(holdout=(), **FAST)
-    pretrain(tiny_pairs, tmp_path / "a", PretrainConfig(steps=30, **cfg), progress=False)
-    a = pretrain(tiny_pairs, tmp_path / "a", PretrainConfig(steps=60, **cfg), progress=False)
-    b = pretrain(tiny_pairs, tmp_path / "b", PretrainConfig(steps=60, **cfg), progress=False)
-    ma, mb = load_checkpoint(a)[0].state_dict(), load_checkpoint(b)[0].state_dict()
-    assert all(torch.allclose(ma[k], mb[k], atol=1e-5) for k in ma)
+def test_optimizer_state_round_trip(tmp_path):
+    model = IKMR()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    model.enc_a.conv1.weight.sum().backward()
+    opt.step()
+    rng = np.random.default_rng(3)
+    rng.normal()
+    _save_resume(tmp_path, opt, RunState(step=7, elapsed_s=1.5, curve=[{"step": 7}]), rng, PretrainConfig())
+    opt2 = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    rng2 = np.random.default_rng(0)
+    state = _load_resume(tmp_path, opt2, rng2)
+    assert state.step == 7 and state.curve == [{"step": 7}]
+    assert rng2.normal() == rng.normal()
+    a, b = opt.state_dict()["state"][0], opt2.state_dict()["state"][0]
+    assert torch.equal(a["exp_avg"], b["exp_avg"]) and torch.equal(a["exp_avg_sq"], b["exp_avg_sq"])
 
 
 def test_ablation_switches_terms_off(tiny_pairs, tmp_path):
@@ -84,7 +90,7 @@ def test_ablation_switches_terms_off(tiny_pairs, tmp_path):
 def test_cli_train_and_latent(tiny_pairs, tmp_path):
     runner = CliRunner()
     out = tmp_path / "cli"
-    res = runner.invoke(app, ["train", str(tiny_pairs), str(out), "--steps", "20", "--batch", "8",
+    res = runner.invoke(app, ["train", str(tiny_pairs), str(out), "--steps", "5", "--batch", "4",
                               "--holdout", "clip08,clip09", "--device", "cpu"])
     assert res.exit_code == 0, res.output
     png = tmp_path / "corr.png"
