@@ -2,9 +2,10 @@
 
 The G1's own position actuators (assets/g1/scene.xml: kp/kv from the motor armature, forcerange = the
 effort limits) track the reference joint angles, linearly interpolated to every physics substep, with
-the reference joint velocity fed forward through the actuator's damping term; contacts are on. A PD
-wrench on the pelvis toward the reference pelvis pose, clipped to ``TrackerConfig.max_force_bw`` times
-body weight and ``max_torque``, keeps the robot from falling. How hard that assist had to work is the
+the reference joint velocity and the reference's inverse-dynamics torques (base wrench borne by the
+feet on the floor) fed forward; contacts are on. A wrench on the pelvis (the inverse-dynamics residual
+the feet cannot bear plus a PD toward the reference pelvis pose), clipped to
+``TrackerConfig.max_force_bw`` times body weight and ``max_torque``, keeps the robot from falling. How hard that assist had to work is the
 measure of how physically infeasible the reference is; the simulated joint trajectory is the
 physically filtered target. ``Tracker`` is the interface another tracker (an RL policy on a GPU
 simulator) implements; see docs/tracker.md.

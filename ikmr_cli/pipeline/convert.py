@@ -311,6 +311,8 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
         raise FileNotFoundError(f"{src}: no such file or directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(out_dir)
+    if opts.method == "ikmr" and not Path(opts.checkpoint).with_suffix(".safetensors").is_file():
+        raise FileNotFoundError(f"{opts.checkpoint}: checkpoint not found (pass --checkpoint, or use --method ik)")
     checkpoint = checkpoint_sha256(opts.checkpoint) if opts.method == "ikmr" else opts.method
     options = options_hash(opts.hashed())
     manifest = Manifest(out_dir)

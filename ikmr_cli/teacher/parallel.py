@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import multiprocessing
+import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import TypeVar
 
-import torch
 from tqdm import tqdm
 
 T = TypeVar("T")
@@ -28,7 +29,10 @@ class ClipError:
 
 
 def _init_worker() -> None:
-    torch.set_num_threads(1)  # one core per worker: the pool is the parallelism
+    """One core per worker (the pool is the parallelism), without importing torch just for that."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
 
 
 def _call(fn: Callable[[T], R], item: T) -> R | ClipError:

@@ -34,7 +34,7 @@ class PretrainConfig:
     """Everything a run depends on; stored in the card and in the resume state."""
 
     name: str = "ikmr_g1"
-    steps: int = 20000  # step budget (the schedule's length unless the time budget ends first)
+    steps: int = 6000  # step budget (the schedule's length unless the time budget ends first)
     minutes: float | None = None  # wall-clock budget; None: steps only (fully deterministic)
     batch: int = 64
     window: int = WindowSpec().length

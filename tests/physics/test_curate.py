@@ -47,7 +47,7 @@ def test_curate_splits_and_counts_reasons() -> None:
 
 
 def test_record_without_a_stat_is_an_error() -> None:
-    with pytest.raises(ValueError, match="no mean_torque"):
+    with pytest.raises(ValueError, match="no peak_force_bw"):
         reasons({"id": "x", "mean_force_bw": 0.0}, CurationThresholds())
 
 

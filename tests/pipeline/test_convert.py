@@ -100,3 +100,21 @@ def test_short_clip_and_batch_size_do_not_change_the_result(motions_dir: Path, c
         b, _ = read_native(outs[1] / output_paths(Path(name), ("npz",))["npz"])
         np.testing.assert_allclose(a.dof_pos, b.dof_pos, atol=1e-5)
         np.testing.assert_allclose(a.root_pos, b.root_pos, atol=1e-5)
+
+
+@pytest.mark.parametrize("method", ["ik", "direct"])
+def test_teacher_methods_write_the_same_tree(motions_dir: Path, tmp_path: Path, method: str) -> None:
+    src = _tree(motions_dir, tmp_path / "src", CLIPS[:1])
+    out = tmp_path / "out"
+    summary = convert_dataset(src, out, ConvertOptions(method=method, progress=False, workers=1, formats=("npz", "csv")),
+                              echo=lambda _: None)
+    assert (summary.ok, summary.failed) == (1, 0)
+    motion, prov = read_native(out / CLIPS[0])
+    assert motion.num_frames == 41 and prov["checkpoint_sha256"] == method
+    assert (out / CLIPS[0]).with_suffix(".csv").is_file()
+
+
+def test_missing_checkpoint_is_one_clear_error(motions_dir: Path, tmp_path: Path) -> None:
+    src = _tree(motions_dir, tmp_path / "src", CLIPS[:1])
+    with pytest.raises(FileNotFoundError, match="nope.safetensors: checkpoint not found"):
+        convert_dataset(src, tmp_path / "out", ConvertOptions(checkpoint=tmp_path / "nope.safetensors"))

@@ -100,3 +100,10 @@ def test_cli_train_and_latent(tiny_pairs, tmp_path):
     assert "mean diagonal" in res.output and png.is_file()
     res = runner.invoke(app, ["train", str(tmp_path / "nowhere"), str(out)])
     assert res.exit_code == 1 and "index.jsonl" in res.output
+
+
+def test_end_effector_term_runs(tiny_pairs, tmp_path):
+    w = LossWeights(ee=1.0)
+    ckpt = pretrain(tiny_pairs, tmp_path / "ee", PretrainConfig(steps=3, weights=w, **FAST), progress=False)
+    last = json.loads(ckpt.with_suffix(".json").read_text())["curve"][-1]
+    assert last["ee"] > 0
