@@ -8,8 +8,9 @@ Three figures, in one run on one machine:
   the model rate per second of wall time;
 - the IK baseline end to end (``convert --method ik``, one process) on the first clips of the same
   dataset, each cut to its first ``ik_seconds`` (IK is slow: a subset of frames, said in the output).
-Plus peak RSS and the seam jerk ratio of the model's output with the default overlap blend and with a
-hard cut (no blending), on the same clips.
+Plus peak RSS, the seam jerk ratio of the model's output with the default overlap blend and with a
+hard cut (no blending) on the same clips, and with ``--dtype bfloat16`` the key-body displacement
+against the float32 model.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.pipeline.convert import DTYPES, ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import WindowSpec, cut_windows, window_starts
-from ikmr_cli.robot.g1 import load_spec
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import body_poses
 from ikmr_cli.teacher.ik import ik_solver
 
 BUNDLED_SECONDS_PER_CLIP = 12.3  # ../shared/motions/amass_like: 44 clips, about 9 minutes
@@ -100,31 +103,47 @@ def _trim_copy(src: Path, dst: Path, seconds: float) -> None:
     np.savez(dst, **arrays)
 
 
+def _key_body_cm(a: RobotMotion, b: RobotMotion, kin: G1Kinematics) -> np.ndarray:
+    """Per-frame, per-key-body distance (cm) between two G1 clips."""
+    idx = [kin.body_index(name) for name in kin.spec.key_bodies.values()]
+    pa, pb = body_poses(a, kin)[0][:, idx], body_poses(b, kin)[0][:, idx]
+    return 100.0 * np.linalg.norm(pa - pb, axis=-1)
+
+
 @torch.inference_mode()
-def seam_jerk(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> dict:
-    """Mean seam jerk ratio of the model's joint output over clips, blended and hard-cut."""
+def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> dict:
+    """Mean seam jerk ratio of the model's joint output over clips, blended and hard-cut; with bfloat16,
+    also how far key bodies move against the float32 model (cm, mean and max over frames)."""
     model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
+    ref = load_checkpoint(opts.checkpoint, device=opts.device)[0] if opts.dtype != "float32" else None
     fps = float(card["window"]["fps"])
-    g1 = load_spec()
+    kin = G1Kinematics()
     ratios: dict[str, list[float]] = {"blend": [], "hard": []}
+    dist: list[np.ndarray] = []
     for path in files:
         motion = resample(read_motion(path), fps)
         n = motion.num_frames
-        starts = window_starts(n, spec)
-        seams = starts[1:] + spec.overlap // 2
-        if len(seams) == 0 or n < 4 * spec.length:
+        seams = window_starts(n, spec)[1:] + spec.overlap // 2
+        if n < 4 * spec.length:
             continue
-        wins = cut_windows(ft.human_features(motion), spec)
-        sa = torch.as_tensor(np.asarray(motion.offsets), dtype=DTYPES[opts.dtype]).expand(len(wins), -1, -1)
-        xa = torch.from_numpy(wins).to(opts.device, DTYPES[opts.dtype])
-        yb = model.transfer(xa, sa.to(opts.device)).float().cpu().numpy()
-        for key, blend in (("blend", True), ("hard", False)):
-            robot = ft.decode_robot(stitch(yb, n, spec, blend=blend), motion, g1, fps)
-            ratios[key].append(metrics.seam_jerk_ratio(robot.dof_pos, fps, seams.tolist(), spec.overlap))
+        xa = torch.from_numpy(cut_windows(ft.human_features(motion), spec)).to(opts.device)
+        sa = torch.as_tensor(np.asarray(motion.offsets), dtype=torch.float32).expand(len(xa), -1, -1).to(opts.device)
+        yb = model.transfer(xa.to(DTYPES[opts.dtype]), sa.to(DTYPES[opts.dtype])).float().cpu().numpy()
+        robot = {blend: ft.decode_robot(stitch(yb, n, spec, blend=blend), motion, kin.spec, fps)
+                 for blend in (True, False)}
+        ratios["blend"].append(metrics.seam_jerk_ratio(robot[True].dof_pos, fps, seams.tolist(), spec.overlap))
+        ratios["hard"].append(metrics.seam_jerk_ratio(robot[False].dof_pos, fps, seams.tolist(), spec.overlap))
+        if ref is not None:
+            y32 = ref.transfer(xa, sa).cpu().numpy()
+            dist.append(_key_body_cm(robot[True], ft.decode_robot(stitch(y32, n, spec), motion, kin.spec, fps), kin))
     if not ratios["blend"]:
         raise ValueError(f"no clip is long enough (>= {4 * spec.length} frames) to measure seams")
-    return {"seam_jerk_ratio": float(np.mean(ratios["blend"])),
-            "seam_jerk_ratio_no_blend": float(np.mean(ratios["hard"])), "seam_clips": len(ratios["blend"])}
+    out = {"seam_jerk_ratio": float(np.mean(ratios["blend"])),
+           "seam_jerk_ratio_no_blend": float(np.mean(ratios["hard"])), "seam_clips": len(ratios["blend"])}
+    if dist:
+        d = np.concatenate([x.ravel() for x in dist])
+        out |= {"key_body_vs_fp32_cm_mean": float(d.mean()), "key_body_vs_fp32_cm_max": float(d.max())}
+    return out
 
 
 def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
@@ -148,7 +167,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         ik = convert_dataset(tmp / "ik_src", tmp / "ik_out", replace(conv, method="ik", workers=1),
                              echo=lambda _: None)
         model = model_throughput(opts, spec)
-        seams = seam_jerk(opts, files[: opts.seam_clips], spec)
+        seams = output_quality(opts, files[: opts.seam_clips], spec)
     out = {
         **model,
         "end_to_end_fps": e2e.frames_per_s,
