@@ -25,6 +25,9 @@ def _table(r: dict) -> str:
         ("peak RSS", f"{r['peak_rss_mb']:,.0f} MB (end to end {r['end_to_end_peak_rss_mb']:,.0f} MB)"),
         ("device", f"{r['device']} {r['dtype']}, {r['cpu_threads']} torch threads, {r['cpus']} CPUs"),
     ]
+    if "key_body_vs_fp32_cm_mean" in r:
+        rows.append(("vs float32", f"key bodies move {r['key_body_vs_fp32_cm_mean']:.3f} cm mean, "
+                                   f"{r['key_body_vs_fp32_cm_max']:.3f} cm max"))
     return "\n".join(f"{k:<12}{v}" for k, v in rows)
 
 

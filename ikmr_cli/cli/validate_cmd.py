@@ -56,7 +56,7 @@ def validate(
         typer.echo(json.dumps(result.to_dict(), indent=1))
     else:
         for o in result.outcomes:
-            typer.echo(f"ERROR {o.error}" if o.error else o.report.table())
+            typer.echo(f"ERROR {o.error}" if o.error else f"== {o.path}\n{o.report.table()}")
         if len(result.outcomes) > 1 or result.skipped:
             typer.echo(result.summary())
     if plot is not None:

@@ -79,7 +79,7 @@ class CheckReport:
         return next(r for r in self.results if r.name == name)
 
     def to_dict(self) -> dict:
-        """JSON-serialisable form (frame ranges as [first, last] lists)."""
+        """JSON-serialisable form (frame ranges become [first, last] pairs)."""
         return {
             "source": self.source,
             "fps": self.fps,

@@ -37,6 +37,7 @@ from ikmr_cli.teacher.scaling import (
     compute_scaling,
     human_keypoints,
     scale_positions,
+    scaled_keypoints,
 )
 
 # (position cost, orientation cost) per keypoint; the rest of KEY_NAMES only serve the error figures.
@@ -209,8 +210,7 @@ def ik_kinematics() -> G1Kinematics:
 def ik_targets(motion: HumanMotion, solver: IKSolver) -> tuple[np.ndarray, np.ndarray]:
     """Scaled keypoint positions (T, K, 3) and G1 link orientation targets (T, K, 3, 3)."""
     offset_rot = solver.rest_offsets(motion.offsets)
-    human_pos, human_rot = human_keypoints(motion)
-    pos = scale_positions(human_pos, motion.root_pos, compute_scaling(motion.offsets, solver.model))
+    pos, human_rot = scaled_keypoints(motion, solver.model)
     return pos, human_rot @ offset_rot
 
 

@@ -101,10 +101,35 @@ def compute_scaling(offsets: np.ndarray, model: mujoco.MjModel) -> Scaling:
     return Scaling(segment_ratio=ratio, leg_ratio=leg)
 
 
-def scale_positions(human_pos: np.ndarray, root_pos: np.ndarray, scaling: Scaling) -> np.ndarray:
-    """Scaled keypoints (T, K, 3) from human keypoints (T, K, 3) and the pelvis position (T, 3)."""
+def g1_ankle_height(model: mujoco.MjModel) -> float:
+    """Height (m) of the G1's ankle key body above its lowest foot collision point, joints at zero."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    ankle = KEY_LINKS[KEY_NAMES.index("left_ankle")]
+    foot = [g for g in range(model.ngeom) if model.geom_bodyid[g] == model.body(ankle).id]
+    sole = min(data.geom_xpos[g, 2] - model.geom_size[g, 0] for g in foot)  # horizontal capsules
+    return float(data.body(ankle).xpos[2] - sole)
+
+
+def ground_shift(human_pos: np.ndarray, scaling: Scaling, model: mujoco.MjModel) -> float:
+    """Vertical shift (m) for the scaled root so that a standing foot has the G1's ankle height.
+
+    Scaling the pelvis height by the leg ratio also scales the human's ankle height above the floor
+    (~9 cm) while the G1's ankle sits ~5 cm above its sole: without this shift the scaled feet hang
+    below the reachable range and the clip floats once grounded. The human's standing ankle height
+    comes from the data (5th percentile of the lower ankle), so a source floor off z = 0 is absorbed.
+    """
+    ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
+    standing = float(np.percentile(human_pos[:, ankles, 2].min(axis=1), 5))
+    return g1_ankle_height(model) - scaling.leg_ratio * standing
+
+
+def scale_positions(human_pos: np.ndarray, root_pos: np.ndarray, scaling: Scaling, shift: float = 0.0) -> np.ndarray:
+    """Scaled keypoints (T, K, 3) from human keypoints (T, K, 3) and the pelvis position (T, 3); the root
+    is scaled by the leg ratio and raised by ``shift`` (m, see ``ground_shift``)."""
     out = np.empty_like(human_pos)
     out[:, 0] = root_pos * scaling.leg_ratio
+    out[:, 0, 2] += shift
     for k in range(1, len(KEYPOINTS)):  # KEYPOINTS lists parents before children
         p = KEY_PARENTS[k]
         out[:, k] = out[:, p] + scaling.segment_ratio[k] * (human_pos[:, k] - human_pos[:, p])
@@ -120,7 +145,12 @@ def human_keypoints(motion: HumanMotion) -> tuple[np.ndarray, np.ndarray]:
 
 
 def scaled_keypoints(motion: HumanMotion, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """Scaled keypoint positions (T, K, 3) and the human's key-joint global rotations (T, K, 3, 3)."""
+    """Scaled keypoint positions (T, K, 3), ankles kept above the floor, and the human's key-joint
+    global rotations (T, K, 3, 3)."""
     pos, rot = human_keypoints(motion)
     scaling = compute_scaling(motion.offsets, model)
-    return scale_positions(pos, motion.root_pos, scaling), rot
+    scaled = scale_positions(pos, motion.root_pos, scaling, ground_shift(pos, scaling, model))
+    # The floor: a scaled ankle below the G1's ankle height would put the sole into the ground.
+    ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
+    scaled[:, ankles, 2] = np.maximum(scaled[:, ankles, 2], g1_ankle_height(model))
+    return scaled, rot
