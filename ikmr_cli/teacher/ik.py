@@ -214,6 +214,13 @@ def ik_targets(motion: HumanMotion, solver: IKSolver) -> tuple[np.ndarray, np.nd
     return pos, human_rot @ offset_rot
 
 
+def flat_feet(rot: np.ndarray) -> np.ndarray:
+    """Foot-link targets (..., 3, 3) turned level, keeping their heading: a planted G1 sole lies flat
+    (a pitched or rolled foot would put its toe or edge into the floor)."""
+    yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])
+    return Rotation.from_euler("z", yaw.reshape(-1, 1)).as_matrix().reshape(rot.shape)
+
+
 def retarget_ik(motion: HumanMotion, cfg: IKConfig = IKConfig()) -> RobotMotion:
     """G1 trajectory at the motion's fps: IK on the scaled keypoints (planted feet held, see
     ``contact``), then joint limits and the per-clip ground (lowest sole point on z = 0)."""
@@ -222,7 +229,8 @@ def retarget_ik(motion: HumanMotion, cfg: IKConfig = IKConfig()) -> RobotMotion:
     solver = ik_solver(cfg)
     pos, rot = ik_targets(motion, solver)
     ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
-    pos[:, ankles], _ = plant_feet(pos[:, ankles], motion.fps)
+    pos[:, ankles], contact = plant_feet(pos[:, ankles], motion.fps)
+    rot[:, ankles] = np.where(contact[..., None, None], flat_feet(rot[:, ankles]), rot[:, ankles])
     qpos = np.empty((motion.num_frames, solver.model.nq))
     solver.start(pos[0, 0], rot[0, 0])
     qpos[0] = solver.solve(pos[0], rot[0], cfg.first_iters, None)

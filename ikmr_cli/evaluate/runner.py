@@ -1,0 +1,137 @@
+"""Retarget whole clips in memory with a checkpoint or with the IK baseline, as ``ikmr convert`` does.
+
+ikmr: every clip's windows are packed across clips into batches (``pipeline.windows.WindowPacker``),
+run through ``model.transfer``, overlap-blended back (``pipeline.stitch``), decoded, clamped into the
+joint limits and grounded (``robot.post``): the same steps and post-processing as the converter, on
+``HumanMotion`` records instead of files. IK: ``teacher.retarget_ik`` clip by clip (it clamps and
+grounds itself). A ``MotionCache`` keeps retargeted clips on disk per (method, clip, noise) so that an
+interrupted or repeated evaluation does not redo them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ikmr_cli import __version__
+from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.model import features as ft
+from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
+from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.pipeline.stitch import stitch
+from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import clamp_to_limits, ground_align
+from ikmr_cli.teacher import retarget_ik
+
+IK = "ik"
+IKMR_KIND = "ikmr"
+
+
+@dataclass
+class Method:
+    """One retargeting method under evaluation: the IK baseline or a checkpoint."""
+
+    name: str
+    kind: str  # IK or IKMR_KIND
+    key: str  # what cached outputs are keyed on (weights sha256, or the IK baseline's version)
+    path: Path | None = None
+    card: dict = field(default_factory=dict)
+    model: IKMR | None = None
+
+    @property
+    def window(self) -> WindowSpec:
+        w = self.card["window"]
+        return WindowSpec(int(w["length"]), int(w["overlap"]))
+
+    @property
+    def parent(self) -> str | None:
+        """sha256 of the checkpoint this one was finetuned from (None when pretrained)."""
+        return self.card.get("finetune", {}).get("parent_sha256")
+
+
+def ik_method() -> Method:
+    return Method(name="IK (mink)", kind=IK, key=f"ik-{__version__}")
+
+
+def checkpoint_method(path: Path | str) -> Method:
+    """A checkpoint as a method, named by its file stem (the card says what it is)."""
+    path = Path(path).with_suffix(".safetensors")
+    model, card = load_checkpoint(path)
+    return Method(name=path.stem, kind=IKMR_KIND, key=checkpoint_sha256(path), path=path, card=card, model=model)
+
+
+@torch.inference_mode()
+def ikmr_motions(model: IKMR, window: WindowSpec, motions: list[HumanMotion], kin: G1Kinematics,
+                 batch: int = 1024) -> list[RobotMotion]:
+    """Retarget clips at the model rate with ``model``: batched windows, overlap blend, decode, post."""
+    param = next(model.parameters())
+    packer = WindowPacker(batch=batch, spec=window)
+    outs = []
+    for i, motion in enumerate(motions):
+        n = packer.add(i, ft.human_features(motion), np.asarray(motion.offsets, dtype=np.float32))
+        outs.append(np.empty((n, window.length, ft.ROBOT_DIM), np.float32))
+    for b in packer.flush():
+        xa = torch.from_numpy(b.xa).to(device=param.device, dtype=param.dtype)
+        sa = torch.from_numpy(b.sa).to(device=param.device, dtype=param.dtype)
+        yb = model.transfer(xa, sa).float().cpu().numpy()
+        keys = np.asarray(b.keys)
+        for k in np.unique(keys):
+            sel = keys == k
+            outs[k][b.index[sel]] = yb[sel]
+    robots = []
+    for motion, windows in zip(motions, outs, strict=True):
+        robot = ft.decode_robot(stitch(windows, motion.num_frames, window), motion, kin.spec, motion.fps)
+        robots.append(ground_align(clamp_to_limits(robot, kin.spec), kin))
+    return robots
+
+
+def retarget(method: Method, motions: list[HumanMotion], kin: G1Kinematics) -> list[RobotMotion]:
+    """Every clip retargeted by ``method`` (clips at the model rate)."""
+    if method.kind == IK:
+        return [retarget_ik(m) for m in motions]
+    return ikmr_motions(method.model, method.window, motions, kin)
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+@dataclass(frozen=True)
+class MotionCache:
+    """Retargeted clips on disk, one npz per (method key, clip content, noise std, seed); ``root`` None: off."""
+
+    root: Path | None
+
+    def _path(self, method: Method, clip_sha: str, noise: float, seed: int) -> Path:
+        key = json.dumps([method.key, clip_sha, round(float(noise), 9), seed, __version__])
+        return self.root / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.npz"
+
+    def get(self, method: Method, clip_sha: str, noise: float, seed: int) -> RobotMotion | None:
+        if self.root is None:
+            return None
+        path = self._path(method, clip_sha, noise, seed)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                return RobotMotion(float(z["fps"]), z["root_pos"], z["root_quat"], z["dof_pos"], str(z["source"]))
+        except (OSError, KeyError, ValueError):
+            return None  # absent or unreadable: recompute
+
+    def put(self, method: Method, clip_sha: str, noise: float, seed: int, motion: RobotMotion) -> None:
+        if self.root is None:
+            return
+        self.root.mkdir(parents=True, exist_ok=True)
+        path = self._path(method, clip_sha, noise, seed)
+        fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, fps=np.float64(motion.fps), root_pos=motion.root_pos, root_quat=motion.root_quat,
+                     dof_pos=motion.dof_pos, source=np.str_(motion.source))
+        os.replace(tmp, path)
