@@ -22,6 +22,8 @@ import torch
 
 from ikmr_cli import __version__
 from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.human.resample import resample
+from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
 from ikmr_cli.model.ikmr import IKMR
@@ -31,9 +33,43 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import clamp_to_limits, ground_align
 from ikmr_cli.teacher import retarget_ik
+from ikmr_cli.teacher.pairs import clip_id
 
 IK = "ik"
 IKMR_KIND = "ikmr"
+
+
+@dataclass(frozen=True)
+class Clip:
+    """One evaluation clip: its id, source file, the file's sha256 (cache key) and the motion at the model rate."""
+
+    id: str
+    path: Path
+    sha256: str
+    motion: HumanMotion
+
+    @property
+    def frames(self) -> int:
+        return self.motion.num_frames
+
+
+def load_clips(data: Path, ids: tuple[str, ...] = ()) -> list[Clip]:
+    """Every motion file under ``data`` (or those whose clip id is in ``ids``), resampled to the model rate."""
+    data = Path(data)
+    root = data if data.is_dir() else data.parent
+    clips = []
+    for path in find_motion_files(data):
+        cid = clip_id(path, root)
+        if ids and cid not in ids:
+            continue
+        try:
+            motion = resample(read_motion(path), ft.MODEL_FPS)
+        except NotAMotion:
+            continue
+        clips.append(Clip(cid, path, hashlib.sha256(path.read_bytes()).hexdigest(), motion))
+    if not clips:
+        raise ValueError(f"{data}: no motion clips" + (f" with the ids {', '.join(ids[:4])}" if ids else ""))
+    return clips
 
 
 @dataclass
@@ -99,10 +135,6 @@ def retarget(method: Method, motions: list[HumanMotion], kin: G1Kinematics) -> l
     if method.kind == IK:
         return [retarget_ik(m) for m in motions]
     return ikmr_motions(method.model, method.window, motions, kin)
-
-
-def file_sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 @dataclass(frozen=True)

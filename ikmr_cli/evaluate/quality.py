@@ -1,0 +1,135 @@
+"""What one method's clean (noise-free) outputs are like: throughput, smoothness (paper Table 2), seams,
+key-body error against the IK teacher, joint limits, MuJoCo feasibility checks, and how much assistance
+the tracker needs to play them. Every figure is a ``metrics`` function on the output arrays; figures over
+several clips pool the clips (weighted by the samples each per-clip mean is over, or the max for worsts).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ikmr_cli import metrics
+from ikmr_cli.evaluate.robustness import pooled
+from ikmr_cli.evaluate.runner import IK, Clip, Method, retarget
+from ikmr_cli.physics.checks import PASS, CheckThresholds, check_trajectory
+from ikmr_cli.physics.curate import CurationThresholds, curate
+from ikmr_cli.physics.tracker import TrackerConfig, track
+from ikmr_cli.pipeline.windows import WindowSpec, window_starts
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import body_poses
+from ikmr_cli.teacher.ik import ik_solver
+
+
+@dataclass
+class Quality:
+    """One method's figures on the clean clips (units in the names); ``None`` where a figure does not apply."""
+
+    method: str
+    frames: int
+    seconds: float
+    frames_per_s: float
+    mean_acc_rad_s2: float
+    mean_jerk_rad_s3: float
+    seam_jerk_ratio: float | None
+    seam_clips: int
+    key_body_mean_cm: float | None
+    key_body_p95_cm: float | None
+    limit_frame_fraction: float
+    limit_worst_rad: float
+    checks_passed: float  # fraction of clips passing every check
+    check_pass: dict[str, float]  # per check: fraction of clips passing it
+    assist_mean_force_bw: float
+    assist_peak_force_bw: float
+    assist_mean_torque_nm: float
+    track_joint_err_rad: float
+    track_body_err_m: float
+    curated_fraction: float  # clips within the finetune curation thresholds
+    per_clip: dict[str, dict] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def timed_retarget(method: Method, clips: list[Clip], kin: G1Kinematics) -> tuple[list[RobotMotion], float]:
+    """Outputs on every clip and the wall time they took (models and solvers built before the clock starts)."""
+    if method.kind == IK:
+        ik_solver()
+    else:
+        retarget(method, [clips[0].motion], kin)
+    start = time.perf_counter()
+    out = retarget(method, [c.motion for c in clips], kin)
+    return out, time.perf_counter() - start
+
+
+def seam_ratio(motion: RobotMotion, window: WindowSpec) -> float | None:
+    """Seam jerk ratio at the window seams (mid-overlap) of a clip this long; None with no seam to measure."""
+    seams = window_starts(motion.num_frames, window)[1:] + window.overlap // 2
+    try:
+        return metrics.seam_jerk_ratio(motion.dof_pos, motion.fps, seams.tolist(), window.overlap)
+    except ValueError:
+        return None
+
+
+def key_bodies(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
+    """(T, 14, 3) world positions of the G1 key bodies (pelvis, hips, knees, ankles, torso, arms)."""
+    return body_poses(motion, kin)[0][:, [kin.body_index(b) for b in kin.spec.key_bodies.values()]]
+
+
+def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], seconds: float,
+            teacher: list[RobotMotion], window: WindowSpec, kin: G1Kinematics,
+            curation: CurationThresholds, tracker: TrackerConfig = TrackerConfig()) -> Quality:
+    """Every clean-output figure of ``method`` (``teacher``: the IK outputs of the same clips)."""
+    spec = kin.spec
+    frames = [c.frames for c in clips]
+    per_clip: dict[str, dict] = {}
+    stats, reports, seams = [], [], []
+    for clip, out in zip(clips, outputs, strict=True):
+        report, st = check_trajectory(out), track(out, tracker).stats()
+        ratio = seam_ratio(out, window)
+        reports.append(report)
+        stats.append(st)
+        seams += [ratio] if ratio is not None else []
+        per_clip[clip.id] = {
+            "frames": clip.frames,
+            "mean_acc_rad_s2": metrics.mean_joint_acceleration(out.dof_pos, out.fps),
+            "mean_jerk_rad_s3": metrics.mean_joint_jerk(out.dof_pos, out.fps),
+            "seam_jerk_ratio": ratio,
+            "checks_passed": report.passed,
+            "failed_checks": [r.name for r in report.results if r.status != PASS and r.status != "skip"],
+            "tracker": st.to_dict(),
+        }
+    kb = None
+    if method.kind != IK:
+        kb = metrics.key_body_error(np.concatenate([key_bodies(o, kin) for o in outputs]),
+                                    np.concatenate([key_bodies(t, kin) for t in teacher]))
+    limits = metrics.joint_limit_violations(np.concatenate([o.dof_pos for o in outputs]), spec.lower, spec.upper,
+                                            tol=CheckThresholds().limit_tol)
+    names = [r.name for r in reports[0].results]
+    records = [{"id": c.id, **s.to_dict()} for c, s in zip(clips, stats, strict=True)]
+    return Quality(
+        method=method.name,
+        frames=sum(frames),
+        seconds=seconds,
+        frames_per_s=metrics.throughput(sum(frames), seconds),
+        mean_acc_rad_s2=pooled([v["mean_acc_rad_s2"] for v in per_clip.values()], [max(f - 2, 1) for f in frames]),
+        mean_jerk_rad_s3=pooled([v["mean_jerk_rad_s3"] for v in per_clip.values()], [max(f - 3, 1) for f in frames]),
+        seam_jerk_ratio=float(np.mean(seams)) if seams else None,
+        seam_clips=len(seams),
+        key_body_mean_cm=kb.mean_cm if kb else None,
+        key_body_p95_cm=kb.p95_cm if kb else None,
+        limit_frame_fraction=limits.frame_fraction,
+        limit_worst_rad=limits.worst_excess_rad,
+        checks_passed=float(np.mean([r.passed for r in reports])),
+        check_pass={n: float(np.mean([r.result(n).status == PASS for r in reports])) for n in names},
+        assist_mean_force_bw=pooled([s.mean_force_bw for s in stats], frames),
+        assist_peak_force_bw=max(s.peak_force_bw for s in stats),
+        assist_mean_torque_nm=pooled([s.mean_torque for s in stats], frames),
+        track_joint_err_rad=pooled([s.mean_joint_err for s in stats], frames),
+        track_body_err_m=pooled([s.mean_body_err for s in stats], frames),
+        curated_fraction=len(curate(records, curation).kept) / len(records),
+        per_clip=per_clip,
+    )

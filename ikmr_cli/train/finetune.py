@@ -1,0 +1,264 @@
+"""Physics-informed finetuning (paper, "Physics-Informed Finetuning", eqs. 11-12).
+
+1. The pretrained model retargets the human side of every training pair (``evaluate.runner.ikmr_motions``:
+   windows, overlap blend, decode, limits, ground, as ``convert``) -> ``OUT_DIR/reference/<id>.npz``.
+2. The MuJoCo tracker plays each reference (``physics.tracker.track_dataset``, parallel, resumable)
+   -> ``OUT_DIR/sim/<id>.npz``: the physically filtered joint trajectories, with the assist they needed.
+3. Curation (``physics.curate``) drops the clips the robot could not follow without much help.
+4. E_A (and everything but D_B) is frozen; D_B is finetuned on the curated simulated targets with the
+   reconstruction of the simulated robot features from z_A plus the hand/foot forward-kinematics term
+   (``train.losses``: ``cross`` + ``ee``), L = L_recon + lambda_ee L_ee.
+
+Every stage skips what an earlier run finished; the optimisation resumes from ``OUT_DIR``'s last save.
+The result is a checkpoint in the usual format whose card names its parent (sha256) and the curation.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from ikmr_cli import __version__
+from ikmr_cli.evaluate.runner import ikmr_motions
+from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.io.native import read_native, write_native
+from ikmr_cli.model import features as ft
+from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint, save_checkpoint
+from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curate_dir
+from ikmr_cli.physics.tracker import TrackerConfig, TrackSummary, track_dataset
+from ikmr_cli.pipeline.windows import WindowSpec
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.train.dataset import PAIR_KEYS, PairClip, PairsError, WindowSampler, _array, load_pair, read_index
+from ikmr_cli.train.losses import EndEffectorFK, LossWeights, pretrain_losses
+from ikmr_cli.train.pretrain import (
+    RESUME_NAME,
+    RunState,
+    _load_resume,
+    _lr,
+    _progress,
+    _save_resume,
+    _to,
+    plot_curve,
+    resolve_device,
+)
+
+REFERENCE_DIR, SIM_DIR = "reference", "sim"
+
+# Curation for finetuning (docs/finetune.md). The tracker's bound on the assist is 1.5 body weights and
+# real mocap references saturate it for a few frames at jump landings and flight phases, so the peak is
+# only bounded by that; the mean assist is allowed up to half the body weight because the references
+# float above the floor for part of most clips (docs/tracker.md) and the targets that matter here are
+# the joint trajectories, which the joint and key-body error bounds keep close to the reference.
+FINETUNE_THRESHOLDS = CurationThresholds(
+    mean_force_bw=0.5, peak_force_bw=TrackerConfig().max_force_bw, mean_torque=30.0,
+    mean_joint_err=0.1, mean_body_err=0.08,
+)  # fmt: skip
+
+
+class FinetuneError(ValueError):
+    """Finetuning cannot go on (one line naming the file or folder and the reason)."""
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """Everything a finetuning run depends on; stored in the card and the resume state."""
+
+    name: str = "ikmr_g1_finetune"
+    steps: int = 1500
+    minutes: float | None = None
+    batch: int = 64
+    lr: float = 3e-4  # the pretraining schedule's shape (warm-up, cosine) at a lower base rate
+    weight_decay: float = 1e-4
+    ee: float = 10.0  # lambda_ee: weight of the hand/foot FK term (m^2) against the normalised recon MSE
+    seed: int = 0
+    save_every: int = 250
+    workers: int = 1  # tracker processes
+    holdout: tuple[str, ...] = ()  # never used (added to the parent's held-out clips)
+    device: str = "auto"
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    thresholds: CurationThresholds = FINETUNE_THRESHOLDS
+
+    def weights(self) -> LossWeights:
+        return LossWeights(recon_a=0.0, recon_b=0.0, align=0.0, cycle=0.0, cross=1.0, ee=self.ee)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["holdout"] = list(self.holdout)
+        return d
+
+
+@dataclass
+class FinetuneResult:
+    checkpoint: Path
+    tracking: TrackSummary
+    curation: Curation
+    references_written: int
+
+
+def read_pair_human(path: Path) -> HumanMotion:
+    """The human side of one pair npz (never unpickling) as a HumanMotion at the pair's rate."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            a = {k: _array(path, data, k, PAIR_KEYS[k]) for k in ("fps", "human_quats", "human_root_pos",
+                                                                  "human_offsets")}
+            source = str(data["source"]) if "source" in data.files else str(path)
+    except (OSError, ValueError) as exc:
+        if isinstance(exc, PairsError):
+            raise
+        raise PairsError(f"{path}: not a readable npz ({exc})") from exc
+    return HumanMotion(fps=float(a["fps"]), root_pos=a["human_root_pos"], quats=a["human_quats"],
+                       offsets=a["human_offsets"], source=source)
+
+
+def write_references(model: IKMR, window: WindowSpec, pairs_dir: Path, ids: list[str], ref_dir: Path,
+                     parent_sha: str, kin: G1Kinematics, chunk: int = 32, progress: bool = True) -> int:
+    """Stage 1: the model's output for every pair id without a reference file yet; returns how many written."""
+    ref_dir.mkdir(parents=True, exist_ok=True)
+    todo = [i for i in ids if not (ref_dir / f"{i}.npz").is_file()]
+    with tqdm(total=len(todo), desc="reference", unit="clip", disable=not progress, dynamic_ncols=True) as bar:
+        for start in range(0, len(todo), chunk):
+            part = todo[start:start + chunk]
+            humans = [read_pair_human(pairs_dir / f"{i}.npz") for i in part]
+            for cid, human, robot in zip(part, humans, ikmr_motions(model, window, humans, kin), strict=True):
+                prov = {"source": human.source, "ikmr_version": __version__, "checkpoint_sha256": parent_sha}
+                write_native(ref_dir / f"{cid}.npz", robot, provenance=prov, kin=kin)
+                bar.update()
+    return len(todo)
+
+
+def curated_clips(pairs_dir: Path, sim_dir: Path, curation: Curation, kinds: dict[str, str],
+                  kin: G1Kinematics) -> list[PairClip]:
+    """Human features of each kept pair beside the features of its simulated trajectory (the target)."""
+    clips = []
+    for record in curation.kept:
+        cid = str(record["id"])
+        pair = load_pair(pairs_dir / f"{cid}.npz", kin.spec, cid, kinds.get(cid, ""))
+        sim, _ = read_native(sim_dir / record["file"])
+        yb = ft.robot_features(sim, kin.spec)
+        if len(yb) != pair.frames:
+            raise FinetuneError(f"{sim_dir / record['file']}: {len(yb)} frames, its pair has {pair.frames}")
+        clips.append(PairClip(id=cid, kind=pair.kind, xa=pair.xa, yb=yb, sa=pair.sa))
+    return clips
+
+
+def freeze_all_but_decoder_b(model: IKMR) -> list[torch.nn.Parameter]:
+    """E_A, E_B and D_A frozen; returns D_B's parameters (the only ones trained)."""
+    model.requires_grad_(False)
+    model.dec_b.requires_grad_(True)
+    return list(model.dec_b.parameters())
+
+
+def _check_parent(out_dir: Path, parent_sha: str) -> None:
+    """An OUT_DIR belongs to one parent checkpoint: refuse to mix stages of two."""
+    marker = out_dir / "parent.json"
+    if marker.is_file():
+        recorded = json.loads(marker.read_text()).get("parent_sha256")
+        if recorded != parent_sha:
+            raise FinetuneError(f"{out_dir}: holds a finetuning run of another checkpoint (sha256 "
+                                f"{str(recorded)[:12]}...); use a new OUT_DIR")
+    else:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        marker.write_text(json.dumps({"parent_sha256": parent_sha}))
+
+
+def _curation_dict(curation: Curation, cfg: FinetuneConfig) -> dict:
+    return {"summary": curation.summary(), "thresholds": asdict(cfg.thresholds),
+            "kept": [r["id"] for r in curation.kept],
+            "dropped": [{"id": r["id"], "reasons": why} for r, why in curation.dropped],
+            "reason_counts": dict(curation.reason_counts())}
+
+
+def finetune(checkpoint: Path | str, pairs_dir: Path | str, out_dir: Path | str,
+             cfg: FinetuneConfig = FinetuneConfig(), *, resume: bool = True, command: str = "",
+             progress: bool = True) -> FinetuneResult:
+    """Run (or continue) every stage; returns the finetuned checkpoint and what tracking/curation did."""
+    parent, pairs_dir, out_dir = Path(checkpoint).with_suffix(".safetensors"), Path(pairs_dir), Path(out_dir)
+    model, card = load_checkpoint(parent)
+    parent_sha = checkpoint_sha256(parent)
+    _check_parent(out_dir, parent_sha)
+    window = WindowSpec(int(card["window"]["length"]), int(card["window"]["overlap"]))
+    heldout = set(cfg.holdout) | set(card.get("training", {}).get("data", {}).get("heldout_clips", []))
+    index = read_index(pairs_dir)
+    ids = [str(e["id"]) for e in index if str(e["id"]) not in heldout]
+    if not ids:
+        raise FinetuneError(f"{pairs_dir}: no training clips left after the held-out list")
+    kin = G1Kinematics()
+    written = write_references(model, window, pairs_dir, ids, out_dir / REFERENCE_DIR, parent_sha, kin,
+                               progress=progress)
+    tracking = track_dataset(out_dir / REFERENCE_DIR, out_dir / SIM_DIR, workers=cfg.workers, cfg=cfg.tracker)
+    curation = curate_dir(out_dir / SIM_DIR, cfg.thresholds)
+    curation.kept = [r for r in curation.kept if str(r["id"]) in set(ids)]
+    if not curation.kept:
+        raise FinetuneError(f"{out_dir / SIM_DIR / CURATED}: no clip passed curation ({curation.summary()}); "
+                            "loosen the thresholds")
+    kinds = {str(e["id"]): str(e.get("kind", "")) for e in index}
+    clips = curated_clips(pairs_dir, out_dir / SIM_DIR, curation, kinds, kin)
+    ckpt = _train(model, card, clips, out_dir, cfg, resume=resume, progress=progress, extra={
+        "parent": str(parent), "parent_sha256": parent_sha, "command": command,
+        "curation": _curation_dict(curation, cfg),
+        "tracking": {"clips": len(curation.kept) + len(curation.dropped),
+                     "failed": [f"{p}: {why}" for p, why in tracking.failed]},
+        "data": {"pairs_dir": str(pairs_dir), "clips": len(clips), "frames": int(sum(c.frames for c in clips)),
+                 "heldout_clips": sorted(heldout)},
+    })
+    return FinetuneResult(ckpt, tracking, curation, written)
+
+
+def _train(model: IKMR, card: dict, clips: list[PairClip], out_dir: Path, cfg: FinetuneConfig, *, resume: bool,
+           progress: bool, extra: dict) -> Path:
+    """Stage 4: the D_B-only optimisation, resumable, checkpoint saved every ``save_every`` steps."""
+    device = resolve_device(cfg.device)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    ckpt = out_dir / f"{cfg.name}.safetensors"
+    resuming = resume and ckpt.is_file() and (out_dir / f"{RESUME_NAME}.json").is_file()
+    if resuming:
+        model, _ = load_checkpoint(ckpt)
+    model = model.to(device).train()
+    opt = torch.optim.AdamW(freeze_all_but_decoder_b(model), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    state = _load_resume(out_dir, opt, rng) if resuming else RunState()
+    window = int(card["window"]["length"])
+    sampler = WindowSampler(clips, window)
+    weights, ee = cfg.weights(), EndEffectorFK(device)
+    running: dict[str, float] = {}
+
+    def save() -> None:
+        info = {**extra, "config": cfg.to_dict(), "steps": state.step, "wall_time_s": round(state.elapsed_s, 1),
+                "device": str(device)}
+        save_checkpoint(ckpt, model, window=window, overlap=int(card["window"]["overlap"]), extra={
+            "training": card.get("training", {}), "finetune": info,
+            "metrics": state.curve[-1] if state.curve else {}, "curve": state.curve})
+        _save_resume(out_dir, opt, state, rng, cfg)
+        plot_curve(state.curve, out_dir / f"{cfg.name}_curve.png")
+
+    bar = tqdm(total=cfg.steps, initial=state.step, disable=not progress, dynamic_ncols=True, desc="finetune")
+    while _progress(state, cfg) < 1.0:
+        t0 = time.perf_counter()
+        for g in opt.param_groups:
+            g["lr"] = _lr(_progress(state, cfg), cfg)
+        losses = pretrain_losses(model, _to(sampler.sample(cfg.batch, rng), device), weights, ee)
+        opt.zero_grad(set_to_none=True)
+        losses["total"].backward()
+        torch.nn.utils.clip_grad_norm_(model.dec_b.parameters(), 1.0)
+        opt.step()
+        state.step += 1
+        for k, v in losses.items():
+            running[k] = 0.9 * running.get(k, v.item()) + 0.1 * v.item()
+        state.elapsed_s += time.perf_counter() - t0
+        bar.update(1)
+        if state.step % 10 == 0 or _progress(state, cfg) >= 1.0:
+            bar.set_postfix({k: f"{v:.3g}" for k, v in running.items()}, refresh=False)
+            state.curve.append({"step": state.step, "time_s": round(state.elapsed_s, 1),
+                                **{k: round(v, 6) for k, v in running.items()}})
+        if state.step % cfg.save_every == 0:
+            save()
+    bar.close()
+    save()
+    return ckpt
