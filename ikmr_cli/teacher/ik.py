@@ -30,6 +30,7 @@ from ikmr_cli.robot.g1 import load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import clamp_to_limits, ground_align
 from ikmr_cli.teacher.contact import plant_feet
+from ikmr_cli.teacher.floor import FloorLimit
 from ikmr_cli.teacher.scaling import (
     KEY_LINKS,
     KEY_NAMES,
@@ -59,7 +60,10 @@ ARM_GEOMS: dict[str, tuple[str, ...]] = {
     side: (f"{side}_elbow_yaw_collision", f"{side}_wrist_collision", f"{side}_hand_collision")
     for side in ("left", "right")
 }
-BODY_GEOMS: tuple[str, ...] = ("torso_collision", "pelvis_collision", "left_thigh_collision", "right_thigh_collision")
+BODY_GEOMS: tuple[str, ...] = (
+    "torso_collision", "pelvis_collision", "left_hip_collision", "right_hip_collision",
+    "left_thigh_collision", "right_thigh_collision",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -73,7 +77,7 @@ class IKConfig:
     tol: float = 1e-4
     posture_cost: float = 1e-2
     damping: float = 1e-3
-    arm_clearance: float = 0.03  # m kept between arm and torso/pelvis/thigh capsules
+    arm_clearance: float = 0.03  # m kept between arm and torso/pelvis/hip/thigh capsules
     collisions: bool = True
     solver: str = "daqp"
 
@@ -105,12 +109,16 @@ class IKSolver:
             model=self.model, velocities=dict(zip(self.spec.joint_names, self.spec.vel_limit, strict=True))
         )
         pairs = [(list(ARM_GEOMS[side]), list(BODY_GEOMS)) for side in ARM_GEOMS]
-        # mink bounds the step by gain * (distance - clearance) / dt; the solver passes the step's dt
-        # in ``solve`` through ``_collision_gain`` so that a step closes at most half the gap.
+        # mink bounds the velocity by gain * (distance - clearance) / dt, i.e. one step's displacement
+        # by gain * (distance - clearance): with gain 0.5 a step closes at most half of the gap.
         self.collision = mink.CollisionAvoidanceLimit(
-            model=self.model, geom_pairs=pairs, minimum_distance_from_collisions=cfg.arm_clearance,
+            model=self.model, geom_pairs=pairs, gain=0.5, minimum_distance_from_collisions=cfg.arm_clearance,
             collision_detection_distance=0.1,
         )
+        # The soles never go below the floor: a pitched or rolled foot at a planted ankle target would
+        # otherwise dip its toe or heel under z = 0, and grounding the clip by its lowest sole point
+        # would then lift every planted foot off the floor.
+        self.floor = FloorLimit(self.model, self.spec)
 
     def _set_targets(self, pos: np.ndarray, rot: np.ndarray) -> None:
         for task, k in zip(self.tasks, self.keys, strict=True):
@@ -128,8 +136,8 @@ class IKSolver:
         limits: list[mink.Limit] = [self.config_limit]
         if dt is not None:
             limits.append(self.velocity_limit)
+        limits.append(self.floor)
         if self.cfg.collisions:
-            self.collision.gain = 0.5 * step_dt
             limits.append(self.collision)
         tasks = [*self.tasks, self.posture]
         err = self._error(pos)

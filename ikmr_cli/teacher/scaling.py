@@ -111,22 +111,40 @@ def g1_ankle_height(model: mujoco.MjModel) -> float:
     return float(data.body(ankle).xpos[2] - sole)
 
 
-def ground_shift(human_pos: np.ndarray, scaling: Scaling, model: mujoco.MjModel) -> float:
-    """Vertical shift (m) for the scaled root so that a standing foot has the G1's ankle height.
+def source_floor(human_pos: np.ndarray, fps: float) -> np.ndarray:
+    """The source's floor height (T,) under the human, m: a straight line fitted to the lowest ankle
+    height of each 1 s window (every window of walking, standing or jumping holds a planted foot).
+
+    Mocap floors drift: on several clips the standing ankle rises 3-7 cm from start to end. A single
+    constant would leave the late stance feet hovering once the clip is grounded by its lowest point.
+    """
+    lower = human_pos[:, [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")], 2].min(axis=1)
+    window = max(1, int(round(fps)))
+    starts = np.arange(0, len(lower), window)
+    minima = np.minimum.reduceat(lower, starts)
+    if len(starts) < 3:  # too short to tell a slope from the motion
+        return np.full(len(lower), minima.min())
+    centres = np.array([np.argmin(lower[a : a + window]) + a for a in starts], dtype=np.float64)
+    slope, offset = np.polyfit(centres, minima, 1)
+    return offset + slope * np.arange(len(lower))
+
+
+def ground_shift(human_pos: np.ndarray, fps: float, scaling: Scaling, model: mujoco.MjModel) -> np.ndarray:
+    """Vertical shift (T,) m for the scaled root so that a standing foot has the G1's ankle height.
 
     Scaling the pelvis height by the leg ratio also scales the human's ankle height above the floor
-    (~9 cm) while the G1's ankle sits ~5 cm above its sole: without this shift the scaled feet hang
+    (~9 cm) while the G1's ankle sits ~3.5 cm above its sole: without this shift the scaled feet hang
     below the reachable range and the clip floats once grounded. The human's standing ankle height
-    comes from the data (5th percentile of the lower ankle), so a source floor off z = 0 is absorbed.
+    comes from the data (``source_floor``), so a source floor off z = 0 or drifting is absorbed.
     """
-    ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
-    standing = float(np.percentile(human_pos[:, ankles, 2].min(axis=1), 5))
-    return g1_ankle_height(model) - scaling.leg_ratio * standing
+    return g1_ankle_height(model) - scaling.leg_ratio * source_floor(human_pos, fps)
 
 
-def scale_positions(human_pos: np.ndarray, root_pos: np.ndarray, scaling: Scaling, shift: float = 0.0) -> np.ndarray:
+def scale_positions(
+    human_pos: np.ndarray, root_pos: np.ndarray, scaling: Scaling, shift: float | np.ndarray = 0.0
+) -> np.ndarray:
     """Scaled keypoints (T, K, 3) from human keypoints (T, K, 3) and the pelvis position (T, 3); the root
-    is scaled by the leg ratio and raised by ``shift`` (m, see ``ground_shift``)."""
+    is scaled by the leg ratio and raised by ``shift`` (m, scalar or (T,), see ``ground_shift``)."""
     out = np.empty_like(human_pos)
     out[:, 0] = root_pos * scaling.leg_ratio
     out[:, 0, 2] += shift
@@ -149,7 +167,7 @@ def scaled_keypoints(motion: HumanMotion, model: mujoco.MjModel) -> tuple[np.nda
     global rotations (T, K, 3, 3)."""
     pos, rot = human_keypoints(motion)
     scaling = compute_scaling(motion.offsets, model)
-    scaled = scale_positions(pos, motion.root_pos, scaling, ground_shift(pos, scaling, model))
+    scaled = scale_positions(pos, motion.root_pos, scaling, ground_shift(pos, motion.fps, scaling, model))
     # The floor: a scaled ankle below the G1's ankle height would put the sole into the ground.
     ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
     scaled[:, ankles, 2] = np.maximum(scaled[:, ankles, 2], g1_ankle_height(model))

@@ -35,7 +35,15 @@ from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curat
 from ikmr_cli.physics.tracker import TrackerConfig, TrackSummary, track_dataset
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.train.dataset import PAIR_KEYS, PairClip, PairsError, WindowSampler, _array, load_pair, read_index
+from ikmr_cli.train.dataset import (
+    PAIR_KEYS,
+    PairClip,
+    PairsError,
+    WindowSampler,
+    _array,
+    load_pair,
+    read_index,
+)
 from ikmr_cli.train.losses import EndEffectorFK, LossWeights, pretrain_losses
 from ikmr_cli.train.pretrain import (
     RESUME_NAME,
@@ -51,14 +59,15 @@ from ikmr_cli.train.pretrain import (
 
 REFERENCE_DIR, SIM_DIR = "reference", "sim"
 
-# Curation for finetuning (docs/finetune.md). The tracker's bound on the assist is 1.5 body weights and
-# real mocap references saturate it for a few frames at jump landings and flight phases, so the peak is
-# only bounded by that; the mean assist is allowed up to half the body weight because the references
-# float above the floor for part of most clips (docs/tracker.md) and the targets that matter here are
-# the joint trajectories, which the joint and key-body error bounds keep close to the reference.
+# Curation for finetuning. This tracker has no balance controller, so every real clip
+# needs the pelvis assist (measured: 0.74-1.22 body weights on average for a pretrained model's outputs of
+# the 35 training clips, 0.17-1.0 for the IK teacher's), and most saturate its bound (1.5 BW) at some
+# frame; the tracker's own defaults (0.25 BW mean, 1.0 peak) keep none of them. These keep the clips the
+# simulated robot still followed (joint and key-body error) without carrying more than its own weight on
+# average or large assist torques, and drop the ones it could not (cartwheels, jumps down, fast runs).
 FINETUNE_THRESHOLDS = CurationThresholds(
-    mean_force_bw=0.5, peak_force_bw=TrackerConfig().max_force_bw, mean_torque=30.0,
-    mean_joint_err=0.1, mean_body_err=0.08,
+    mean_force_bw=1.1, peak_force_bw=TrackerConfig().max_force_bw, mean_torque=60.0,
+    mean_joint_err=0.1, mean_body_err=0.1,
 )  # fmt: skip
 
 

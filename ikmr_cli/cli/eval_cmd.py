@@ -1,0 +1,56 @@
+"""``ikmr eval CHECKPOINT... --data DIR --out DIR``: the IK baseline and checkpoints side by side on held-out clips."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+
+from ikmr_cli.cli.app import app
+from ikmr_cli.evaluate.suite import DEFAULT_NOISES, default_cache
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise typer.BadParameter(f"{text!r} is not a comma-separated list of numbers") from exc
+    if not values or any(v < 0 for v in values):
+        raise typer.BadParameter(f"{text!r}: give one or more noise stds >= 0 (m)")
+    return values
+
+
+@app.command("eval")
+def eval_cmd(
+    checkpoints: list[Path] = typer.Argument(..., help="Checkpoints (.safetensors with their .json cards)."),
+    data: Path = typer.Option(..., "--data", help="Folder (or file) of held-out motion clips."),
+    out: Path = typer.Option(Path("docs/evaluation"), "--out", help="Where evaluation.md, .json and PNGs go."),
+    noise: str = typer.Option(",".join(f"{n:g}" for n in DEFAULT_NOISES), "--noise",
+                              help="Root-translation noise stds (m), comma-separated."),
+    clips: str = typer.Option("", "--clips", help="Only these clip ids: a file (one a line) or id,id,..."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
+    cache: Path = typer.Option(None, "--cache", help="Cache of noisy outputs [default: ~/.cache/ikmr/eval]."),
+    no_cache: bool = typer.Option(False, "--no-cache", help="Recompute every noisy output."),
+) -> None:
+    """Throughput, smoothness, robustness to root noise, seams, key-body error, limits, checks,
+    tracker assistance and latent correlation; every number measured by this run."""
+    from ikmr_cli.evaluate.report import write_report
+    from ikmr_cli.evaluate.suite import EvalConfig, evaluate
+    from ikmr_cli.io.readers import MotionReadError
+    from ikmr_cli.model.checkpoint import CheckpointError
+    from ikmr_cli.train.dataset import read_holdout
+
+    cfg = EvalConfig(noises=_floats(noise), seed=seed, ids=read_holdout(clips),
+                     cache=None if no_cache else (cache or default_cache()))
+    try:
+        ev = evaluate(checkpoints, data, cfg, command="ikmr " + shlex.join(sys.argv[1:]))
+    except (CheckpointError, MotionReadError, FileNotFoundError, ValueError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from exc
+    md = write_report(ev, out)
+    for q in ev.quality:
+        typer.echo(f"{q.method}: {q.frames_per_s:,.0f} frames/s, jerk {q.mean_jerk_rad_s3:.1f} rad/s^3, "
+                   f"assist {q.assist_mean_force_bw:.3f} BW, checks passed {100 * q.checks_passed:.0f} %")
+    typer.echo(f"wrote {md}")

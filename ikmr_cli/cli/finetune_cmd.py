@@ -1,0 +1,62 @@
+"""``ikmr finetune CHECKPOINT PAIRS_DIR OUT_DIR``: physics-informed finetuning of the robot decoder."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+import typer
+
+from ikmr_cli.cli.app import app
+from ikmr_cli.train.finetune import FINETUNE_THRESHOLDS, FinetuneConfig
+
+C, F = FINETUNE_THRESHOLDS, FinetuneConfig()
+
+
+@app.command()
+def finetune(
+    checkpoint: Path = typer.Argument(..., help="Pretrained checkpoint (.safetensors with its .json card)."),
+    pairs_dir: Path = typer.Argument(..., help="The pairs it was trained on (output of `ikmr pairs`)."),
+    out_dir: Path = typer.Argument(..., help="References, simulated targets, curation and the new checkpoint."),
+    workers: int = typer.Option(F.workers, "--workers", min=1, help="Tracker processes."),
+    minutes: float = typer.Option(None, "--minutes", help="Wall-clock budget of the optimisation."),
+    steps: int = typer.Option(F.steps, "--steps", min=1, help="Step budget of the optimisation."),
+    batch: int = typer.Option(F.batch, "--batch", min=1, help="Windows per step."),
+    lr: float = typer.Option(F.lr, "--lr", help="Base learning rate."),
+    ee: float = typer.Option(F.ee, "--ee", min=0.0, help="Weight of the hand/foot FK loss (lambda_ee)."),
+    holdout: str = typer.Option("", "--holdout", help="More clip ids never used: a file or id,id,..."),
+    device: str = typer.Option(F.device, "--device", help="auto, cpu or cuda[:N]."),
+    name: str = typer.Option(F.name, "--name", help="Checkpoint name (<name>.safetensors/.json)."),
+    seed: int = typer.Option(F.seed, "--seed"),
+    resume: bool = typer.Option(True, "--resume/--no-resume", help="Continue from OUT_DIR's last save."),
+    mean_force_bw: float = typer.Option(C.mean_force_bw, help="Drop: mean assist force / body weight above."),
+    peak_force_bw: float = typer.Option(C.peak_force_bw, help="Drop: peak assist force / body weight above."),
+    mean_torque: float = typer.Option(C.mean_torque, help="Drop: mean assist torque (N m) above."),
+    mean_joint_err: float = typer.Option(C.mean_joint_err, help="Drop: mean joint tracking error (rad) above."),
+    mean_body_err: float = typer.Option(C.mean_body_err, help="Drop: mean key-body error (m) above."),
+) -> None:
+    """Retarget the training clips with CHECKPOINT, track them in MuJoCo, curate, and finetune D_B
+    (E_A frozen) on the simulated targets with reconstruction + FK end-effector loss. Resumable."""
+    from ikmr_cli.model.checkpoint import CheckpointError
+    from ikmr_cli.physics.curate import CurationThresholds
+    from ikmr_cli.train.dataset import PairsError, read_holdout
+    from ikmr_cli.train.finetune import FinetuneError
+    from ikmr_cli.train.finetune import finetune as run
+
+    thresholds = CurationThresholds(mean_force_bw=mean_force_bw, peak_force_bw=peak_force_bw,
+                                    mean_torque=mean_torque, mean_joint_err=mean_joint_err,
+                                    mean_body_err=mean_body_err)
+    cfg = FinetuneConfig(name=name, steps=steps, minutes=minutes, batch=batch, lr=lr, ee=ee, seed=seed,
+                         workers=workers, holdout=read_holdout(holdout), device=device, thresholds=thresholds)
+    try:
+        result = run(checkpoint, pairs_dir, out_dir, cfg, resume=resume, command="ikmr " + shlex.join(sys.argv[1:]))
+    except (CheckpointError, PairsError, FinetuneError, FileNotFoundError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(1) from exc
+    for path, reason in result.tracking.failed:
+        typer.echo(f"tracking failed: {path}: {reason}", err=True)
+    for record, why in result.curation.dropped:
+        typer.echo(f"dropped {record['id']}: {'; '.join(why)}")
+    typer.echo(result.curation.summary())
+    typer.echo(f"wrote {result.checkpoint} and {result.checkpoint.with_suffix('.json')}")

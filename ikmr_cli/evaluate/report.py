@@ -1,0 +1,197 @@
+"""Write an ``Evaluation`` as OUT/evaluation.md (tables, figures, the command), OUT/evaluation.json (every
+number) and the PNG figures (robustness curves, one latent correlation matrix per checkpoint).
+Every file is written atomically; nothing in the report is typed in, it is all formatted from the run."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from matplotlib.figure import Figure
+
+from ikmr_cli.evaluate.suite import Evaluation
+from ikmr_cli.model.latent import plot_correlation
+
+ROBUSTNESS_PNG = "robustness.png"
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _num(x: float | None, fmt: str = ".3g") -> str:
+    return "—" if x is None else format(x, fmt)
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def plot_robustness(ev: Evaluation, path: Path) -> None:
+    """AKTE (cm) and MKJA (m/s^2) against the root-noise std, one line per method."""
+    fig = Figure(figsize=(10, 4))
+    ax = fig.subplots(1, 2)
+    for m in ev.methods:
+        pts = [p for p in ev.robustness if p.method == m["name"]]
+        noise_cm = [100 * p.noise for p in pts]
+        ax[0].plot(noise_cm, [100 * p.akte_m for p in pts], "o-", label=m["name"])
+        ax[1].plot(noise_cm, [p.mkja for p in pts], "o-", label=m["name"])
+    ax[0].set(xlabel="root translation noise std (cm)", ylabel="AKTE (cm)", title="(a) key-joint drift from clean")
+    ax[1].set(xlabel="root translation noise std (cm)", ylabel="MKJA (m/s²)", title="(b) key-joint acceleration")
+    for a in ax:
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp")
+    fig.savefig(tmp, format="png", dpi=110)
+    os.replace(tmp, path)
+
+
+def latent_png(name: str) -> str:
+    return f"latent_{name}.png"
+
+
+def markdown(ev: Evaluation) -> str:
+    names = [m["name"] for m in ev.methods]
+    q = {r.method: r for r in ev.quality}
+    ik = q[names[0]]
+    frames = sum(c["frames"] for c in ev.clips)
+    out = [
+        "# Evaluation: the IK baseline and IKMR checkpoints on held-out clips",
+        "",
+        "Every number below was produced by this command (and is in `evaluation.json`):",
+        "",
+        f"```\n{ev.command}\n```",
+        "",
+        f"ikmr {ev.environment['ikmr_version']}, torch {ev.environment['torch']} "
+        f"({ev.environment['torch_threads']} threads, {ev.environment['cpus']} CPUs, "
+        f"{ev.environment['machine']}); noise seed {ev.seed}.",
+        "",
+        "## Data",
+        "",
+        f"{len(ev.clips)} clips from `{ev.data}`, {frames} frames at the model rate (30 fps, "
+        f"{frames / 30.0:.1f} s): " + ", ".join(f"{c['id']} ({c['frames']})" for c in ev.clips) + ".",
+        "",
+        "## Methods",
+        "",
+        _table(["method", "stage", "sha256", "finetuned from", "steps", "curation"], [
+            [m["name"], m.get("stage", "baseline (teacher)"), (m["sha256"] or "—")[:12],
+             (m["parent_sha256"] or "—")[:12], str(m.get("steps", "—")), m.get("curation") or "—"]
+            for m in ev.methods]),
+        "",
+        "## Throughput",
+        "",
+        "Clean clips already read and resampled, retargeted end to end (features, windows, model, overlap "
+        "blend, decode, limits, ground for IKMR; mink IK per frame for the baseline), one process, in the "
+        "same run; the model and the solver are built before the clock starts.",
+        "",
+        _table(["method", "frames", "seconds", "frames/s", "x IK"], [
+            [r.method, str(r.frames), _num(r.seconds, ".3f"), _num(r.frames_per_s, ",.0f"),
+             _num(r.frames_per_s / ik.frames_per_s, ".1f")] for r in ev.quality]),
+        "",
+        "## Smoothness (paper Table 2)",
+        "",
+        "Mean absolute joint acceleration and jerk over the 29 joints and all frames (finite differences).",
+        "",
+        _table(["method", "mean acc (rad/s²)", "mean jerk (rad/s³)"],
+               [[r.method, _num(r.mean_acc_rad_s2, ".2f"), _num(r.mean_jerk_rad_s3, ".1f")] for r in ev.quality]),
+        "",
+        "## Robustness to root noise",
+        "",
+        "Zero-mean Gaussian noise of the given std added to every coordinate of the source root translation, "
+        "the same samples for every method. AKTE: mean distance of the key joints (pelvis, knees, ankles, "
+        "wrists) from the same method's output on the clean clip; MKJA: mean norm of their linear acceleration.",
+        "",
+        f"![robustness]({ROBUSTNESS_PNG})",
+        "",
+    ]
+    header = ["noise std (cm)", *(f"{n} AKTE (cm)" for n in names), *(f"{n} MKJA (m/s²)" for n in names)]
+    rows = []
+    for s in ev.noises:
+        pts = {p.method: p for p in ev.robustness if p.noise == s}
+        rows.append([_num(100 * s, "g"), *(_num(100 * pts[n].akte_m, ".2f") for n in names),
+                     *(_num(pts[n].mkja, ".2f") for n in names)])
+    out += [_table(header, rows), ""]
+    out += [
+        "## Seams",
+        "",
+        "Seam jerk ratio: joint jerk within `overlap` frames of a window seam over jerk elsewhere (1.0: seamless), "
+        "mean over the clips long enough to have a seam. The IK baseline has no windows: its ratio at the same "
+        "frames shows what the motion itself does there.",
+        "",
+        _table(["method", "seam jerk ratio", "clips"],
+               [[r.method, _num(r.seam_jerk_ratio, ".3f"), str(r.seam_clips)] for r in ev.quality]),
+        "",
+        "## Key-body error against the IK teacher",
+        "",
+        "Distance of the 14 G1 key bodies (pelvis, hips, knees, ankles, torso, shoulders, elbows, wrists) from "
+        "the IK baseline's on the same clean clip, over all frames and bodies.",
+        "",
+        _table(["method", "mean (cm)", "p95 (cm)"],
+               [[r.method, _num(r.key_body_mean_cm, ".2f"), _num(r.key_body_p95_cm, ".2f")]
+                for r in ev.quality if r.key_body_mean_cm is not None]),
+        "",
+        "## Joint limits",
+        "",
+        _table(["method", "frames outside a limit", "worst excess (rad)"],
+               [[r.method, _num(100 * r.limit_frame_fraction, ".1f") + " %", _num(r.limit_worst_rad, ".2g")]
+                for r in ev.quality]),
+        "",
+        "## Feasibility checks (physics.checks, default thresholds)",
+        "",
+        "Fraction of clips that pass each check, and every check.",
+        "",
+    ]
+    checks = list(ev.quality[0].check_pass)
+    rows = [[c, *(_num(100 * q[n].check_pass[c], ".0f") + " %" for n in names)] for c in checks]
+    rows.append(["**all checks**", *(_num(100 * q[n].checks_passed, ".0f") + " %" for n in names)])
+    out += [_table(["check", *names], rows), ""]
+    out += [
+        "## Assistance needed in the tracker",
+        "",
+        "Each clean output played in the MuJoCo tracker (PD at the G1 gains and torque limits, contacts on, a "
+        "bounded pelvis assist): assist force as a fraction of body weight (mean over frames, largest frame), "
+        "assist torque, tracking errors, and the share of clips within the finetuning curation thresholds.",
+        "",
+        _table(["method", "mean assist (BW)", "peak assist (BW)", "mean torque (N m)", "joint err (rad)",
+                "key-body err (m)", "within curation"],
+               [[r.method, _num(r.assist_mean_force_bw, ".3f"), _num(r.assist_peak_force_bw, ".2f"),
+                 _num(r.assist_mean_torque_nm, ".1f"), _num(r.track_joint_err_rad, ".3f"),
+                 _num(r.track_body_err_m, ".3f"), _num(100 * r.curated_fraction, ".0f") + " %"]
+                for r in ev.quality]),
+        "",
+        "## Latent correlation",
+        "",
+    ]
+    if ev.latent:
+        out += [
+            "Pearson correlation between the time-mean human latent E_A of each held-out clip and the robot "
+            "latent E_B of its IK output (paired on the diagonal).",
+            "",
+            _table(["checkpoint", "max", "mean diagonal", "mean off-diagonal"],
+                   [[n, _num(r.max, ".4f"), _num(r.mean_diagonal, ".4f"), _num(r.mean_off_diagonal, ".4f")]
+                    for n, r in ev.latent.items()]),
+            "",
+            *(f"![latent {n}]({latent_png(n)})" for n in ev.latent),
+            "",
+        ]
+    else:
+        out += ["Not measured: it needs at least 2 clips and one checkpoint.", ""]
+    return "\n".join(out)
+
+
+def write_report(ev: Evaluation, out_dir: Path | str) -> Path:
+    """evaluation.md, evaluation.json and the figures in ``out_dir``; returns the markdown path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plot_robustness(ev, out_dir / ROBUSTNESS_PNG)
+    for name, report in ev.latent.items():
+        plot_correlation(report, out_dir / latent_png(name))
+    _atomic_text(out_dir / "evaluation.json", json.dumps(ev.to_dict(), indent=1))
+    md = out_dir / "evaluation.md"
+    _atomic_text(md, markdown(ev) + "\n")
+    return md
