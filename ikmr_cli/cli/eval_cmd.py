@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shlex
-import sys
 from pathlib import Path
 
 import typer
@@ -44,13 +43,17 @@ def eval_cmd(
 
     cfg = EvalConfig(noises=_floats(noise), seed=seed, ids=read_holdout(clips),
                      cache=None if no_cache else (cache or default_cache()))
+    # The command as it reruns (every option spelt out, the cache left out: it changes no number).
+    words = ["eval", *map(str, checkpoints), "--data", str(data), "--out", str(out), "--noise", noise,
+             *(["--clips", clips] if clips else []), "--seed", str(seed)]
     try:
-        ev = evaluate(checkpoints, data, cfg, command="ikmr " + shlex.join(sys.argv[1:]))
+        ev = evaluate(checkpoints, data, cfg, command="ikmr " + shlex.join(words))
     except (CheckpointError, MotionReadError, FileNotFoundError, ValueError) as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(1) from exc
     md = write_report(ev, out)
     for q in ev.quality:
+        assist = "diverged" if q.assist_mean_force_bw is None else f"{q.assist_mean_force_bw:.3f} BW"
         typer.echo(f"{q.method}: {q.frames_per_s:,.0f} frames/s, jerk {q.mean_jerk_rad_s3:.1f} rad/s^3, "
-                   f"assist {q.assist_mean_force_bw:.3f} BW, checks passed {100 * q.checks_passed:.0f} %")
+                   f"assist {assist}, checks passed {100 * q.checks_passed:.0f} %")
     typer.echo(f"wrote {md}")

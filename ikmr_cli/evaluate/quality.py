@@ -16,7 +16,7 @@ from ikmr_cli.evaluate.robustness import pooled
 from ikmr_cli.evaluate.runner import IK, Clip, Method, retarget
 from ikmr_cli.physics.checks import PASS, CheckThresholds, check_trajectory
 from ikmr_cli.physics.curate import CurationThresholds, curate
-from ikmr_cli.physics.tracker import TrackerConfig, track
+from ikmr_cli.physics.tracker import TrackerConfig, TrackStats, track
 from ikmr_cli.pipeline.windows import WindowSpec, window_starts
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
@@ -42,12 +42,13 @@ class Quality:
     limit_worst_rad: float
     checks_passed: float  # fraction of clips passing every check
     check_pass: dict[str, float]  # per check: fraction of clips passing it
-    assist_mean_force_bw: float
-    assist_peak_force_bw: float
-    assist_mean_torque_nm: float
-    track_joint_err_rad: float
-    track_body_err_m: float
-    curated_fraction: float  # clips within the finetune curation thresholds
+    assist_mean_force_bw: float | None  # tracker figures over the clips whose simulation did not diverge
+    assist_peak_force_bw: float | None
+    assist_mean_torque_nm: float | None
+    track_joint_err_rad: float | None
+    track_body_err_m: float | None
+    track_diverged: int
+    curated_fraction: float  # clips within the finetune curation thresholds (a diverged clip is not)
     per_clip: dict[str, dict] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -74,6 +75,14 @@ def seam_ratio(motion: RobotMotion, window: WindowSpec) -> float | None:
         return None
 
 
+def _track_stats(motion: RobotMotion, cfg: TrackerConfig) -> TrackStats | None:
+    """The tracker's stats of one output, None when its simulation diverged."""
+    try:
+        return track(motion, cfg).stats()
+    except RuntimeError:
+        return None
+
+
 def key_bodies(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
     """(T, 14, 3) world positions of the G1 key bodies (pelvis, hips, knees, ankles, torso, arms)."""
     return body_poses(motion, kin)[0][:, [kin.body_index(b) for b in kin.spec.key_bodies.values()]]
@@ -88,10 +97,10 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
     per_clip: dict[str, dict] = {}
     stats, reports, seams = [], [], []
     for clip, out in zip(clips, outputs, strict=True):
-        report, st = check_trajectory(out), track(out, tracker).stats()
+        report, st = check_trajectory(out), _track_stats(out, tracker)
         ratio = seam_ratio(out, window)
         reports.append(report)
-        stats.append(st)
+        stats += [(clip, st)] if st is not None else []
         seams += [ratio] if ratio is not None else []
         per_clip[clip.id] = {
             "frames": clip.frames,
@@ -100,7 +109,7 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
             "seam_jerk_ratio": ratio,
             "checks_passed": report.passed,
             "failed_checks": [r.name for r in report.results if r.status != PASS and r.status != "skip"],
-            "tracker": st.to_dict(),
+            "tracker": st.to_dict() if st is not None else "diverged",
         }
     kb = None
     if method.kind != IK:
@@ -109,7 +118,9 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
     limits = metrics.joint_limit_violations(np.concatenate([o.dof_pos for o in outputs]), spec.lower, spec.upper,
                                             tol=CheckThresholds().limit_tol)
     names = [r.name for r in reports[0].results]
-    records = [{"id": c.id, **s.to_dict()} for c, s in zip(clips, stats, strict=True)]
+    records = [{"id": c.id, **s.to_dict()} for c, s in stats]
+    tracked = [s for _, s in stats]
+    tracked_frames = [c.frames for c, _ in stats]
     return Quality(
         method=method.name,
         frames=sum(frames),
@@ -125,11 +136,12 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
         limit_worst_rad=limits.worst_excess_rad,
         checks_passed=float(np.mean([r.passed for r in reports])),
         check_pass={n: float(np.mean([r.result(n).status == PASS for r in reports])) for n in names},
-        assist_mean_force_bw=pooled([s.mean_force_bw for s in stats], frames),
-        assist_peak_force_bw=max(s.peak_force_bw for s in stats),
-        assist_mean_torque_nm=pooled([s.mean_torque for s in stats], frames),
-        track_joint_err_rad=pooled([s.mean_joint_err for s in stats], frames),
-        track_body_err_m=pooled([s.mean_body_err for s in stats], frames),
-        curated_fraction=len(curate(records, curation).kept) / len(records),
+        assist_mean_force_bw=pooled([s.mean_force_bw for s in tracked], tracked_frames) if tracked else None,
+        assist_peak_force_bw=max((s.peak_force_bw for s in tracked), default=None),
+        assist_mean_torque_nm=pooled([s.mean_torque for s in tracked], tracked_frames) if tracked else None,
+        track_joint_err_rad=pooled([s.mean_joint_err for s in tracked], tracked_frames) if tracked else None,
+        track_body_err_m=pooled([s.mean_body_err for s in tracked], tracked_frames) if tracked else None,
+        track_diverged=len(clips) - len(tracked),
+        curated_fraction=len(curate(records, curation).kept) / len(clips),
         per_clip=per_clip,
     )

@@ -55,6 +55,35 @@ def latent_png(name: str) -> str:
     return f"latent_{name}.png"
 
 
+def finetune_rows(ev: Evaluation) -> list[str]:
+    """For each finetuned checkpoint evaluated beside its parent: the issue's criteria, measured."""
+    q = {r.method: r for r in ev.quality}
+    by_sha = {m["sha256"]: m["name"] for m in ev.methods if m["sha256"]}
+    out = []
+    for m in ev.methods:
+        parent = by_sha.get(m["parent_sha256"])
+        if parent is None:
+            continue
+        a, b = q[parent], q[m["name"]]
+        rows = [["mean jerk (rad/s³)", a.mean_jerk_rad_s3, b.mean_jerk_rad_s3],
+                ["mean acc (rad/s²)", a.mean_acc_rad_s2, b.mean_acc_rad_s2],
+                ["mean assist (BW)", a.assist_mean_force_bw, b.assist_mean_force_bw],
+                ["key-body error vs teacher (cm)", a.key_body_mean_cm, b.key_body_mean_cm]]
+        verdict = {
+            "jerk lower": b.mean_jerk_rad_s3 < a.mean_jerk_rad_s3,
+            "assist lower": None if None in (a.assist_mean_force_bw, b.assist_mean_force_bw)
+            else b.assist_mean_force_bw < a.assist_mean_force_bw,
+            "key-body error not worse by more than 1 cm": b.key_body_mean_cm <= a.key_body_mean_cm + 1.0,
+        }
+        out += [f"`{m['name']}` against its parent `{parent}`:", "",
+                _table(["figure", parent, m["name"], "change"],
+                       [[r[0], _num(r[1], ".3f"), _num(r[2], ".3f"),
+                         "—" if None in (r[1], r[2]) else format(r[2] - r[1], "+.3f")] for r in rows]),
+                "", "; ".join(f"{k}: {'—' if v is None else 'yes' if v else 'no'}" for k, v in verdict.items()) + ".",
+                ""]
+    return out
+
+
 def markdown(ev: Evaluation) -> str:
     names = [m["name"] for m in ev.methods]
     q = {r.method: r for r in ev.quality}
@@ -155,13 +184,14 @@ def markdown(ev: Evaluation) -> str:
         "",
         "Each clean output played in the MuJoCo tracker (PD at the G1 gains and torque limits, contacts on, a "
         "bounded pelvis assist): assist force as a fraction of body weight (mean over frames, largest frame), "
-        "assist torque, tracking errors, and the share of clips within the finetuning curation thresholds.",
+        "assist torque, tracking errors (over the clips whose simulation did not diverge), and the share of clips "
+        "within the finetuning curation thresholds.",
         "",
         _table(["method", "mean assist (BW)", "peak assist (BW)", "mean torque (N m)", "joint err (rad)",
-                "key-body err (m)", "within curation"],
+                "key-body err (m)", "diverged", "within curation"],
                [[r.method, _num(r.assist_mean_force_bw, ".3f"), _num(r.assist_peak_force_bw, ".2f"),
                  _num(r.assist_mean_torque_nm, ".1f"), _num(r.track_joint_err_rad, ".3f"),
-                 _num(r.track_body_err_m, ".3f"), _num(100 * r.curated_fraction, ".0f") + " %"]
+                 _num(r.track_body_err_m, ".3f"), str(r.track_diverged), _num(100 * r.curated_fraction, ".0f") + " %"]
                 for r in ev.quality]),
         "",
         "## Latent correlation",
@@ -170,7 +200,8 @@ def markdown(ev: Evaluation) -> str:
     if ev.latent:
         out += [
             "Pearson correlation between the time-mean human latent E_A of each held-out clip and the robot "
-            "latent E_B of its IK output (paired on the diagonal).",
+            "latent E_B of its IK output (paired on the diagonal). Finetuning trains D_B only, so a finetuned "
+            "checkpoint has its parent's encoders and figures.",
             "",
             _table(["checkpoint", "max", "mean diagonal", "mean off-diagonal"],
                    [[n, _num(r.max, ".4f"), _num(r.mean_diagonal, ".4f"), _num(r.mean_off_diagonal, ".4f")]
@@ -181,6 +212,9 @@ def markdown(ev: Evaluation) -> str:
         ]
     else:
         out += ["Not measured: it needs at least 2 clips and one checkpoint.", ""]
+    fine = finetune_rows(ev)
+    if fine:
+        out += ["## Finetuned against pretrained", "", *fine]
     return "\n".join(out)
 
 

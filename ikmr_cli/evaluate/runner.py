@@ -163,7 +163,11 @@ class MotionCache:
         self.root.mkdir(parents=True, exist_ok=True)
         path = self._path(method, clip_sha, noise, seed)
         fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, fps=np.float64(motion.fps), root_pos=motion.root_pos, root_quat=motion.root_quat,
-                     dof_pos=motion.dof_pos, source=np.str_(motion.source))
-        os.replace(tmp, path)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, fps=np.float64(motion.fps), root_pos=motion.root_pos, root_quat=motion.root_quat,
+                         dof_pos=motion.dof_pos, source=np.str_(motion.source))
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise

@@ -5,7 +5,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import torch
+from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.human.motion import HumanMotion
 
@@ -27,9 +28,12 @@ def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     i0 = np.minimum(np.floor(src).astype(int), frames - 2)
     frac = src - i0
     root = motion.root_pos[i0] + frac[:, None] * (motion.root_pos[i0 + 1] - motion.root_pos[i0])
-    joints = motion.quats.shape[1]
-    r0 = Rotation.from_quat(motion.quats[i0].reshape(-1, 4), scalar_first=True)
-    r1 = Rotation.from_quat(motion.quats[i0 + 1].reshape(-1, 4), scalar_first=True)
-    step = (r0.inv() * r1).as_rotvec() * np.repeat(frac, joints)[:, None]
-    quats = (r0 * Rotation.from_rotvec(step)).as_quat(scalar_first=True).reshape(len(times), joints, 4)
+    q0, q1 = (_unit(torch.from_numpy(np.asarray(motion.quats[i], dtype=np.float64))) for i in (i0, i0 + 1))
+    rel = tf.quaternion_multiply(tf.quaternion_invert(q0), q1)  # standardised: w >= 0, the short arc
+    step = tf.quaternion_to_axis_angle(rel) * torch.from_numpy(frac)[:, None, None]
+    quats = tf.quaternion_raw_multiply(q0, tf.axis_angle_to_quaternion(step)).numpy()
     return dataclasses.replace(motion, fps=float(fps), root_pos=root, quats=quats)
+
+
+def _unit(q: torch.Tensor) -> torch.Tensor:
+    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)

@@ -12,7 +12,8 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import torch
+from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
@@ -45,7 +46,7 @@ def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int |
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)):
         want = "(" + ", ".join("T" if s is None else str(s) for s in shape) + ")"
         raise MotionReadError(f"{path}: '{key}' has shape {arr.shape}, expected {want}")
-    arr = arr.astype(np.float64)
+    arr = arr.astype(np.float64, copy=False)
     if not np.isfinite(arr).all():
         raise MotionReadError(f"{path}: '{key}' holds NaN/Inf values")
     return arr
@@ -129,6 +130,6 @@ def read_amass(path: str | Path, *, body_model: str | Path | None = None) -> Hum
         raise
     except ValueError as err:
         raise MotionReadError(f"{path}: {err}") from err
-    quats = Rotation.from_rotvec(pose.reshape(-1, 3)).as_quat(scalar_first=True).reshape(frames, NUM_JOINTS, 4)
+    quats = tf.axis_angle_to_quaternion(torch.from_numpy(pose.reshape(frames, NUM_JOINTS, 3))).numpy()
     return HumanMotion(fps=fps, root_pos=trans + offsets[0], quats=quats, offsets=offsets, source=str(path),
                        format=fmt, gender=gender, betas=betas, joints_present=SMPL_JOINTS)

@@ -52,14 +52,21 @@ def write_native(
     provenance: dict[str, str],
     kin: G1Kinematics | None = None,
     spec: G1Spec | None = None,
+    arrays: dict[str, np.ndarray] | None = None,
 ) -> Path:
-    """Write ``motion`` with its velocities and body poses to ``path`` atomically; returns the path."""
+    """Write ``motion`` with its velocities and body poses to ``path`` atomically; returns the path.
+
+    ``arrays``: the clip's ``trajectory_arrays`` when the caller already has them (the converter
+    computes them once per clip for every format); otherwise they are computed here.
+    """
     path = Path(path)
     missing = [k for k in PROVENANCE_KEYS if k not in provenance]
     if missing:
         raise ValueError(f"{path}: provenance lacks {', '.join(missing)}")
-    kin = kin if kin is not None else G1Kinematics(spec.xml if spec is not None else None)
-    arrays = trajectory_arrays(motion, kin, spec)
+    if arrays is None:
+        kin = kin if kin is not None else G1Kinematics(spec.xml if spec is not None else None)
+        arrays = trajectory_arrays(motion, kin, spec)
+    arrays = dict(arrays)
     clash = sorted(set(provenance) & set(arrays))
     if clash:
         raise ValueError(f"{path}: provenance keys {', '.join(clash)} clash with trajectory arrays")

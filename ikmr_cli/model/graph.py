@@ -79,15 +79,18 @@ class SkeletonConv(nn.Module):
         if upsample and (kernel != 4 or stride != 1):
             raise ValueError("an upsampling graph conv has kernel 4 and no stride")
         self.upsample = upsample
-        near = torch.as_tensor(skeleton.neighbourhood(reach))
-        in_nodes, out_nodes = torch.as_tensor(in_nodes), torch.as_tensor(out_nodes)
-        static_nodes = torch.arange(skeleton.size).repeat_interleave(static_dim)
+        # Masks and the initial weights are built in numpy: the tensors are small, and torch's
+        # multi-threaded kernels on them cost more than the work when the cores are busy.
+        near = skeleton.neighbourhood(reach)
+        static_nodes = np.repeat(np.arange(skeleton.size), static_dim)
+        mask = near[np.ix_(out_nodes, in_nodes)].astype(np.float32)
         self.stride, self.padding = stride, (1 if upsample else kernel // 2)
-        self.register_buffer("mask", near[out_nodes][:, in_nodes].float()[..., None], persistent=False)
-        self.register_buffer("static_mask", near[out_nodes][:, static_nodes].float(), persistent=False)
-        fan_in = self.mask[..., 0].sum(1).clamp(min=1) * kernel
-        bound = (1.0 / fan_in).sqrt()[:, None, None]
-        self.weight = nn.Parameter((torch.rand(len(out_nodes), len(in_nodes), kernel) * 2 - 1) * bound)
+        self.register_buffer("mask", torch.from_numpy(mask[..., None]), persistent=False)
+        self.register_buffer("static_mask", torch.from_numpy(near[np.ix_(out_nodes, static_nodes)].astype(np.float32)),
+                             persistent=False)
+        bound = np.sqrt(1.0 / (np.maximum(mask.sum(1), 1) * kernel)).astype(np.float32)[:, None, None]
+        uniform = torch.rand(len(out_nodes), len(in_nodes), kernel).numpy()
+        self.weight = nn.Parameter(torch.from_numpy((uniform * 2 - 1) * bound))
         self.static_weight = nn.Parameter(torch.zeros(len(out_nodes), len(static_nodes)))
         self.bias = nn.Parameter(torch.zeros(len(out_nodes)))
 

@@ -41,11 +41,14 @@ from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import clamp_to_limits, ground_align
+from ikmr_cli.robot.post import clamp_to_limits, ground_aligned_arrays
 from ikmr_cli.teacher import retarget_direct, retarget_ik
 from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 METHODS = ("ikmr", "ik", "direct")
+# Queued windows worth a model call of their own while the next file is still being read (batches
+# of this size already run near the model's per-window speed on a CPU).
+EARLY_WINDOWS = 64
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
@@ -125,8 +128,8 @@ class _Run:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
     def record(self, rec: Record) -> None:
+        self.manifest.append(rec)
         with self.lock:
-            self.manifest.append(rec)
             self.summary.records.append(rec)
             if rec.status == "ok":
                 self.summary.ok += 1
@@ -142,10 +145,10 @@ class _Run:
     def finish(self, job: Job, robot: RobotMotion) -> None:
         """Post-process one retargeted clip, write every format and its manifest record."""
         try:
-            robot = ground_align(clamp_to_limits(robot, self.kin.spec), self.kin)
+            robot, arrays = ground_aligned_arrays(clamp_to_limits(robot, self.kin.spec), self.kin)
             checks = check_trajectory(robot).to_dict() if self.opts.check else None
             prov = {"source": str(job.path), "ikmr_version": __version__, "checkpoint_sha256": self.checkpoint}
-            writer = ClipWriter(robot, self.kin, prov, export_fps=self.opts.fps)
+            writer = ClipWriter(robot, self.kin, prov, export_fps=self.opts.fps, native=arrays)
             for fmt, rel in job.outputs.items():
                 writer.write(fmt, self.out_dir / rel)
         except Exception as exc:  # noqa: BLE001 - one bad clip is reported, the rest convert
@@ -218,11 +221,15 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
     fps = float(card["window"]["fps"])
     packer = WindowPacker(batch=opts.batch, spec=spec)
     clips: dict[Path, _Clip] = {}
-    # Per-clip work is small: one torch thread each (OpenMP thread counts are per thread), so that
-    # the model's batches keep the intra-op threads and small ops do not spin against each other.
+    # Per-clip work is small: one torch thread each (OpenMP thread counts are per thread). The model runs
+    # on its own thread with the cores the readers and writers leave (at least one): intra-op threads
+    # spinning against busy cores cost more than they gain.
     single = {"initializer": torch.set_num_threads, "initargs": (1,)}
+    model_threads = {"initializer": torch.set_num_threads,
+                     "initargs": (max(1, torch.get_num_threads() - 2 * opts.workers),)}
     with ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-read", **single) as readers, \
-            ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-write", **single) as writers:
+            ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-write", **single) as writers, \
+            ThreadPoolExecutor(1, thread_name_prefix="ikmr-model", **model_threads) as net:
         backlog = _Bounded(2 * opts.workers)
         ahead: deque[tuple[Job, Future]] = deque()
         todo = iter(jobs)
@@ -234,7 +241,7 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
                     return
 
         def infer(batch: Batch) -> None:
-            yb = _transfer(model, batch, opts.device, DTYPES[opts.dtype])
+            yb = net.submit(_transfer, model, batch, opts.device, DTYPES[opts.dtype]).result()
             start = 0
             for key, group in groupby(batch.keys):  # a clip's windows are contiguous in a batch
                 sel = slice(start, start + len(list(group)))
@@ -250,6 +257,8 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
         while ahead:
             job, fut = ahead.popleft()
             refill()
+            while not fut.done() and packer.pending >= min(opts.batch, EARLY_WINDOWS):
+                infer(packer.take())
             try:
                 motion, xa = fut.result()
             except NotAMotion:

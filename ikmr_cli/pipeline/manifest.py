@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -55,6 +56,7 @@ class Manifest:
     def __init__(self, out_dir: Path) -> None:
         self.path = Path(out_dir) / MANIFEST_NAME
         self.records: dict[str, Record] = {}
+        self._lock = threading.Lock()
         if self.path.exists():
             text = self.path.read_text(encoding="utf-8")
             if text and not text.endswith("\n"):  # cut an interrupted last line before appending
@@ -74,12 +76,18 @@ class Manifest:
                 and rec.options == options and all((Path(out_dir) / o).is_file() for o in rec.outputs))
 
     def append(self, rec: Record) -> None:
-        """Add a record and force it to disk (one line; a kill can at worst truncate this line)."""
-        self.records[rec.source] = rec
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a", encoding="utf-8") as fh:
-            fh.write(json.dumps(asdict(rec)) + "\n")
+        """Add a record and force it to disk (one line; a kill can at worst truncate this line).
+
+        Thread-safe; the line is written under a lock and synced outside it, so that writer threads
+        do not queue behind each other's disk flushes."""
+        line = json.dumps(asdict(rec)) + "\n"
+        with self._lock:
+            self.records[rec.source] = rec
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fh = open(self.path, "a", encoding="utf-8")  # closed below, after the sync
+            fh.write(line)
             fh.flush()
+        with fh:
             os.fsync(fh.fileno())
 
     def compact(self) -> None:

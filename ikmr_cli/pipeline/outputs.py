@@ -46,13 +46,22 @@ def output_paths(rel: Path, formats: tuple[str, ...]) -> dict[str, Path]:
 
 @dataclass
 class ClipWriter:
-    """Writes one post-processed clip in every requested format (each file atomic)."""
+    """Writes one post-processed clip in every requested format (each file atomic).
+
+    ``native``: the clip's trajectory arrays at its own rate when already computed (the converter's,
+    from the ground-alignment FK pass); every format at that rate shares them.
+    """
 
     motion: RobotMotion
     kin: G1Kinematics
     provenance: dict
     export_fps: float = exports.BEYONDMIMIC_FPS
+    native: dict | None = None
     _arrays: dict[float, dict] = field(default_factory=dict, init=False)
+
+    def __post_init__(self) -> None:
+        if self.native is not None:
+            self._arrays[self.motion.fps] = self.native
 
     def arrays(self, fps: float | None = None) -> dict:
         """Native trajectory arrays at ``fps`` (default: the clip's own rate), computed once per rate."""
@@ -64,7 +73,7 @@ class ClipWriter:
     def write(self, fmt: str, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         if fmt == "npz":
-            write_native(path, self.motion, provenance=self.provenance, kin=self.kin)
+            write_native(path, self.motion, provenance=self.provenance, arrays=self.arrays())
         elif fmt == "mcap":
             write_mcap(path, self.arrays())
         elif fmt == "beyondmimic":

@@ -65,8 +65,10 @@ class WindowPacker:
     """Packs windows from many clips into full batches of ``batch`` windows.
 
     ``add`` queues every window of a clip; ``batches`` yields full batches as soon as enough windows are
-    queued, and ``flush`` yields the remaining partial batch at the end of the stream. At most
-    ``batch - 1`` windows wait between calls, so memory stays bounded whatever the dataset size.
+    queued, ``take`` hands out what is queued now (up to one batch: the converter runs it rather than
+    leave the model idle while the next file is read), and ``flush`` yields the remaining partial batch
+    at the end of the stream. At most ``batch - 1`` windows wait between calls, so memory stays bounded
+    whatever the dataset size.
     """
 
     batch: int
@@ -88,6 +90,17 @@ class WindowPacker:
         self._pending += n
         return n
 
+    @property
+    def pending(self) -> int:
+        """Windows queued and not yet handed out."""
+        return self._pending
+
+    def take(self) -> Batch:
+        """The queued windows now, at most one batch of them."""
+        if not self._pending:
+            raise ValueError("no windows are queued")
+        return self._take(min(self._pending, self.batch))
+
     def batches(self) -> Iterator[Batch]:
         """Yield every full batch that the queued windows make."""
         while self._pending >= self.batch:
@@ -97,7 +110,7 @@ class WindowPacker:
         """Yield the queued windows that remain (the last, partial batch)."""
         yield from self.batches()
         if self._pending:
-            yield self._take(self._pending)
+            yield self.take()
 
     def _take(self, n: int) -> Batch:
         xa, sa, index = (np.concatenate(a) for a in (self._xa, self._sa, self._index))

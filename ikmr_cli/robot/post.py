@@ -2,6 +2,8 @@
 
 Velocities are central differences (one-sided at the two ends), in 1/s; angular velocities are world
 frame, from the relative rotation between neighbouring frames (exact for a constant angular velocity).
+Forward kinematics runs once per clip: ``ground_aligned_arrays`` takes the ground offset from the same
+FK pass as the body poses (a vertical shift of the root shifts every body by the same amount).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
+from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import G1Spec
@@ -26,35 +28,55 @@ class Velocities:
     root_ang_vel: np.ndarray  # (T, 3) rad/s
 
 
-def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
-    """World positions (T,B,3) and wxyz orientations (T,B,4) of every body, float64."""
+def _fk(motion: RobotMotion, kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
+    """Body positions (T,B,3) and wxyz orientations (T,B,4) as tensors in the kinematics' dtype."""
     check_motion(motion)
     with torch.no_grad():
-        pos, quat = kin.forward(
-            kin.tensor(motion.root_pos), kin.tensor(motion.root_quat), kin.tensor(motion.dof_pos)
-        )
+        return kin.forward(kin.tensor(motion.root_pos), kin.tensor(motion.root_quat), kin.tensor(motion.dof_pos))
+
+
+def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (T,B,3) and wxyz orientations (T,B,4) of every body, float64."""
+    pos, quat = _fk(motion, kin)
     return pos.cpu().double().numpy(), quat.cpu().double().numpy()
 
 
-def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
-    """Height (T,) of the lowest point of either foot's collision capsules in each frame."""
-    pos, quat = body_poses(motion, kin)
+def _lowest_sole(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> torch.Tensor:
+    """Height (T,) of the lowest point of either foot's collision capsules, from FK output."""
     bodies, local, radius = [], [], []
     for sole in kin.spec.soles.values():
         bodies += [kin.body_index(sole.body)] * len(sole.points)
         local.append(sole.points)
         radius.append(sole.radius)
-    pts = kin.points(
-        torch.from_numpy(pos), torch.from_numpy(quat), bodies, torch.from_numpy(np.concatenate(local))
-    )
-    return (pts[..., 2].numpy() - np.concatenate(radius)).min(axis=-1)
+    pts = kin.points(pos, quat, bodies, torch.from_numpy(np.concatenate(local)).to(pos))
+    return (pts[..., 2] - torch.from_numpy(np.concatenate(radius)).to(pos)).amin(dim=-1)
+
+
+def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
+    """Height (T,) of the lowest point of either foot's collision capsules in each frame."""
+    with torch.no_grad():
+        return _lowest_sole(*_fk(motion, kin), kin).cpu().double().numpy()
+
+
+def _lower(motion: RobotMotion, dz: float) -> RobotMotion:
+    root_pos = motion.root_pos.astype(np.float64, copy=True)
+    root_pos[:, 2] -= dz
+    return replace(motion, root_pos=root_pos)
 
 
 def ground_align(motion: RobotMotion, kin: G1Kinematics) -> RobotMotion:
     """Shift the root height so that the lowest sole point over the whole clip lies on z = 0."""
-    root_pos = motion.root_pos.astype(np.float64, copy=True)
-    root_pos[:, 2] -= sole_heights(motion, kin).min()
-    return replace(motion, root_pos=root_pos)
+    return _lower(motion, float(sole_heights(motion, kin).min()))
+
+
+def ground_aligned_arrays(motion: RobotMotion, kin: G1Kinematics) -> tuple[RobotMotion, dict[str, np.ndarray]]:
+    """``ground_align`` and ``trajectory_arrays`` of the aligned clip from one FK pass."""
+    pos, quat = _fk(motion, kin)
+    with torch.no_grad():
+        dz = float(_lowest_sole(pos, quat, kin).min())
+        pos[..., 2] -= dz
+    aligned = _lower(motion, dz)
+    return aligned, _native_arrays(aligned, kin, kin.spec, pos, quat)
 
 
 def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
@@ -71,12 +93,17 @@ def linear_velocity(x: np.ndarray, fps: float) -> np.ndarray:
 def angular_velocity(quat: np.ndarray, fps: float) -> np.ndarray:
     """World-frame angular velocity (T,…,3) of wxyz orientations (T,…,4), same stencil as
     ``linear_velocity``: rotation vector of q[t+1] q[t-1]^-1 over the time between them."""
-    nxt, prv, span = _neighbours(len(quat), fps)
-    flat = quat.reshape(len(quat), -1, 4)
-    rot_next = Rotation.from_quat(flat[nxt].reshape(-1, 4), scalar_first=True)
-    rot_prev = Rotation.from_quat(flat[prv].reshape(-1, 4), scalar_first=True)
-    rotvec = (rot_next * rot_prev.inv()).as_rotvec().reshape(len(quat), -1, 3) / span[:, None, None]
-    return rotvec.reshape(*quat.shape[:-1], 3)
+    with torch.no_grad():
+        return _angular_velocity(torch.from_numpy(np.asarray(quat, dtype=np.float64)), fps).numpy()
+
+
+def _angular_velocity(quat: torch.Tensor, fps: float) -> torch.Tensor:
+    """``angular_velocity`` on a tensor, in its dtype (the relative rotation is standardised to w >= 0,
+    so the rotation vector is the short way round)."""
+    nxt, prv, span = (torch.from_numpy(a) for a in _neighbours(len(quat), fps))
+    unit = quat / torch.linalg.vector_norm(quat, dim=-1, keepdim=True)
+    rel = tf.quaternion_multiply(unit[nxt], tf.quaternion_invert(unit[prv]))
+    return tf.quaternion_to_axis_angle(rel) / span.to(quat).reshape((-1,) + (1,) * (quat.ndim - 1))
 
 
 def finite_difference_velocities(motion: RobotMotion) -> Velocities:
@@ -94,9 +121,17 @@ def trajectory_arrays(
 ) -> dict[str, np.ndarray]:
     """Every array of the native trajectory NPZ (DESIGN.md), plus body_lin_vel_w / body_ang_vel_w:
     float32 trajectories, float64 ``fps``, unicode name arrays."""
-    spec = spec if spec is not None else kin.spec
+    return _native_arrays(motion, kin, spec if spec is not None else kin.spec, *_fk(motion, kin))
+
+
+def _native_arrays(
+    motion: RobotMotion, kin: G1Kinematics, spec: G1Spec, pos: torch.Tensor, quat: torch.Tensor
+) -> dict[str, np.ndarray]:
+    """``trajectory_arrays`` from the clip's FK output (body velocities in the FK dtype)."""
     vel = finite_difference_velocities(motion)
-    body_pos, body_quat = body_poses(motion, kin)
+    with torch.no_grad():
+        body_ang_vel = _angular_velocity(quat, motion.fps).cpu().numpy()
+    body_pos, body_quat = pos.cpu().numpy(), quat.cpu().numpy()
     arrays = {
         "dof_pos": motion.dof_pos,
         "dof_vel": vel.dof_vel,
@@ -107,7 +142,7 @@ def trajectory_arrays(
         "body_pos_w": body_pos,
         "body_quat_w": body_quat,
         "body_lin_vel_w": linear_velocity(body_pos, motion.fps),
-        "body_ang_vel_w": angular_velocity(body_quat, motion.fps),
+        "body_ang_vel_w": body_ang_vel,
     }
     return {
         "fps": np.array(motion.fps, dtype=np.float64),

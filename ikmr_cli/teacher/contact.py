@@ -2,7 +2,8 @@
 
 Contact comes from the scaled source (``metrics.foot_contact`` on each ankle's height above its
 lowest point in the clip). During a contact run the ankle target holds the run's mean horizontal
-position (the source's own drift is not copied) and the run's lowest height (no bobbing); a short
+position (the source's own drift is not copied) and the clip's lowest height, i.e. the floor (no
+bobbing, and no stance foot left hovering where the source's floor is uneven); a short
 linear ramp on both sides of a run blends into the free target, so the target never jumps. No ankle
 target is lower than the clip's lowest planted height, so a foot is never asked to sink.
 """
@@ -39,7 +40,7 @@ def plant_feet(ankle_pos: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarra
         for start, stop in contact_runs(contact[:, f]):
             w = _ramp_weights(len(out), start, stop, ramp)[:, None]
             run = ankle_pos[start:stop, f]
-            held = np.append(run[:, :2].mean(axis=0), run[:, 2].min())
+            held = np.append(run[:, :2].mean(axis=0), lowest[f])
             out[:, f] = w * held + (1.0 - w) * out[:, f]
     out[..., 2] = np.maximum(out[..., 2], lowest)
     return out, contact

@@ -42,20 +42,25 @@ from ikmr_cli.teacher.scaling import (
 )
 
 # (position cost, orientation cost) per keypoint; the rest of KEY_NAMES only serve the error figures.
+# The ankles outweigh the pelvis and knees: in stance the scaled hip-to-ankle distance often exceeds
+# the G1's straight leg (cmu_02_01_walk: median 0.625 m, p90 0.68 m vs 0.624 m), and with equal costs
+# the compromise left the planted foot 2 cm up in the air; now the pelvis gives way instead.
 TASK_COSTS: dict[str, tuple[float, float]] = {
     "pelvis": (1.0, 0.5),
     "torso": (0.0, 0.2),
     "left_shoulder": (1.0, 0.0),
     "right_shoulder": (1.0, 0.0),
-    "left_knee": (0.5, 0.0),
-    "right_knee": (0.5, 0.0),
-    "left_ankle": (1.0, 0.3),
-    "right_ankle": (1.0, 0.3),
+    "left_knee": (0.1, 0.0),
+    "right_knee": (0.1, 0.0),
+    "left_ankle": (4.0, 0.6),
+    "right_ankle": (4.0, 0.6),
     "left_elbow": (0.5, 0.0),
     "right_elbow": (0.5, 0.0),
     "left_wrist": (1.0, 0.1),
     "right_wrist": (1.0, 0.1),
 }
+# Rest pose: the trunk's orientation cost, high enough that the heavy ankle tasks cannot tilt it.
+REST_UPRIGHT_COST = 10.0
 ARM_GEOMS: dict[str, tuple[str, ...]] = {
     side: (f"{side}_elbow_yaw_collision", f"{side}_wrist_collision", f"{side}_hand_collision")
     for side in ("left", "right")
@@ -77,6 +82,7 @@ class IKConfig:
     tol: float = 1e-4
     posture_cost: float = 1e-2
     damping: float = 1e-3
+    max_step: float = 0.4  # rad a joint may move in one frame (below the checker's 0.5 rad jump)
     arm_clearance: float = 0.03  # m kept between arm and torso/pelvis/hip/thigh capsules
     collisions: bool = True
     solver: str = "daqp"
@@ -108,11 +114,12 @@ class IKSolver:
         self.velocity_limit = mink.VelocityLimit(
             model=self.model, velocities=dict(zip(self.spec.joint_names, self.spec.vel_limit, strict=True))
         )
+        self.motor_vel = self.velocity_limit.limit.copy()
         pairs = [(list(ARM_GEOMS[side]), list(BODY_GEOMS)) for side in ARM_GEOMS]
-        # mink bounds the velocity by gain * (distance - clearance) / dt, i.e. one step's displacement
-        # by gain * (distance - clearance): with gain 0.5 a step closes at most half of the gap.
+        # mink bounds one step's displacement by gain * (distance - clearance) / dt; ``solve`` sets the
+        # gain to 0.5 * dt of the step so that a step closes at most half of the gap.
         self.collision = mink.CollisionAvoidanceLimit(
-            model=self.model, geom_pairs=pairs, gain=0.5, minimum_distance_from_collisions=cfg.arm_clearance,
+            model=self.model, geom_pairs=pairs, minimum_distance_from_collisions=cfg.arm_clearance,
             collision_detection_distance=0.1,
         )
         # The soles never go below the floor: a pitched or rolled foot at a planted ankle target would
@@ -134,10 +141,12 @@ class IKSolver:
         self._set_targets(pos, rot)
         step_dt = (dt if dt is not None else 1.0) / iters
         limits: list[mink.Limit] = [self.config_limit]
-        if dt is not None:
+        if dt is not None:  # the motor limit, or max_step per frame where that is tighter (no flips)
+            self.velocity_limit.limit = np.minimum(self.motor_vel, self.cfg.max_step / dt)
             limits.append(self.velocity_limit)
         limits.append(self.floor)
         if self.cfg.collisions:
+            self.collision.gain = 0.5 * step_dt
             limits.append(self.collision)
         tasks = [*self.tasks, self.posture]
         err = self._error(pos)
@@ -175,10 +184,9 @@ class IKSolver:
         rest = HumanMotion(fps=30.0, root_pos=np.array([[0.0, 0.0, 1.0]]), quats=quats, offsets=offsets)
         human_pos, _ = human_keypoints(rest)
         pos = scale_positions(human_pos, rest.root_pos, compute_scaling(offsets, self.model))[0]
-        limbs = [t for t, name in zip(self.tasks, TASK_COSTS, strict=True) if name not in ("pelvis", "torso")]
-        limb_costs = [t.cost[3:].copy() for t in limbs]
-        for t in limbs:
-            t.set_orientation_cost(0.0)
+        saved = [t.cost[3:].copy() for t in self.tasks]
+        for t, name in zip(self.tasks, TASK_COSTS, strict=True):  # upright trunk, free limb frames
+            t.set_orientation_cost(REST_UPRIGHT_COST if name in ("pelvis", "torso") else 0.0)
         zero = self.home.copy()
         zero[7:] = 0.0
         self.posture.set_target(zero)  # twists that positions leave free stay at the joint zero
@@ -186,7 +194,7 @@ class IKSolver:
         self.start(pos[0], upright[0])
         q = self.solve(pos, upright, self.cfg.first_iters, None)
         self.posture.set_target(self.home)
-        for t, c in zip(limbs, limb_costs, strict=True):
+        for t, c in zip(self.tasks, saved, strict=True):
             t.set_orientation_cost(c)
         return q
 

@@ -25,6 +25,9 @@ from ikmr_cli.robot.g1 import KEY_BODIES
 SMPL_REST_TO_WORLD = Rotation.from_matrix([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
+FLOOR_BAND = 0.1  # m: a window whose lowest ankle is this far above the clip's lowest is off the floor
+
+
 @dataclass(frozen=True)
 class KeyPoint:
     """One G1 key body (``robot.g1.KEY_BODIES``) paired with one SMPL joint; ``parent`` is the
@@ -113,7 +116,8 @@ def g1_ankle_height(model: mujoco.MjModel) -> float:
 
 def source_floor(human_pos: np.ndarray, fps: float) -> np.ndarray:
     """The source's floor height (T,) under the human, m: a straight line fitted to the lowest ankle
-    height of each 1 s window (every window of walking, standing or jumping holds a planted foot).
+    height of each 1 s window (every window of walking, standing or jumping holds a planted foot),
+    leaving out windows more than ``FLOOR_BAND`` above the clip's lowest (standing on a box, climbing).
 
     Mocap floors drift: on several clips the standing ankle rises 3-7 cm from start to end. A single
     constant would leave the late stance feet hovering once the clip is grounded by its lowest point.
@@ -122,10 +126,11 @@ def source_floor(human_pos: np.ndarray, fps: float) -> np.ndarray:
     window = max(1, int(round(fps)))
     starts = np.arange(0, len(lower), window)
     minima = np.minimum.reduceat(lower, starts)
-    if len(starts) < 3:  # too short to tell a slope from the motion
+    on_floor = minima <= minima.min() + FLOOR_BAND
+    if on_floor.sum() < 3:  # too few floor windows to tell a slope from the motion
         return np.full(len(lower), minima.min())
     centres = np.array([np.argmin(lower[a : a + window]) + a for a in starts], dtype=np.float64)
-    slope, offset = np.polyfit(centres, minima, 1)
+    slope, offset = np.polyfit(centres[on_floor], minima[on_floor], 1)
     return offset + slope * np.arange(len(lower))
 
 

@@ -29,7 +29,7 @@ from ikmr_cli.evaluate.runner import ikmr_motions
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.native import read_native, write_native
 from ikmr_cli.model import features as ft
-from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint, save_checkpoint
+from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint, save_checkpoint, write_json
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curate_dir
 from ikmr_cli.physics.tracker import TrackerConfig, TrackSummary, track_dataset
@@ -174,7 +174,7 @@ def _check_parent(out_dir: Path, parent_sha: str) -> None:
                                 f"{str(recorded)[:12]}...); use a new OUT_DIR")
     else:
         out_dir.mkdir(parents=True, exist_ok=True)
-        marker.write_text(json.dumps({"parent_sha256": parent_sha}))
+        write_json(marker, {"parent_sha256": parent_sha})
 
 
 def _curation_dict(curation: Curation, cfg: FinetuneConfig) -> dict:
@@ -203,7 +203,8 @@ def finetune(checkpoint: Path | str, pairs_dir: Path | str, out_dir: Path | str,
                                progress=progress)
     tracking = track_dataset(out_dir / REFERENCE_DIR, out_dir / SIM_DIR, workers=cfg.workers, cfg=cfg.tracker)
     curation = curate_dir(out_dir / SIM_DIR, cfg.thresholds)
-    curation.kept = [r for r in curation.kept if str(r["id"]) in set(ids)]
+    training = set(ids)
+    curation.kept = [r for r in curation.kept if str(r["id"]) in training]
     if not curation.kept:
         raise FinetuneError(f"{out_dir / SIM_DIR / CURATED}: no clip passed curation ({curation.summary()}); "
                             "loosen the thresholds")

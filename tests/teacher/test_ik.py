@@ -15,6 +15,7 @@ from ikmr_cli.human.resample import resample
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.robot.post import body_poses, sole_heights
+from ikmr_cli.teacher.contact import plant_feet
 from ikmr_cli.teacher.ik import (
     ARM_GEOMS,
     BODY_GEOMS,
@@ -86,6 +87,24 @@ def test_lowest_sole_is_on_the_floor(walk_robot):
     low = sole_heights(walk_robot, ik_kinematics())
     assert low.min() == pytest.approx(0.0, abs=1e-6)
     assert metrics.ground_penetration(low).worst_depth_cm <= 1.0
+
+
+def test_planted_feet_lie_flat_on_the_floor(walk, walk_robot):
+    """In most of the source's stance frames every sole point of the planted foot is within 1 cm of z = 0."""
+    solver = ik_solver()
+    target, _ = ik_targets(walk, solver)
+    ankles = target[:, [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]]
+    _, contact = plant_feet(ankles, walk.fps)
+    data = mujoco.MjData(solver.model)
+    per_foot = len(solver.floor.radius) // 2  # FloorLimit lists the left sole's points, then the right's
+    highest = np.empty((walk_robot.num_frames, 2))
+    for t in range(walk_robot.num_frames):
+        data.qpos[:] = np.concatenate([walk_robot.root_pos[t], walk_robot.root_quat[t], walk_robot.dof_pos[t]])
+        mujoco.mj_kinematics(solver.model, data)
+        _, height = solver.floor.heights(data)
+        highest[t] = height.reshape(2, per_foot).max(axis=1)
+    assert contact.sum() >= 10
+    assert (highest[contact] <= 0.01).mean() >= 0.75
 
 
 def test_planted_feet_do_not_skate_more_than_the_source(walk, walk_robot):

@@ -15,6 +15,7 @@ from ikmr_cli.teacher.scaling import (
     g1_rest_positions,
     human_rest_positions,
     scale_positions,
+    source_floor,
 )
 
 
@@ -54,3 +55,16 @@ def test_rest_pose_faces_x_with_left_at_plus_y(model):
     assert pos["torso"][2] > 0.2  # up is +z
     robot = dict(zip(KEY_NAMES, g1_rest_positions(model), strict=True))
     assert robot["left_ankle"][1] > 0 > robot["right_ankle"][1]
+
+
+def test_source_floor_follows_a_drifting_floor_and_ignores_climbing():
+    fps, frames = 30.0, 300
+    t = np.arange(frames)
+    pos = np.zeros((frames, len(KEY_NAMES), 3))
+    floor = 0.08 + 0.05 * t / frames  # the standing ankle drifts 5 cm up over 10 s
+    swing = 0.1 * (np.sin(t / 3.0) > 0)  # one foot always planted, the other lifted half the time
+    left, right = KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")
+    pos[:, left, 2] = floor
+    pos[:, right, 2] = floor + swing
+    pos[150:180, [left, right], 2] += 0.5  # standing on a 0.5 m box for one second
+    np.testing.assert_allclose(source_floor(pos, fps), floor, atol=0.005)
