@@ -13,6 +13,7 @@ from ikmr_cli.io.native import TrajectoryReadError, read_native, write_native
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_spec
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import trajectory_arrays
 
 PROVENANCE = {"source": "CMU/01/01_01_poses.npz", "ikmr_version": "0.1.0", "checkpoint_sha256": "ab" * 32}
 
@@ -76,6 +77,18 @@ def test_write_is_atomic_and_overwrites(
     assert read_native(again)[1]["method"] == "ik"
     nested = write_native(tmp_path / "a" / "b" / "c.npz", motion, provenance=PROVENANCE, kin=kin)
     assert nested.is_file()
+
+
+def test_precomputed_arrays_are_written_as_given(tmp_path: Path, motion: RobotMotion, kin: G1Kinematics,
+                                                 written: Path) -> None:
+    """The converter passes the arrays it computed once per clip; the file is the same as computing them here."""
+    arrays = trajectory_arrays(motion, kin)
+    given = write_native(tmp_path / "given.npz", motion, provenance=PROVENANCE, arrays=arrays)
+    assert "source" not in arrays  # the caller's dict is not changed
+    with np.load(given, allow_pickle=False) as a, np.load(written, allow_pickle=False) as b:
+        assert sorted(a.files) == sorted(b.files)
+        for key in a.files:
+            np.testing.assert_array_equal(a[key], b[key])
 
 
 def test_write_needs_provenance(tmp_path: Path, motion: RobotMotion, kin: G1Kinematics) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ikmr_cli.pipeline.manifest import MANIFEST_NAME, Manifest, Record, options_hash
@@ -33,3 +34,13 @@ def test_torn_line_is_dropped_and_records_round_trip(tmp_path: Path) -> None:
 def test_options_hash_is_stable_and_sensitive() -> None:
     assert options_hash({"a": 1, "b": ["x"]}) == options_hash({"b": ["x"], "a": 1})
     assert options_hash({"a": 1}) != options_hash({"a": 2})
+
+
+def test_appends_from_many_threads_keep_every_line_whole(tmp_path: Path) -> None:
+    manifest = Manifest(tmp_path)
+    records = [Record(source=f"s/{i}.npz", status="ok", frames=i, error="x" * 2000) for i in range(64)]
+    with ThreadPoolExecutor(4) as pool:
+        list(pool.map(manifest.append, records))
+    again = Manifest(tmp_path)
+    assert sorted(again.records) == sorted(r.source for r in records)
+    assert all(again.records[r.source] == r for r in records)

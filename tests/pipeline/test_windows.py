@@ -53,3 +53,18 @@ def test_packer_makes_full_batches_across_clips() -> None:
         np.testing.assert_array_equal(index[[k == key for k in keys]], np.arange(num_windows(n, spec)))
     for b in got:  # every window carries its own clip's data
         assert np.all(b.xa[:, :, 0] == np.array([ord(k) for k in b.keys])[:, None])
+
+
+def test_take_hands_out_what_is_queued_up_to_one_batch() -> None:
+    spec = WindowSpec(8, 2)
+    packer = WindowPacker(batch=4, spec=spec)
+    packer.add("a", np.zeros((20, 2), np.float32), np.zeros((22, 3)))  # 3 windows
+    assert packer.pending == 3
+    first = packer.take()
+    assert first.keys == ["a"] * 3 and packer.pending == 0
+    np.testing.assert_array_equal(first.index, np.arange(3))
+    packer.add("b", np.ones((32, 2), np.float32), np.zeros((22, 3)))  # 5 windows
+    assert len(packer.take().keys) == 4 and packer.pending == 1
+    assert [len(b.keys) for b in packer.flush()] == [1]
+    with pytest.raises(ValueError, match="no windows"):
+        packer.take()

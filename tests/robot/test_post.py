@@ -18,6 +18,7 @@ from ikmr_cli.robot.post import (
     clamp_to_limits,
     finite_difference_velocities,
     ground_align,
+    ground_aligned_arrays,
     sole_heights,
     trajectory_arrays,
 )
@@ -89,6 +90,22 @@ def test_ground_align_of_the_zero_pose_keeps_the_standing_height(kin: G1Kinemati
     )
     height = ground_align(motion, kin).root_pos[:, 2]
     np.testing.assert_allclose(height, facts["standing_pelvis_height_m"], atol=2e-3)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_one_fk_pass_matches_aligning_then_computing_the_arrays(dtype: torch.dtype) -> None:
+    """The converter's single FK pass: ground alignment and arrays equal the two-pass result."""
+    kin = G1Kinematics(dtype=dtype)
+    motion = _swaying_clip(t=40)
+    aligned, arrays = ground_aligned_arrays(motion, kin)
+    want_motion = ground_align(motion, kin)
+    want = trajectory_arrays(want_motion, kin)
+    np.testing.assert_allclose(aligned.root_pos, want_motion.root_pos, atol=1e-12 if dtype == torch.float64 else 1e-6)
+    assert set(arrays) == set(want)
+    atol = 1e-9 if dtype == torch.float64 else 2e-5
+    for key in set(want) - {"joint_names", "body_names"}:
+        np.testing.assert_allclose(arrays[key], want[key], atol=atol, err_msg=key)
+    assert sole_heights(aligned, kin).min() == pytest.approx(0.0, abs=atol)
 
 
 def test_clamp_to_limits() -> None:
