@@ -205,8 +205,8 @@ def _floating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
 
 
 def _skating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
-    mean = metrics.foot_skating(sw.foot_pos, sw.feet_down, fps)
-    speed = metrics.foot_sliding_speed(sw.foot_pos, sw.feet_down, fps) * 100.0  # (T-1, 2) cm/s
+    mean = metrics.foot_skating(sw.contact_track, sw.feet_down, fps)
+    speed = metrics.foot_sliding_speed(sw.contact_track, sw.feet_down, fps) * 100.0  # (T-1, 2) cm/s
     fast = np.zeros(sw.feet_down.shape[0], bool)
     fast[1:] = (speed > th.skate_cm_s).any(axis=1)
     status = FAIL if mean > th.skate_cm_s else PASS
@@ -279,6 +279,7 @@ def check_trajectory(
             "dof_vel": sw.dof_vel,
             "floor_dist": sw.floor_dist,
             "feet_down": sw.feet_down,
+            "sole_height": sw.sole_height,
         }
     return CheckReport(
         motion.source, float(motion.fps), motion.num_frames, results, time.perf_counter() - start, series

@@ -36,6 +36,7 @@ from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import angular_velocity, linear_velocity
 
 FOOT_SITES: dict[str, str] = {"left": "left_foot", "right": "right_foot"}
+CONTACT_SET_TOL = 0.005  # m: the sole points this close to a foot's lowest one carry its contact
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class Sweep:
     support: np.ndarray  # (T,) bool, some robot geom within the contact band of the floor
     feet_down: np.ndarray  # (T, 2) bool, left/right foot in contact (metrics.foot_contact)
     sole_height: np.ndarray  # (T, 2) m, lowest sole point of the left and right foot
-    foot_pos: np.ndarray  # (T, 2, 3) m, left and right foot sole sites
+    contact_track: np.ndarray  # (T, 2, 2) m, path of each foot's contact point on the floor (x, y)
     self_contacts: list[SelfContact]
 
 
@@ -111,14 +112,30 @@ def collapsed_adjacent_pairs(model: mujoco.MjModel) -> set[tuple[int, int]]:
     return pairs
 
 
-def _sole_heights(spec: G1Spec, body_pos: np.ndarray, body_mat: np.ndarray) -> np.ndarray:
-    """(T, 2) lowest sole point of each foot from the foot bodies' world poses (T, 2, 3), (T, 2, 3, 3)."""
-    heights = []
+def _sole_points(spec: G1Spec, body_pos: np.ndarray, body_mat: np.ndarray) -> list[np.ndarray]:
+    """Per foot, (T, K, 3) world sole points (capsule end points, sphere centres, lowered by their radius)
+    from the foot bodies' world poses (T, 2, 3), (T, 2, 3, 3)."""
+    points = []
     for k, side in enumerate(FOOT_BODIES):
         sole = spec.soles[side]
-        z = body_pos[:, k, None, 2] + np.einsum("tj,kj->tk", body_mat[:, k, 2, :], sole.points) - sole.radius
-        heights.append(z.min(axis=1))
-    return np.stack(heights, axis=1)
+        p = body_pos[:, k, None, :] + np.einsum("tij,kj->tki", body_mat[:, k], sole.points)
+        p[..., 2] -= sole.radius
+        points.append(p)
+    return points
+
+
+def contact_track(points: np.ndarray, tol: float = CONTACT_SET_TOL) -> np.ndarray:
+    """(T, 2) path of a foot's contact point from its sole points (T, K, 3): each step moves it by the mean
+    horizontal displacement of the points within ``tol`` of the lowest one at the step's start.
+
+    These are material points of the sole, so a foot rolling from heel to toe or pivoting on its toe does not
+    move its contact (the set of touching points changes, they do not slide), while a sole dragged along the
+    floor does; the track's finite difference is the slip velocity that foot skating measures."""
+    z = points[..., 2]
+    touching = z[:-1] <= z[:-1].min(axis=1, keepdims=True) + tol  # (T-1, K)
+    step = np.diff(points[..., :2], axis=0)  # (T-1, K, 2)
+    slip = (step * touching[..., None]).sum(axis=1) / touching.sum(axis=1, keepdims=True)
+    return np.concatenate([np.zeros((1, 2)), np.cumsum(slip, axis=0)]) + points[0, 0, :2]
 
 
 def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: float):
@@ -129,10 +146,9 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
     skip = collapsed_adjacent_pairs(model)
     data = mujoco.MjData(model)
     feet = [model.body(b).id for b in FOOT_BODIES.values()]
-    sites = [model.site(s).id for s in FOOT_SITES.values()]
     T = qpos.shape[0]
     floor_dist, floor_geom = np.full(T, np.inf), np.zeros(T, dtype=int)
-    body_pos, body_mat, foot_pos = np.zeros((T, 2, 3)), np.zeros((T, 2, 3, 3)), np.zeros((T, 2, 3))
+    body_pos, body_mat = np.zeros((T, 2, 3)), np.zeros((T, 2, 3, 3))
     self_contacts: list[SelfContact] = []
     for t in range(T):
         data.qpos[:] = qpos[t]
@@ -141,7 +157,6 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
         mujoco.mj_collision(model, data)
         body_pos[t] = data.xpos[feet]
         body_mat[t] = data.xmat[feet].reshape(2, 3, 3)
-        foot_pos[t] = data.site_xpos[sites]
         if data.ncon == 0:
             continue
         geom, dist = data.contact.geom, data.contact.dist
@@ -161,8 +176,7 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
         for g, fd in zip(floor_geom, floor_dist, strict=True)
     ]
     body_pos[..., 2] += band
-    foot_pos[..., 2] += band
-    return floor_dist, floor_body, _sole_heights(spec, body_pos, body_mat), foot_pos, self_contacts
+    return floor_dist, floor_body, _sole_points(spec, body_pos, body_mat), self_contacts
 
 
 def _torques(
@@ -202,9 +216,8 @@ def sweep(
     """Run both MuJoCo passes (``dynamics_model`` gets its constraints switched off, in place). A foot is down
     when its lowest sole point is within ``contact_band`` of the floor, moving slower than ``contact_vz``."""
     qpos = motion_qpos(collision_model, spec, motion)
-    floor_dist, floor_body, sole_h, foot_pos, self_contacts = _contacts_pass(
-        spec, collision_model, qpos, contact_band
-    )
+    floor_dist, floor_body, soles, self_contacts = _contacts_pass(spec, collision_model, qpos, contact_band)
+    sole_h = np.stack([p[..., 2].min(axis=1) for p in soles], axis=1)
     feet_down = metrics.foot_contact(sole_h, motion.fps, contact_band, contact_vz)
     dof_vel, torque = _torques(motion, spec, dynamics_model, qpos, feet_down)
     return Sweep(
@@ -215,6 +228,6 @@ def sweep(
         support=floor_dist <= contact_band,
         feet_down=feet_down,
         sole_height=sole_h,
-        foot_pos=foot_pos,
+        contact_track=np.stack([contact_track(p) for p in soles], axis=1),
         self_contacts=self_contacts,
     )

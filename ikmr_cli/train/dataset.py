@@ -8,7 +8,8 @@ concatenated array per domain with a vectorised index, so sampling costs nothing
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+import zlib
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ class PairClip:
     xa: np.ndarray  # (T, HUMAN_DIM)
     yb: np.ndarray  # (T, ROBOT_DIM)
     sa: np.ndarray  # (22, 3)
+    xa_noisy: np.ndarray | None = None  # (K, T, HUMAN_DIM): xa with Gaussian noise on the source root
 
     @property
     def frames(self) -> int:
@@ -74,8 +76,21 @@ def _array(path: Path, data: np.lib.npyio.NpzFile, key: str, shape: tuple) -> np
     return arr.astype(np.float64)
 
 
-def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "") -> PairClip:
-    """Read one pair npz (never unpickling) and compute its human and robot features."""
+def noisy_root_features(human: HumanMotion, stds: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(K, T, HUMAN_DIM) human features with zero-mean Gaussian noise of each std (m) on the root
+    translation: the robustness experiment's corruption, used as denoising augmentation (the robot
+    target stays the clean one, so the network learns to filter root noise, not to copy it)."""
+    out = []
+    for std in stds:
+        noise = rng.normal(0.0, std, size=human.root_pos.shape)
+        out.append(ft.human_features(replace(human, root_pos=human.root_pos + noise)))
+    return np.stack(out) if out else np.zeros((0, human.num_frames, ft.HUMAN_DIM), np.float32)
+
+
+def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise_stds: tuple[float, ...] = (),
+              seed: int = 0) -> PairClip:
+    """Read one pair npz (never unpickling) and compute its human and robot features; ``noise_stds``
+    adds one root-noise copy of the human features per std (seeded by ``seed`` and the clip id)."""
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
@@ -94,14 +109,18 @@ def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "") -> Pa
         xa, yb = ft.human_features(human), ft.robot_features(robot, spec)
     except ValueError as exc:
         raise PairsError(f"{path}: {exc}") from exc
-    return PairClip(id=clip_id or path.stem, kind=kind, xa=xa, yb=yb, sa=a["human_offsets"].astype(np.float32))
+    cid = clip_id or path.stem
+    rng = np.random.default_rng([seed, zlib.crc32(cid.encode())])
+    noisy = noisy_root_features(human, np.asarray(noise_stds, dtype=np.float64), rng) if noise_stds else None
+    return PairClip(id=cid, kind=kind, xa=xa, yb=yb, sa=a["human_offsets"].astype(np.float32), xa_noisy=noisy)
 
 
-def load_pairs(pairs_dir: Path, spec: G1Spec, ids: list[str] | None = None) -> list[PairClip]:
+def load_pairs(pairs_dir: Path, spec: G1Spec, ids: list[str] | None = None, noise_stds: tuple[float, ...] = (),
+               seed: int = 0) -> list[PairClip]:
     """Every finished clip of the index (or only ``ids``), in index order."""
     index = read_index(pairs_dir)
     wanted = None if ids is None else set(ids)
-    return [load_pair(Path(pairs_dir) / f"{e['id']}.npz", spec, str(e["id"]), str(e.get("kind", "")))
+    return [load_pair(Path(pairs_dir) / f"{e['id']}.npz", spec, str(e["id"]), str(e.get("kind", "")), noise_stds, seed)
             for e in index if wanted is None or str(e["id"]) in wanted]
 
 
@@ -119,15 +138,26 @@ def read_holdout(value: str | None) -> tuple[str, ...]:
 class WindowSampler:
     """Random (or all non-overlapping) windows of ``window`` frames from a list of clips.
 
-    Clips shorter than a window are padded by repeating their last frame, as the converter does.
+    Clips shorter than a window are padded by repeating their last frame, as the converter does. With
+    ``noise_prob`` > 0 (and clips loaded with root-noise copies), each sampled window takes one of its
+    clip's noisy human features with that probability.
     """
 
-    def __init__(self, clips: list[PairClip], window: int):
+    def __init__(self, clips: list[PairClip], window: int, noise_prob: float = 0.0):
         if not clips:
             raise PairsError("no clips to sample windows from")
         self.window = window
         padded = [self._pad(c) for c in clips]
         self.xa = torch.from_numpy(np.concatenate([x for x, _ in padded]))
+        copies = {0 if c.xa_noisy is None else len(c.xa_noisy) for c in clips}
+        self.noise_prob = noise_prob if copies != {0} else 0.0
+        if self.noise_prob > 0:
+            if len(copies) != 1:
+                raise PairsError("clips disagree on their number of root-noise copies")
+            extra = [max(0, window - c.frames) for c in clips]
+            self.xa_noisy = torch.from_numpy(np.concatenate(
+                [np.pad(c.xa_noisy, ((0, 0), (0, e), (0, 0)), mode="edge") for c, e in zip(clips, extra, strict=True)],
+                axis=1))
         self.yb = torch.from_numpy(np.concatenate([y for _, y in padded]))
         self.sa = torch.from_numpy(np.stack([c.sa for c in clips]))
         lengths = np.array([len(x) for x, _ in padded])
@@ -146,7 +176,14 @@ class WindowSampler:
     def sample(self, batch: int, rng: np.random.Generator) -> Batch:
         """``batch`` windows, clips drawn in proportion to their number of windows."""
         clip = rng.choice(len(self.starts), size=batch, p=self.weight)
-        return self._gather(clip, rng.integers(0, self.starts[clip]))
+        start = rng.integers(0, self.starts[clip])
+        out = self._gather(clip, start)
+        if self.noise_prob > 0:
+            noisy = np.flatnonzero(rng.random(batch) < self.noise_prob)
+            copy = torch.from_numpy(rng.integers(0, len(self.xa_noisy), size=len(noisy)))
+            idx = torch.from_numpy(self.begin[clip[noisy]] + start[noisy])[:, None] + torch.arange(self.window)
+            out.xa[torch.from_numpy(noisy)] = self.xa_noisy[copy[:, None], idx]
+        return out
 
     def tiles(self, limit: int | None = None) -> Batch:
         """Non-overlapping windows covering every clip (at most ``limit``, spread over the clips)."""

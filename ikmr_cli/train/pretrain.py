@@ -45,6 +45,10 @@ class PretrainConfig:
     val_windows: int = 512
     save_every: int = 1000
     holdout: tuple[str, ...] = ()
+    # Denoising augmentation: one copy of each clip's human features per std (m) of Gaussian noise on the
+    # source root; a window takes a noisy copy with probability noise_prob (targets stay clean).
+    root_noise_stds: tuple[float, ...] = (0.02, 0.05, 0.1)
+    noise_prob: float = 0.5
     device: str = "auto"
     model: IKMRConfig = field(default_factory=IKMRConfig)
     weights: LossWeights = field(default_factory=LossWeights)
@@ -52,6 +56,7 @@ class PretrainConfig:
     def to_dict(self) -> dict:
         d = asdict(self)
         d["holdout"] = list(self.holdout)
+        d["root_noise_stds"] = list(self.root_noise_stds)
         return d
 
 
@@ -193,9 +198,9 @@ def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfi
     rng = np.random.default_rng(cfg.seed)
     spec = load_spec()
     train_ids, val_ids = _split(pairs_dir, cfg.holdout)
-    clips = load_pairs(pairs_dir, spec, train_ids)
+    clips = load_pairs(pairs_dir, spec, train_ids, cfg.root_noise_stds, cfg.seed)
     val = load_pairs(pairs_dir, spec, val_ids) if val_ids else []
-    sampler = WindowSampler(clips, cfg.window)
+    sampler = WindowSampler(clips, cfg.window, cfg.noise_prob)
     tiles = WindowSampler(val, cfg.window).tiles(cfg.val_windows) if val else None
     ckpt = out_dir / f"{cfg.name}.safetensors"
     resuming = resume and ckpt.is_file() and (out_dir / f"{RESUME_NAME}.json").is_file()

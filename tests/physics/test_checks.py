@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 from ikmr_cli.physics.checks import FAIL, PASS, SKIP, CheckThresholds, check_trajectory, frame_ranges
 from ikmr_cli.physics.sweep import finite_difference_qvel_qacc
@@ -138,3 +140,32 @@ def test_frame_ranges():
     mask[[0, 1, 5, 9, 10, 11]] = True
     assert frame_ranges(mask) == [(0, 1), (5, 5), (9, 11)]
     assert frame_ranges(np.zeros(3, bool)) == []
+
+
+@pytest.fixture(scope="module")
+def teacher_walk(motions_dir) -> RobotMotion:
+    """The IK teacher's output for a real CMU walk at the model rate (30 fps)."""
+    from ikmr_cli.human.resample import resample
+    from ikmr_cli.io.readers import read_motion
+    from ikmr_cli.teacher import retarget_ik
+
+    return retarget_ik(resample(read_motion(motions_dir / "amass_like" / "cmu_02_01_walk_poses.npz"), 30.0))
+
+
+def test_foot_contact_and_skating_on_a_real_walk(teacher_walk):
+    from ikmr_cli.robot.fk import G1Kinematics
+    from ikmr_cli.robot.post import sole_heights
+
+    report = check_trajectory(teacher_walk)
+    sole = report.series["sole_height"]
+    # Contact is judged on the real sole: the lowest sole point matches the torch FK of robot.post.
+    assert sole.min(axis=1) == pytest.approx(sole_heights(teacher_walk, G1Kinematics(dtype=torch.float64)), abs=1e-6)
+    down = report.series["feet_down"]
+    assert (down == (sole <= 0.03) & (np.abs(np.gradient(sole, 1 / 30.0, axis=0)) <= 0.3)).all()
+    # Skating is the contact points' slip: the same walk carried along at 1 cm per frame keeps its contacts
+    # and its slip changes by exactly that velocity, so its mean moves by at most 30 cm/s.
+    base = report.result("foot_skating").value
+    carried = replace(teacher_walk, root_pos=teacher_walk.root_pos + [0.01, 0.0, 0.0] * np.arange(86)[:, None])
+    moved = check_trajectory(carried)
+    assert (moved.series["feet_down"] == down).all()
+    assert 30.0 - base - 1e-6 <= moved.result("foot_skating").value <= 30.0 + base + 1e-6

@@ -107,3 +107,26 @@ def test_end_effector_term_runs(tiny_pairs, tmp_path):
     ckpt = pretrain(tiny_pairs, tmp_path / "ee", PretrainConfig(steps=3, weights=w, **FAST), progress=False)
     last = json.loads(ckpt.with_suffix(".json").read_text())["curve"][-1]
     assert last["ee"] > 0
+
+
+def test_root_noise_augmentation(tiny_pairs):
+    """Noisy copies differ from the clean features only in the root channels, by the noise's size, and the
+    sampler mixes them in at the requested rate."""
+    from ikmr_cli.model import features as ft
+
+    spec = load_spec()
+    clean = load_pairs(tiny_pairs, spec)
+    noisy = load_pairs(tiny_pairs, spec, noise_stds=(0.05,), seed=3)
+    c, n = clean[0], noisy[0]
+    assert n.xa_noisy.shape == (1, *c.xa.shape)
+    diff = np.abs(n.xa_noisy[0] - c.xa).max(axis=0)
+    assert np.all(diff[ft.H_ROT] < 1e-6)  # joint rotations untouched
+    height = n.xa_noisy[0][:, ft.H_HEIGHT] - c.xa[:, ft.H_HEIGHT]
+    assert 0.03 < np.std(height) < 0.07  # the root height carries the 5 cm noise
+    again = load_pairs(tiny_pairs, spec, noise_stds=(0.05,), seed=3)[0]
+    np.testing.assert_array_equal(again.xa_noisy, n.xa_noisy)  # seeded
+    sampler = WindowSampler(noisy, 16, noise_prob=1.0)
+    batch = sampler.sample(32, np.random.default_rng(0))
+    plain = WindowSampler(clean, 16).sample(32, np.random.default_rng(0))
+    assert torch.equal(batch.yb, plain.yb)  # targets stay clean
+    assert not torch.allclose(batch.xa[..., ft.H_HEIGHT], plain.xa[..., ft.H_HEIGHT])
