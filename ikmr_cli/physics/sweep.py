@@ -126,16 +126,18 @@ def _sole_points(spec: G1Spec, body_pos: np.ndarray, body_mat: np.ndarray) -> li
 
 def contact_track(points: np.ndarray, tol: float = CONTACT_SET_TOL) -> np.ndarray:
     """(T, 2) path of a foot's contact point from its sole points (T, K, 3): each step moves it by the mean
-    horizontal displacement of the points within ``tol`` of the lowest one at the step's start.
+    horizontal displacement of the points within ``tol`` of the lowest one at the step's start (it starts
+    at the mean of those points in the first frame).
 
     These are material points of the sole, so a foot rolling from heel to toe or pivoting on its toe does not
     move its contact (the set of touching points changes, they do not slide), while a sole dragged along the
     floor does; the track's finite difference is the slip velocity that foot skating measures."""
     z = points[..., 2]
-    touching = z[:-1] <= z[:-1].min(axis=1, keepdims=True) + tol  # (T-1, K)
+    touching = (z <= z.min(axis=1, keepdims=True) + tol)[..., None]  # (T, K, 1)
     step = np.diff(points[..., :2], axis=0)  # (T-1, K, 2)
-    slip = (step * touching[..., None]).sum(axis=1) / touching.sum(axis=1, keepdims=True)
-    return np.concatenate([np.zeros((1, 2)), np.cumsum(slip, axis=0)]) + points[0, 0, :2]
+    slip = (step * touching[:-1]).sum(axis=1) / touching[:-1].sum(axis=1)
+    start = (points[0, :, :2] * touching[0]).sum(axis=0) / touching[0].sum()
+    return start + np.concatenate([np.zeros((1, 2)), np.cumsum(slip, axis=0)])
 
 
 def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: float):

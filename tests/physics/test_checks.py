@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from ikmr_cli.physics.checks import FAIL, PASS, SKIP, CheckThresholds, check_trajectory, frame_ranges
-from ikmr_cli.physics.sweep import finite_difference_qvel_qacc
+from ikmr_cli.physics.sweep import contact_track, finite_difference_qvel_qacc
 from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -159,13 +159,33 @@ def test_foot_contact_and_skating_on_a_real_walk(teacher_walk):
     report = check_trajectory(teacher_walk)
     sole = report.series["sole_height"]
     # Contact is judged on the real sole: the lowest sole point matches the torch FK of robot.post.
-    assert sole.min(axis=1) == pytest.approx(sole_heights(teacher_walk, G1Kinematics(dtype=torch.float64)), abs=1e-6)
+    assert sole.min(axis=1) == pytest.approx(
+        sole_heights(teacher_walk, G1Kinematics(dtype=torch.float64)), abs=1e-6
+    )
     down = report.series["feet_down"]
     assert (down == (sole <= 0.03) & (np.abs(np.gradient(sole, 1 / 30.0, axis=0)) <= 0.3)).all()
     # Skating is the contact points' slip: the same walk carried along at 1 cm per frame keeps its contacts
     # and its slip changes by exactly that velocity, so its mean moves by at most 30 cm/s.
     base = report.result("foot_skating").value
-    carried = replace(teacher_walk, root_pos=teacher_walk.root_pos + [0.01, 0.0, 0.0] * np.arange(86)[:, None])
+    carried = replace(
+        teacher_walk,
+        root_pos=teacher_walk.root_pos + [0.01, 0.0, 0.0] * np.arange(teacher_walk.num_frames)[:, None],
+    )
     moved = check_trajectory(carried)
     assert (moved.series["feet_down"] == down).all()
     assert 30.0 - base - 1e-6 <= moved.result("foot_skating").value <= 30.0 + base + 1e-6
+
+
+def test_contact_point_of_a_foot_pivoting_on_its_toe_does_not_slide():
+    # A 20 cm sole of 5 points, toe at x = 0 on the floor, heel rising 1 degree per frame about the toe:
+    # its centroid moves back, but the touching point (the toe) stays put, so the track does not move.
+    x = np.linspace(-0.2, 0.0, 5)
+    angle = np.radians(np.arange(30))[:, None]
+    points = np.stack([x * np.cos(angle), np.zeros((30, 5)), -x * np.sin(angle)], axis=-1)
+    assert np.abs(np.diff(points.mean(axis=1)[:, 0])).max() > 1e-4
+    track = contact_track(points)
+    assert track[0] == pytest.approx([-0.1, 0.0])  # the flat sole's first contact: its centre
+    assert np.abs(np.diff(track, axis=0)).max() < 1e-4  # < 0.3 cm/s: the touching points barely move
+    # The same sole dragged 1 cm per frame: the track follows it.
+    points[..., 0] += 0.01 * np.arange(30)[:, None]
+    assert np.diff(contact_track(points)[:, 0]) == pytest.approx(np.full(29, 0.01), abs=1e-4)
