@@ -146,7 +146,12 @@ def _g1_model() -> mujoco.MjModel:
 
 def root_scale(offsets: np.ndarray) -> float:
     """G1 / human leg-length ratio, the teacher's root scaling, so the anchor agrees with the targets."""
-    return compute_scaling(np.asarray(offsets, dtype=np.float64), _g1_model()).leg_ratio
+    return _root_scale(np.asarray(offsets, dtype=np.float64).tobytes())
+
+
+@cache
+def _root_scale(offsets: bytes) -> float:  # one skeleton per dataset subject: computed once each
+    return compute_scaling(np.frombuffer(offsets).reshape(-1, 3).copy(), _g1_model()).leg_ratio
 
 
 def _anchor(increments: np.ndarray, source: np.ndarray, fps: float) -> np.ndarray:
