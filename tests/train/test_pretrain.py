@@ -15,7 +15,7 @@ from ikmr_cli.train.dataset import PairsError, WindowSampler, load_pairs, read_h
 from ikmr_cli.train.losses import LossWeights
 from ikmr_cli.train.pretrain import PretrainConfig, RunState, _load_resume, _save_resume, pretrain
 
-FAST = dict(batch=8, val_every=10, val_windows=16, save_every=1000, device="cpu")
+FAST = dict(batch=8, val_every=10, val_windows=16, save_every=1000, device="cpu", root_noise_stds=())
 
 
 def test_dataset_windows(tiny_pairs):
