@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 import pytorch_kinematics.transforms as tf
 import torch
+from scipy.ndimage import gaussian_filter1d
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
@@ -29,6 +30,11 @@ from ikmr_cli.teacher.scaling import compute_scaling
 
 MODEL_FPS = 30.0
 ANCHOR_TAU_S = 1.0  # complementary-filter time constant: drift slower than this follows the source root
+# D_B upsamples time with transposed convolutions, which leave a ripple at the frame rate's Nyquist
+# frequency (a checkerboard: 65 % of second differences flip sign on held-out clips, tripling jerk). A
+# fixed zero-phase Gaussian low-pass of this std (frames) on the stitched output removes it (gain 0.007
+# at 15 Hz, 0.84 at 3 Hz, at 30 fps); 0 turns it off.
+DECODE_SMOOTH_FRAMES = 1.0
 NUM_DOF = len(g1.DOF_ORDER)
 
 # Human feature layout.
@@ -176,9 +182,11 @@ def _remove_yaw(tilt: np.ndarray, forward_axis: int) -> Rotation:
     return Rotation.from_euler("z", -yaw[:, None]) * Rotation.from_matrix(tilt)
 
 
-def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float = MODEL_FPS) -> RobotMotion:
+def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float = MODEL_FPS,
+                 smooth: float = DECODE_SMOOTH_FRAMES) -> RobotMotion:
     """Robot features (T, ROBOT_DIM) of a whole stitched clip -> RobotMotion.
 
+    The features are first low-passed over time (``smooth`` frames, see ``DECODE_SMOOTH_FRAMES``).
     Yaw rate and heading-frame velocity are integrated from the scaled source root's start and kept on
     the scaled source root trajectory by the complementary filter of ``_anchor`` (horizontal position
     and heading; the height is the network's). Joint channels are mapped from [-1, 1] onto the limits.
@@ -187,6 +195,8 @@ def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float
     if yb.ndim != 2 or yb.shape[1] != ROBOT_DIM or len(yb) != human.num_frames:
         raise ValueError(f"robot features must be ({human.num_frames}, {ROBOT_DIM}), got {yb.shape}")
     _check_rate(fps)
+    if smooth > 0:
+        yb = gaussian_filter1d(yb, smooth, axis=0, mode="nearest")
     src_pos = human.root_pos * root_scale(human.offsets)
     src_rot = Rotation.from_quat(human.quats[:, 0], scalar_first=True).as_matrix()
     src_yaw = heading_yaw(src_rot, HUMAN_FORWARD_AXIS)

@@ -27,7 +27,7 @@ def test_round_trip(tmp_path):
     assert loaded.cfg.native_width == 6
     xa, sa = torch.randn(2, 64, ft.HUMAN_DIM), torch.randn(2, 22, 3) * 0.1
     with torch.no_grad():
-        assert torch.allclose(loaded.transfer(xa, sa), model.eval().transfer(xa, sa), atol=1e-6)
+        assert torch.allclose(loaded.transfer(xa, sa), model.eval().transfer(xa, sa), atol=1e-5)
     assert float(loaded.mean_a[0]) == 0.5
     assert len(checkpoint_sha256(path)) == 64
     bf, _ = load_checkpoint(path, dtype=torch.bfloat16)

@@ -48,7 +48,7 @@ def test_feature_shapes_and_layout():
 def test_robot_features_decode_round_trip():
     human, robot = _clip(1)
     spec = load_spec()
-    back = ft.decode_robot(ft.robot_features(robot, spec), human, spec)
+    back = ft.decode_robot(ft.robot_features(robot, spec), human, spec, smooth=0.0)
     np.testing.assert_allclose(back.dof_pos, robot.dof_pos, atol=2e-5)
     np.testing.assert_allclose(back.root_pos, robot.root_pos, atol=1e-4)
     ang = (Rotation.from_quat(back.root_quat, scalar_first=True).inv()
@@ -89,3 +89,19 @@ def test_feature_norm_keeps_joint_channels():
     assert np.all(norm.std_a > 0)
     again = ft.FeatureNorm.from_dict(norm.to_dict())
     np.testing.assert_allclose(again.mean_a, norm.mean_a)
+
+
+def test_decode_smoothing_removes_the_frame_rate_ripple():
+    """A Nyquist-rate ripple on the joint channels (the transposed-convolution checkerboard) is removed by
+    the decode's low-pass, while a slow joint motion passes nearly unchanged."""
+    human, robot = _clip(3)
+    spec = load_spec()
+    yb = ft.robot_features(robot, spec)
+    slow = ft.decode_robot(yb, human, spec, smooth=0.0).dof_pos
+    ripple = yb.copy()
+    ripple[:, ft.R_DOF] += 0.02 * (-1.0) ** np.arange(len(yb))[:, None]
+    raw = ft.decode_robot(ripple, human, spec, smooth=0.0).dof_pos
+    clean = ft.decode_robot(ripple, human, spec).dof_pos
+    jerk = lambda q: np.abs(np.diff(q, 3, axis=0)).mean()  # noqa: E731
+    assert jerk(clean) < 0.1 * jerk(raw)
+    assert np.abs(clean - slow)[5:-5].max() < 0.05
