@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from ikmr_cli import paths
+from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app
 from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.outputs import FORMATS, parse_formats
@@ -27,10 +28,13 @@ def convert(
     overwrite: bool = typer.Option(False, "--overwrite", help="Redo files that are already done."),
     workers: int = typer.Option(2, "--workers", help="Reader threads (ikmr) or IK processes (ik, direct)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar over frames."),
+    body_model: Path | None = options.BODY_MODEL,
+    joint_map: Path | None = options.JOINT_MAP,
+    asf: Path | None = options.ASF,
 ) -> None:
     """Convert motion files to G1 trajectories; exit 0 only if every file converted."""
     try:
-        opts = ConvertOptions(method=method, formats=parse_formats(fmt), checkpoint=checkpoint, batch=batch,
+        opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method, formats=parse_formats(fmt), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
                               workers=workers, progress=progress)
         summary = convert_dataset(src, out_dir, opts, echo=typer.echo)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app
 from ikmr_cli.human.motion import NUM_JOINTS
 from ikmr_cli.human.skeleton import BodyModelError
@@ -25,10 +26,9 @@ def _line(report: FileReport) -> str:
 def inspect(
     files: list[Path] = typer.Argument(..., help="Motion files or directories (searched recursively)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per file."),
-    body_model: Path | None = typer.Option(None, "--body-model", help="Your SMPL-H/SMPL-X model .npz."),
-    joint_map: Path | None = typer.Option(
-        None, "--joint-map", help="JSON/YAML map of source joint -> SMPL joint for a BVH rig ikmr does not know."),
-    asf: Path | None = typer.Option(None, "--asf", help="ASF skeleton for .amc files (default: the subject's .asf beside them)."),
+    body_model: Path | None = options.BODY_MODEL,
+    joint_map: Path | None = options.JOINT_MAP,
+    asf: Path | None = options.ASF,
 ) -> None:
     """Show what is in motion files: format, frames, fps, duration, body height, root travel."""
     try:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app
 from ikmr_cli.model.features import MODEL_FPS
 from ikmr_cli.teacher.pairs import build_pairs
@@ -18,10 +19,14 @@ def pairs(
     workers: int = typer.Option(1, "--workers", min=1, help="Processes (one clip each at a time)."),
     fps: float = typer.Option(MODEL_FPS, "--fps", min=1.0, help="Rate the pairs are stored at."),
     limit: int | None = typer.Option(None, "--limit", min=1, help="Label at most this many new clips."),
+    body_model: Path | None = options.BODY_MODEL,
+    joint_map: Path | None = options.JOINT_MAP,
+    asf: Path | None = options.ASF,
 ) -> None:
     """Run the IK teacher over a dataset; reruns skip clips already in OUT_DIR/index.jsonl."""
     try:
-        summary = build_pairs(src_dir, out_dir, workers=workers, fps=fps, limit=limit)
+        summary = build_pairs(src_dir, out_dir, workers=workers, fps=fps, limit=limit,
+                              read=options.read_options(body_model, joint_map, asf))
     except FileNotFoundError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from exc

@@ -32,6 +32,23 @@ def is_shape_file(path: str | Path) -> bool:
     return name == "shape.npz" or name.endswith("_stagei.npz")
 
 
+@dataclass(frozen=True)
+class ReadOptions:
+    """Reader options a whole run shares (``--body-model``, ``--joint-map``, ``--asf``); picklable."""
+
+    body_model: Path | None = None
+    joint_map: Path | None = None
+    asf: Path | None = None
+
+    def read(self, path: str | Path) -> HumanMotion:
+        return read_motion(path, body_model=self.body_model, joint_map=self.joint_map, asf=self.asf)
+
+    def describe(self) -> dict[str, str | None]:
+        """The options as strings (for manifests and option hashes)."""
+        return {k: None if v is None else str(v) for k, v in
+                (("body_model", self.body_model), ("joint_map", self.joint_map), ("asf", self.asf))}
+
+
 def read_motion(path: str | Path, *, body_model: str | Path | None = None,
                 joint_map: str | Path | None = None, asf: str | Path | None = None) -> HumanMotion:
     """Read one motion file into a :class:`HumanMotion` on the SMPL 22-joint topology.

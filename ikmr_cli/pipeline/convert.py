@@ -31,7 +31,7 @@ from ikmr_cli import __version__, paths
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.resample import resample
 from ikmr_cli.io.exports import TEMP_SUFFIX
-from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
+from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
 from ikmr_cli.physics.checks import check_trajectory
@@ -68,6 +68,7 @@ class ConvertOptions:
     overwrite: bool = False
     workers: int = 2  # reader threads (ikmr) or teacher processes (ik, direct)
     progress: bool = True
+    read: ReadOptions = ReadOptions()  # --body-model, --joint-map, --asf
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -79,7 +80,7 @@ class ConvertOptions:
 
     def hashed(self) -> dict:
         keep = ("method", "formats", "dtype", "fps", "check", "window")
-        return {k: v for k, v in asdict(self).items() if k in keep}
+        return {k: v for k, v in asdict(self).items() if k in keep} | {"read": self.read.describe()}
 
 
 @dataclass
@@ -192,9 +193,9 @@ class _Clip:
     remaining: int
 
 
-def _prepare(job: Job, fps: float) -> tuple[HumanMotion, np.ndarray]:
+def _prepare(job: Job, fps: float, read: ReadOptions) -> tuple[HumanMotion, np.ndarray]:
     """Reader-thread work: read, resample to the model rate, human features."""
-    motion = resample(read_motion(job.path), fps)
+    motion = resample(read.read(job.path), fps)
     return motion, ft.human_features(motion)
 
 
@@ -236,7 +237,7 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
 
         def refill() -> None:
             for job in todo:
-                ahead.append((job, readers.submit(_prepare, job, fps)))
+                ahead.append((job, readers.submit(_prepare, job, fps, opts.read)))
                 if len(ahead) >= 2 * opts.workers:
                     return
 
@@ -295,15 +296,15 @@ def _finish_ikmr(run: _Run, clip: _Clip, spec: WindowSpec, fps: float) -> None:
     run.finish(clip.job, robot)
 
 
-def teacher_clip(path: Path, method: str, fps: float) -> RobotMotion:
+def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOptions()) -> RobotMotion:
     """Process-pool work for ik/direct: read, resample to the model rate, retarget."""
-    motion = resample(read_motion(path), fps)
+    motion = resample(read.read(path), fps)
     return retarget_ik(motion) if method == "ik" else retarget_direct(motion)
 
 
 def _run_teacher(run: _Run, jobs: list[Job]) -> None:
     by_path = {job.path: job for job in jobs}
-    fn = partial(teacher_clip, method=run.opts.method, fps=ft.MODEL_FPS)
+    fn = partial(teacher_clip, method=run.opts.method, fps=ft.MODEL_FPS, read=run.opts.read)
     for path, result in map_clips(fn, list(by_path), workers=run.opts.workers, desc=run.opts.method):
         job = by_path[path]
         if isinstance(result, ClipError):

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ikmr_cli.human.resample import resample
-from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
+from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model.features import MODEL_FPS
 from ikmr_cli.teacher.ik import retarget_ik
 from ikmr_cli.teacher.parallel import ClipError, map_clips
@@ -28,6 +28,7 @@ class PairJob:
     clip_id: str
     out_dir: Path
     fps: float
+    read: ReadOptions = ReadOptions()
 
 
 @dataclass
@@ -87,7 +88,7 @@ def _save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 def label_clip(job: PairJob) -> dict:
     """Read, resample, retarget and store one clip; returns its index record."""
-    motion = resample(read_motion(job.path), job.fps)
+    motion = resample(job.read.read(job.path), job.fps)
     robot = retarget_ik(motion)
     _save_atomic(
         job.out_dir / f"{job.clip_id}.npz",
@@ -112,7 +113,8 @@ def label_clip(job: PairJob) -> dict:
     }
 
 
-def build_pairs(src: Path, out_dir: Path, workers: int = 1, fps: float = MODEL_FPS, limit: int | None = None) -> PairsSummary:
+def build_pairs(src: Path, out_dir: Path, workers: int = 1, fps: float = MODEL_FPS, limit: int | None = None,
+                read: ReadOptions = ReadOptions()) -> PairsSummary:
     """Label every motion file under ``src`` into ``out_dir``; clips already in the index are skipped."""
     src, out_dir = Path(src), Path(out_dir)
     if not src.exists():
@@ -126,7 +128,7 @@ def build_pairs(src: Path, out_dir: Path, workers: int = 1, fps: float = MODEL_F
         if cid in done:
             summary.skipped += 1
         else:
-            jobs.append(PairJob(path, cid, out_dir, fps))
+            jobs.append(PairJob(path, cid, out_dir, fps, read))
     jobs = jobs[:limit] if limit is not None else jobs
     start = time.perf_counter()
     with open(out_dir / INDEX, "a") as index:

@@ -106,3 +106,19 @@ def test_sigkill_then_rerun_finishes_every_clip_once(motions_dir: Path, checkpoi
         assert sorted(a[name]) == sorted(b[name])
         for key in a[name]:
             assert np.array_equal(a[name][key], b[name][key]), (name, key)
+
+
+def test_asf_option_reaches_the_reader(motions_dir: Path, tmp_path: Path) -> None:
+    """An .amc away from its subject's .asf fails by name without --asf and converts with it (method
+    direct: the reader options travel to the teacher's worker processes too)."""
+    src = tmp_path / "src"
+    src.mkdir()
+    amc = src / "02_02.amc"
+    amc.write_bytes((motions_dir / "cmu_asf_amc" / "02" / "02_02.amc").read_bytes())
+    base = ["convert", str(src), "--method", "direct", "--workers", "1", "--no-progress"]
+    bad = CliRunner().invoke(app, [*base[:2], str(tmp_path / "out1"), *base[2:]])
+    assert bad.exit_code == 1 and "02_02.amc" in bad.output
+    asf = str(motions_dir / "cmu_asf_amc" / "02" / "02.asf")
+    ok = CliRunner().invoke(app, [*base[:2], str(tmp_path / "out2"), *base[2:], "--asf", asf])
+    assert ok.exit_code == 0, ok.output
+    assert (tmp_path / "out2" / "02_02.npz").is_file()
