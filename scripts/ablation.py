@@ -38,7 +38,7 @@ def main() -> None:
         card = json.loads(ckpt.with_suffix(".json").read_text())
         m, steps = card["metrics"], card["training"]["steps"]
         rows.append(f"| {name} | {steps} | {m['val_joint_rmse_deg']:.2f} | {m['val_height_rmse_cm']:.2f} | "
-                    f"{m['val_cross']:.4f} |")
+                    f"{m.get('val_cross', float('nan')):.4f} |")
         print(rows[-1], flush=True)
     print("| losses | steps | held-out joint RMSE vs teacher (deg) | root height RMSE (cm) | held-out cross loss |")
     print("|---|---|---|---|---|")
