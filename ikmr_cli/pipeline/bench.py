@@ -40,7 +40,7 @@ from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
 from ikmr_cli.teacher.ik import ik_solver
 
-BUNDLED_SECONDS_PER_CLIP = 12.3  # ../shared/motions/amass_like: 44 clips, about 9 minutes
+BUNDLED_SECONDS_PER_CLIP = 12.3  # the real reference set (amass_like): 44 clips, about 9 minutes
 SOURCE_FPS = 120.0  # the rate of the captured clips
 
 

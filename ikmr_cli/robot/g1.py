@@ -31,7 +31,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli import paths
 
-# Unitree motor velocity limits (rad/s), from ../shared/robots/g1_29dof.json; the order is `dof_order`.
+# Unitree motor velocity limits (rad/s), from the public G1 fact sheet (g1_29dof.json); the order is `dof_order`.
 VELOCITY_LIMITS: dict[str, float] = {
     "left_hip_pitch_joint": 32.0,
     "left_hip_roll_joint": 20.0,
