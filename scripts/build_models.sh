@@ -11,8 +11,14 @@ ikmr pairs "$SHARED/amass_like" "$WORK/pairs_v1" --workers 2
 ikmr pairs "$WORK/synth_train" "$WORK/pairs_v1" --workers 2
 ikmr train "$WORK/pairs_v1" "$WORK/run_v1" --minutes 40 --steps 100000 --holdout scripts/holdout.txt \
     --name ikmr_g1_pretrain
-ikmr finetune "$WORK/run_v1/ikmr_g1_pretrain.safetensors" "$WORK/pairs_v1" "$WORK/ft_v1" --workers 2 \
-    --minutes 12 --name ikmr_g1_finetune
 cp "$WORK/run_v1/ikmr_g1_pretrain".{safetensors,json} models/
-ikmr eval models/ikmr_g1_pretrain.safetensors "$WORK/ft_v1/ikmr_g1_finetune.safetensors" \
-    --data "$SHARED/amass_like" --clips scripts/holdout.txt --out docs/evaluation
+ikmr finetune models/ikmr_g1_pretrain.safetensors "$WORK/pairs_v1" "$WORK/ft_v1" --workers 2 \
+    --minutes 12 --name ikmr_g1_finetune
+cp "$WORK/ft_v1/ikmr_g1_finetune".{safetensors,json} models/
+# The default (models/ikmr_g1.*) links to whichever of the two is better on the held-out clips.
+ikmr eval models/ikmr_g1_pretrain.safetensors models/ikmr_g1_finetune.safetensors \
+    --data "$SHARED/amass_like" --clips scripts/holdout.txt --out docs/evaluation --cache "$WORK/eval_cache"
+ikmr synth "$WORK/synth_heldout" --clips 24 --minutes 4 --seed 2 --no-progress
+ikmr eval models/ikmr_g1_pretrain.safetensors models/ikmr_g1_finetune.safetensors \
+    --data "$WORK/synth_heldout" --out docs/evaluation_synth --noise 0,0.05 --cache "$WORK/eval_cache"
+python scripts/ablation.py "$WORK/pairs_v1" "$WORK/ablation" --minutes 5
