@@ -1,8 +1,8 @@
 """Loss ablation (dev script): equal short training budgets with and without the extra terms.
 
-    python scripts/ablation.py PAIRS_DIR OUT_DIR [--minutes 5]
+    python scripts/ablation.py PAIRS_DIR OUT_DIR [--steps 2000]
 
-Trains three models from the same seed and data (paper losses only; + direct cross-domain term, the
+Trains three models with the same step budget, seed and data (paper losses only; + direct cross-domain term, the
 shipped recipe; + end-effector FK term) and prints their held-out figures from the checkpoint cards.
 """
 
@@ -27,12 +27,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("pairs", type=Path)
     ap.add_argument("out", type=Path)
-    ap.add_argument("--minutes", type=float, default=5.0)
+    ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--holdout", default="scripts/holdout.txt")
     args = ap.parse_args()
     rows = []
     for i, (name, weights) in enumerate(VARIANTS.items()):
-        cfg = PretrainConfig(name=f"ablation{i}", steps=100_000, minutes=args.minutes, weights=weights,
+        cfg = PretrainConfig(name=f"ablation{i}", steps=args.steps, weights=weights,
                              holdout=read_holdout(args.holdout))
         ckpt = pretrain(args.pairs, args.out / f"ablation{i}", cfg, resume=True, progress=False)
         card = json.loads(ckpt.with_suffix(".json").read_text())

@@ -21,4 +21,4 @@ ikmr eval models/ikmr_g1_pretrain.safetensors models/ikmr_g1_finetune.safetensor
 ikmr synth "$WORK/synth_heldout" --clips 24 --minutes 4 --seed 2 --no-progress
 ikmr eval models/ikmr_g1_pretrain.safetensors models/ikmr_g1_finetune.safetensors \
     --data "$WORK/synth_heldout" --out docs/evaluation_synth --noise 0,0.05 --cache "$WORK/eval_cache"
-python scripts/ablation.py "$WORK/pairs_v1" "$WORK/ablation" --minutes 5
+python scripts/ablation.py "$WORK/pairs_v1" "$WORK/ablation_steps" --steps 2000
