@@ -5,21 +5,17 @@ Every file is written atomically; nothing in the report is typed in, it is all f
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 from matplotlib.figure import Figure
 
 from ikmr_cli.evaluate.suite import Evaluation
+from ikmr_cli.io.atomic import save_figure, write_text
 from ikmr_cli.model.latent import plot_correlation
 
 ROBUSTNESS_PNG = "robustness.png"
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _num(x: float | None, fmt: str = ".3g") -> str:
@@ -46,9 +42,7 @@ def plot_robustness(ev: Evaluation, path: Path) -> None:
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, format="png", dpi=110)
-    os.replace(tmp, path)
+    save_figure(path, fig)
 
 
 def latent_png(name: str) -> str:
@@ -225,7 +219,7 @@ def write_report(ev: Evaluation, out_dir: Path | str) -> Path:
     plot_robustness(ev, out_dir / ROBUSTNESS_PNG)
     for name, report in ev.latent.items():
         plot_correlation(report, out_dir / latent_png(name))
-    _atomic_text(out_dir / "evaluation.json", json.dumps(ev.to_dict(), indent=1))
+    write_text(out_dir / "evaluation.json", json.dumps(ev.to_dict(), indent=1))
     md = out_dir / "evaluation.md"
-    _atomic_text(md, markdown(ev) + "\n")
+    write_text(md, markdown(ev) + "\n")
     return md

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +21,7 @@ import torch
 from ikmr_cli import __version__
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.resample import resample
+from ikmr_cli.io.atomic import save_npz
 from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
@@ -160,14 +159,6 @@ class MotionCache:
     def put(self, method: Method, clip_sha: str, noise: float, seed: int, motion: RobotMotion) -> None:
         if self.root is None:
             return
-        self.root.mkdir(parents=True, exist_ok=True)
-        path = self._path(method, clip_sha, noise, seed)
-        fd, tmp = tempfile.mkstemp(dir=self.root, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, fps=np.float64(motion.fps), root_pos=motion.root_pos, root_quat=motion.root_quat,
-                         dof_pos=motion.dof_pos, source=np.str_(motion.source))
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        save_npz(self._path(method, clip_sha, noise, seed),
+                 {"fps": np.float64(motion.fps), "root_pos": motion.root_pos, "root_quat": motion.root_quat,
+                  "dof_pos": motion.dof_pos, "source": np.str_(motion.source)})

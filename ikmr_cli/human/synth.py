@@ -12,7 +12,6 @@ the AMASS reader builds it, so a reader sees the same body the synthesiser plant
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +34,7 @@ from ikmr_cli.human.synth_pose import (
     standing,
     to_quats,
 )
+from ikmr_cli.io.atomic import save_npz
 
 LOCOMOTION = ("walk", "walk_slow", "walk_fast", "jog", "run", "backwards", "sidestep", "turn", "turn_in_place")
 KINDS: tuple[str, ...] = (*LOCOMOTION, *ACTIONS, "jump", "jump_forward", "transition", "random")
@@ -223,10 +223,7 @@ def synthesize_clip(kind: str, seed: int, duration_s: float, fps: float = 30.0,
 def write_clip(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write an npz atomically (temp name in the same folder, then rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
+    save_npz(path, arrays)
 
 
 @dataclass

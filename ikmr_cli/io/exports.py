@@ -22,39 +22,19 @@ MJCF joint and body order) at the rate that format wants and writes atomically (
 
 from __future__ import annotations
 
-import os
 import pickle
-import tempfile
-from collections.abc import Iterator
-from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from ikmr_cli.io.atomic import atomic
 from ikmr_cli.robot.g1 import load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 
 CSV_FPS = 30.0
 BEYONDMIMIC_FPS = 50.0
-TEMP_SUFFIX = ".tmp"
-
-
-@contextmanager
-def atomic(path: Path) -> Iterator[Path]:
-    """A temporary path beside ``path`` (``.<name>.<random>.tmp``), renamed onto ``path`` when the block
-    succeeds and removed when it fails, so ``path`` is either absent, the old file or the complete new one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def resample_robot(motion: RobotMotion, fps: float) -> RobotMotion:

@@ -22,7 +22,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap_protobuf.writer import Writer
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.io.exports import atomic
+from ikmr_cli.io.atomic import atomic
 from ikmr_cli.robot.g1 import load_mj_model
 
 TF_TOPIC = "/tf"

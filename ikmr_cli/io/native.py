@@ -9,13 +9,12 @@ object arrays: the file loads with ``allow_pickle=False``.
 
 from __future__ import annotations
 
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from ikmr_cli.io.atomic import save_npz
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import DOF_ORDER, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -71,15 +70,7 @@ def write_native(
     if clash:
         raise ValueError(f"{path}: provenance keys {', '.join(clash)} clash with trajectory arrays")
     arrays.update({k: np.array(str(v), dtype=np.str_) for k, v in provenance.items()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    save_npz(path, arrays)
     return path
 
 

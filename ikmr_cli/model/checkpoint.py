@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import torch
@@ -14,6 +13,7 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from ikmr_cli import __version__, paths
+from ikmr_cli.io.atomic import atomic, write_text
 from ikmr_cli.model import features as ft
 from ikmr_cli.model import topology as topo
 from ikmr_cli.model.ikmr import ARCHITECTURE, IKMR, IKMRConfig
@@ -38,16 +38,13 @@ def feature_layout() -> dict:
 
 def write_json(path: Path, data: dict) -> None:
     """Atomic JSON write (temp name + rename)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    write_text(path, json.dumps(data, indent=1))
 
 
 def save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
     """Atomic safetensors write."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
-    os.replace(tmp, path)
+    with atomic(path) as tmp:
+        save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
 
 
 def save_checkpoint(path: Path, model: IKMR, *, window: int, overlap: int, extra: dict | None = None) -> Path:

@@ -4,7 +4,6 @@ flattened latent). Paired clips should correlate on the diagonal and not elsewhe
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,6 +11,7 @@ import numpy as np
 import torch
 from matplotlib.figure import Figure
 
+from ikmr_cli.io.atomic import save_figure
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.train.dataset import PairClip
 
@@ -90,6 +90,4 @@ def plot_correlation(report: LatentReport, path: Path) -> None:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, format="png", dpi=120)
-    os.replace(tmp, path)
+    save_figure(path, fig, dpi=120)

@@ -8,11 +8,11 @@ Reads the per-clip stats that ``track_dataset`` appends to ``OUT_DIR/index.jsonl
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
+from ikmr_cli.io.atomic import write_text
 from ikmr_cli.teacher.pairs import INDEX
 
 CURATED = "curated.jsonl"
@@ -91,7 +91,5 @@ def curate_dir(out_dir: str | Path, thresholds: CurationThresholds = CurationThr
     """Curate a ``track_dataset`` output folder and write its ``curated.jsonl`` atomically."""
     out_dir = Path(out_dir)
     result = curate(read_index(out_dir), thresholds)
-    tmp = out_dir / f".{CURATED}.{os.getpid()}.tmp"
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in result.kept))
-    os.replace(tmp, out_dir / CURATED)
+    write_text(out_dir / CURATED, "".join(json.dumps(r) + "\n" for r in result.kept))
     return result

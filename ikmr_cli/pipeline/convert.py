@@ -30,7 +30,7 @@ from tqdm import tqdm
 from ikmr_cli import __version__, paths
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.resample import resample
-from ikmr_cli.io.exports import TEMP_SUFFIX
+from ikmr_cli.io.atomic import TEMP_SUFFIX
 from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint

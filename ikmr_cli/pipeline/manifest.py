@@ -15,7 +15,7 @@ import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ikmr_cli.io.exports import atomic
+from ikmr_cli.io.atomic import atomic
 
 MANIFEST_NAME = "manifest.jsonl"
 

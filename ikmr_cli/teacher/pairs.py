@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ikmr_cli.human.resample import resample
+from ikmr_cli.io.atomic import save_npz
 from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model.features import MODEL_FPS
 from ikmr_cli.teacher.ik import retarget_ik
@@ -79,18 +80,11 @@ def finished_ids(out_dir: Path) -> set[str]:
     return done
 
 
-def _save_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        np.savez(f, **arrays)
-    os.replace(tmp, path)
-
-
 def label_clip(job: PairJob) -> dict:
     """Read, resample, retarget and store one clip; returns its index record."""
     motion = resample(job.read.read(job.path), job.fps)
     robot = retarget_ik(motion)
-    _save_atomic(
+    save_npz(
         job.out_dir / f"{job.clip_id}.npz",
         {
             "fps": np.float64(job.fps),

@@ -65,7 +65,7 @@ def read_index(pairs_dir: Path) -> list[dict]:
     return list(entries.values())
 
 
-def _array(path: Path, data: np.lib.npyio.NpzFile, key: str, shape: tuple) -> np.ndarray:
+def checked_array(path: Path, data: np.lib.npyio.NpzFile, key: str, shape: tuple) -> np.ndarray:
     if key not in data.files:
         raise PairsError(f"{path}: missing array {key!r}")
     arr = data[key]
@@ -94,7 +94,7 @@ def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            a = {k: _array(path, data, k, shape) for k, shape in PAIR_KEYS.items()}
+            a = {k: checked_array(path, data, k, shape) for k, shape in PAIR_KEYS.items()}
     except (OSError, ValueError) as exc:
         if isinstance(exc, PairsError):
             raise

@@ -40,7 +40,7 @@ from ikmr_cli.train.dataset import (
     PairClip,
     PairsError,
     WindowSampler,
-    _array,
+    checked_array,
     load_pair,
     read_index,
 )
@@ -48,13 +48,13 @@ from ikmr_cli.train.losses import EndEffectorFK, LossWeights, pretrain_losses
 from ikmr_cli.train.pretrain import (
     RESUME_NAME,
     RunState,
-    _load_resume,
-    _lr,
-    _progress,
-    _save_resume,
-    _to,
+    learning_rate,
+    load_resume,
     plot_curve,
+    progress_of,
     resolve_device,
+    save_resume,
+    to_device,
 )
 
 REFERENCE_DIR, SIM_DIR = "reference", "sim"
@@ -115,7 +115,7 @@ def read_pair_human(path: Path) -> HumanMotion:
     """The human side of one pair npz (never unpickling) as a HumanMotion at the pair's rate."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            a = {k: _array(path, data, k, PAIR_KEYS[k]) for k in ("fps", "human_quats", "human_root_pos",
+            a = {k: checked_array(path, data, k, PAIR_KEYS[k]) for k in ("fps", "human_quats", "human_root_pos",
                                                                   "human_offsets")}
             source = str(data["source"]) if "source" in data.files else str(path)
     except (OSError, ValueError) as exc:
@@ -233,7 +233,7 @@ def _train(model: IKMR, card: dict, clips: list[PairClip], out_dir: Path, cfg: F
         model, _ = load_checkpoint(ckpt)
     model = model.to(device).train()
     opt = torch.optim.AdamW(freeze_all_but_decoder_b(model), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    state = _load_resume(out_dir, opt, rng) if resuming else RunState()
+    state = load_resume(out_dir, opt, rng) if resuming else RunState()
     window = int(card["window"]["length"])
     sampler = WindowSampler(clips, window)
     weights, ee = cfg.weights(), EndEffectorFK(device)
@@ -245,15 +245,15 @@ def _train(model: IKMR, card: dict, clips: list[PairClip], out_dir: Path, cfg: F
         save_checkpoint(ckpt, model, window=window, overlap=int(card["window"]["overlap"]), extra={
             "training": card.get("training", {}), "finetune": info,
             "metrics": state.curve[-1] if state.curve else {}, "curve": state.curve})
-        _save_resume(out_dir, opt, state, rng, cfg)
+        save_resume(out_dir, opt, state, rng, cfg)
         plot_curve(state.curve, out_dir / f"{cfg.name}_curve.png")
 
     bar = tqdm(total=cfg.steps, initial=state.step, disable=not progress, dynamic_ncols=True, desc="finetune")
-    while _progress(state, cfg) < 1.0:
+    while progress_of(state, cfg) < 1.0:
         t0 = time.perf_counter()
         for g in opt.param_groups:
-            g["lr"] = _lr(_progress(state, cfg), cfg)
-        losses = pretrain_losses(model, _to(sampler.sample(cfg.batch, rng), device), weights, ee)
+            g["lr"] = learning_rate(progress_of(state, cfg), cfg)
+        losses = pretrain_losses(model, to_device(sampler.sample(cfg.batch, rng), device), weights, ee)
         opt.zero_grad(set_to_none=True)
         losses["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.dec_b.parameters(), 1.0)
@@ -263,7 +263,7 @@ def _train(model: IKMR, card: dict, clips: list[PairClip], out_dir: Path, cfg: F
             running[k] = 0.9 * running.get(k, v.item()) + 0.1 * v.item()
         state.elapsed_s += time.perf_counter() - t0
         bar.update(1)
-        if state.step % 10 == 0 or _progress(state, cfg) >= 1.0:
+        if state.step % 10 == 0 or progress_of(state, cfg) >= 1.0:
             bar.set_postfix({k: f"{v:.3g}" for k, v in running.items()}, refresh=False)
             state.curve.append({"step": state.step, "time_s": round(state.elapsed_s, 1),
                                 **{k: round(v, 6) for k, v in running.items()}})

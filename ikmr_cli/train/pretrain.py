@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -18,6 +17,7 @@ from matplotlib.figure import Figure
 from safetensors.torch import load_file
 from tqdm import tqdm
 
+from ikmr_cli.io.atomic import save_figure
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import load_checkpoint, save_checkpoint, save_tensors, write_json
 from ikmr_cli.model.ikmr import IKMR, IKMRConfig
@@ -75,19 +75,19 @@ def resolve_device(device: str) -> torch.device:
     return torch.device(device)
 
 
-def _progress(state: RunState, cfg: PretrainConfig) -> float:
+def progress_of(state: RunState, cfg: PretrainConfig) -> float:
     by_steps = state.step / cfg.steps
     by_time = state.elapsed_s / (cfg.minutes * 60.0) if cfg.minutes else 0.0
     return min(1.0, max(by_steps, by_time))
 
 
-def _lr(progress: float, cfg: PretrainConfig) -> float:
+def learning_rate(progress: float, cfg: PretrainConfig) -> float:
     """Short warm-up then cosine decay to 5 % of the base rate."""
     warm = min(1.0, progress / 0.02)
     return cfg.lr * warm * (0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * progress)))
 
 
-def _to(batch: Batch, device: torch.device) -> Batch:
+def to_device(batch: Batch, device: torch.device) -> Batch:
     return Batch(*(t.to(device, non_blocking=True) for t in (batch.xa, batch.yb, batch.sa)))
 
 
@@ -102,7 +102,7 @@ def validate(model: IKMR, tiles: Batch, weights: LossWeights, span: torch.Tensor
     sq_joint = sq_height = 0.0
     n = len(tiles.xa)
     for i in range(0, n, chunk):
-        b = _to(Batch(tiles.xa[i:i + chunk], tiles.yb[i:i + chunk], tiles.sa[i:i + chunk]), device)
+        b = to_device(Batch(tiles.xa[i:i + chunk], tiles.yb[i:i + chunk], tiles.sa[i:i + chunk]), device)
         for k, v in pretrain_losses(model, b, weights).items():
             sums[k] = sums.get(k, 0.0) + float(v) * len(b.xa)
         pred = model.transfer(b.xa, b.sa)
@@ -135,7 +135,7 @@ def _data_summary(clips: list[PairClip], val: list[PairClip], pairs_dir: Path) -
             "heldout_frames": int(sum(c.frames for c in val))}
 
 
-def _save_resume(out_dir: Path, opt: torch.optim.Optimizer, state: RunState, rng: np.random.Generator,
+def save_resume(out_dir: Path, opt: torch.optim.Optimizer, state: RunState, rng: np.random.Generator,
                  cfg: PretrainConfig) -> None:
     sd = opt.state_dict()
     tensors = {f"state.{i}.{k}": v for i, s in sd["state"].items() for k, v in s.items()}
@@ -147,7 +147,7 @@ def _save_resume(out_dir: Path, opt: torch.optim.Optimizer, state: RunState, rng
     })
 
 
-def _load_resume(out_dir: Path, opt: torch.optim.Optimizer, rng: np.random.Generator) -> RunState:
+def load_resume(out_dir: Path, opt: torch.optim.Optimizer, rng: np.random.Generator) -> RunState:
     meta = json.loads((out_dir / f"{RESUME_NAME}.json").read_text())
     tensors = load_file(str(out_dir / f"{RESUME_NAME}.safetensors"))
     state: dict[int, dict] = {}
@@ -183,9 +183,7 @@ def plot_curve(curve: list[dict], path: Path) -> None:
         ax[1].legend(fontsize=8)
     ax[1].set(xlabel="step", title="held-out transfer vs teacher")
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp")
-    fig.savefig(tmp, format="png", dpi=110)
-    os.replace(tmp, path)
+    save_figure(path, fig)
 
 
 def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfig(), *, resume: bool = True,
@@ -211,7 +209,7 @@ def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfi
         model.set_normalisation(ft.FeatureNorm.fit([c.xa for c in clips], [c.yb for c in clips]))
     model = model.to(device).train()
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    state = _load_resume(out_dir, opt, rng) if resuming else RunState()
+    state = load_resume(out_dir, opt, rng) if resuming else RunState()
     ee = EndEffectorFK(device) if cfg.weights.ee else None
     span = torch.as_tensor(spec.upper - spec.lower, dtype=torch.float32, device=device)
     summary = _data_summary(clips, val, pairs_dir)
@@ -222,16 +220,16 @@ def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfi
                  "metrics": next((c for c in reversed(state.curve) if "val_total" in c), {}),
                  "curve": state.curve}
         save_checkpoint(ckpt, model, window=cfg.window, overlap=WindowSpec().overlap, extra=extra)
-        _save_resume(out_dir, opt, state, rng, cfg)
+        save_resume(out_dir, opt, state, rng, cfg)
         plot_curve(state.curve, out_dir / f"{cfg.name}_curve.png")
 
     bar = tqdm(total=cfg.steps, initial=state.step, disable=not progress, dynamic_ncols=True, desc="pretrain")
     running: dict[str, float] = {}
-    while _progress(state, cfg) < 1.0:
+    while progress_of(state, cfg) < 1.0:
         t0 = time.perf_counter()
         for g in opt.param_groups:
-            g["lr"] = _lr(_progress(state, cfg), cfg)
-        losses = pretrain_losses(model, _to(sampler.sample(cfg.batch, rng), device), cfg.weights, ee)
+            g["lr"] = learning_rate(progress_of(state, cfg), cfg)
+        losses = pretrain_losses(model, to_device(sampler.sample(cfg.batch, rng), device), cfg.weights, ee)
         opt.zero_grad(set_to_none=True)
         losses["total"].backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -244,7 +242,7 @@ def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfi
         bar.update(1)
         if state.step % 10 == 0:
             bar.set_postfix({k: f"{v:.3g}" for k, v in running.items()}, refresh=False)
-        if state.step % cfg.val_every == 0 or _progress(state, cfg) >= 1.0:
+        if state.step % cfg.val_every == 0 or progress_of(state, cfg) >= 1.0:
             point = {"step": state.step, "time_s": round(state.elapsed_s, 1), **{k: round(v, 6) for k, v in running.items()}}
             if tiles is not None:
                 point |= {k: round(v, 6) for k, v in validate(model, tiles, cfg.weights, span).items()}

@@ -13,7 +13,7 @@ from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.robot.g1 import load_spec
 from ikmr_cli.train.dataset import PairsError, WindowSampler, load_pairs, read_holdout
 from ikmr_cli.train.losses import LossWeights
-from ikmr_cli.train.pretrain import PretrainConfig, RunState, _load_resume, _save_resume, pretrain
+from ikmr_cli.train.pretrain import PretrainConfig, RunState, load_resume, pretrain, save_resume
 
 FAST = dict(batch=8, val_every=10, val_windows=16, save_every=1000, device="cpu", root_noise_stds=())
 
@@ -70,10 +70,10 @@ def test_optimizer_state_round_trip(tmp_path):
     opt.step()
     rng = np.random.default_rng(3)
     rng.normal()
-    _save_resume(tmp_path, opt, RunState(step=7, elapsed_s=1.5, curve=[{"step": 7}]), rng, PretrainConfig())
+    save_resume(tmp_path, opt, RunState(step=7, elapsed_s=1.5, curve=[{"step": 7}]), rng, PretrainConfig())
     opt2 = torch.optim.AdamW(model.parameters(), lr=1e-3)
     rng2 = np.random.default_rng(0)
-    state = _load_resume(tmp_path, opt2, rng2)
+    state = load_resume(tmp_path, opt2, rng2)
     assert state.step == 7 and state.curve == [{"step": 7}]
     assert rng2.normal() == rng.normal()
     a, b = opt.state_dict()["state"][0], opt2.state_dict()["state"][0]
