@@ -39,7 +39,7 @@ def bench(
     dtype: str = typer.Option("float32", "--dtype", help="float32 or bfloat16."),
     clips: int = typer.Option(44, "--clips", help="Generated clips (44 ~ the bundled dataset, 440 ~ 10x)."),
     checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint."),
-    workers: int = typer.Option(2, "--workers", help="Reader/writer threads of the converter."),
+    workers: int = typer.Option(2, "--workers", help="Worker processes of the converter."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Throughput of the model, of `ikmr convert`, and of the IK baseline, measured in the same run."""

@@ -26,7 +26,7 @@ def convert(
     fps: float = typer.Option(50.0, "--fps", help="Rate of the BeyondMimic and holosoma exports."),
     check: bool = typer.Option(False, "--check", help="Run the MuJoCo feasibility checks per file."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Redo files that are already done."),
-    workers: int = typer.Option(2, "--workers", help="Reader threads (ikmr) or IK processes (ik, direct)."),
+    workers: int = typer.Option(2, "--workers", help="Worker processes (ikmr: read and write clips; ik, direct: retarget)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar over frames."),
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,

@@ -10,12 +10,15 @@ from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.human.motion import HumanMotion
 
+EXACT = 1e-6  # a new frame this close (in source frames) to a source frame is that frame
+
 
 def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     """The clip at ``fps``: frames at ``k / fps`` over the source's time span ``[0, (T-1) / fps_src]``.
 
     Each new frame lies between two source frames; rotations are slerped (shortest arc) and the root
-    position is interpolated linearly, all joints and frames at once.
+    position is interpolated linearly, all joints and frames at once. Where every new frame falls on
+    a source frame (120 -> 30 fps, the same rate) the frames are picked: slerp would return them.
     """
     if not np.isfinite(fps) or fps <= 0:
         raise ValueError(f"target fps must be positive, got {fps}")
@@ -25,6 +28,10 @@ def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     span = (frames - 1) / motion.fps
     times = np.arange(int(np.floor(span * fps + 1e-9)) + 1) / fps
     src = np.minimum(times * motion.fps, frames - 1)
+    picked = np.rint(src).astype(int)
+    if np.abs(src - picked).max() < EXACT:
+        return dataclasses.replace(motion, fps=float(fps), root_pos=motion.root_pos[picked],
+                                   quats=motion.quats[picked])
     i0 = np.minimum(np.floor(src).astype(int), frames - 2)
     frac = src - i0
     root = motion.root_pos[i0] + frac[:, None] * (motion.root_pos[i0 + 1] - motion.root_pos[i0])

@@ -1,11 +1,12 @@
 """The streaming dataset converter behind ``ikmr convert``.
 
-ikmr method: background threads read, resample and featurise files (a bounded read-ahead); the main
-thread cuts each clip into overlapping windows, packs windows from many clips into full batches, runs
-the model, and hands a clip to a writer thread as soon as its last window is back (stitch, decode,
-limits, ground, body poses, checks, every format, manifest record). Memory is bounded by the read-ahead,
-one batch of windows and the writer backlog, whatever the dataset size. ik/direct: the teacher's
-process pool retargets whole files; post and writing are the same.
+ikmr method: worker processes (``pipeline.work``) read, resample and featurise files (a bounded
+read-ahead); the main process cuts each clip into overlapping windows, packs windows from many clips
+into full batches, runs the model, and hands a clip back to a worker as soon as its last window is back
+(stitch, decode, limits, ground, body poses, checks, every format); the main process writes its
+manifest record. Memory is bounded by the read-ahead, one batch of windows and the writer backlog,
+whatever the dataset size. ik/direct: the teacher's process pool retargets whole files; post and
+writing are the same.
 
 Every output is renamed into place when complete and the file's manifest record is written after its
 outputs, so a rerun after any interruption redoes exactly the files that have no record.
@@ -17,7 +18,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from itertools import groupby
@@ -27,21 +28,19 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from ikmr_cli import __version__, paths
+from ikmr_cli import paths
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.resample import resample
 from ikmr_cli.io.atomic import TEMP_SUFFIX
 from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
-from ikmr_cli.physics.checks import check_trajectory
 from ikmr_cli.pipeline.manifest import Manifest, Record, options_hash
-from ikmr_cli.pipeline.outputs import ClipWriter, output_paths
-from ikmr_cli.pipeline.stitch import stitch
+from ikmr_cli.pipeline.outputs import output_paths
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
+from ikmr_cli.pipeline.work import ClipSettings, Job, WorkerPool, finish_windows, prepare, write_clip
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import clamp_to_limits, ground_aligned_arrays
 from ikmr_cli.teacher import retarget_direct, retarget_ik
 from ikmr_cli.teacher.parallel import ClipError, map_clips
 
@@ -66,7 +65,7 @@ class ConvertOptions:
     window: int | None = None  # window length; default the checkpoint's
     check: bool = False
     overwrite: bool = False
-    workers: int = 2  # reader threads (ikmr) or teacher processes (ik, direct)
+    workers: int = 2  # worker processes (ikmr: read and write; ik, direct: the teacher)
     progress: bool = True
     read: ReadOptions = ReadOptions()  # --body-model, --joint-map, --asf
 
@@ -105,23 +104,12 @@ class ConvertSummary:
         return "\n".join(f"{k:<14}{v:>14}" for k, v in rows)
 
 
-@dataclass(frozen=True)
-class Job:
-    """One source file: its path, its path under the source root, and its outputs under out_dir."""
-
-    path: Path
-    rel: Path
-    outputs: dict[str, Path]
-
-
 @dataclass
 class _Run:
     """State shared by the threads of one run: manifest, summary, progress bar (under one lock)."""
 
-    out_dir: Path
+    settings: ClipSettings
     opts: ConvertOptions
-    checkpoint: str
-    options: str
     kin: G1Kinematics
     manifest: Manifest
     summary: ConvertSummary
@@ -140,24 +128,16 @@ class _Run:
                 self.summary.failed += 1
 
     def fail(self, job: Job, error: str) -> None:
-        self.record(Record(source=str(job.rel), status="failed", checkpoint=self.checkpoint,
-                           options=self.options, error=error if str(job.path) in error else f"{job.path}: {error}"))
+        self.record(self.settings.failed(job, error))
 
-    def finish(self, job: Job, robot: RobotMotion) -> None:
-        """Post-process one retargeted clip, write every format and its manifest record."""
-        try:
-            robot, arrays = ground_aligned_arrays(clamp_to_limits(robot, self.kin.spec), self.kin)
-            checks = check_trajectory(robot).to_dict() if self.opts.check else None
-            prov = {"source": str(job.path), "ikmr_version": __version__, "checkpoint_sha256": self.checkpoint}
-            writer = ClipWriter(robot, self.kin, prov, export_fps=self.opts.fps, native=arrays)
-            for fmt, rel in job.outputs.items():
-                writer.write(fmt, self.out_dir / rel)
-        except Exception as exc:  # noqa: BLE001 - one bad clip is reported, the rest convert
-            self.fail(job, ClipError.from_exception(exc).message)
-            return
-        self.record(Record(source=str(job.rel), status="ok", frames=robot.num_frames,
-                           seconds=robot.num_frames / robot.fps, outputs=[str(p) for p in job.outputs.values()],
-                           checkpoint=self.checkpoint, options=self.options, checks=checks))
+    def recorder(self, job: Job) -> Callable[[Future], None]:
+        """A done-callback that records a worker's Record (or the reason its worker died)."""
+        def done(fut: Future) -> None:
+            try:
+                self.record(fut.result())
+            except Exception as exc:  # noqa: BLE001 - a dead worker fails its clip only
+                self.fail(job, f"worker process died: {ClipError.from_exception(exc).message}")
+        return done
 
 
 def remove_stale_temps(out_dir: Path) -> int:
@@ -193,12 +173,6 @@ class _Clip:
     remaining: int
 
 
-def _prepare(job: Job, fps: float, read: ReadOptions) -> tuple[HumanMotion, np.ndarray]:
-    """Reader-thread work: read, resample to the model rate, human features."""
-    motion = resample(read.read(job.path), fps)
-    return motion, ft.human_features(motion)
-
-
 class _Bounded:
     """A FIFO of futures of at most ``limit``: waits for the oldest before taking more."""
 
@@ -208,28 +182,24 @@ class _Bounded:
     def push(self, fut: Future) -> None:
         self.items.append(fut)
         while len(self.items) > self.limit:
-            self.items.popleft().result()
+            wait([self.items.popleft()])
 
     def drain(self) -> None:
-        while self.items:
-            self.items.popleft().result()
+        wait(self.items)
+        self.items.clear()
 
 
 def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
     opts = run.opts
     model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
     spec = WindowSpec(opts.window or int(card["window"]["length"]), int(card["window"]["overlap"]))
-    fps = float(card["window"]["fps"])
     packer = WindowPacker(batch=opts.batch, spec=spec)
     clips: dict[Path, _Clip] = {}
-    # Per-clip work is small: one torch thread each (OpenMP thread counts are per thread). The model runs
-    # on its own thread with the cores the readers and writers leave (at least one): intra-op threads
-    # spinning against busy cores cost more than they gain.
-    single = {"initializer": torch.set_num_threads, "initargs": (1,)}
+    # The model runs on its own thread with the cores the worker processes leave (at least one): intra-op
+    # threads spinning against busy cores cost more than they gain.
     model_threads = {"initializer": torch.set_num_threads,
-                     "initargs": (max(1, torch.get_num_threads() - 2 * opts.workers),)}
-    with ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-read", **single) as readers, \
-            ThreadPoolExecutor(opts.workers, thread_name_prefix="ikmr-write", **single) as writers, \
+                     "initargs": (max(1, torch.get_num_threads() - opts.workers),)}
+    with WorkerPool(opts.workers, run.settings, run.kin) as pool, \
             ThreadPoolExecutor(1, thread_name_prefix="ikmr-model", **model_threads) as net:
         backlog = _Bounded(2 * opts.workers)
         ahead: deque[tuple[Job, Future]] = deque()
@@ -237,7 +207,7 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
 
         def refill() -> None:
             for job in todo:
-                ahead.append((job, readers.submit(_prepare, job, fps, opts.read)))
+                ahead.append((job, pool.submit(prepare, job.path)))
                 if len(ahead) >= 2 * opts.workers:
                     return
 
@@ -252,7 +222,9 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
                     del clips[key]
-                    backlog.push(writers.submit(_finish_ikmr, run, clip, spec, fps))
+                    fut = pool.submit(finish_windows, clip.job, clip.motion, clip.windows, spec)
+                    fut.add_done_callback(run.recorder(clip.job))
+                    backlog.push(fut)
 
         refill()
         while ahead:
@@ -261,14 +233,17 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
             while not fut.done() and packer.pending >= min(opts.batch, EARLY_WINDOWS):
                 infer(packer.take())
             try:
-                motion, xa = fut.result()
-            except NotAMotion:
+                prepared = fut.result()
+            except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
+                prepared = ClipError(f"worker process died: {ClipError.from_exception(exc).message}")
+            if isinstance(prepared, NotAMotion):
                 with run.lock:
                     run.summary.skipped += 1
                 continue
-            except Exception as exc:  # noqa: BLE001 - reported by name, the rest convert
-                run.fail(job, ClipError.from_exception(exc).message)
+            if isinstance(prepared, ClipError):
+                run.fail(job, prepared.message)
                 continue
+            motion, xa = prepared
             n = packer.add(job.rel, xa, np.asarray(motion.offsets, dtype=np.float32))
             clips[job.rel] = _Clip(job, motion, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
             for batch in packer.batches():
@@ -285,17 +260,6 @@ def _transfer(model: torch.nn.Module, batch: Batch, device: str, dtype: torch.dt
     return model.transfer(xa, sa).float().cpu().numpy()
 
 
-def _finish_ikmr(run: _Run, clip: _Clip, spec: WindowSpec, fps: float) -> None:
-    """Writer-thread work: stitch the clip's windows, decode to a RobotMotion, post and write."""
-    try:
-        yb = stitch(clip.windows, clip.motion.num_frames, spec)
-        robot = ft.decode_robot(yb, clip.motion, run.kin.spec, fps)
-    except Exception as exc:  # noqa: BLE001
-        run.fail(clip.job, ClipError.from_exception(exc).message)
-        return
-    run.finish(clip.job, robot)
-
-
 def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOptions()) -> RobotMotion:
     """Process-pool work for ik/direct: read, resample to the model rate, retarget."""
     motion = resample(read.read(path), fps)
@@ -310,7 +274,7 @@ def _run_teacher(run: _Run, jobs: list[Job]) -> None:
         if isinstance(result, ClipError):
             run.fail(job, result.message)
         else:
-            run.finish(job, result)
+            run.record(write_clip(job, result, run.settings, run.kin))
 
 
 def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOptions(),
@@ -331,7 +295,8 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     start = time.perf_counter()
     with tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress, desc="convert",
               dynamic_ncols=True) as bar:
-        run = _Run(out_dir, opts, checkpoint, options, G1Kinematics(), manifest, summary, bar)
+        settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read)
+        run = _Run(settings, opts, G1Kinematics(), manifest, summary, bar)
         if jobs:
             (_run_ikmr if opts.method == "ikmr" else _run_teacher)(run, jobs)
     summary.seconds = time.perf_counter() - start

@@ -8,7 +8,7 @@ FK pass as the body poses (a vertical shift of the root shifts every body by the
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -17,15 +17,6 @@ from pytorch_kinematics import transforms as tf
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import G1Spec
 from ikmr_cli.robot.motion import RobotMotion
-
-
-@dataclass(frozen=True)
-class Velocities:
-    """Finite-difference velocities of a clip (world frame for the root)."""
-
-    dof_vel: np.ndarray  # (T, 29) rad/s
-    root_lin_vel: np.ndarray  # (T, 3) m/s
-    root_ang_vel: np.ndarray  # (T, 3) rad/s
 
 
 def _fk(motion: RobotMotion, kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
@@ -106,16 +97,6 @@ def _angular_velocity(quat: torch.Tensor, fps: float) -> torch.Tensor:
     return tf.quaternion_to_axis_angle(rel) / span.to(quat).reshape((-1,) + (1,) * (quat.ndim - 1))
 
 
-def finite_difference_velocities(motion: RobotMotion) -> Velocities:
-    """Joint, root linear and root angular (world) velocities of a clip."""
-    check_motion(motion)
-    return Velocities(
-        dof_vel=linear_velocity(motion.dof_pos, motion.fps),
-        root_lin_vel=linear_velocity(motion.root_pos, motion.fps),
-        root_ang_vel=angular_velocity(motion.root_quat, motion.fps),
-    )
-
-
 def trajectory_arrays(
     motion: RobotMotion, kin: G1Kinematics, spec: G1Spec | None = None
 ) -> dict[str, np.ndarray]:
@@ -127,21 +108,22 @@ def trajectory_arrays(
 def _native_arrays(
     motion: RobotMotion, kin: G1Kinematics, spec: G1Spec, pos: torch.Tensor, quat: torch.Tensor
 ) -> dict[str, np.ndarray]:
-    """``trajectory_arrays`` from the clip's FK output (body velocities in the FK dtype)."""
-    vel = finite_difference_velocities(motion)
+    """``trajectory_arrays`` from the clip's FK output (body velocities in the FK dtype; the root's are
+    the pelvis body's, the first body)."""
     with torch.no_grad():
         body_ang_vel = _angular_velocity(quat, motion.fps).cpu().numpy()
     body_pos, body_quat = pos.cpu().numpy(), quat.cpu().numpy()
+    body_lin_vel = linear_velocity(body_pos, motion.fps)
     arrays = {
         "dof_pos": motion.dof_pos,
-        "dof_vel": vel.dof_vel,
+        "dof_vel": linear_velocity(motion.dof_pos, motion.fps),
         "root_pos": motion.root_pos,
         "root_quat": motion.root_quat,
-        "root_lin_vel": vel.root_lin_vel,
-        "root_ang_vel": vel.root_ang_vel,
+        "root_lin_vel": body_lin_vel[:, 0],
+        "root_ang_vel": body_ang_vel[:, 0],
         "body_pos_w": body_pos,
         "body_quat_w": body_quat,
-        "body_lin_vel_w": linear_velocity(body_pos, motion.fps),
+        "body_lin_vel_w": body_lin_vel,
         "body_ang_vel_w": body_ang_vel,
     }
     return {

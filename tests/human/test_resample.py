@@ -49,6 +49,18 @@ def test_same_rate_keeps_the_frames():
     np.testing.assert_allclose(np.abs(np.sum(out.quats * src.quats, axis=-1)), 1.0, atol=1e-9)
 
 
+@pytest.mark.parametrize(("fps", "target"), [(120.0, 30.0), (120.0, 40.0), (60.0, 30.0)])
+def test_whole_ratio_picks_the_frames_slerp_would_give(fps, target):
+    src = _spinning(241, fps, np.random.default_rng(2).normal(size=(NUM_JOINTS, 3)))
+    out = resample(src, target)
+    step = int(fps / target)
+    np.testing.assert_array_equal(out.quats, src.quats[::step])
+    np.testing.assert_array_equal(out.root_pos, src.root_pos[::step])
+    nudged = resample(src, target * (1 + 1e-7))  # off the source frames: the slerp path, same motion
+    n = min(out.num_frames, nudged.num_frames)
+    np.testing.assert_allclose(np.abs(np.sum(out.quats[:n] * nudged.quats[:n], axis=-1)), 1.0, atol=1e-6)
+
+
 def test_slerp_takes_the_short_way_across_a_sign_flip():
     src = _spinning(3, 10.0, np.zeros((NUM_JOINTS, 3)))
     turn = Rotation.from_euler("z", [[0], [20], [40]], degrees=True).as_quat(scalar_first=True)

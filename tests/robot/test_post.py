@@ -15,10 +15,11 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import (
+    angular_velocity,
     clamp_to_limits,
-    finite_difference_velocities,
     ground_align,
     ground_aligned_arrays,
+    linear_velocity,
     sole_heights,
     trajectory_arrays,
 )
@@ -127,25 +128,25 @@ def test_finite_differences_are_exact_for_constant_velocities() -> None:
     start = Rotation.from_euler("xyz", [0.4, -0.3, 1.0])
     root_quat = (Rotation.from_rotvec(time[:, None] * omega) * start).as_quat(scalar_first=True)
     root_quat[::3] *= -1.0  # the sign of a quaternion is irrelevant
+    np.testing.assert_allclose(linear_velocity(0.1 + time[:, None] * joint_rate, fps), np.tile(joint_rate, (t, 1)),
+                               atol=1e-9)
+    np.testing.assert_allclose(linear_velocity(0.5 + time[:, None] * lin, fps), np.tile(lin, (t, 1)), atol=1e-9)
+    np.testing.assert_allclose(angular_velocity(root_quat, fps), np.tile(omega, (t, 1)), atol=1e-9)
     motion = RobotMotion(fps, 0.5 + time[:, None] * lin, root_quat, 0.1 + time[:, None] * joint_rate)
-    vel = finite_difference_velocities(motion)
-    np.testing.assert_allclose(vel.dof_vel, np.tile(joint_rate, (t, 1)), atol=1e-9)
-    np.testing.assert_allclose(vel.root_lin_vel, np.tile(lin, (t, 1)), atol=1e-9)
-    np.testing.assert_allclose(vel.root_ang_vel, np.tile(omega, (t, 1)), atol=1e-9)
+    arrays = trajectory_arrays(motion, G1Kinematics(dtype=torch.float64))  # the root's are the pelvis body's
+    np.testing.assert_allclose(arrays["dof_vel"], np.tile(joint_rate, (t, 1)), atol=1e-6)
+    np.testing.assert_allclose(arrays["root_lin_vel"], np.tile(lin, (t, 1)), atol=1e-6)
+    np.testing.assert_allclose(arrays["root_ang_vel"], np.tile(omega, (t, 1)), atol=1e-6)
 
 
 def test_finite_differences_are_central() -> None:
     """x = t^2: central differences are exact inside (2t), one-sided at the ends."""
     fps = 10.0
     time = np.arange(5) / fps
-    motion = RobotMotion(
-        fps, np.zeros((5, 3)), np.tile([1.0, 0, 0, 0], (5, 1)), np.tile(time[:, None] ** 2, (1, 29))
-    )
-    dof_vel = finite_difference_velocities(motion).dof_vel[:, 0]
+    dof_vel = linear_velocity(np.tile(time[:, None] ** 2, (1, 29)), fps)[:, 0]
     np.testing.assert_allclose(dof_vel[1:-1], 2 * time[1:-1], atol=1e-12)
     np.testing.assert_allclose(dof_vel[[0, -1]], [0.1, 0.7], atol=1e-12)
-    single = RobotMotion(fps, np.zeros((1, 3)), np.array([[1.0, 0, 0, 0]]), np.zeros((1, 29)))
-    assert not finite_difference_velocities(single).root_ang_vel.any()
+    assert not angular_velocity(np.array([[1.0, 0, 0, 0]]), fps).any()  # one frame: no rotation
 
 
 def test_trajectory_arrays_hold_the_native_contract(kin: G1Kinematics) -> None:
@@ -175,4 +176,4 @@ def test_bad_motion_is_rejected(kin: G1Kinematics) -> None:
         30.0, np.zeros((4, 3)), np.tile([1.0, 0, 0, 0], (4, 1)), np.zeros((4, 28)), "clip.npz"
     )
     with pytest.raises(ValueError, match="clip.npz: dof_pos has shape"):
-        finite_difference_velocities(short)
+        trajectory_arrays(short, kin)

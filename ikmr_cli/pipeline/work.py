@@ -1,0 +1,150 @@
+"""Per-clip work of ``ikmr convert`` and the worker processes that run it.
+
+Two jobs per clip: ``prepare`` (read, resample to the model rate, human features) before the model,
+and ``finish_windows`` (stitch, decode, limits, ground, body poses, checks, every format) after it.
+Both are many small numpy/torch calls whose Python glue holds the GIL, so threads kept only ~1.35 of
+2 cores busy; worker processes keep them all busy. Workers are forked from the converter (a spawned
+process would re-import torch, mujoco and scipy, ~2.5 s each), each with one torch thread, and get the
+run's fixed settings once, when they start. Results travel back as small records; the main process
+alone writes the manifest.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ikmr_cli import __version__
+from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.human.resample import resample
+from ikmr_cli.io.readers import NotAMotion, ReadOptions
+from ikmr_cli.model import features as ft
+from ikmr_cli.physics.checks import check_trajectory
+from ikmr_cli.pipeline.manifest import Record
+from ikmr_cli.pipeline.outputs import ClipWriter
+from ikmr_cli.pipeline.stitch import stitch
+from ikmr_cli.pipeline.windows import WindowSpec
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.teacher.parallel import ClipError
+
+
+@dataclass(frozen=True)
+class Job:
+    """One source file: its path, its path under the source root, and its outputs under out_dir."""
+
+    path: Path
+    rel: Path
+    outputs: dict[str, Path]
+
+
+@dataclass(frozen=True)
+class ClipSettings:
+    """What every clip of a run shares: where and how outputs are written, and what records say."""
+
+    out_dir: Path
+    checkpoint: str  # sha256 of the checkpoint, or the method name for ik/direct
+    options: str  # options_hash of the run
+    export_fps: float = 50.0
+    check: bool = False
+    read: ReadOptions = ReadOptions()
+    fps: float = ft.MODEL_FPS  # the model rate
+
+    def failed(self, job: Job, error: str) -> Record:
+        """The record of a file that failed; the error names the file."""
+        return Record(source=str(job.rel), status="failed", checkpoint=self.checkpoint, options=self.options,
+                      error=error if str(job.path) in error else f"{job.path}: {error}")
+
+
+def write_clip(job: Job, robot: RobotMotion, settings: ClipSettings, kin: G1Kinematics) -> Record:
+    """Post-process one retargeted clip (limits, ground, body poses, checks) and write every format."""
+    try:
+        robot, arrays = ground_aligned_arrays(clamp_to_limits(robot, kin.spec), kin)
+        checks = check_trajectory(robot).to_dict() if settings.check else None
+        prov = {"source": str(job.path), "ikmr_version": __version__, "checkpoint_sha256": settings.checkpoint}
+        writer = ClipWriter(robot, kin, prov, export_fps=settings.export_fps, native=arrays)
+        for fmt, rel in job.outputs.items():
+            writer.write(fmt, settings.out_dir / rel)
+    except Exception as exc:  # noqa: BLE001 - one bad clip is reported, the rest convert
+        return settings.failed(job, ClipError.from_exception(exc).message)
+    return Record(source=str(job.rel), status="ok", frames=robot.num_frames, seconds=robot.num_frames / robot.fps,
+                  outputs=[str(p) for p in job.outputs.values()], checkpoint=settings.checkpoint,
+                  options=settings.options, checks=checks)
+
+
+# Set once per worker process by ``_start_worker``.
+_settings: ClipSettings | None = None
+_kin: G1Kinematics | None = None
+
+
+def _start_worker(settings: ClipSettings, kin: G1Kinematics) -> None:
+    global _settings, _kin
+    _settings, _kin = settings, kin
+    torch.set_num_threads(1)
+
+
+Prepared = tuple[HumanMotion, np.ndarray] | ClipError | NotAMotion
+
+
+def prepare(path: Path) -> Prepared:
+    """Worker: read a file, resample it to the model rate, human features; or why it cannot be used."""
+    try:
+        motion = resample(_settings.read.read(path), _settings.fps)
+        return motion, ft.human_features(motion)
+    except NotAMotion as exc:
+        return NotAMotion(str(exc))
+    except Exception as exc:  # noqa: BLE001 - reported by name, the rest convert
+        return ClipError.from_exception(exc)
+
+
+def finish_windows(job: Job, motion: HumanMotion, windows: np.ndarray, spec: WindowSpec) -> Record:
+    """Worker: stitch a clip's output windows, decode them to a RobotMotion, post-process and write."""
+    try:
+        robot = ft.decode_robot(stitch(windows, motion.num_frames, spec), motion, _kin.spec, _settings.fps)
+    except Exception as exc:  # noqa: BLE001
+        return _settings.failed(job, ClipError.from_exception(exc).message)
+    return write_clip(job, robot, _settings, _kin)
+
+
+class WorkerPool:
+    """``workers`` forked processes running ``prepare`` / ``finish_windows``.
+
+    A worker that dies (a crash in native code) fails the clips it held, reported as such; the next
+    submission starts a fresh pool, so the rest of the dataset still converts.
+    """
+
+    def __init__(self, workers: int, settings: ClipSettings, kin: G1Kinematics) -> None:
+        self.workers, self.settings, self.kin = workers, settings, kin
+        self._pool: ProcessPoolExecutor | None = None
+        self._start()
+
+    def _start(self) -> None:
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"),
+                                         initializer=_start_worker, initargs=(self.settings, self.kin))
+        # Fork every worker now, before the converter starts its own threads.
+        for fut in [self._pool.submit(int) for _ in range(self.workers)]:
+            fut.result()
+
+    def submit(self, fn, *args) -> Future:
+        try:
+            return self._pool.submit(fn, *args)
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._start()
+            return self._pool.submit(fn, *args)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
