@@ -20,7 +20,6 @@ import mujoco
 import numpy as np
 
 from ikmr_cli import metrics
-from ikmr_cli.human.resample import resample
 from ikmr_cli.io.readers import find_motion_files, read_motion
 from ikmr_cli.robot.post import body_poses, sole_heights
 from ikmr_cli.teacher.ik import ARM_GEOMS, BODY_GEOMS, ik_kinematics, ik_solver, ik_targets, retarget_ik
@@ -34,7 +33,7 @@ FPS = 30.0
 
 
 def load(path: Path):
-    return resample(read_motion(path), FPS)
+    return read_motion(path, fps=FPS)
 
 
 def convert(path: Path) -> int:

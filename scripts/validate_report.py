@@ -16,7 +16,6 @@ from collections import Counter
 from pathlib import Path
 
 from ikmr_cli import __version__, metrics
-from ikmr_cli.human.resample import resample
 from ikmr_cli.io.native import write_native
 from ikmr_cli.io.readers import find_motion_files, read_motion
 from ikmr_cli.physics.checks import FAIL, CheckReport, check_trajectory
@@ -61,7 +60,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     jsonl = (args.out / "reports.jsonl").open("w")
     for path in find_motion_files(args.src):
-        human = resample(read_motion(path), args.fps)
+        human = read_motion(path, fps=args.fps)
         robot = retarget_ik(human)
         provenance = {
             "source": str(path),

@@ -20,7 +20,6 @@ import torch
 
 from ikmr_cli import __version__
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.human.resample import resample
 from ikmr_cli.io.atomic import save_npz
 from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
 from ikmr_cli.model import features as ft
@@ -62,7 +61,7 @@ def load_clips(data: Path, ids: tuple[str, ...] = ()) -> list[Clip]:
         if ids and cid not in ids:
             continue
         try:
-            motion = resample(read_motion(path), ft.MODEL_FPS)
+            motion = read_motion(path, fps=ft.MODEL_FPS)
         except NotAMotion:
             continue
         clips.append(Clip(cid, path, hashlib.sha256(path.read_bytes()).hexdigest(), motion))

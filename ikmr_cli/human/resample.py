@@ -20,16 +20,12 @@ def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     position is interpolated linearly, all joints and frames at once. Where every new frame falls on
     a source frame (120 -> 30 fps, the same rate) the frames are picked: slerp would return them.
     """
-    if not np.isfinite(fps) or fps <= 0:
-        raise ValueError(f"target fps must be positive, got {fps}")
     frames = motion.num_frames
     if frames < 2:
         raise ValueError(f"{motion.source}: cannot resample a clip of {frames} frame(s)")
-    span = (frames - 1) / motion.fps
-    times = np.arange(int(np.floor(span * fps + 1e-9)) + 1) / fps
-    src = np.minimum(times * motion.fps, frames - 1)
-    picked = np.rint(src).astype(int)
-    if np.abs(src - picked).max() < EXACT:
+    src = _source_times(frames, motion.fps, fps)
+    picked = exact_frames(frames, motion.fps, fps)
+    if picked is not None:
         return dataclasses.replace(motion, fps=float(fps), root_pos=motion.root_pos[picked],
                                    quats=motion.quats[picked])
     i0 = np.minimum(np.floor(src).astype(int), frames - 2)
@@ -40,6 +36,24 @@ def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     step = tf.quaternion_to_axis_angle(rel) * torch.from_numpy(frac)[:, None, None]
     quats = tf.quaternion_raw_multiply(q0, tf.axis_angle_to_quaternion(step)).numpy()
     return dataclasses.replace(motion, fps=float(fps), root_pos=root, quats=quats)
+
+
+def exact_frames(frames: int, source_fps: float, fps: float) -> np.ndarray | None:
+    """Indices of the source frames that are the frames at ``fps``, when every new frame falls on one
+    (a whole ratio such as 120 -> 30 fps); None when resampling must interpolate. Readers use it to
+    drop frames before converting rotations."""
+    src = _source_times(frames, source_fps, fps)
+    picked = np.rint(src).astype(int)
+    return picked if np.abs(src - picked).max() < EXACT else None
+
+
+def _source_times(frames: int, source_fps: float, fps: float) -> np.ndarray:
+    """Times of the frames at ``fps`` over the source's span, in (fractional) source frames."""
+    if not np.isfinite(fps) or fps <= 0:
+        raise ValueError(f"target fps must be positive, got {fps}")
+    span = (frames - 1) / source_fps
+    times = np.arange(int(np.floor(span * fps + 1e-9)) + 1) / fps
+    return np.minimum(times * source_fps, frames - 1)
 
 
 def _unit(q: torch.Tensor) -> torch.Tensor:

@@ -16,6 +16,7 @@ import torch
 from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.resample import exact_frames
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
 from ikmr_cli.io.readers import MotionReadError, NotAMotion, is_shape_file
 
@@ -100,8 +101,11 @@ def _gender(path: Path, npz: np.lib.npyio.NpzFile) -> str:
         raise MotionReadError(f"{path}: {err}") from err
 
 
-def read_amass(path: str | Path, *, body_model: str | Path | None = None) -> HumanMotion:
-    """Read an AMASS-layout .npz into a :class:`HumanMotion` (skeleton from betas, see human.skeleton)."""
+def read_amass(path: str | Path, *, body_model: str | Path | None = None, fps: float | None = None) -> HumanMotion:
+    """Read an AMASS-layout .npz into a :class:`HumanMotion` (skeleton from betas, see human.skeleton).
+
+    ``fps``: when every frame at this rate is a captured frame (120 -> 30 fps), only those frames are
+    read into rotations (the clip comes at ``fps``); otherwise the clip keeps its own rate."""
     path = Path(path)
     if is_shape_file(path):
         raise NotAMotion(f"{path}: an AMASS body-shape file, not a motion (skipped)")
@@ -121,7 +125,7 @@ def read_amass(path: str | Path, *, body_model: str | Path | None = None) -> Hum
             if frames < 2:
                 raise MotionReadError(f"{path}: {frames} frame(s); a motion needs at least 2")
             trans = _numeric(path, npz, "trans", (frames, 3))
-            fps, betas, gender = _fps(path, npz), _betas(path, npz), _gender(path, npz)
+            source_fps, betas, gender = _fps(path, npz), _betas(path, npz), _gender(path, npz)
     except (OSError, EOFError, zipfile.BadZipFile) as err:
         raise MotionReadError(f"{path}: unreadable .npz (truncated or corrupt): {err}") from err
     try:
@@ -130,6 +134,9 @@ def read_amass(path: str | Path, *, body_model: str | Path | None = None) -> Hum
         raise
     except ValueError as err:
         raise MotionReadError(f"{path}: {err}") from err
-    quats = tf.axis_angle_to_quaternion(torch.from_numpy(pose.reshape(frames, NUM_JOINTS, 3))).numpy()
-    return HumanMotion(fps=fps, root_pos=trans + offsets[0], quats=quats, offsets=offsets, source=str(path),
+    picked = exact_frames(frames, source_fps, fps) if fps is not None else None
+    if picked is not None:
+        pose, trans, source_fps = pose[picked], trans[picked], float(fps)
+    quats = tf.axis_angle_to_quaternion(torch.from_numpy(pose.reshape(-1, NUM_JOINTS, 3))).numpy()
+    return HumanMotion(fps=source_fps, root_pos=trans + offsets[0], quats=quats, offsets=offsets, source=str(path),
                        format=fmt, gender=gender, betas=betas, joints_present=SMPL_JOINTS)

@@ -40,8 +40,8 @@ class ReadOptions:
     joint_map: Path | None = None
     asf: Path | None = None
 
-    def read(self, path: str | Path) -> HumanMotion:
-        return read_motion(path, body_model=self.body_model, joint_map=self.joint_map, asf=self.asf)
+    def read(self, path: str | Path, fps: float | None = None) -> HumanMotion:
+        return read_motion(path, body_model=self.body_model, joint_map=self.joint_map, asf=self.asf, fps=fps)
 
     def describe(self) -> dict[str, str | None]:
         """The options as strings (for manifests and option hashes)."""
@@ -50,20 +50,29 @@ class ReadOptions:
 
 
 def read_motion(path: str | Path, *, body_model: str | Path | None = None,
-                joint_map: str | Path | None = None, asf: str | Path | None = None) -> HumanMotion:
+                joint_map: str | Path | None = None, asf: str | Path | None = None,
+                fps: float | None = None) -> HumanMotion:
     """Read one motion file into a :class:`HumanMotion` on the SMPL 22-joint topology.
 
     ``body_model`` is the user's SMPL-H/SMPL-X model .npz (exact skeleton from betas);
-    ``joint_map`` maps an unknown BVH/ASF rig to SMPL joints; ``asf`` is the skeleton of an .amc file.
+    ``joint_map`` maps an unknown BVH/ASF rig to SMPL joints; ``asf`` is the skeleton of an .amc file;
+    ``fps``: the clip resampled to this rate (``human.resample``).
     """
-    path = Path(path)
+    from ikmr_cli.human.resample import resample
+
+    motion = _read(Path(path), body_model, joint_map, asf, fps)
+    return motion if fps is None or motion.fps == fps else resample(motion, fps)
+
+
+def _read(path: Path, body_model: str | Path | None, joint_map: str | Path | None, asf: str | Path | None,
+          fps: float | None) -> HumanMotion:
     if not path.is_file():
         raise MotionReadError(f"{path}: no such file")
     suffix = path.suffix.lower()
     if suffix == ".npz":
         from ikmr_cli.io.amass import read_amass
 
-        return read_amass(path, body_model=body_model)
+        return read_amass(path, body_model=body_model, fps=fps)
     if suffix == ".bvh":
         from ikmr_cli.io.bvh import read_bvh
 

@@ -22,6 +22,9 @@ from ikmr_cli.model import topology as topo
 from ikmr_cli.model.graph import Skeleton, SkeletonConv, SkeletonPool, SkeletonUnpool, uniform_nodes
 
 ARCHITECTURE = "ikmr-skelconv-v1"
+# Windows per pass of ``transfer`` on a CPU: a batch's activations stay in cache in passes of this size
+# (on the 2-core development machine 350k frames/s at 128 windows a pass against 165k at 4096 in one).
+CPU_CHUNK = 128
 
 
 @dataclass(frozen=True)
@@ -138,7 +141,13 @@ class IKMR(nn.Module):
         return yn.transpose(1, 2) * self.std_b.to(yn.dtype) + self.mean_b.to(yn.dtype)
 
     def transfer(self, xa: torch.Tensor, sa: torch.Tensor) -> torch.Tensor:
-        """Raw human features (B, T, Ca) and offsets (B, 22, 3) -> raw robot features (B, T, Cb)."""
+        """Raw human features (B, T, Ca) and offsets (B, 22, 3) -> raw robot features (B, T, Cb); on a
+        CPU in passes of ``CPU_CHUNK`` windows (every window is independent, the result is the same)."""
+        if xa.device.type == "cpu" and xa.shape[0] > CPU_CHUNK:
+            return torch.cat([self._transfer(a, s) for a, s in zip(xa.split(CPU_CHUNK), sa.split(CPU_CHUNK), strict=True)])
+        return self._transfer(xa, sa)
+
+    def _transfer(self, xa: torch.Tensor, sa: torch.Tensor) -> torch.Tensor:
         z = self.encode_a(self.norm_a(xa), sa.to(xa.dtype))
         return self.denorm_b(self.decode_b(z, xa.shape[1]))
 

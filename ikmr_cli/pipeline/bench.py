@@ -26,7 +26,6 @@ import numpy as np
 import torch
 
 from ikmr_cli import metrics, paths
-from ikmr_cli.human.resample import resample
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.human.synth import synthesize_dataset
 from ikmr_cli.io.readers import find_motion_files, read_motion
@@ -121,7 +120,7 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
     ratios: dict[str, list[float]] = {"blend": [], "hard": []}
     dist: list[np.ndarray] = []
     for path in files:
-        motion = resample(read_motion(path), fps)
+        motion = read_motion(path, fps=fps)
         n = motion.num_frames
         seams = window_starts(n, spec)[1:] + spec.overlap // 2
         if n < 4 * spec.length:

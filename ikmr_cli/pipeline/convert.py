@@ -30,7 +30,6 @@ from tqdm import tqdm
 
 from ikmr_cli import paths
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.human.resample import resample
 from ikmr_cli.io.atomic import TEMP_SUFFIX
 from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
@@ -48,6 +47,7 @@ METHODS = ("ikmr", "ik", "direct")
 # Queued windows worth a model call of their own while the next file is still being read (batches
 # of this size already run near the model's per-window speed on a CPU).
 EARLY_WINDOWS = 64
+READ_AHEAD = 4  # files being read per worker process, ahead of the model
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
@@ -201,23 +201,25 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
                      "initargs": (max(1, torch.get_num_threads() - opts.workers),)}
     with WorkerPool(opts.workers, run.settings, run.kin) as pool, \
             ThreadPoolExecutor(1, thread_name_prefix="ikmr-model", **model_threads) as net:
-        backlog = _Bounded(2 * opts.workers)
+        backlog = _Bounded(2 * opts.workers)  # clips being written (touched by the model thread only)
+        running: deque[Future] = deque()  # model batches: one running, at most one queued behind it
         ahead: deque[tuple[Job, Future]] = deque()
         todo = iter(jobs)
 
         def refill() -> None:
             for job in todo:
                 ahead.append((job, pool.submit(prepare, job.path)))
-                if len(ahead) >= 2 * opts.workers:
+                if len(ahead) >= READ_AHEAD * opts.workers:
                     return
 
-        def infer(batch: Batch) -> None:
-            yb = net.submit(_transfer, model, batch, opts.device, DTYPES[opts.dtype]).result()
+        def run_batch(batch: Batch) -> None:
+            """Model thread: one batch through the model; each clip it completes goes to a worker."""
+            yb = _transfer(model, batch, opts.device, DTYPES[opts.dtype])
             start = 0
             for key, group in groupby(batch.keys):  # a clip's windows are contiguous in a batch
                 sel = slice(start, start + len(list(group)))
                 start = sel.stop
-                clip = clips[key]
+                clip = clips[key]  # the main thread only adds clips, this thread alone removes them
                 clip.windows[batch.index[sel]] = yb[sel]
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
@@ -225,6 +227,12 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
                     fut = pool.submit(finish_windows, clip.job, clip.motion, clip.windows, spec)
                     fut.add_done_callback(run.recorder(clip.job))
                     backlog.push(fut)
+
+        def infer(batch: Batch) -> None:
+            """Queue a batch for the model thread without waiting for it (bounded: two in flight)."""
+            running.append(net.submit(run_batch, batch))
+            while len(running) > 2 or running and running[0].done():
+                running.popleft().result()
 
         refill()
         while ahead:
@@ -250,6 +258,8 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
                 infer(batch)
         for batch in packer.flush():
             infer(batch)
+        while running:
+            running.popleft().result()
         backlog.drain()
 
 
@@ -262,7 +272,7 @@ def _transfer(model: torch.nn.Module, batch: Batch, device: str, dtype: torch.dt
 
 def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOptions()) -> RobotMotion:
     """Process-pool work for ik/direct: read, resample to the model rate, retarget."""
-    motion = resample(read.read(path), fps)
+    motion = read.read(path, fps)
     return retarget_ik(motion) if method == "ik" else retarget_direct(motion)
 
 

@@ -22,7 +22,6 @@ import torch
 
 from ikmr_cli import __version__
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.human.resample import resample
 from ikmr_cli.io.readers import NotAMotion, ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.physics.checks import check_trajectory
@@ -96,7 +95,7 @@ Prepared = tuple[HumanMotion, np.ndarray] | ClipError | NotAMotion
 def prepare(path: Path) -> Prepared:
     """Worker: read a file, resample it to the model rate, human features; or why it cannot be used."""
     try:
-        motion = resample(_settings.read.read(path), _settings.fps)
+        motion = _settings.read.read(path, _settings.fps)
         return motion, ft.human_features(motion)
     except NotAMotion as exc:
         return NotAMotion(str(exc))

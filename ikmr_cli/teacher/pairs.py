@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ikmr_cli.human.resample import resample
 from ikmr_cli.io.atomic import save_npz
 from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model.features import MODEL_FPS
@@ -82,7 +81,7 @@ def finished_ids(out_dir: Path) -> set[str]:
 
 def label_clip(job: PairJob) -> dict:
     """Read, resample, retarget and store one clip; returns its index record."""
-    motion = resample(job.read.read(job.path), job.fps)
+    motion = job.read.read(job.path, job.fps)
     robot = retarget_ik(motion)
     save_npz(
         job.out_dir / f"{job.clip_id}.npz",

@@ -173,3 +173,20 @@ def test_broken_files_give_one_line_naming_the_file(tmp_path, walk, name):
 def test_missing_file(tmp_path):
     with pytest.raises(MotionReadError, match="no such file"):
         read_amass(tmp_path / "absent.npz")
+
+
+@pytest.mark.parametrize("fps", [30.0, 40.0, 50.0, 120.0])
+@pytest.mark.parametrize("capture", [None, 120.0])  # the file's own 120.0048 fps; the same frames at 120
+def test_reading_at_a_rate_equals_resampling(tmp_path, walk, fps, capture):
+    """``read_motion(..., fps=)`` picks captured frames where the ratio is whole, else resamples."""
+    from ikmr_cli.human.resample import resample
+    from ikmr_cli.io.readers import read_motion
+
+    path = tmp_path / "walk_poses.npz"
+    np.savez(path, **(walk | ({} if capture is None else {"mocap_framerate": np.array(capture)})))
+    full = read_amass(path)
+    at = read_motion(path, fps=fps)
+    want = resample(full, fps)
+    assert at.fps == fps and at.num_frames == want.num_frames
+    np.testing.assert_allclose(at.root_pos, want.root_pos, atol=1e-12)
+    np.testing.assert_allclose(np.abs(np.sum(at.quats * want.quats, axis=-1)), 1.0, atol=1e-9)

@@ -44,3 +44,18 @@ def test_offsets_condition_the_transfer():
         a = model.transfer(xa, torch.zeros(1, 22, 3))
         b = model.transfer(xa, torch.ones(1, 22, 3) * 0.2)
     assert (a - b).abs().max() > 1e-3
+
+
+def test_cpu_passes_give_the_one_batch_result(monkeypatch):
+    """``transfer`` splits a large CPU batch into passes; each window's output is unchanged."""
+    from ikmr_cli.model import ikmr
+
+    torch.manual_seed(0)
+    model = IKMR().eval()
+    xa, sa = torch.randn(11, 64, ft.HUMAN_DIM), torch.randn(11, 22, 3) * 0.1
+    with torch.no_grad():
+        whole = model.transfer(xa, sa)
+        monkeypatch.setattr(ikmr, "CPU_CHUNK", 4)
+        parts = model.transfer(xa, sa)
+    assert parts.shape == whole.shape
+    torch.testing.assert_close(parts, whole, atol=1e-5, rtol=1e-5)
