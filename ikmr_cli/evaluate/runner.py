@@ -123,7 +123,7 @@ def ikmr_motions(model: IKMR, window: WindowSpec, motions: list[HumanMotion], ki
             outs[k][b.index[sel]] = yb[sel]
     robots = []
     for motion, windows in zip(motions, outs, strict=True):
-        robot = ft.decode_robot(stitch(windows, motion.num_frames, window), motion, kin.spec, motion.fps)
+        robot = ft.decode_robot(stitch(windows, motion.num_frames, window), ft.HumanRoot.of(motion), kin.spec, motion.fps)
         robots.append(ground_align(clamp_to_limits(robot, kin.spec), kin))
     return robots
 

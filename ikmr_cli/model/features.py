@@ -182,7 +182,26 @@ def _remove_yaw(tilt: np.ndarray, forward_axis: int) -> Rotation:
     return Rotation.from_euler("z", -yaw[:, None]) * Rotation.from_matrix(tilt)
 
 
-def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float = MODEL_FPS,
+@dataclass(frozen=True)
+class HumanRoot:
+    """What the decode takes from the human clip: its root track, skeleton and name (a small record,
+    sent between the converter's processes instead of the whole clip)."""
+
+    root_pos: np.ndarray  # (T, 3)
+    root_quat: np.ndarray  # (T, 4) wxyz
+    offsets: np.ndarray  # (22, 3)
+    source: str = ""
+
+    @classmethod
+    def of(cls, motion: HumanMotion) -> HumanRoot:
+        return cls(motion.root_pos, motion.quats[:, 0].copy(), np.asarray(motion.offsets), motion.source)
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.root_pos.shape[0])
+
+
+def decode_robot(yb: np.ndarray, human: HumanRoot, spec: g1.G1Spec, fps: float = MODEL_FPS,
                  smooth: float = DECODE_SMOOTH_FRAMES) -> RobotMotion:
     """Robot features (T, ROBOT_DIM) of a whole stitched clip -> RobotMotion.
 
@@ -198,7 +217,7 @@ def decode_robot(yb: np.ndarray, human: HumanMotion, spec: g1.G1Spec, fps: float
     if smooth > 0:
         yb = gaussian_filter1d(yb, smooth, axis=0, mode="nearest")
     src_pos = human.root_pos * root_scale(human.offsets)
-    src_rot = Rotation.from_quat(human.quats[:, 0], scalar_first=True).as_matrix()
+    src_rot = Rotation.from_quat(human.root_quat, scalar_first=True).as_matrix()
     src_yaw = heading_yaw(src_rot, HUMAN_FORWARD_AXIS)
     yaw = _anchor(yb[:, R_YAW_RATE] / fps, src_yaw, fps)
     heading = Rotation.from_euler("z", yaw[:, None])

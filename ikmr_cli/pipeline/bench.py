@@ -128,13 +128,14 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
         xa = torch.from_numpy(cut_windows(ft.human_features(motion), spec)).to(opts.device)
         sa = torch.as_tensor(np.asarray(motion.offsets), dtype=torch.float32).expand(len(xa), -1, -1).to(opts.device)
         yb = model.transfer(xa.to(DTYPES[opts.dtype]), sa.to(DTYPES[opts.dtype])).float().cpu().numpy()
-        robot = {blend: ft.decode_robot(stitch(yb, n, spec, blend=blend), motion, kin.spec, fps)
+        root = ft.HumanRoot.of(motion)
+        robot = {blend: ft.decode_robot(stitch(yb, n, spec, blend=blend), root, kin.spec, fps)
                  for blend in (True, False)}
         ratios["blend"].append(metrics.seam_jerk_ratio(robot[True].dof_pos, fps, seams.tolist(), spec.overlap))
         ratios["hard"].append(metrics.seam_jerk_ratio(robot[False].dof_pos, fps, seams.tolist(), spec.overlap))
         if ref is not None:
             y32 = ref.transfer(xa, sa).cpu().numpy()
-            dist.append(_key_body_cm(robot[True], ft.decode_robot(stitch(y32, n, spec), motion, kin.spec, fps), kin))
+            dist.append(_key_body_cm(robot[True], ft.decode_robot(stitch(y32, n, spec), root, kin.spec, fps), kin))
     if not ratios["blend"]:
         raise ValueError(f"no clip is long enough (>= {4 * spec.length} frames) to measure seams")
     out = {"seam_jerk_ratio": float(np.mean(ratios["blend"])),

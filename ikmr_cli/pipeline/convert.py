@@ -29,7 +29,6 @@ import torch
 from tqdm import tqdm
 
 from ikmr_cli import paths
-from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.atomic import TEMP_SUFFIX
 from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
@@ -165,10 +164,10 @@ def plan(src: Path, out_dir: Path, opts: ConvertOptions, manifest: Manifest, che
 
 @dataclass
 class _Clip:
-    """A clip in flight: its resampled motion and the model's output windows as they come back."""
+    """A clip in flight: its root track and the model's output windows as they come back."""
 
     job: Job
-    motion: HumanMotion
+    root: ft.HumanRoot
     windows: np.ndarray  # (W, length, ROBOT_DIM)
     remaining: int
 
@@ -224,7 +223,7 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
                     del clips[key]
-                    fut = pool.submit(finish_windows, clip.job, clip.motion, clip.windows, spec)
+                    fut = pool.submit(finish_windows, clip.job, clip.root, clip.windows, spec)
                     fut.add_done_callback(run.recorder(clip.job))
                     backlog.push(fut)
 
@@ -251,9 +250,9 @@ def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
             if isinstance(prepared, ClipError):
                 run.fail(job, prepared.message)
                 continue
-            motion, xa = prepared
-            n = packer.add(job.rel, xa, np.asarray(motion.offsets, dtype=np.float32))
-            clips[job.rel] = _Clip(job, motion, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
+            root, xa = prepared
+            n = packer.add(job.rel, xa, root.offsets.astype(np.float32))
+            clips[job.rel] = _Clip(job, root, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
             for batch in packer.batches():
                 infer(batch)
         for batch in packer.flush():

@@ -21,7 +21,6 @@ import numpy as np
 import torch
 
 from ikmr_cli import __version__
-from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.readers import NotAMotion, ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.physics.checks import check_trajectory
@@ -89,24 +88,25 @@ def _start_worker(settings: ClipSettings, kin: G1Kinematics) -> None:
     torch.set_num_threads(1)
 
 
-Prepared = tuple[HumanMotion, np.ndarray] | ClipError | NotAMotion
+Prepared = tuple[ft.HumanRoot, np.ndarray] | ClipError | NotAMotion
 
 
 def prepare(path: Path) -> Prepared:
-    """Worker: read a file, resample it to the model rate, human features; or why it cannot be used."""
+    """Worker: read a file, resample it to the model rate; its root track (what the decode needs) and
+    human features; or why it cannot be used."""
     try:
         motion = _settings.read.read(path, _settings.fps)
-        return motion, ft.human_features(motion)
+        return ft.HumanRoot.of(motion), ft.human_features(motion)
     except NotAMotion as exc:
         return NotAMotion(str(exc))
     except Exception as exc:  # noqa: BLE001 - reported by name, the rest convert
         return ClipError.from_exception(exc)
 
 
-def finish_windows(job: Job, motion: HumanMotion, windows: np.ndarray, spec: WindowSpec) -> Record:
+def finish_windows(job: Job, root: ft.HumanRoot, windows: np.ndarray, spec: WindowSpec) -> Record:
     """Worker: stitch a clip's output windows, decode them to a RobotMotion, post-process and write."""
     try:
-        robot = ft.decode_robot(stitch(windows, motion.num_frames, spec), motion, _kin.spec, _settings.fps)
+        robot = ft.decode_robot(stitch(windows, root.num_frames, spec), root, _kin.spec, _settings.fps)
     except Exception as exc:  # noqa: BLE001
         return _settings.failed(job, ClipError.from_exception(exc).message)
     return write_clip(job, robot, _settings, _kin)

@@ -14,8 +14,9 @@ Speed: each step of the chain is a polynomial in the parent's world quaternion q
 hinge's local rotation ``off ⊗ (cos θ/2, sin θ/2·axis)`` is linear in q, and rotating the child's fixed
 offset ``q ⊗ (0, v) ⊗ q̄`` is quadratic in q, so both are small constant matrices (built once from
 ``pytorch_kinematics.transforms``) applied to q's components (or their pairwise products). State is
-kept component-major ((4, N) per body) so that every operation is a dense GEMM or a contiguous
-element-wise op; the result is differentiable (the decoder's FK loss needs gradients). Measured on the
+kept component-major ((4, N) per body), and the bodies at one depth of the tree are composed in one
+batched product, so that every operation is a batched GEMM or a contiguous element-wise op (11
+levels instead of 29 bodies for the G1); the result is differentiable (the decoder's FK loss needs gradients). Measured on the
 2 shared CPU cores, batch 65536, float32, all 30 bodies: ~0.7M frames/s (2 threads, light load), against
 ~0.1M frames/s for the same chain written with ``quaternion_raw_multiply``/``quaternion_to_matrix``
 per body on (N, 4) arrays.
@@ -70,7 +71,17 @@ class G1Kinematics:
             parents.append(int(model.body_parentid[b] - 1))
             dofs.append(dof_index[model.joint(jid).name] if jid >= 0 else fixed)
             axes.append(model.jnt_axis[jid] if jid >= 0 else np.zeros(3))
-        self._parents = parents
+        # Bodies at the same depth below the pelvis are composed together (one batched product per level).
+        depth = [0]
+        for p in parents:
+            depth.append(depth[p] + 1)  # parents are body indices (0: the pelvis)
+        levels = [np.flatnonzero(np.array(depth[1:]) == d) for d in range(1, max(depth) + 1)]
+        row = np.zeros(len(depth), dtype=int)  # a body's row within its level's stacked state
+        for members in levels:
+            row[members + 1] = np.arange(len(members))
+        self._levels = [(torch.as_tensor(m, device=self.device), torch.as_tensor(row[np.array(parents)[m]],
+                         device=self.device)) for m in levels]
+        self._order = torch.as_tensor(np.argsort(np.concatenate([[0], *[m + 1 for m in levels]])), device=self.device)
         self._dof = torch.tensor(dofs, device=self.device)
         f64 = torch.float64
         off_quat = torch.tensor(model.body_quat[2:], dtype=f64)
@@ -107,27 +118,33 @@ class G1Kinematics:
         half = 0.5 * torch.nn.functional.pad(dof_pos.reshape(n, ndof), (0, 1))[:, self._dof].T  # (J,N)
         cos, sin = torch.cos(half), torch.sin(half)
         q_root = root_quat.reshape(n, 4).T
-        quats = [q_root / torch.linalg.vector_norm(q_root, dim=0)]  # (4,N) per body
-        poss = [root_pos.reshape(n, 3).T]  # (3,N) per body
-        pairs: dict[int, torch.Tensor] = {}
-        for j, p in enumerate(self._parents):
-            qp = quats[p]
-            if p not in pairs:
-                pairs[p] = (qp[:, None] * qp[None]).reshape(16, n)
-            r = self._compose[j] @ qp
-            quats.append(cos[j] * r[:4] + sin[j] * r[4:])
-            poss.append(poss[p] + self._rotate[j] @ pairs[p])
-        pos = torch.stack(poss).permute(2, 0, 1).contiguous().reshape(*lead, len(poss), 3)
-        quat = torch.stack(quats).permute(2, 0, 1).contiguous().reshape(*lead, len(quats), 4)
+        quat = (q_root / torch.linalg.vector_norm(q_root, dim=0))[None]  # (L,4,N): the bodies of one level
+        pos = root_pos.reshape(n, 3).T[None]  # (L,3,N)
+        quats, poss = [quat], [pos]
+        for members, parent_row in self._levels:
+            qp = quat[parent_row]
+            pairs = (qp[:, :, None] * qp[:, None]).reshape(len(members), 16, n)
+            r = torch.bmm(self._compose[members], qp)
+            pos = pos[parent_row] + torch.bmm(self._rotate[members], pairs)
+            quat = cos[members, None] * r[:, :4] + sin[members, None] * r[:, 4:]
+            quats.append(quat)
+            poss.append(pos)
+        bodies = len(self.body_names)
+        pos = torch.cat(poss)[self._order].permute(2, 0, 1).reshape(*lead, bodies, 3)
+        quat = torch.cat(quats)[self._order].permute(2, 0, 1).reshape(*lead, bodies, 4)
         return pos, quat
 
     def points(
         self, body_pos: torch.Tensor, body_quat: torch.Tensor, bodies: list[int], local: torch.Tensor
     ) -> torch.Tensor:
         """World positions (…,K,3) of points ``local`` (K,3) fixed in ``bodies`` (K indices), from
-        ``forward`` output (sites, foot sole points)."""
+        ``forward`` output (sites, foot sole points). Each distinct body's rotation matrix is formed
+        once and applied to all of its points."""
+        unique, inverse = np.unique(np.asarray(bodies), return_inverse=True)
         idx = torch.as_tensor(bodies, device=body_pos.device)
-        return body_pos[..., idx, :] + tf.quaternion_apply(body_quat[..., idx, :], local)
+        rot = tf.quaternion_to_matrix(body_quat[..., torch.as_tensor(unique, device=body_pos.device), :])
+        rot = rot[..., torch.as_tensor(inverse, device=body_pos.device), :, :]  # (…,K,3,3)
+        return body_pos[..., idx, :] + (rot @ local.to(rot)[..., None])[..., 0]
 
 
 def _right_product_matrix(b: torch.Tensor) -> torch.Tensor:

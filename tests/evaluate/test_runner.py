@@ -31,7 +31,7 @@ def test_ikmr_motions_are_the_converters_steps(seeded_method, clips):
     with torch.no_grad():
         yb = seeded_method.model.transfer(xa, sa).numpy()
     assert len(yb) == 2  # 77 frames: two windows and one seam
-    expect = ground_align(clamp_to_limits(ft.decode_robot(stitch(yb, 77, window), motion, KIN.spec), KIN.spec), KIN)
+    expect = ground_align(clamp_to_limits(ft.decode_robot(stitch(yb, 77, window), ft.HumanRoot.of(motion), KIN.spec), KIN.spec), KIN)
     got = ikmr_motions(seeded_method.model, window, [motion], KIN)[0]
     np.testing.assert_allclose(got.dof_pos, expect.dof_pos, atol=1e-5)
     np.testing.assert_allclose(got.root_pos, expect.root_pos, atol=1e-5)
