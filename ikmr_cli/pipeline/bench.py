@@ -6,8 +6,9 @@ Three figures, in one run on one machine:
 - end to end: ``convert_dataset`` on a generated dataset (the synthesiser's AMASS-layout clips at
   120 fps, like captured data): read, resample, infer, stitch, post, write native NPZ; output frames at
   the model rate per second of wall time;
-- the IK baseline end to end (``convert --method ik``, one process) on the first clips of the same
-  dataset, each cut to its first ``ik_seconds`` (IK is slow: a subset of frames, said in the output).
+- the IK baseline end to end (``convert --method ik``, one process, as optimisation retargeters are
+  run and published) on the first ``ik_clips`` whole clips of the same dataset (IK is slow: a subset
+  of the clips, said in the output).
 Plus peak RSS, the seam jerk ratio of the model's output with the default overlap blend and with a
 hard cut (no blending) on the same clips, and with ``--dtype bfloat16`` the key-body displacement
 against the float32 model.
@@ -52,8 +53,7 @@ class BenchOptions:
     clips: int = 44  # generated clips (44 ~ the bundled dataset; 440 ~ ten times it)
     checkpoint: Path = paths.DEFAULT_CHECKPOINT
     repeats: int = 5
-    ik_clips: int = 4
-    ik_seconds: float = 2.0
+    ik_clips: int = 8
     seam_clips: int = 8
     workers: int = 2
     seed: int = 0
@@ -89,17 +89,6 @@ def model_throughput(opts: BenchOptions, spec: WindowSpec) -> dict:
     stride = opts.window - spec.overlap
     return {"model_fps": opts.batch * opts.window / sec, "model_fps_effective": opts.batch * stride / sec,
             "model_batch_s": sec}
-
-
-def _trim_copy(src: Path, dst: Path, seconds: float) -> None:
-    """The first ``seconds`` of a generated AMASS-layout clip, written to ``dst``."""
-    with np.load(src, allow_pickle=False) as npz:
-        arrays = {k: npz[k] for k in npz.files}
-    n = int(round(seconds * float(arrays["mocap_framerate"])))
-    frames = arrays["poses"].shape[0]
-    arrays = {k: v[:n] if v.ndim and v.shape[0] == frames else v for k, v in arrays.items()}
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(dst, **arrays)
 
 
 def _key_body_cm(a: RobotMotion, b: RobotMotion, kin: G1Kinematics) -> np.ndarray:
@@ -163,7 +152,9 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         e2e_rss = peak_rss_mb()
         ik_solver()  # build the IK model and tasks before timing, as the model is loaded before
         for path in files[: opts.ik_clips]:
-            _trim_copy(path, tmp / "ik_src" / path.relative_to(tmp / "src"), opts.ik_seconds)
+            link = tmp / "ik_src" / path.relative_to(tmp / "src")
+            link.parent.mkdir(parents=True, exist_ok=True)
+            link.symlink_to(path)
         ik = convert_dataset(tmp / "ik_src", tmp / "ik_out", replace(conv, method="ik", workers=1),
                              echo=lambda _: None)
         model = model_throughput(opts, spec)
@@ -176,7 +167,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         "source_minutes": synth.seconds / 60.0,
         "ik_fps": ik.frames_per_s,
         "ik_frames": ik.frames,
-        "ik_note": f"IK on the first {opts.ik_seconds:g} s of {ik.ok} of the same clips, one process",
+        "ik_note": f"IK on {ik.ok} of the same clips (whole), one process",
         "ratio_end_to_end": e2e.frames_per_s / ik.frames_per_s if ik.frames_per_s else float("inf"),
         "ratio_model": model["model_fps"] / ik.frames_per_s if ik.frames_per_s else float("inf"),
         **seams,

@@ -76,19 +76,15 @@ class Manifest:
                 and rec.options == options and all((Path(out_dir) / o).is_file() for o in rec.outputs))
 
     def append(self, rec: Record) -> None:
-        """Add a record and force it to disk (one line; a kill can at worst truncate this line).
-
-        Thread-safe; the line is written under a lock and synced outside it, so that writer threads
-        do not queue behind each other's disk flushes."""
+        """Add a record: one line, written through to the OS at once, so a killed converter keeps every
+        record it appended (a kill can at worst cut this one line). Not fsynced: the outputs it names
+        are not either (a power cut can lose both, and the rerun then redoes the file). Thread-safe."""
         line = json.dumps(asdict(rec)) + "\n"
         with self._lock:
             self.records[rec.source] = rec
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            fh = open(self.path, "a", encoding="utf-8")  # closed below, after the sync
-            fh.write(line)
-            fh.flush()
-        with fh:
-            os.fsync(fh.fileno())
+            with open(self.path, "a", encoding="utf-8") as fh:
+                fh.write(line)
 
     def compact(self) -> None:
         """Rewrite the file atomically with one record per source file."""

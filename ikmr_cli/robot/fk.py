@@ -130,8 +130,8 @@ class G1Kinematics:
             quats.append(quat)
             poss.append(pos)
         bodies = len(self.body_names)
-        pos = torch.cat(poss)[self._order].permute(2, 0, 1).reshape(*lead, bodies, 3)
-        quat = torch.cat(quats)[self._order].permute(2, 0, 1).reshape(*lead, bodies, 4)
+        pos = torch.cat(poss)[self._order].permute(2, 0, 1).contiguous().reshape(*lead, bodies, 3)
+        quat = torch.cat(quats)[self._order].permute(2, 0, 1).contiguous().reshape(*lead, bodies, 4)
         return pos, quat
 
     def points(

@@ -9,6 +9,7 @@ FK pass as the body poses (a vertical shift of the root shifts every body by the
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 import torch
@@ -34,13 +35,20 @@ def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.n
 
 def _lowest_sole(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> torch.Tensor:
     """Height (T,) of the lowest point of either foot's collision capsules, from FK output."""
+    bodies, local, radius = _sole_points(kin)
+    pts = kin.points(pos, quat, bodies, torch.from_numpy(local).to(pos))
+    return (pts[..., 2] - torch.from_numpy(radius).to(pos)).amin(dim=-1)
+
+
+@lru_cache(maxsize=8)
+def _sole_points(kin: G1Kinematics) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """Body, local position and radius of every capsule end point of both soles (once per model)."""
     bodies, local, radius = [], [], []
     for sole in kin.spec.soles.values():
         bodies += [kin.body_index(sole.body)] * len(sole.points)
         local.append(sole.points)
         radius.append(sole.radius)
-    pts = kin.points(pos, quat, bodies, torch.from_numpy(np.concatenate(local)).to(pos))
-    return (pts[..., 2] - torch.from_numpy(np.concatenate(radius)).to(pos)).amin(dim=-1)
+    return bodies, np.concatenate(local), np.concatenate(radius)
 
 
 def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:

@@ -10,6 +10,7 @@ of the G1 over the human's), so the root height and the stride both shrink to th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import mujoco
 import numpy as np
@@ -79,11 +80,14 @@ def human_rest_positions(offsets: np.ndarray) -> np.ndarray:
     return SMPL_REST_TO_WORLD.apply(joints - joints[0])
 
 
+@lru_cache(maxsize=8)  # one per model: the converter scales every clip of a dataset against the same G1
 def g1_rest_positions(model: mujoco.MjModel) -> np.ndarray:
-    """World positions (K, 3) of the key bodies with every joint at zero (legs straight)."""
+    """World positions (K, 3) of the key bodies with every joint at zero (legs straight); read-only."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    return np.stack([data.body(b).xpos.copy() for b in KEY_LINKS])
+    pos = np.stack([data.body(b).xpos.copy() for b in KEY_LINKS])
+    pos.flags.writeable = False
+    return pos
 
 
 def _leg_length(pos: np.ndarray, pelvis: int, ankles: tuple[int, int]) -> float:
