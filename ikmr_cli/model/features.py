@@ -110,10 +110,16 @@ def _rates(x: np.ndarray, fps: float) -> np.ndarray:
 def _root_features(root_pos: np.ndarray, root_rot: np.ndarray, forward_axis: int, fps: float):
     """(height (T,), pitch/roll rotation in the heading frame (T,3,3), heading velocity (T,3), yaw rate (T,))."""
     yaw = heading_yaw(root_rot, forward_axis)
-    heading_inv = Rotation.from_euler("z", -yaw[:, None])
-    tilt = (heading_inv * Rotation.from_matrix(root_rot)).as_matrix()
-    vel = heading_inv.apply(_rates(root_pos, fps))
+    heading_inv = yaw_matrix(-yaw)
+    tilt = heading_inv @ root_rot
+    vel = (heading_inv @ _rates(root_pos, fps)[..., None])[..., 0]
     return root_pos[:, 2], tilt, vel, _rates(yaw, fps)
+
+
+def yaw_matrix(yaw: np.ndarray) -> np.ndarray:
+    """Rotations (T,3,3) about the world z axis by ``yaw`` (T,) rad (matrices: composing them with
+    other matrices is one batched product, no quaternion round trip)."""
+    return Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_matrix()
 
 
 def _check_rate(fps: float) -> None:
@@ -176,12 +182,6 @@ def _anchor(increments: np.ndarray, source: np.ndarray, fps: float) -> np.ndarra
     return np.concatenate([source[:1], rest], axis=0)
 
 
-def _remove_yaw(tilt: np.ndarray, forward_axis: int) -> Rotation:
-    """The network's heading-frame orientation with any residual yaw taken out."""
-    yaw = heading_yaw(tilt, forward_axis)
-    return Rotation.from_euler("z", -yaw[:, None]) * Rotation.from_matrix(tilt)
-
-
 @dataclass(frozen=True)
 class HumanRoot:
     """What the decode takes from the human clip: its root track, skeleton and name (a small record,
@@ -220,12 +220,12 @@ def decode_robot(yb: np.ndarray, human: HumanRoot, spec: g1.G1Spec, fps: float =
     src_rot = Rotation.from_quat(human.root_quat, scalar_first=True).as_matrix()
     src_yaw = heading_yaw(src_rot, HUMAN_FORWARD_AXIS)
     yaw = _anchor(yb[:, R_YAW_RATE] / fps, src_yaw, fps)
-    heading = Rotation.from_euler("z", yaw[:, None])
     root_pos = np.empty_like(src_pos)
-    root_pos[:, :2] = _anchor(heading.apply(yb[:, R_VEL])[:, :2] / fps, src_pos[:, :2], fps)
+    root_pos[:, :2] = _anchor((yaw_matrix(yaw) @ yb[:, R_VEL, None])[:, :2, 0] / fps, src_pos[:, :2], fps)
     root_pos[:, 2] = yb[:, R_HEIGHT]
-    root_rot = heading * _remove_yaw(_from_rot6d(yb[:, R_ROT]), ROBOT_FORWARD_AXIS)
+    tilt = _from_rot6d(yb[:, R_ROT])  # the network's heading-frame orientation: any residual yaw is dropped
+    root_rot = yaw_matrix(yaw - heading_yaw(tilt, ROBOT_FORWARD_AXIS)) @ tilt
     dof = np.clip(spec.lower + 0.5 * (yb[:, R_DOF] + 1.0) * (spec.upper - spec.lower), spec.lower, spec.upper)
-    quat = root_rot.as_quat(scalar_first=True)
+    quat = Rotation.from_matrix(root_rot).as_quat(scalar_first=True)
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
     return RobotMotion(fps=fps, root_pos=root_pos, root_quat=quat, dof_pos=dof, source=human.source)
