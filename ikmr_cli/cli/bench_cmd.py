@@ -16,13 +16,15 @@ def _table(r: dict) -> str:
     rows = [
         ("model only", f"{r['model_fps']:,.0f} frames/s (batch {r['batch']} x {r['window']}; "
                        f"{r['model_fps_effective']:,.0f} new frames/s after overlap)"),
-        ("end to end", f"{r['end_to_end_fps']:,.0f} frames/s ({r['end_to_end_files']} files, "
+        ("end to end", f"{r['end_to_end_fps']:,.0f} frames/s, median of "
+                       f"{', '.join(f'{x:,.0f}' for x in r['end_to_end_fps_runs'])} ({r['end_to_end_files']} files, "
                        f"{r['end_to_end_frames']} frames, {r['source_minutes']:.1f} min of motion)"),
         ("IK baseline", f"{r['ik_fps']:,.0f} frames/s ({r['ik_note']})"),
         ("ratio", f"end to end {r['ratio_end_to_end']:.1f}x IK, model only {r['ratio_model']:.1f}x IK"),
         ("seam jerk", f"{r['seam_jerk_ratio']:.3f} blended (overlap {r['overlap']}), "
                       f"{r['seam_jerk_ratio_no_blend']:.3f} hard cut ({r['seam_clips']} clips)"),
-        ("peak RSS", f"{r['peak_rss_mb']:,.0f} MB (end to end {r['end_to_end_peak_rss_mb']:,.0f} MB)"),
+        ("peak memory", f"{r['peak_rss_mb']:,.0f} MB (end to end {r['end_to_end_peak_rss_mb']:,.0f} MB; RSS of "
+                        "this process + workers x the largest worker's)"),
         ("device", f"{r['device']} {r['dtype']}, {r['cpu_threads']} torch threads, {r['cpus']} CPUs"),
     ]
     if "key_body_vs_fp32_cm_mean" in r:
@@ -40,12 +42,13 @@ def bench(
     clips: int = typer.Option(44, "--clips", help="Generated clips (44 ~ the bundled dataset, 440 ~ 10x)."),
     checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint."),
     workers: int = typer.Option(2, "--workers", help="Worker processes of the converter."),
+    repeats: int = typer.Option(3, "--repeats", help="End-to-end runs; the median is reported."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Throughput of the model, of `ikmr convert`, and of the IK baseline, measured in the same run."""
     try:
         result = run_bench(BenchOptions(batch=batch, window=window, device=device, dtype=dtype, clips=clips,
-                                        checkpoint=checkpoint, workers=workers))
+                                        checkpoint=checkpoint, workers=workers, e2e_repeats=repeats))
     except (ValueError, FileNotFoundError) as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(2) from err

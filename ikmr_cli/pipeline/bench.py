@@ -5,21 +5,26 @@ Three figures, in one run on one machine:
   the network per second; ``model_fps_effective`` counts only the frames that are new after overlap);
 - end to end: ``convert_dataset`` on a generated dataset (the synthesiser's AMASS-layout clips at
   120 fps, like captured data): read, resample, infer, stitch, post, write native NPZ; output frames at
-  the model rate per second of wall time;
+  the model rate per second of wall time, the median of ``e2e_repeats`` runs. The dataset is generated
+  in a separate process, so that the converter runs as in a fresh ``ikmr convert`` process (its workers
+  are forked from it);
 - the IK baseline end to end (``convert --method ik``, one process, as optimisation retargeters are
   run and published) on the first ``ik_clips`` whole clips of the same dataset (IK is slow: a subset
   of the clips, said in the output).
-Plus peak RSS, the seam jerk ratio of the model's output with the default overlap blend and with a
+Plus peak memory (this process's peak RSS plus ``workers`` times the largest worker's: an upper
+bound, pages the forked workers share with it count twice), the seam jerk ratio of the model's output with the default overlap blend and with a
 hard cut (no blending) on the same clips, and with ``--dtype bfloat16`` the key-body displacement
 against the float32 model.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import resource
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -53,15 +58,29 @@ class BenchOptions:
     clips: int = 44  # generated clips (44 ~ the bundled dataset; 440 ~ ten times it)
     checkpoint: Path = paths.DEFAULT_CHECKPOINT
     repeats: int = 5
+    e2e_repeats: int = 3
     ik_clips: int = 8
     seam_clips: int = 8
     workers: int = 2
     seed: int = 0
 
 
-def peak_rss_mb() -> float:
-    """Peak resident memory of this process (MB; Linux reports kB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+def peak_rss_mb(workers: int = 0) -> float:
+    """Peak resident memory (MB; Linux reports kB) of this process, plus ``workers`` times the largest
+    finished child process's (the converter's workers)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return (own + workers * resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024.0
+
+
+def _synthesize(out: Path, clips: int, seed: int) -> float:
+    """Generate the bench dataset in a spawned process; returns its seconds of motion."""
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(_synth_seconds, out, clips, seed).result()
+
+
+def _synth_seconds(out: Path, clips: int, seed: int) -> float:
+    return synthesize_dataset(out, n_clips=clips, seed=seed, fps=SOURCE_FPS,
+                              minutes=clips * BUNDLED_SECONDS_PER_CLIP / 60.0).seconds
 
 
 def _sync(device: str) -> None:
@@ -139,17 +158,19 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
     """Every figure of ``ikmr bench`` as one dict (see the module docstring)."""
     with tempfile.TemporaryDirectory(prefix="ikmr-bench-", dir=work_dir) as tmp:
         tmp = Path(tmp)
-        synth = synthesize_dataset(tmp / "src", n_clips=opts.clips, seed=opts.seed, fps=SOURCE_FPS,
-                                   minutes=opts.clips * BUNDLED_SECONDS_PER_CLIP / 60.0)
+        seconds = _synthesize(tmp / "src", opts.clips, opts.seed)
         files = find_motion_files(tmp / "src")
         _, card = load_checkpoint(opts.checkpoint)
         spec = WindowSpec(opts.window, int(card["window"]["overlap"]))
         conv = ConvertOptions(checkpoint=opts.checkpoint, batch=opts.batch, device=opts.device, dtype=opts.dtype,
                               workers=opts.workers, progress=False, window=opts.window)
-        e2e = convert_dataset(tmp / "src", tmp / "out", conv, echo=lambda _: None)
-        if e2e.failed:
-            raise RuntimeError(f"end-to-end run failed on {e2e.failed} generated clips: {e2e.records[0].error}")
-        e2e_rss = peak_rss_mb()
+        runs = [convert_dataset(tmp / "src", tmp / f"out{i}", conv, echo=lambda _: None)
+                for i in range(max(1, opts.e2e_repeats))]
+        failed = next((r for r in runs if r.failed), None)
+        if failed is not None:
+            raise RuntimeError(f"end-to-end run failed on {failed.failed} generated clips: {failed.records[0].error}")
+        e2e = sorted(runs, key=lambda r: r.frames_per_s)[len(runs) // 2]
+        e2e_rss = peak_rss_mb(opts.workers)
         ik_solver()  # build the IK model and tasks before timing, as the model is loaded before
         for path in files[: opts.ik_clips]:
             link = tmp / "ik_src" / path.relative_to(tmp / "src")
@@ -162,9 +183,10 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
     out = {
         **model,
         "end_to_end_fps": e2e.frames_per_s,
+        "end_to_end_fps_runs": [r.frames_per_s for r in runs],
         "end_to_end_frames": e2e.frames,
         "end_to_end_files": e2e.ok,
-        "source_minutes": synth.seconds / 60.0,
+        "source_minutes": seconds / 60.0,
         "ik_fps": ik.frames_per_s,
         "ik_frames": ik.frames,
         "ik_note": f"IK on {ik.ok} of the same clips (whole), one process",
@@ -172,7 +194,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         "ratio_model": model["model_fps"] / ik.frames_per_s if ik.frames_per_s else float("inf"),
         **seams,
         "end_to_end_peak_rss_mb": e2e_rss,
-        "peak_rss_mb": peak_rss_mb(),
+        "peak_rss_mb": peak_rss_mb(opts.workers),
         "batch": opts.batch,
         "window": opts.window,
         "overlap": spec.overlap,

@@ -16,13 +16,14 @@ KEYS = ("model_fps", "end_to_end_fps", "ik_fps", "ratio_end_to_end", "peak_rss_m
 
 def test_bench_reports_every_figure(tmp_path: Path) -> None:
     ckpt = save_checkpoint(tmp_path / "rand.safetensors", IKMR(), window=64, overlap=16)
-    opts = BenchOptions(clips=2, batch=32, checkpoint=ckpt, repeats=1, ik_clips=1, seam_clips=2)
+    opts = BenchOptions(clips=2, batch=32, checkpoint=ckpt, repeats=1, e2e_repeats=2, ik_clips=1, seam_clips=2)
     r = run_bench(opts, work_dir=tmp_path)
     assert all(k in r for k in KEYS)
     assert r["batch"] == 32 and r["device"] == "cpu" and r["dtype"] == "float32"
     assert r["end_to_end_files"] == 2 and r["end_to_end_frames"] > 2 * 64
     assert 0 < r["ik_frames"] < r["end_to_end_frames"]  # one of the two clips, whole
     assert r["ratio_end_to_end"] == pytest.approx(r["end_to_end_fps"] / r["ik_fps"])
+    assert len(r["end_to_end_fps_runs"]) == 2 and min(r["end_to_end_fps_runs"]) <= r["end_to_end_fps"]
     assert min(r["model_fps"], r["end_to_end_fps"], r["ik_fps"], r["peak_rss_mb"]) > 0
     assert 0 < r["seam_jerk_ratio"] < 10 and 0 < r["seam_jerk_ratio_no_blend"] < 10
     assert not list(tmp_path.glob("ikmr-bench-*"))  # the generated dataset is removed
