@@ -19,6 +19,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor, wait
+from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from functools import partial
 from itertools import groupby
@@ -188,18 +189,18 @@ class _Bounded:
         self.items.clear()
 
 
-def _run_ikmr(run: _Run, jobs: list[Job]) -> None:
+def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
     opts = run.opts
-    model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
-    spec = WindowSpec(opts.window or int(card["window"]["length"]), int(card["window"]["overlap"]))
-    packer = WindowPacker(batch=opts.batch, spec=spec)
-    clips: dict[Path, _Clip] = {}
     # The model runs on its own thread with the cores the worker processes leave (at least one): intra-op
     # threads spinning against busy cores cost more than they gain.
     model_threads = {"initializer": torch.set_num_threads,
                      "initargs": (max(1, torch.get_num_threads() - opts.workers),)}
-    with WorkerPool(opts.workers, run.settings, run.kin) as pool, \
-            ThreadPoolExecutor(1, thread_name_prefix="ikmr-model", **model_threads) as net:
+    with ThreadPoolExecutor(1, thread_name_prefix="ikmr-model", **model_threads) as net:
+        # Loaded after the workers are forked (before CUDA is initialised with --device cuda).
+        model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
+        spec = WindowSpec(opts.window or int(card["window"]["length"]), int(card["window"]["overlap"]))
+        packer = WindowPacker(batch=opts.batch, spec=spec)
+        clips: dict[Path, _Clip] = {}
         backlog = _Bounded(2 * opts.workers)  # clips being written (touched by the model thread only)
         running: deque[Future] = deque()  # model batches: one running, at most one queued behind it
         ahead: deque[tuple[Job, Future]] = deque()
@@ -301,13 +302,20 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     manifest = Manifest(out_dir)
     jobs, skipped = plan(src, out_dir, opts, manifest, checkpoint, options)
     summary = ConvertSummary(skipped=skipped)
+    settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read)
+    kin = G1Kinematics()
     start = time.perf_counter()
-    with tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress, desc="convert",
-              dynamic_ncols=True) as bar:
-        settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read)
-        run = _Run(settings, opts, G1Kinematics(), manifest, summary, bar)
-        if jobs:
-            (_run_ikmr if opts.method == "ikmr" else _run_teacher)(run, jobs)
+    with ExitStack() as stack:
+        # ikmr: the workers are forked first, while this process runs no other thread (tqdm's monitor
+        # and the model thread come after).
+        pool = stack.enter_context(WorkerPool(opts.workers, settings, kin)) if jobs and opts.method == "ikmr" else None
+        bar = stack.enter_context(tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress,
+                                       desc="convert", dynamic_ncols=True))
+        run = _Run(settings, opts, kin, manifest, summary, bar)
+        if pool is not None:
+            _run_ikmr(run, jobs, pool)
+        elif jobs:
+            _run_teacher(run, jobs)
     summary.seconds = time.perf_counter() - start
     manifest.compact()
     echo(summary.table())
