@@ -1,0 +1,44 @@
+"""The converter's worker processes: per-clip work, and a pool that survives a dead worker."""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ikmr_cli.io.readers import NotAMotion
+from ikmr_cli.model import features as ft
+from ikmr_cli.pipeline import work
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.teacher.parallel import ClipError
+
+
+def _die() -> None:
+    os._exit(3)  # a crash in native code, as the pool sees it
+
+
+def _settings(tmp_path: Path) -> work.ClipSettings:
+    return work.ClipSettings(tmp_path, checkpoint="sha", options="opt")
+
+
+def test_a_dead_worker_fails_its_clip_and_the_pool_goes_on(tmp_path: Path, motions_dir: Path) -> None:
+    with work.WorkerPool(1, _settings(tmp_path), G1Kinematics()) as pool:
+        with pytest.raises(BrokenProcessPool):
+            pool.submit(_die).result()
+        root, xa = pool.submit(work.prepare, motions_dir / "amass_like" / "cmu_09_06_poses.npz").result()
+    assert isinstance(root, ft.HumanRoot) and xa.shape == (root.num_frames, ft.HUMAN_DIM)
+    assert xa.dtype == np.float32 and root.root_quat.shape == (root.num_frames, 4)
+
+
+def test_prepare_reports_instead_of_raising(tmp_path: Path) -> None:
+    work._start_worker(_settings(tmp_path), G1Kinematics())  # this process stands in for a worker
+    broken = tmp_path / "broken_poses.npz"
+    broken.write_bytes(b"not a zip")
+    shape = tmp_path / "shape.npz"
+    shape.write_bytes(b"")
+    bad = work.prepare(broken)
+    assert isinstance(bad, ClipError) and str(broken) in bad.message
+    assert isinstance(work.prepare(shape), NotAMotion)
