@@ -12,6 +12,7 @@ import functools
 import json
 import sys
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -56,8 +57,21 @@ def _mean_joints() -> dict[str, np.ndarray]:
     return {g: np.asarray(asset["rest_joints"][g], dtype=np.float64) for g in GENDERS}
 
 
+# Decides whether this process says the notice: every process by default; processes that convert one
+# dataset together share one gate (``share_notice_gate``), so that the notice appears once per run.
+_notice_gate: Callable[[], bool] | None = None
+
+
+def share_notice_gate(gate: Callable[[], bool]) -> None:
+    """Let ``gate()`` (True only for the first caller across the processes that share it) decide."""
+    global _notice_gate
+    _notice_gate = gate
+
+
 @functools.cache
 def _notice_approximation() -> None:
+    if _notice_gate is not None and not _notice_gate():
+        return
     print("notice: no --body-model given: the mean SMPL skeleton is scaled to the stature betas imply "
           f"({MEAN_STATURE_M} m + {STATURE_PER_BETA0_M} m * betas[0]), an approximation", file=sys.stderr)
 

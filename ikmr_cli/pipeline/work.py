@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from ikmr_cli import __version__
+from ikmr_cli.human.skeleton import share_notice_gate
 from ikmr_cli.io.readers import NotAMotion, ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.physics.checks import check_trajectory
@@ -82,10 +83,24 @@ _settings: ClipSettings | None = None
 _kin: G1Kinematics | None = None
 
 
-def _start_worker(settings: ClipSettings, kin: G1Kinematics) -> None:
+def _start_worker(settings: ClipSettings, kin: G1Kinematics, notice: _FirstCall | None = None) -> None:
     global _settings, _kin
     _settings, _kin = settings, kin
     torch.set_num_threads(1)
+    if notice is not None:
+        share_notice_gate(notice)
+
+
+class _FirstCall:
+    """True for the first call across the processes that inherit it (a flag in shared memory)."""
+
+    def __init__(self, ctx: multiprocessing.context.BaseContext) -> None:
+        self.flag = ctx.Value("b", 0)
+
+    def __call__(self) -> bool:
+        with self.flag.get_lock():
+            first, self.flag.value = not self.flag.value, 1
+        return first
 
 
 Prepared = tuple[ft.HumanRoot, np.ndarray] | ClipError | NotAMotion
@@ -121,12 +136,15 @@ class WorkerPool:
 
     def __init__(self, workers: int, settings: ClipSettings, kin: G1Kinematics) -> None:
         self.workers, self.settings, self.kin = workers, settings, kin
+        # fork where the platform has it (Linux); spawn elsewhere (slower to start, same results).
+        self._ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+        self._notice = _FirstCall(self._ctx)  # library notices (e.g. the skeleton's): once per run
         self._pool: ProcessPoolExecutor | None = None
         self._start()
 
     def _start(self) -> None:
-        self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("fork"),
-                                         initializer=_start_worker, initargs=(self.settings, self.kin))
+        self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=_start_worker,
+                                         initargs=(self.settings, self.kin, self._notice))
         # Fork every worker now, before the converter starts its own threads.
         for fut in [self._pool.submit(int) for _ in range(self.workers)]:
             fut.result()

@@ -11,6 +11,8 @@ import pytest
 
 from ikmr_cli.io.readers import NotAMotion
 from ikmr_cli.model import features as ft
+from ikmr_cli.model.checkpoint import save_checkpoint
+from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.pipeline import work
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.teacher.parallel import ClipError
@@ -33,8 +35,8 @@ def test_a_dead_worker_fails_its_clip_and_the_pool_goes_on(tmp_path: Path, motio
     assert xa.dtype == np.float32 and root.root_quat.shape == (root.num_frames, 4)
 
 
-def test_prepare_reports_instead_of_raising(tmp_path: Path) -> None:
-    work._start_worker(_settings(tmp_path), G1Kinematics())  # this process stands in for a worker
+def test_prepare_reports_instead_of_raising(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(work, "_settings", _settings(tmp_path))  # this process stands in for a worker
     broken = tmp_path / "broken_poses.npz"
     broken.write_bytes(b"not a zip")
     shape = tmp_path / "shape.npz"
@@ -42,3 +44,20 @@ def test_prepare_reports_instead_of_raising(tmp_path: Path) -> None:
     bad = work.prepare(broken)
     assert isinstance(bad, ClipError) and str(broken) in bad.message
     assert isinstance(work.prepare(shape), NotAMotion)
+
+
+def test_the_skeleton_notice_is_said_once_per_run(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
+    """Clips with body shapes and no --body-model: one notice, though two workers read them."""
+    from ikmr_cli.human.synth import synthesize_dataset
+    from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
+
+    from ikmr_cli.human import skeleton
+
+    synthesize_dataset(tmp_path / "src", n_clips=6, seed=3, minutes=0.4, fps=60.0)
+    skeleton._notice_approximation.cache_clear()  # as in a fresh `ikmr convert` process
+    capfd.readouterr()
+    ckpt = save_checkpoint(tmp_path / "rand.safetensors", IKMR(), window=64, overlap=16)
+    summary = convert_dataset(tmp_path / "src", tmp_path / "out",
+                              ConvertOptions(checkpoint=ckpt, progress=False, workers=2), echo=lambda _: None)
+    assert summary.ok == 6
+    assert capfd.readouterr().err.count("notice: no --body-model given") == 1
