@@ -12,6 +12,9 @@ alone writes the manifest.
 from __future__ import annotations
 
 import multiprocessing
+import os
+import threading
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -78,6 +81,7 @@ def write_clip(job: Job, robot: RobotMotion, settings: ClipSettings, kin: G1Kine
                   options=settings.options, checks=checks)
 
 
+PARENT_POLL_S = 0.5  # how often a worker checks that the converter is still there
 # Set once per worker process by ``_start_worker``.
 _settings: ClipSettings | None = None
 _kin: G1Kinematics | None = None
@@ -87,8 +91,18 @@ def _start_worker(settings: ClipSettings, kin: G1Kinematics, notice: _FirstCall 
     global _settings, _kin
     _settings, _kin = settings, kin
     torch.set_num_threads(1)
+    threading.Thread(target=_exit_with_converter, args=(multiprocessing.parent_process().pid,), daemon=True,
+                     name="ikmr-watch-parent").start()
     if notice is not None:
         share_notice_gate(notice)
+
+
+def _exit_with_converter(parent: int) -> None:
+    """A worker ends when the converter is gone, even killed with SIGKILL (no time to stop its pool):
+    forked workers hold their own copy of the task pipe, so they would wait on it forever."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 class _FirstCall:

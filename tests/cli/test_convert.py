@@ -65,6 +65,17 @@ def _convert_cmd(src: Path, out: Path, checkpoint: Path) -> list[str]:
             "--format", "npz,beyondmimic"]
 
 
+def _children(pid: int) -> list[int]:
+    """Child processes of ``pid`` (Linux /proc)."""
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+def _alive(pid: int) -> bool:
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().rsplit(")", 1)[-1].split()[0] != "Z"
+
+
 def _outputs(out: Path) -> dict[str, dict[str, np.ndarray]]:
     files = {}
     for p in sorted(out.rglob("*.npz")):
@@ -79,9 +90,14 @@ def test_sigkill_then_rerun_finishes_every_clip_once(motions_dir: Path, checkpoi
     deadline = time.monotonic() + 240
     while not _records(out) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
+    workers = _children(proc.pid)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert workers and not [w for w in workers if _alive(w)]  # the worker processes went with it
     done_before = {r["source"] for r in _records(out)}
     assert 1 <= len(done_before) < len(CLIPS)  # killed mid-run
     stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file() and not p.name.startswith(".")

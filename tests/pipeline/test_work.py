@@ -48,10 +48,9 @@ def test_prepare_reports_instead_of_raising(tmp_path: Path, monkeypatch: pytest.
 
 def test_the_skeleton_notice_is_said_once_per_run(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
     """Clips with body shapes and no --body-model: one notice, though two workers read them."""
+    from ikmr_cli.human import skeleton
     from ikmr_cli.human.synth import synthesize_dataset
     from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
-
-    from ikmr_cli.human import skeleton
 
     synthesize_dataset(tmp_path / "src", n_clips=6, seed=3, minutes=0.4, fps=60.0)
     skeleton._notice_approximation.cache_clear()  # as in a fresh `ikmr convert` process
