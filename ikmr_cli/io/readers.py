@@ -7,6 +7,7 @@ which callers skip with a notice. Format readers are imported on first use.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,12 +87,23 @@ def _read(path: Path, body_model: str | Path | None, joint_map: str | Path | Non
 
 
 def find_motion_files(root: str | Path) -> list[Path]:
-    """Motion files under ``root`` (recursively, sorted), skipping body-shape files; a file is kept as is."""
+    """Motion files under ``root`` (recursively, sorted), skipping body-shape files; a file is kept as is.
+
+    Linked directories are followed (datasets are often assembled from links), each real directory
+    read once, so that a link back up the tree cannot loop."""
     root = Path(root)
     if not root.is_dir():
         return [root]
-    return sorted(p for p in root.rglob("*")
-                  if p.suffix.lower() in SUPPORTED_SUFFIXES and p.is_file() and not is_shape_file(p))
+    found, seen = [], set()
+    for folder, subdirs, names in os.walk(root, followlinks=True):
+        real = os.path.realpath(folder)
+        if real in seen:
+            subdirs[:] = []
+            continue
+        seen.add(real)
+        found += [p for p in (Path(folder) / n for n in names)
+                  if p.suffix.lower() in SUPPORTED_SUFFIXES and p.is_file() and not is_shape_file(p)]
+    return sorted(found)
 
 
 @dataclass

@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from ikmr_cli import paths
 from ikmr_cli.io.atomic import TEMP_SUFFIX
-from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
+from ikmr_cli.io.readers import SUPPORTED_SUFFIXES, NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
 from ikmr_cli.pipeline.manifest import Manifest, Record, options_hash
@@ -153,8 +153,11 @@ def plan(src: Path, out_dir: Path, opts: ConvertOptions, manifest: Manifest, che
     """The files to convert (mirrored output paths) and how many are skipped as already done."""
     src = Path(src)
     root = src if src.is_dir() else src.parent
+    files = find_motion_files(src)
+    if not files:
+        raise FileNotFoundError(f"{src}: no motion files ({', '.join(SUPPORTED_SUFFIXES)}) in this directory")
     jobs, skipped = [], 0
-    for path in find_motion_files(src):
+    for path in files:
         rel = path.relative_to(root)
         if not opts.overwrite and manifest.is_done(str(rel), checkpoint, options, out_dir):
             skipped += 1

@@ -95,3 +95,14 @@ def test_inspect_paths_reports_errors_and_notices(tmp_path, motions_dir):
     assert "not an .npz archive" in reports[1].error and "bad_poses.npz" in reports[1].error
     assert reports[2].notice is not None and reports[2].frames is None
     assert "no motion files" in reports[3].error
+
+
+def test_find_motion_files_follows_linked_folders_once(tmp_path):
+    data = tmp_path / "data" / "CMU" / "01"
+    data.mkdir(parents=True)
+    (data / "a_poses.npz").write_bytes(b"")
+    (tmp_path / "set").mkdir()
+    (tmp_path / "set" / "CMU").symlink_to(tmp_path / "data" / "CMU", target_is_directory=True)
+    (data / "loop").symlink_to(tmp_path / "set", target_is_directory=True)  # a link back up the tree
+    names = [p.relative_to(tmp_path / "set").as_posix() for p in find_motion_files(tmp_path / "set")]
+    assert names == ["CMU/01/a_poses.npz"]

@@ -118,3 +118,10 @@ def test_missing_checkpoint_is_one_clear_error(motions_dir: Path, tmp_path: Path
     src = _tree(motions_dir, tmp_path / "src", CLIPS[:1])
     with pytest.raises(FileNotFoundError, match="nope.safetensors: checkpoint not found"):
         convert_dataset(src, tmp_path / "out", ConvertOptions(checkpoint=tmp_path / "nope.safetensors"))
+
+
+def test_a_folder_without_motions_is_one_clear_error(tmp_path: Path, checkpoint: Path) -> None:
+    (tmp_path / "src" / "empty").mkdir(parents=True)
+    (tmp_path / "src" / "notes.txt").write_text("no motions here")
+    with pytest.raises(FileNotFoundError, match="src: no motion files"):
+        convert_dataset(tmp_path / "src", tmp_path / "out", ConvertOptions(checkpoint=checkpoint, progress=False))
