@@ -41,6 +41,10 @@ def convert(
     except (ValueError, FileNotFoundError) as err:  # CheckpointError is a ValueError
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(2) from err
+    except KeyboardInterrupt:
+        typer.echo(f"\ninterrupted: the files finished so far are in {out_dir} (manifest.jsonl); "
+                   "run the same command again to convert the rest", err=True)
+        raise typer.Exit(130) from None
     for rec in summary.records:
         if rec.status != "ok":
             typer.echo(f"failed: {rec.error}", err=True)

@@ -133,9 +133,11 @@ class _Run:
     def recorder(self, job: Job) -> Callable[[Future], None]:
         """A done-callback that records a worker's Record (or the reason its worker died)."""
         def done(fut: Future) -> None:
+            if fut.cancelled():  # stopped before it began (Ctrl-C): no record, a rerun converts it
+                return
             try:
                 self.record(fut.result())
-            except Exception as exc:  # noqa: BLE001 - a dead worker fails its clip only
+            except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clip only
                 self.fail(job, f"worker process died: {ClipError.from_exception(exc).message}")
         return done
 

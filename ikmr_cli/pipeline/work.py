@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import threading
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -91,6 +92,7 @@ def _start_worker(settings: ClipSettings, kin: G1Kinematics, notice: _FirstCall 
     global _settings, _kin
     _settings, _kin = settings, kin
     torch.set_num_threads(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the converter's to handle: it stops the pool
     threading.Thread(target=_exit_with_converter, args=(multiprocessing.parent_process().pid,), daemon=True,
                      name="ikmr-watch-parent").start()
     if notice is not None:
@@ -171,11 +173,12 @@ class WorkerPool:
             self._start()
             return self._pool.submit(fn, *args)
 
-    def close(self) -> None:
-        self._pool.shutdown(wait=True)
+    def close(self, cancel: bool = False) -> None:
+        """Stop the workers once their running clips are done (``cancel``: dropping the queued ones)."""
+        self._pool.shutdown(wait=True, cancel_futures=cancel)
 
     def __enter__(self) -> WorkerPool:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(cancel=exc_type is not None)  # Ctrl-C or an error: no new clip starts

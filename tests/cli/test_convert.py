@@ -1,4 +1,4 @@
-"""``ikmr convert`` as a user runs it: exit codes, and a SIGKILL mid-run followed by a rerun."""
+"""``ikmr convert`` as a user runs it: exit codes, Ctrl-C, and a SIGKILL mid-run followed by a rerun."""
 
 from __future__ import annotations
 
@@ -74,6 +74,34 @@ def _children(pid: int) -> list[int]:
 def _alive(pid: int) -> bool:
     stat = Path(f"/proc/{pid}/stat")
     return stat.exists() and stat.read_text().rsplit(")", 1)[-1].split()[0] != "Z"
+
+
+def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(motions_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
+    """SIGINT to the process group (what a terminal's Ctrl-C sends): exit 130 with a message, every
+    record a finished file, no temporary file, no worker left; the rerun converts the rest."""
+    src, out = _src(motions_dir, tmp_path / "src"), tmp_path / "out"
+    proc = subprocess.Popen(_convert_cmd(src, out, checkpoint), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.monotonic() + 240
+    while not _records(out) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    workers = _children(proc.pid)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before Ctrl-C arrived")
+    assert proc.returncode == 130, err.decode()[-2000:]
+    assert "interrupted" in err.decode() and "Traceback" not in err.decode()
+    done = _records(out)
+    assert done and all(r["status"] == "ok" for r in done)
+    assert not [p for p in out.rglob("*") if p.name.startswith(".")]
+    deadline = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [w for w in workers if _alive(w)]
+    rerun = subprocess.run(_convert_cmd(src, out, checkpoint), capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert sorted(r["source"] for r in _records(out)) == sorted(f"S{i % 2}/{n}" for i, n in enumerate(CLIPS))
 
 
 def _outputs(out: Path) -> dict[str, dict[str, np.ndarray]]:
