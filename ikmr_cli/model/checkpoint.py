@@ -94,6 +94,18 @@ def check_card(card: dict, path: Path) -> IKMRConfig:
         raise CheckpointError(f"{where}: architecture config incomplete ({exc})") from exc
 
 
+def check_device(device: str) -> None:
+    """Raise ValueError (one line) unless ``device`` is usable here: ``cpu``, or ``cuda``/``cuda:N`` with a GPU."""
+    try:
+        dev = torch.device(device)
+    except RuntimeError as exc:
+        raise ValueError(f"unknown device {device!r} (use cpu or cuda)") from exc
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {device!r}: no CUDA GPU is available to torch {torch.__version__} here (use cpu)")
+    if dev.type not in ("cpu", "cuda"):
+        raise ValueError(f"device {device!r}: only cpu and cuda are supported")
+
+
 def load_checkpoint(path: Path | str = paths.DEFAULT_CHECKPOINT, device: str | torch.device = "cpu",
                     dtype: torch.dtype = torch.float32) -> tuple[IKMR, dict]:
     """The model (eval mode, on ``device`` in ``dtype``) and its card."""

@@ -36,7 +36,7 @@ from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.human.synth import synthesize_dataset
 from ikmr_cli.io.readers import find_motion_files, read_motion
 from ikmr_cli.model import features as ft
-from ikmr_cli.model.checkpoint import load_checkpoint
+from ikmr_cli.model.checkpoint import check_device, load_checkpoint
 from ikmr_cli.pipeline.convert import DTYPES, ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import WindowSpec, cut_windows, window_starts
@@ -156,6 +156,7 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
 
 def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
     """Every figure of ``ikmr bench`` as one dict (see the module docstring)."""
+    check_device(opts.device)
     with tempfile.TemporaryDirectory(prefix="ikmr-bench-", dir=work_dir) as tmp:
         tmp = Path(tmp)
         seconds = _synthesize(tmp / "src", opts.clips, opts.seed)

@@ -33,7 +33,7 @@ from ikmr_cli import paths
 from ikmr_cli.io.atomic import TEMP_SUFFIX
 from ikmr_cli.io.readers import SUPPORTED_SUFFIXES, NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
-from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
+from ikmr_cli.model.checkpoint import check_device, checkpoint_sha256, load_checkpoint
 from ikmr_cli.pipeline.manifest import Manifest, Record, options_hash
 from ikmr_cli.pipeline.outputs import output_paths
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
@@ -76,6 +76,8 @@ class ConvertOptions:
             raise ValueError(f"unknown dtype {self.dtype!r} (choose from {', '.join(DTYPES)})")
         if self.batch < 1 or self.workers < 1:
             raise ValueError("batch and workers must be at least 1")
+        if self.method == "ikmr":
+            check_device(self.device)
 
     def hashed(self) -> dict:
         keep = ("method", "formats", "dtype", "fps", "check", "window")

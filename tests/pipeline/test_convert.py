@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from mcap.reader import make_reader
 
 from ikmr_cli.io.native import read_native
@@ -125,3 +126,12 @@ def test_a_folder_without_motions_is_one_clear_error(tmp_path: Path, checkpoint:
     (tmp_path / "src" / "notes.txt").write_text("no motions here")
     with pytest.raises(FileNotFoundError, match="src: no motion files"):
         convert_dataset(tmp_path / "src", tmp_path / "out", ConvertOptions(checkpoint=checkpoint, progress=False))
+
+
+def test_an_unusable_device_is_refused_up_front() -> None:
+    with pytest.raises(ValueError, match="device 'tpu'|unknown device"):
+        ConvertOptions(device="tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="no CUDA GPU"):
+            ConvertOptions(device="cuda")
+    ConvertOptions(method="ik", device="cuda")  # the teacher does not use the device
