@@ -9,11 +9,11 @@ Three figures, in one run on one machine:
   in a separate process, so that the converter runs as in a fresh ``ikmr convert`` process (its workers
   are forked from it);
 - the IK baseline end to end (``convert --method ik``, one process, as optimisation retargeters are
-  run and published) on the first ``ik_clips`` whole clips of the same dataset (IK is slow: a subset
+  run and published) on ``ik_clips`` whole clips spread over the same dataset (IK is slow: a subset
   of the clips, said in the output).
 Plus peak memory (this process's peak RSS plus ``workers`` times the largest worker's: an upper
-bound, pages the forked workers share with it count twice), the seam jerk ratio of the model's output with the default overlap blend and with a
-hard cut (no blending) on the same clips, and with ``--dtype bfloat16`` the key-body displacement
+bound, pages the forked workers share with it count twice), the seam jerk ratio of the model's output
+with the default overlap blend and with a hard cut (no blending) on the same clips, and with ``--dtype bfloat16`` the key-body displacement
 against the float32 model.
 """
 
@@ -173,7 +173,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         e2e = sorted(runs, key=lambda r: r.frames_per_s)[len(runs) // 2]
         e2e_rss = peak_rss_mb(opts.workers)
         ik_solver()  # build the IK model and tasks before timing, as the model is loaded before
-        for path in files[: opts.ik_clips]:
+        for path in files[:: max(1, len(files) // opts.ik_clips)][: opts.ik_clips]:  # every kind of motion
             link = tmp / "ik_src" / path.relative_to(tmp / "src")
             link.parent.mkdir(parents=True, exist_ok=True)
             link.symlink_to(path)
@@ -190,7 +190,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         "source_minutes": seconds / 60.0,
         "ik_fps": ik.frames_per_s,
         "ik_frames": ik.frames,
-        "ik_note": f"IK on {ik.ok} of the same clips (whole), one process",
+        "ik_note": f"IK on {ik.ok} of the same clips (whole, spread over the set), one process",
         "ratio_end_to_end": e2e.frames_per_s / ik.frames_per_s if ik.frames_per_s else float("inf"),
         "ratio_model": model["model_fps"] / ik.frames_per_s if ik.frames_per_s else float("inf"),
         **seams,
