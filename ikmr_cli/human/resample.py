@@ -24,7 +24,7 @@ def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     if frames < 2:
         raise ValueError(f"{motion.source}: cannot resample a clip of {frames} frame(s)")
     src = _source_times(frames, motion.fps, fps)
-    picked = exact_frames(frames, motion.fps, fps)
+    picked = _on_source_frames(src)
     if picked is not None:
         return dataclasses.replace(motion, fps=float(fps), root_pos=motion.root_pos[picked],
                                    quats=motion.quats[picked])
@@ -42,7 +42,10 @@ def exact_frames(frames: int, source_fps: float, fps: float) -> np.ndarray | Non
     """Indices of the source frames that are the frames at ``fps``, when every new frame falls on one
     (a whole ratio such as 120 -> 30 fps); None when resampling must interpolate. Readers use it to
     drop frames before converting rotations."""
-    src = _source_times(frames, source_fps, fps)
+    return _on_source_frames(_source_times(frames, source_fps, fps))
+
+
+def _on_source_frames(src: np.ndarray) -> np.ndarray | None:
     picked = np.rint(src).astype(int)
     return picked if np.abs(src - picked).max() < EXACT else None
 

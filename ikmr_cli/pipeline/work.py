@@ -3,7 +3,7 @@
 Two jobs per clip: ``prepare`` (read, resample to the model rate, human features) before the model,
 and ``finish_windows`` (stitch, decode, limits, ground, body poses, checks, every format) after it.
 Both are many small numpy/torch calls whose Python glue holds the GIL, so threads kept only ~1.35 of
-2 cores busy; worker processes keep them all busy. Workers are forked from the converter (a spawned
+2 cores busy; worker processes keep ~1.75 busy. Workers are forked from the converter (a spawned
 process would re-import torch, mujoco and scipy, ~2.5 s each), each with one torch thread, and get the
 run's fixed settings once, when they start. Results travel back as small records; the main process
 alone writes the manifest.
