@@ -39,6 +39,11 @@ def _get(path: Path, npz: np.lib.npyio.NpzFile, key: str) -> np.ndarray:
 
 def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
     """A finite float64 array of ``shape`` (None: any size) stored under ``key``."""
+    return _finite(path, key, _array(path, npz, key, shape))
+
+
+def _array(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
+    """The numeric array of ``shape`` stored under ``key``, as stored."""
     if key not in npz.files:
         raise MotionReadError(f"{path}: missing key '{key}'")
     arr = _get(path, npz, key)
@@ -47,6 +52,10 @@ def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int |
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)):
         want = "(" + ", ".join("T" if s is None else str(s) for s in shape) + ")"
         raise MotionReadError(f"{path}: '{key}' has shape {arr.shape}, expected {want}")
+    return arr
+
+
+def _finite(path: Path, key: str, arr: np.ndarray) -> np.ndarray:
     arr = arr.astype(np.float64, copy=False)
     if not np.isfinite(arr).all():
         raise MotionReadError(f"{path}: '{key}' holds NaN/Inf values")
@@ -61,11 +70,12 @@ def _body_pose(path: Path, npz: np.lib.npyio.NpzFile) -> tuple[np.ndarray, str]:
         return np.concatenate([root, body], axis=1), "amass-smplx"
     if "poses" not in npz.files:
         raise MotionReadError(f"{path}: missing key 'poses' (or 'pose_body' + 'root_orient')")
-    poses = _numeric(path, npz, "poses", (None, None))
+    poses = _array(path, npz, "poses", (None, None))
     if poses.shape[1] not in POSE_LAYOUTS:
         raise MotionReadError(f"{path}: 'poses' has shape {poses.shape}, expected (T, 156) SMPL-H, "
                               "(T, 165) SMPL-X or (T, 72) SMPL")
-    return poses[:, :_BODY], POSE_LAYOUTS[poses.shape[1]]
+    # Only the body joints are used, so only they are checked (hands, jaw and eyes may hold anything).
+    return _finite(path, "poses", poses[:, :_BODY]), POSE_LAYOUTS[poses.shape[1]]
 
 
 def _fps(path: Path, npz: np.lib.npyio.NpzFile) -> float:

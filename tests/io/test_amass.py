@@ -190,3 +190,13 @@ def test_reading_at_a_rate_equals_resampling(tmp_path, walk, fps, capture):
     assert at.fps == fps and at.num_frames == want.num_frames
     np.testing.assert_allclose(at.root_pos, want.root_pos, atol=1e-12)
     np.testing.assert_allclose(np.abs(np.sum(at.quats * want.quats, axis=-1)), 1.0, atol=1e-9)
+
+
+def test_hand_poses_are_not_read(tmp_path, walk):
+    """NaN in the hand columns of SMPL-H poses (ignored joints) does not stop the clip."""
+    poses = walk["poses"].copy()
+    poses[:, 100] = np.nan
+    path = tmp_path / "hands_poses.npz"
+    np.savez(path, **(walk | {"poses": poses}))
+    motion = read_amass(path)
+    assert np.isfinite(motion.quats).all() and motion.num_frames == len(poses)
