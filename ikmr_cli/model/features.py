@@ -110,13 +110,13 @@ def _rates(x: np.ndarray, fps: float) -> np.ndarray:
 def _root_features(root_pos: np.ndarray, root_rot: np.ndarray, forward_axis: int, fps: float):
     """(height (T,), pitch/roll rotation in the heading frame (T,3,3), heading velocity (T,3), yaw rate (T,))."""
     yaw = heading_yaw(root_rot, forward_axis)
-    heading_inv = yaw_matrix(-yaw)
+    heading_inv = _yaw_matrix(-yaw)
     tilt = heading_inv @ root_rot
     vel = (heading_inv @ _rates(root_pos, fps)[..., None])[..., 0]
     return root_pos[:, 2], tilt, vel, _rates(yaw, fps)
 
 
-def yaw_matrix(yaw: np.ndarray) -> np.ndarray:
+def _yaw_matrix(yaw: np.ndarray) -> np.ndarray:
     """Rotations (T,3,3) about the world z axis by ``yaw`` (T,) rad (matrices: composing them with
     other matrices is one batched product, no quaternion round trip)."""
     return Rotation.from_euler("z", np.asarray(yaw)[:, None]).as_matrix()
@@ -221,10 +221,10 @@ def decode_robot(yb: np.ndarray, human: HumanRoot, spec: g1.G1Spec, fps: float =
     src_yaw = heading_yaw(src_rot, HUMAN_FORWARD_AXIS)
     yaw = _anchor(yb[:, R_YAW_RATE] / fps, src_yaw, fps)
     root_pos = np.empty_like(src_pos)
-    root_pos[:, :2] = _anchor((yaw_matrix(yaw) @ yb[:, R_VEL, None])[:, :2, 0] / fps, src_pos[:, :2], fps)
+    root_pos[:, :2] = _anchor((_yaw_matrix(yaw) @ yb[:, R_VEL, None])[:, :2, 0] / fps, src_pos[:, :2], fps)
     root_pos[:, 2] = yb[:, R_HEIGHT]
     tilt = _from_rot6d(yb[:, R_ROT])  # the network's heading-frame orientation: any residual yaw is dropped
-    root_rot = yaw_matrix(yaw - heading_yaw(tilt, ROBOT_FORWARD_AXIS)) @ tilt
+    root_rot = _yaw_matrix(yaw - heading_yaw(tilt, ROBOT_FORWARD_AXIS)) @ tilt
     dof = np.clip(spec.lower + 0.5 * (yb[:, R_DOF] + 1.0) * (spec.upper - spec.lower), spec.lower, spec.upper)
     quat = Rotation.from_matrix(root_rot).as_quat(scalar_first=True)
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)

@@ -144,7 +144,8 @@ class IKMR(nn.Module):
         """Raw human features (B, T, Ca) and offsets (B, 22, 3) -> raw robot features (B, T, Cb); on a
         CPU in passes of ``CPU_CHUNK`` windows (every window is independent, the result is the same)."""
         if xa.device.type == "cpu" and xa.shape[0] > CPU_CHUNK:
-            return torch.cat([self._transfer(a, s) for a, s in zip(xa.split(CPU_CHUNK), sa.split(CPU_CHUNK), strict=True)])
+            parts = zip(xa.split(CPU_CHUNK), sa.split(CPU_CHUNK), strict=True)
+            return torch.cat([self._transfer(a, s) for a, s in parts])
         return self._transfer(xa, sa)
 
     def _transfer(self, xa: torch.Tensor, sa: torch.Tensor) -> torch.Tensor:

@@ -13,8 +13,8 @@ Three figures, in one run on one machine:
   of the clips, said in the output).
 Plus peak memory (this process's peak RSS plus ``workers`` times the largest worker's: an upper
 bound, pages the forked workers share with it count twice), the seam jerk ratio of the model's output
-with the default overlap blend and with a hard cut (no blending) on the same clips, and with ``--dtype bfloat16`` the key-body displacement
-against the float32 model.
+with the default overlap blend and with a hard cut (no blending) on the same clips, and with
+``--dtype bfloat16`` the key-body displacement against the float32 model.
 """
 
 from __future__ import annotations

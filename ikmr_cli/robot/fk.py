@@ -15,15 +15,16 @@ hinge's local rotation ``off ⊗ (cos θ/2, sin θ/2·axis)`` is linear in q, an
 offset ``q ⊗ (0, v) ⊗ q̄`` is quadratic in q, so both are small constant matrices (built once from
 ``pytorch_kinematics.transforms``) applied to q's components (or their pairwise products). State is
 kept component-major ((4, N) per body), and the bodies at one depth of the tree are composed in one
-batched product, so that every operation is a batched GEMM or a contiguous element-wise op (11
-levels instead of 29 bodies for the G1); the result is differentiable (the decoder's FK loss needs gradients). Measured on the
-2 shared CPU cores, batch 65536, float32, all 30 bodies: ~0.7M frames/s (2 threads, light load), against
+batched product, so that every operation is a batched GEMM or a contiguous element-wise op (10
+levels instead of 29 bodies for the G1); the result is differentiable (the decoder's FK loss needs
+gradients). Measured on the 2 shared CPU cores, batch 65536, float32, all 30 bodies: ~0.7M frames/s (2 threads, light load), against
 ~0.1M frames/s for the same chain written with ``quaternion_raw_multiply``/``quaternion_to_matrix``
 per body on (N, 4) arrays.
 """
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -75,13 +76,14 @@ class G1Kinematics:
         depth = [0]
         for p in parents:
             depth.append(depth[p] + 1)  # parents are body indices (0: the pelvis)
-        levels = [np.flatnonzero(np.array(depth[1:]) == d) for d in range(1, max(depth) + 1)]
-        row = np.zeros(len(depth), dtype=int)  # a body's row within its level's stacked state
+        depth, parent = np.array(depth[1:]), np.array(parents)
+        levels = [np.flatnonzero(depth == d) for d in range(1, depth.max() + 1)]  # joint indices per level
+        row = np.zeros(len(parents) + 1, dtype=int)  # each body's row in its level's stacked state
         for members in levels:
             row[members + 1] = np.arange(len(members))
-        self._levels = [(torch.as_tensor(m, device=self.device), torch.as_tensor(row[np.array(parents)[m]],
-                         device=self.device)) for m in levels]
-        self._order = torch.as_tensor(np.argsort(np.concatenate([[0], *[m + 1 for m in levels]])), device=self.device)
+        as_tensor = partial(torch.as_tensor, device=self.device)
+        self._levels = [(as_tensor(m), as_tensor(row[parent[m]])) for m in levels]
+        self._order = as_tensor(np.argsort(np.concatenate([[0], *[m + 1 for m in levels]])))  # back to body order
         self._dof = torch.tensor(dofs, device=self.device)
         f64 = torch.float64
         off_quat = torch.tensor(model.body_quat[2:], dtype=f64)
