@@ -17,7 +17,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
@@ -37,7 +37,7 @@ from ikmr_cli.model.checkpoint import check_device, checkpoint_sha256, load_chec
 from ikmr_cli.pipeline.manifest import Manifest, Record, options_hash
 from ikmr_cli.pipeline.outputs import output_paths
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
-from ikmr_cli.pipeline.work import ClipSettings, Job, WorkerPool, finish_windows, prepare, write_clip
+from ikmr_cli.pipeline.work import ClipSettings, Job, WorkerPool, finish_windows, prepare, write_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.teacher import retarget_direct, retarget_ik
@@ -48,6 +48,9 @@ METHODS = ("ikmr", "ik", "direct")
 # of this size already run near the model's per-window speed on a CPU).
 EARLY_WINDOWS = 64
 READ_AHEAD = 4  # files being read per worker process, ahead of the model
+# Frames of finished clips a worker takes per call: their FK and velocities run as one pass (per-call
+# overhead dominates those at a few hundred frames per clip).
+FINISH_FRAMES = 2048
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 
@@ -132,15 +135,19 @@ class _Run:
     def fail(self, job: Job, error: str) -> None:
         self.record(self.settings.failed(job, error))
 
-    def recorder(self, job: Job) -> Callable[[Future], None]:
-        """A done-callback that records a worker's Record (or the reason its worker died)."""
+    def recorder(self, jobs: list[Job]) -> Callable[[Future], None]:
+        """A done-callback that records a worker's Records (or the reason its worker died)."""
         def done(fut: Future) -> None:
             if fut.cancelled():  # stopped before it began (Ctrl-C): no record, a rerun converts it
                 return
             try:
-                self.record(fut.result())
-            except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clip only
-                self.fail(job, f"worker process died: {ClipError.from_exception(exc).message}")
+                records = fut.result()
+            except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clips only
+                for job in jobs:
+                    self.fail(job, f"worker process died: {ClipError.from_exception(exc).message}")
+                return
+            for rec in records:
+                self.record(rec)
         return done
 
 
@@ -220,9 +227,9 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
                     return
 
         def run_batch(batch: Batch) -> None:
-            """Model thread: one batch through the model; each clip it completes goes to a worker."""
+            """Model thread: one batch through the model; the clips it completes go to the workers in groups."""
             yb = _transfer(model, batch, opts.device, DTYPES[opts.dtype])
-            start = 0
+            start, done = 0, []
             for key, group in groupby(batch.keys):  # a clip's windows are contiguous in a batch
                 sel = slice(start, start + len(list(group)))
                 start = sel.stop
@@ -230,10 +237,11 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
                 clip.windows[batch.index[sel]] = yb[sel]
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
-                    del clips[key]
-                    fut = pool.submit(finish_windows, clip.job, clip.root, clip.windows, spec)
-                    fut.add_done_callback(run.recorder(clip.job))
-                    backlog.push(fut)
+                    done.append(clips.pop(key))
+            for group in _groups(done, FINISH_FRAMES):
+                fut = pool.submit(finish_windows, [(c.job, c.root, c.windows) for c in group], spec)
+                fut.add_done_callback(run.recorder([c.job for c in group]))
+                backlog.push(fut)
 
         def infer(batch: Batch) -> None:
             """Queue a batch for the model thread without waiting for it (bounded: two in flight)."""
@@ -270,6 +278,19 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
         backlog.drain()
 
 
+def _groups(done: list[_Clip], frames: int) -> Iterator[list[_Clip]]:
+    """Finished clips in groups of at least ``frames`` frames (the last group may have fewer)."""
+    group, n = [], 0
+    for clip in done:
+        group.append(clip)
+        n += clip.root.num_frames
+        if n >= frames:
+            yield group
+            group, n = [], 0
+    if group:
+        yield group
+
+
 @torch.inference_mode()
 def _transfer(model: torch.nn.Module, batch: Batch, device: str, dtype: torch.dtype) -> np.ndarray:
     xa = torch.from_numpy(batch.xa).to(device=device, dtype=dtype, non_blocking=True)
@@ -291,7 +312,7 @@ def _run_teacher(run: _Run, jobs: list[Job]) -> None:
         if isinstance(result, ClipError):
             run.fail(job, result.message)
         else:
-            run.record(write_clip(job, result, run.settings, run.kin))
+            run.record(write_clips([(job, result)], run.settings, run.kin)[0])
 
 
 def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOptions(),

@@ -1,7 +1,8 @@
 """Per-clip work of ``ikmr convert`` and the worker processes that run it.
 
 Two jobs per clip: ``prepare`` (read, resample to the model rate, human features) before the model,
-and ``finish_windows`` (stitch, decode, limits, ground, body poses, checks, every format) after it.
+and ``finish_windows`` (stitch, decode, limits, ground, body poses, checks, every format) after it, which
+takes a few clips per call (their FK and velocities run as one pass).
 Both are many small numpy/torch calls whose Python glue holds the GIL, so threads kept only ~1.35 of
 2 cores busy; worker processes keep ~1.75 busy. Workers are forked from the converter (a spawned
 process would re-import torch, mujoco and scipy, ~2.5 s each), each with one torch thread, and get the
@@ -16,6 +17,7 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -35,7 +37,7 @@ from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.robot.post import check_motion, clamp_to_limits, ground_aligned_arrays
 from ikmr_cli.teacher.parallel import ClipError
 
 
@@ -66,10 +68,36 @@ class ClipSettings:
                       error=error if str(job.path) in error else f"{job.path}: {error}")
 
 
-def write_clip(job: Job, robot: RobotMotion, settings: ClipSettings, kin: G1Kinematics) -> Record:
-    """Post-process one retargeted clip (limits, ground, body poses, checks) and write every format."""
+def write_clips(clips: Sequence[tuple[Job, RobotMotion | ClipError]], settings: ClipSettings,
+                kin: G1Kinematics) -> list[Record]:
+    """Post-process retargeted clips (limits, then ground and body poses from one FK pass over all of
+    them, checks) and write each in every format; a record per clip, in order. A clip that failed
+    before (a ``ClipError``) or fails here is reported by name; the others are still written."""
+    clips = [(job, _within_limits(robot, kin)) for job, robot in clips]
     try:
-        robot, arrays = ground_aligned_arrays(clamp_to_limits(robot, kin.spec), kin)
+        posted = iter(ground_aligned_arrays([r for _, r in clips if isinstance(r, RobotMotion)], kin))
+    except Exception as exc:  # noqa: BLE001 - not the data (every clip was checked): all are reported
+        error = ClipError.from_exception(exc)
+        clips = [(job, error) for job, _ in clips]
+    return [settings.failed(job, robot.message) if isinstance(robot, ClipError)
+            else _write(job, *next(posted), settings, kin) for job, robot in clips]
+
+
+def _within_limits(robot: RobotMotion | ClipError, kin: G1Kinematics) -> RobotMotion | ClipError:
+    """The clip clamped to the joint limits and checked (shapes, finite values), or why it cannot be."""
+    if isinstance(robot, ClipError):
+        return robot
+    try:
+        robot = clamp_to_limits(robot, kin.spec)
+        check_motion(robot)
+    except Exception as exc:  # noqa: BLE001
+        return ClipError.from_exception(exc)
+    return robot
+
+
+def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray], settings: ClipSettings,
+           kin: G1Kinematics) -> Record:
+    try:
         checks = check_trajectory(robot).to_dict() if settings.check else None
         prov = {"source": str(job.path), "ikmr_version": __version__, "checkpoint_sha256": settings.checkpoint}
         writer = ClipWriter(robot, kin, prov, export_fps=settings.export_fps, native=arrays)
@@ -134,13 +162,19 @@ def prepare(path: Path) -> Prepared:
         return ClipError.from_exception(exc)
 
 
-def finish_windows(job: Job, root: ft.HumanRoot, windows: np.ndarray, spec: WindowSpec) -> Record:
-    """Worker: stitch a clip's output windows, decode them to a RobotMotion, post-process and write."""
-    try:
-        robot = ft.decode_robot(stitch(windows, root.num_frames, spec), root, _kin.spec, _settings.fps)
-    except Exception as exc:  # noqa: BLE001
-        return _settings.failed(job, ClipError.from_exception(exc).message)
-    return write_clip(job, robot, _settings, _kin)
+Finished = tuple[Job, ft.HumanRoot, np.ndarray]  # a clip, its root track, its output windows
+
+
+def finish_windows(clips: Sequence[Finished], spec: WindowSpec) -> list[Record]:
+    """Worker: stitch each clip's output windows, decode them to a RobotMotion, post-process and write
+    (a few clips per call: see ``write_clips``); a record per clip, in order."""
+    decoded = []
+    for job, root, windows in clips:
+        try:
+            decoded.append((job, ft.decode_robot(stitch(windows, root.num_frames, spec), root, _kin.spec, _settings.fps)))
+        except Exception as exc:  # noqa: BLE001
+            decoded.append((job, ClipError.from_exception(exc)))
+    return write_clips(decoded, _settings, _kin)
 
 
 class WorkerPool:

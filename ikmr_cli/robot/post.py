@@ -3,11 +3,14 @@
 Velocities are central differences (one-sided at the two ends), in 1/s; angular velocities are world
 frame, from the relative rotation between neighbouring frames (exact for a constant angular velocity).
 Forward kinematics runs once per clip: ``ground_aligned_arrays`` takes the ground offset from the same
-FK pass as the body poses (a vertical shift of the root shifts every body by the same amount).
+FK pass as the body poses (a vertical shift of the root shifts every body by the same amount), and runs
+that pass once over the frames of several clips (the converter finishes a few clips per call: at a few
+hundred frames per clip, FK and velocities cost more in per-call overhead than in arithmetic).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 from functools import lru_cache
 
@@ -68,14 +71,30 @@ def ground_align(motion: RobotMotion, kin: G1Kinematics) -> RobotMotion:
     return _lower(motion, float(sole_heights(motion, kin).min()))
 
 
-def ground_aligned_arrays(motion: RobotMotion, kin: G1Kinematics) -> tuple[RobotMotion, dict[str, np.ndarray]]:
-    """``ground_align`` and ``trajectory_arrays`` of the aligned clip from one FK pass."""
-    pos, quat = _fk(motion, kin)
+def ground_aligned_arrays(
+    motions: Sequence[RobotMotion], kin: G1Kinematics
+) -> list[tuple[RobotMotion, dict[str, np.ndarray]]]:
+    """``ground_align`` and ``trajectory_arrays`` of each clip (all at one rate), from one FK pass over
+    the frames of all of them; each clip is aligned on its own lowest sole point."""
+    if not motions:
+        return []
+    for motion in motions:
+        check_motion(motion)
+    fps = motions[0].fps
+    if any(m.fps != fps for m in motions):
+        raise ValueError(f"clips aligned together must share one rate, got {sorted({m.fps for m in motions})}")
+    lengths = np.array([m.num_frames for m in motions])
+    cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
     with torch.no_grad():
-        dz = float(_lowest_sole(pos, quat, kin).min())
-        pos[..., 2] -= dz
-    aligned = _lower(motion, dz)
-    return aligned, _native_arrays(aligned, kin, kin.spec, pos, quat)
+        pos, quat = kin.forward(*(kin.tensor(cat[k]) for k in ("root_pos", "root_quat", "dof_pos")))
+        dz = np.minimum.reduceat(_lowest_sole(pos, quat, kin).cpu().double().numpy(), np.cumsum(lengths) - lengths)
+        pos[..., 2] -= torch.from_numpy(np.repeat(dz, lengths)[:, None]).to(pos)
+    aligned = [_lower(m, float(d)) for m, d in zip(motions, dz, strict=True)]
+    whole = RobotMotion(fps, np.concatenate([m.root_pos for m in aligned]), cat["root_quat"], cat["dof_pos"])
+    arrays = _native_arrays(whole, kin, kin.spec, pos, quat, lengths)
+    bounds = np.cumsum(lengths)[:-1]
+    per_frame = {k: np.split(v, bounds) for k, v in arrays.items() if v.ndim and k not in _NAMES}
+    return [(m, arrays | {k: v[i] for k, v in per_frame.items()}) for i, m in enumerate(aligned)]
 
 
 def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
@@ -83,9 +102,10 @@ def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
     return replace(motion, dof_pos=np.clip(motion.dof_pos, spec.lower, spec.upper))
 
 
-def linear_velocity(x: np.ndarray, fps: float) -> np.ndarray:
-    """Time derivative (T,…) of samples x (T,…) at ``fps``: central inside, one-sided at the ends."""
-    nxt, prv, span = _neighbours(len(x), fps)
+def linear_velocity(x: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
+    """Time derivative (T,…) of samples x (T,…) at ``fps``: central inside, one-sided at the ends
+    (``lengths``: x holds these clips one after another; no difference crosses from one to the next)."""
+    nxt, prv, span = _neighbours(lengths if lengths is not None else [len(x)], fps)
     return (x[nxt] - x[prv]) / span.reshape((-1,) + (1,) * (x.ndim - 1))
 
 
@@ -96,10 +116,10 @@ def angular_velocity(quat: np.ndarray, fps: float) -> np.ndarray:
         return _angular_velocity(torch.from_numpy(np.asarray(quat, dtype=np.float64)), fps).numpy()
 
 
-def _angular_velocity(quat: torch.Tensor, fps: float) -> torch.Tensor:
+def _angular_velocity(quat: torch.Tensor, fps: float, lengths: Sequence[int] | None = None) -> torch.Tensor:
     """``angular_velocity`` on a tensor, in its dtype (the relative rotation is standardised to w >= 0,
-    so the rotation vector is the short way round)."""
-    nxt, prv, span = (torch.from_numpy(a) for a in _neighbours(len(quat), fps))
+    so the rotation vector is the short way round); ``lengths`` as in ``linear_velocity``."""
+    nxt, prv, span = (torch.from_numpy(a) for a in _neighbours(lengths if lengths is not None else [len(quat)], fps))
     unit = quat / torch.linalg.vector_norm(quat, dim=-1, keepdim=True)
     rel = tf.quaternion_multiply(unit[nxt], tf.quaternion_invert(unit[prv]))
     return tf.quaternion_to_axis_angle(rel) / span.to(quat).reshape((-1,) + (1,) * (quat.ndim - 1))
@@ -110,21 +130,26 @@ def trajectory_arrays(
 ) -> dict[str, np.ndarray]:
     """Every array of the native trajectory NPZ (DESIGN.md), plus body_lin_vel_w / body_ang_vel_w:
     float32 trajectories, float64 ``fps``, unicode name arrays."""
-    return _native_arrays(motion, kin, spec if spec is not None else kin.spec, *_fk(motion, kin))
+    pos, quat = _fk(motion, kin)
+    return _native_arrays(motion, kin, spec if spec is not None else kin.spec, pos, quat, [motion.num_frames])
+
+
+_NAMES = ("joint_names", "body_names")
 
 
 def _native_arrays(
-    motion: RobotMotion, kin: G1Kinematics, spec: G1Spec, pos: torch.Tensor, quat: torch.Tensor
+    motion: RobotMotion, kin: G1Kinematics, spec: G1Spec, pos: torch.Tensor, quat: torch.Tensor,
+    lengths: Sequence[int],
 ) -> dict[str, np.ndarray]:
-    """``trajectory_arrays`` from the clip's FK output (body velocities in the FK dtype; the root's are
-    the pelvis body's, the first body)."""
+    """``trajectory_arrays`` from FK output, of clips of ``lengths`` frames one after another in
+    ``motion`` (body velocities in the FK dtype; the root's are the pelvis body's, the first body)."""
     with torch.no_grad():
-        body_ang_vel = _angular_velocity(quat, motion.fps).cpu().numpy()
+        body_ang_vel = _angular_velocity(quat, motion.fps, lengths).cpu().numpy()
     body_pos, body_quat = pos.cpu().numpy(), quat.cpu().numpy()
-    body_lin_vel = linear_velocity(body_pos, motion.fps)
+    body_lin_vel = linear_velocity(body_pos, motion.fps, lengths)
     arrays = {
         "dof_pos": motion.dof_pos,
-        "dof_vel": linear_velocity(motion.dof_pos, motion.fps),
+        "dof_vel": linear_velocity(motion.dof_pos, motion.fps, lengths),
         "root_pos": motion.root_pos,
         "root_quat": motion.root_quat,
         "root_lin_vel": body_lin_vel[:, 0],
@@ -158,10 +183,13 @@ def check_motion(motion: RobotMotion) -> None:
         raise ValueError(f"{motion.source or 'motion'}: fps {motion.fps} is not positive")
 
 
-def _neighbours(t: int, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Indices after/before each frame and the time between them (central, one-sided at the ends;
-    a single frame gets zero velocity)."""
-    idx = np.arange(t)
-    nxt, prv = np.minimum(idx + 1, t - 1), np.maximum(idx - 1, 0)
+def _neighbours(lengths: Sequence[int], fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices after/before each frame of clips of ``lengths`` frames laid end to end, and the time
+    between them (central, one-sided at each clip's ends; a single frame gets zero velocity)."""
+    lengths = np.asarray(lengths)
+    first = np.repeat(np.cumsum(lengths) - lengths, lengths)
+    last = first + np.repeat(lengths - 1, lengths)
+    idx = np.arange(len(first))
+    nxt, prv = np.minimum(idx + 1, last), np.maximum(idx - 1, first)
     span = np.maximum(nxt - prv, 1) / fps
     return nxt, prv, span

@@ -46,6 +46,43 @@ def test_prepare_reports_instead_of_raising(tmp_path: Path, monkeypatch: pytest.
     assert isinstance(work.prepare(shape), NotAMotion)
 
 
+def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions_dir: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """One call finishes several clips (one FK pass): a clip that cannot be decoded or holds NaN fails by
+    name, the others are written exactly as when each is finished on its own."""
+    from ikmr_cli.pipeline.outputs import output_paths
+    from ikmr_cli.pipeline.windows import WindowSpec, num_windows
+
+    monkeypatch.setattr(work, "_settings", _settings(tmp_path / "together"))
+    monkeypatch.setattr(work, "_kin", G1Kinematics())
+    spec, rng = WindowSpec(64, 16), np.random.default_rng(0)
+    clips = []
+    for name in ("cmu_09_06_poses.npz", "cmu_02_01_walk_poses.npz", "cmu_01_01_poses.npz", "cmu_02_02_poses.npz"):
+        root, _ = work.prepare(motions_dir / "amass_like" / name)
+        windows = rng.uniform(-0.2, 0.2, (num_windows(root.num_frames, spec), spec.length, ft.ROBOT_DIM))
+        rel = Path(f"{len(clips)}_{name}")
+        clips.append((work.Job(motions_dir / "amass_like" / name, rel, output_paths(rel, ("npz",))), root,
+                      windows.astype(np.float32)))
+    clips[1][2][0, 5, 3] = np.nan  # a NaN joint: rejected after the decode
+    clips[2] = (clips[2][0], clips[2][1], clips[2][2][:-1])  # a window short: the decode refuses it
+    records = work.finish_windows(clips, spec)
+    assert [r.status for r in records] == ["ok", "failed", "failed", "ok"]
+    assert "NaN" in records[1].error and str(clips[1][0].path) in records[1].error
+    assert str(clips[2][0].path) in records[2].error
+    monkeypatch.setattr(work, "_settings", _settings(tmp_path / "alone"))
+    for i in (0, 3):
+        assert [r.status for r in work.finish_windows([clips[i]], spec)] == ["ok"]
+        rel = clips[i][0].outputs["npz"]
+        together, alone = np.load(tmp_path / "together" / rel), np.load(tmp_path / "alone" / rel)
+        assert set(together) == set(alone)
+        for key in together:
+            if together[key].dtype.kind == "f":
+                np.testing.assert_allclose(together[key], alone[key], atol=1e-6, err_msg=key)
+            else:
+                np.testing.assert_array_equal(together[key], alone[key])
+    assert not any((tmp_path / "together").glob("[12]_*"))
+
+
 def test_the_skeleton_notice_is_said_once_per_run(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
     """Clips with body shapes and no --body-model: one notice, though two workers read them."""
     from ikmr_cli.human import skeleton

@@ -95,18 +95,32 @@ def test_ground_align_of_the_zero_pose_keeps_the_standing_height(kin: G1Kinemati
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 def test_one_fk_pass_matches_aligning_then_computing_the_arrays(dtype: torch.dtype) -> None:
-    """The converter's single FK pass: ground alignment and arrays equal the two-pass result."""
+    """The converter's single FK pass over several clips: each clip's ground alignment and arrays equal
+    the two-pass result on that clip alone (no velocity crosses from one clip into the next)."""
     kin = G1Kinematics(dtype=dtype)
-    motion = _swaying_clip(t=40)
-    aligned, arrays = ground_aligned_arrays(motion, kin)
-    want_motion = ground_align(motion, kin)
-    want = trajectory_arrays(want_motion, kin)
-    np.testing.assert_allclose(aligned.root_pos, want_motion.root_pos, atol=1e-12 if dtype == torch.float64 else 1e-6)
-    assert set(arrays) == set(want)
-    atol = 1e-9 if dtype == torch.float64 else 2e-5
-    for key in set(want) - {"joint_names", "body_names"}:
-        np.testing.assert_allclose(arrays[key], want[key], atol=atol, err_msg=key)
-    assert sole_heights(aligned, kin).min() == pytest.approx(0.0, abs=atol)
+    sway = _swaying_clip(t=60)
+    clips = [_swaying_clip(t=40), RobotMotion(30.0, sway.root_pos[:1] + 0.3, sway.root_quat[:1], sway.dof_pos[:1]),
+             RobotMotion(30.0, sway.root_pos[20:] - [0.0, 0.0, 0.2], sway.root_quat[20:], sway.dof_pos[20:] * 0.5)]
+    done = ground_aligned_arrays(clips, kin)
+    assert len(done) == len(clips)
+    for motion, (aligned, arrays) in zip(clips, done, strict=True):
+        want_motion = ground_align(motion, kin)
+        want = trajectory_arrays(want_motion, kin)
+        tol = 1e-12 if dtype == torch.float64 else 1e-6
+        np.testing.assert_allclose(aligned.root_pos, want_motion.root_pos, atol=tol)
+        assert set(arrays) == set(want)
+        atol = 1e-9 if dtype == torch.float64 else 2e-5
+        for key in set(want) - {"joint_names", "body_names"}:
+            assert arrays[key].shape == want[key].shape, key
+            np.testing.assert_allclose(arrays[key], want[key], atol=atol, err_msg=key)
+        assert sole_heights(aligned, kin).min() == pytest.approx(0.0, abs=atol)
+    assert not done[1][1]["dof_vel"].any()  # a one-frame clip has no velocity
+    assert ground_aligned_arrays([], kin) == []
+
+
+def test_clips_aligned_together_share_a_rate(kin: G1Kinematics) -> None:
+    with pytest.raises(ValueError, match="share one rate"):
+        ground_aligned_arrays([_swaying_clip(t=10), _swaying_clip(t=10, fps=50.0)], kin)
 
 
 def test_clamp_to_limits() -> None:
