@@ -37,19 +37,20 @@ def _get(path: Path, npz: np.lib.npyio.NpzFile, key: str) -> np.ndarray:
         raise MotionReadError(f"{path}: cannot read '{key}': {err}") from err
 
 
-def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
-    """A finite float64 array of ``shape`` (None: any size) stored under ``key``."""
+def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
+    """A finite float64 array of ``shape`` (a None entry: any size; None: any shape) stored under ``key``."""
     return _finite(path, key, _array(path, npz, key, shape))
 
 
-def _array(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
-    """The numeric array of ``shape`` stored under ``key``, as stored."""
+def _array(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
+    """The numeric array of ``shape`` (as in ``_numeric``) stored under ``key``, as stored."""
     if key not in npz.files:
         raise MotionReadError(f"{path}: missing key '{key}'")
     arr = _get(path, npz, key)
     if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise MotionReadError(f"{path}: '{key}' must be numeric, got dtype {arr.dtype}")
-    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)):
+    if shape is not None and (arr.ndim != len(shape) or
+                              any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True))):
         want = "(" + ", ".join("T" if s is None else str(s) for s in shape) + ")"
         raise MotionReadError(f"{path}: '{key}' has shape {arr.shape}, expected {want}")
     return arr
@@ -82,7 +83,7 @@ def _fps(path: Path, npz: np.lib.npyio.NpzFile) -> float:
     key = next((k for k in FPS_KEYS if k in npz.files), None)
     if key is None:
         raise MotionReadError(f"{path}: missing key 'mocap_framerate' (or {', '.join(FPS_KEYS[1:])})")
-    fps = _numeric(path, npz, key, (None,) * _get(path, npz, key).ndim)
+    fps = _numeric(path, npz, key, None)
     if fps.size != 1:
         raise MotionReadError(f"{path}: '{key}' must be one number, got shape {fps.shape}")
     fps = float(fps.item())
@@ -95,7 +96,7 @@ def _betas(path: Path, npz: np.lib.npyio.NpzFile) -> np.ndarray:
     """Shape coefficients (N,), also accepted as (1, N); zeros (the mean shape) when absent."""
     if "betas" not in npz.files:
         return np.zeros(16)
-    betas = _numeric(path, npz, "betas", (None,) * _get(path, npz, "betas").ndim)
+    betas = _numeric(path, npz, "betas", None)
     if betas.ndim not in (1, 2) or betas.ndim == 2 and betas.shape[0] != 1:
         raise MotionReadError(f"{path}: 'betas' has shape {betas.shape}, expected (N,) or (1, N)")
     return betas.reshape(-1)

@@ -37,21 +37,22 @@ def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.n
 
 
 def _lowest_sole(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> torch.Tensor:
-    """Height (T,) of the lowest point of either foot's collision capsules, from FK output."""
-    bodies, local, radius = _sole_points(kin)
-    pts = kin.points(pos, quat, bodies, torch.from_numpy(local).to(pos))
-    return (pts[..., 2] - torch.from_numpy(radius).to(pos)).amin(dim=-1)
+    """Height (T,) of the lowest point of either foot's collision capsules, from FK output. Only the
+    points' heights are formed: the third row of each foot's rotation matrix times the point."""
+    feet, foot_of, local, radius = (torch.from_numpy(a).to(pos.device) for a in _sole_points(kin))
+    row = tf.quaternion_to_matrix(quat[:, feet])[:, foot_of, 2]  # (T, K, 3)
+    return (pos[:, feet[foot_of], 2] + (row * local.to(pos)).sum(-1) - radius.to(pos)).amin(dim=-1)
 
 
 @lru_cache(maxsize=8)
-def _sole_points(kin: G1Kinematics) -> tuple[list[int], np.ndarray, np.ndarray]:
-    """Body, local position and radius of every capsule end point of both soles (once per model)."""
-    bodies, local, radius = [], [], []
-    for sole in kin.spec.soles.values():
-        bodies += [kin.body_index(sole.body)] * len(sole.points)
-        local.append(sole.points)
-        radius.append(sole.radius)
-    return bodies, np.concatenate(local), np.concatenate(radius)
+def _sole_points(kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Both soles' body indices (F,), and for every capsule end point the foot it is on (K,), its local
+    position (K, 3) and radius (K,) (once per model)."""
+    soles = list(kin.spec.soles.values())
+    feet = np.array([kin.body_index(sole.body) for sole in soles])
+    foot_of = np.concatenate([np.full(len(sole.points), i) for i, sole in enumerate(soles)])
+    return (feet, foot_of, np.concatenate([sole.points for sole in soles]),
+            np.concatenate([sole.radius for sole in soles]))
 
 
 def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
