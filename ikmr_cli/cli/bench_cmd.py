@@ -39,7 +39,8 @@ def bench(
     window: int = typer.Option(64, "--window", help="Window length (frames at the model rate)."),
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
     dtype: str = typer.Option("float32", "--dtype", help="float32 or bfloat16."),
-    clips: int = typer.Option(44, "--clips", help="Generated clips (44 ~ the bundled dataset, 440 ~ 10x)."),
+    clips: int = typer.Option(440, "--clips", help="Generated clips for the end-to-end run (440 ~ 10x the "
+                              "bundled dataset, ~90 min of motion; 44 ~ the bundled set)."),
     checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint."),
     workers: int = typer.Option(2, "--workers", help="Worker processes of the converter."),
     repeats: int = typer.Option(3, "--repeats", help="End-to-end runs; the median is reported."),

@@ -4,10 +4,10 @@ Three figures, in one run on one machine:
 - model-only: ``model.transfer`` on a batch of ``batch`` windows of ``window`` frames (frames through
   the network per second; ``model_fps_effective`` counts only the frames that are new after overlap);
 - end to end: ``convert_dataset`` on a generated dataset (the synthesiser's AMASS-layout clips at
-  120 fps, like captured data): read, resample, infer, stitch, post, write native NPZ; output frames at
-  the model rate per second of wall time, the median of ``e2e_repeats`` runs. The dataset is generated
-  in a separate process, so that the converter runs as in a fresh ``ikmr convert`` process (its workers
-  are forked from it);
+  120 fps, like captured data; by default ten times the bundled set, see ``BenchOptions.clips``): read,
+  resample, infer, stitch, post, write native NPZ; output frames at the model rate per second of wall
+  time, the median of ``e2e_repeats`` runs. The dataset is generated in a separate process, so that
+  the converter runs as in a fresh ``ikmr convert`` process (its workers are forked from it);
 - the IK baseline end to end (``convert --method ik``, one process, as optimisation retargeters are
   run and published) on ``ik_clips`` whole clips spread over the same dataset (IK is slow: a subset
   of the clips, said in the output).
@@ -55,7 +55,10 @@ class BenchOptions:
     window: int = 64
     device: str = "cpu"
     dtype: str = "float32"
-    clips: int = 44  # generated clips (44 ~ the bundled dataset; 440 ~ ten times it)
+    # Generated clips: 440 ~ ten times the bundled dataset (~90 min of motion, the memory target's set; a
+    # ~5 s conversion, timed over as long as the IK baseline is); 44 ~ the bundled set (~0.5 s, of which
+    # ~0.1 s is start-up: forking the workers, loading the model, filling and draining the pipeline).
+    clips: int = 440
     checkpoint: Path = paths.DEFAULT_CHECKPOINT
     repeats: int = 5
     e2e_repeats: int = 3

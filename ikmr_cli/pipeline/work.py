@@ -195,9 +195,9 @@ class WorkerPool:
     def _start(self) -> None:
         self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=_start_worker,
                                          initargs=(self.settings, self.kin, self._notice))
-        # Fork every worker now, before the converter starts its own threads.
-        for fut in [self._pool.submit(int) for _ in range(self.workers)]:
-            fut.result()
+        # Fork every worker now, before the converter starts its own threads: with fork, the first
+        # submission starts all of them (without waiting for them to come up).
+        self._pool.submit(int)
 
     def submit(self, fn, *args) -> Future:
         try:
