@@ -48,8 +48,8 @@ METHODS = ("ikmr", "ik", "direct")
 # of this size already run near the model's per-window speed on a CPU).
 EARLY_WINDOWS = 64
 READ_AHEAD = 4  # files being read per worker process, ahead of the model
-# Frames of finished clips a worker takes per call: their FK and velocities run as one pass (per-call
-# overhead dominates those at a few hundred frames per clip).
+# Most frames of finished clips a worker takes per call: their FK and velocities run as one pass
+# (per-call overhead dominates those at a few hundred frames per clip).
 FINISH_FRAMES = 2048
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
@@ -238,7 +238,7 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
                     done.append(clips.pop(key))
-            for group in _groups(done, FINISH_FRAMES):
+            for group in _groups(done, opts.workers):
                 fut = pool.submit(finish_windows, [(c.job, c.root, c.windows) for c in group], spec)
                 fut.add_done_callback(run.recorder([c.job for c in group]))
                 backlog.push(fut)
@@ -278,8 +278,10 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
         backlog.drain()
 
 
-def _groups(done: list[_Clip], frames: int) -> Iterator[list[_Clip]]:
-    """Finished clips in groups of at least ``frames`` frames (the last group may have fewer)."""
+def _groups(done: list[_Clip], workers: int) -> Iterator[list[_Clip]]:
+    """The clips one batch finished, in groups for the workers: split evenly over them (no worker is left
+    idle at the end of a run), at most ``FINISH_FRAMES`` frames or one clip per group."""
+    frames = min(FINISH_FRAMES, -(-sum(c.root.num_frames for c in done) // workers))
     group, n = [], 0
     for clip in done:
         group.append(clip)
