@@ -36,7 +36,7 @@ def track(
     Exit status 0 on success, 1 when any clip failed, 2 when IN_DIR is missing.
     """
     from ikmr_cli.physics.curate import curate_dir
-    from ikmr_cli.physics.tracker import track_dataset
+    from ikmr_cli.physics.track_dataset import track_dataset
 
     cfg = TrackerConfig(max_dt=max_dt, max_force_bw=max_force_bw, max_torque=max_torque)
     try:

@@ -13,26 +13,20 @@ simulator) implements; see docs/tracker.md.
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
-from pathlib import Path
 from typing import Protocol
 
 import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ikmr_cli.io.native import read_native, write_native
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import angular_velocity, body_poses, check_motion, linear_velocity
-from ikmr_cli.teacher.pairs import INDEX, clip_id, finished_ids
-from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 
 @dataclass(frozen=True)
@@ -336,76 +330,11 @@ def _foot_load(jac: list[np.ndarray], qfrc: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=2)
-def _tracker(cfg: TrackerConfig) -> MujocoTracker:
+def tracker_for(cfg: TrackerConfig) -> MujocoTracker:
+    """This process's tracker for ``cfg`` (built once: compiling the model is the slow part)."""
     return MujocoTracker(cfg)
 
 
 def track(reference: RobotMotion, cfg: TrackerConfig = TrackerConfig()) -> TrackResult:
     """Track one reference with the process's MuJoCo tracker for ``cfg``."""
-    return _tracker(cfg).track(reference)
-
-
-@dataclass(frozen=True)
-class TrackJob:
-    """One reference file to track, its clip id and where its output goes."""
-
-    path: Path
-    clip_id: str
-    out_dir: Path
-    cfg: TrackerConfig
-
-
-@dataclass
-class TrackSummary:
-    """What a ``track_dataset`` run did: clips tracked (their index records), skipped, failed."""
-
-    records: list[dict] = field(default_factory=list)
-    skipped: int = 0
-    failed: list[tuple[Path, str]] = field(default_factory=list)
-    seconds: float = 0.0
-
-    @property
-    def frames(self) -> int:
-        return sum(r["frames"] for r in self.records)
-
-
-def track_clip(job: TrackJob) -> dict:
-    """Track one native trajectory file, write the simulated one atomically; returns its index record."""
-    reference, provenance = read_native(job.path)
-    result = track(reference, job.cfg)
-    out = job.out_dir / f"{job.clip_id}.npz"
-    provenance = {**provenance, "tracked_from": str(job.path), "tracker": "mujoco-pd"}
-    write_native(out, result.motion, provenance=provenance, kin=_tracker(job.cfg).kin)
-    return {"id": job.clip_id, "file": out.name, "reference": str(job.path), **result.stats().to_dict()}
-
-
-def track_dataset(
-    in_dir: str | Path, out_dir: str | Path, workers: int = 1, cfg: TrackerConfig = TrackerConfig()
-) -> TrackSummary:
-    """Track every native NPZ under ``in_dir`` into ``out_dir`` (``<clip_id>.npz`` plus one
-    ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped."""
-    in_dir, out_dir = Path(in_dir), Path(out_dir)
-    if not in_dir.is_dir():
-        raise FileNotFoundError(f"{in_dir}: no such directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    done, summary, jobs = finished_ids(out_dir), TrackSummary(), []
-    for path in sorted(in_dir.rglob("*.npz")):
-        if out_dir.resolve() in path.resolve().parents:
-            continue
-        cid = clip_id(path, in_dir)
-        if cid in done:
-            summary.skipped += 1
-        else:
-            jobs.append(TrackJob(path, cid, out_dir, cfg))
-    start = time.perf_counter()
-    with open(out_dir / INDEX, "a") as index:
-        for job, result in map_clips(track_clip, jobs, workers, desc="track"):
-            if isinstance(result, ClipError):
-                summary.failed.append((job.path, result.message))
-                continue
-            index.write(json.dumps(result) + "\n")
-            index.flush()
-            os.fsync(index.fileno())
-            summary.records.append(result)
-    summary.seconds = time.perf_counter() - start
-    return summary
+    return tracker_for(cfg).track(reference)

@@ -2,7 +2,7 @@
 
 1. The pretrained model retargets the human side of every training pair (``evaluate.runner.ikmr_motions``:
    windows, overlap blend, decode, limits, ground, as ``convert``) -> ``OUT_DIR/reference/<id>.npz``.
-2. The MuJoCo tracker plays each reference (``physics.tracker.track_dataset``, parallel, resumable)
+2. The MuJoCo tracker plays each reference (``physics.track_dataset``, parallel, resumable)
    -> ``OUT_DIR/sim/<id>.npz``: the physically filtered joint trajectories, with the assist they needed.
 3. Curation (``physics.curate``) drops the clips the robot could not follow without much help.
 4. E_A (and everything but D_B) is frozen; D_B is finetuned on the curated simulated targets with the
@@ -32,7 +32,8 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint, save_checkpoint, write_json
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curate_dir
-from ikmr_cli.physics.tracker import TrackerConfig, TrackSummary, track_dataset
+from ikmr_cli.physics.track_dataset import TrackSummary, track_dataset
+from ikmr_cli.physics.tracker import TrackerConfig
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.train.dataset import (

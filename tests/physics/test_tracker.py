@@ -13,7 +13,8 @@ from typer.testing import CliRunner
 
 from ikmr_cli.cli import app
 from ikmr_cli.io.native import read_native, write_native
-from ikmr_cli.physics.tracker import TrackerConfig, _tracker, assist_wrench, track, track_dataset
+from ikmr_cli.physics.track_dataset import track_dataset
+from ikmr_cli.physics.tracker import TrackerConfig, assist_wrench, track, tracker_for
 from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -51,7 +52,7 @@ def test_standing_needs_no_assist() -> None:
     assert stats.mean_joint_err < 0.005 and stats.mean_body_err < 0.005
     assert result.motion.dof_pos.shape == ref.dof_pos.shape
     np.testing.assert_allclose(result.motion.dof_pos[0], ref.dof_pos[0])
-    assert _tracker(TrackerConfig()).model.opt.timestep <= 0.005
+    assert tracker_for(TrackerConfig()).model.opt.timestep <= 0.005
 
 
 def test_inverse_dynamics_feedforward_is_what_holds_the_pose() -> None:

@@ -1,0 +1,85 @@
+"""Tracking a folder of native trajectories with the MuJoCo tracker: parallel, resumable.
+
+Each ``<clip_id>.npz`` is written atomically with the simulated trajectory, then one line of tracking
+stats per clip is appended (and fsynced) to ``OUT_DIR/index.jsonl`` (docs/tracker.md); a rerun skips
+the clips already indexed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ikmr_cli.io.native import read_native, write_native
+from ikmr_cli.physics.tracker import TrackerConfig, track, tracker_for
+from ikmr_cli.teacher.pairs import INDEX, clip_id, finished_ids
+from ikmr_cli.teacher.parallel import ClipError, map_clips
+
+
+@dataclass(frozen=True)
+class TrackJob:
+    """One reference file to track, its clip id and where its output goes."""
+
+    path: Path
+    clip_id: str
+    out_dir: Path
+    cfg: TrackerConfig
+
+
+@dataclass
+class TrackSummary:
+    """What a ``track_dataset`` run did: clips tracked (their index records), skipped, failed."""
+
+    records: list[dict] = field(default_factory=list)
+    skipped: int = 0
+    failed: list[tuple[Path, str]] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def frames(self) -> int:
+        return sum(r["frames"] for r in self.records)
+
+
+def track_clip(job: TrackJob) -> dict:
+    """Track one native trajectory file, write the simulated one atomically; returns its index record."""
+    reference, provenance = read_native(job.path)
+    result = track(reference, job.cfg)
+    out = job.out_dir / f"{job.clip_id}.npz"
+    provenance = {**provenance, "tracked_from": str(job.path), "tracker": "mujoco-pd"}
+    write_native(out, result.motion, provenance=provenance, kin=tracker_for(job.cfg).kin)
+    return {"id": job.clip_id, "file": out.name, "reference": str(job.path), **result.stats().to_dict()}
+
+
+def track_dataset(
+    in_dir: str | Path, out_dir: str | Path, workers: int = 1, cfg: TrackerConfig = TrackerConfig()
+) -> TrackSummary:
+    """Track every native NPZ under ``in_dir`` into ``out_dir`` (``<clip_id>.npz`` plus one
+    ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped."""
+    in_dir, out_dir = Path(in_dir), Path(out_dir)
+    if not in_dir.is_dir():
+        raise FileNotFoundError(f"{in_dir}: no such directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done, summary, jobs = finished_ids(out_dir), TrackSummary(), []
+    for path in sorted(in_dir.rglob("*.npz")):
+        if out_dir.resolve() in path.resolve().parents:
+            continue
+        cid = clip_id(path, in_dir)
+        if cid in done:
+            summary.skipped += 1
+        else:
+            jobs.append(TrackJob(path, cid, out_dir, cfg))
+    start = time.perf_counter()
+    with open(out_dir / INDEX, "a") as index:
+        for job, result in map_clips(track_clip, jobs, workers, desc="track"):
+            if isinstance(result, ClipError):
+                summary.failed.append((job.path, result.message))
+                continue
+            index.write(json.dumps(result) + "\n")
+            index.flush()
+            os.fsync(index.fileno())
+            summary.records.append(result)
+    summary.seconds = time.perf_counter() - start
+    return summary
