@@ -136,18 +136,6 @@ class G1Kinematics:
         quat = torch.cat(quats)[self._order].permute(2, 0, 1).contiguous().reshape(*lead, bodies, 4)
         return pos, quat
 
-    def points(
-        self, body_pos: torch.Tensor, body_quat: torch.Tensor, bodies: list[int], local: torch.Tensor
-    ) -> torch.Tensor:
-        """World positions (…,K,3) of points ``local`` (K,3) fixed in ``bodies`` (K indices), from
-        ``forward`` output (sites, foot sole points). Each distinct body's rotation matrix is formed
-        once and applied to all of its points."""
-        unique, inverse = np.unique(np.asarray(bodies), return_inverse=True)
-        idx = torch.as_tensor(bodies, device=body_pos.device)
-        rot = tf.quaternion_to_matrix(body_quat[..., torch.as_tensor(unique, device=body_pos.device), :])
-        rot = rot[..., torch.as_tensor(inverse, device=body_pos.device), :, :]  # (…,K,3,3)
-        return body_pos[..., idx, :] + (rot @ local.to(rot)[..., None])[..., 0]
-
 
 def _right_product_matrix(b: torch.Tensor) -> torch.Tensor:
     """(J,4) -> (J,4,4) matrices M with M @ a = a ⊗ b: column i is e_i ⊗ b."""

@@ -25,18 +25,17 @@ def _random_configs(n: int, seed: int, kin: G1Kinematics) -> tuple[np.ndarray, n
 
 def _mujoco_poses(
     root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray, xml: Path | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """xpos, xquat of every body but the world, and site_xpos, per configuration."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """xpos, xquat of every body but the world, per configuration."""
     model = load_mj_model(xml, scene=False)
     data = mujoco.MjData(model)
-    out_pos, out_quat, out_site = [], [], []
+    out_pos, out_quat = [], []
     for p, q, d in zip(root_pos, root_quat, dof_pos, strict=True):
         data.qpos[:] = np.concatenate([p, q, d])
         mujoco.mj_kinematics(model, data)
         out_pos.append(data.xpos[1:].copy())
         out_quat.append(data.xquat[1:].copy())
-        out_site.append(data.site_xpos.copy())
-    return np.array(out_pos), np.array(out_quat), np.array(out_site)
+    return np.array(out_pos), np.array(out_quat)
 
 
 def _quat_error(a: np.ndarray, b: np.ndarray) -> float:
@@ -52,7 +51,7 @@ def test_matches_mujoco_on_random_configurations(dtype: torch.dtype, tol: float)
     root_pos, root_quat, dof_pos = _random_configs(64, seed=1, kin=kin)
     pos, quat = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
     assert pos.dtype == dtype and pos.shape == (64, 30, 3) and quat.shape == (64, 30, 4)
-    ref_pos, ref_quat, _ = _mujoco_poses(root_pos, root_quat, dof_pos)
+    ref_pos, ref_quat = _mujoco_poses(root_pos, root_quat, dof_pos)
     assert np.abs(pos.numpy() - ref_pos).max() < tol
     assert _quat_error(quat.numpy(), ref_quat) < tol
     assert kin.body_names == tuple(load_mj_model(scene=False).body(b).name for b in range(1, 31))
@@ -61,7 +60,7 @@ def test_matches_mujoco_on_random_configurations(dtype: torch.dtype, tol: float)
 def test_unnormalised_root_quaternion_and_batch_shapes() -> None:
     kin = G1Kinematics(dtype=torch.float64)
     root_pos, root_quat, dof_pos = _random_configs(6, seed=2, kin=kin)
-    ref_pos, _, _ = _mujoco_poses(root_pos, root_quat, dof_pos)
+    ref_pos, _ = _mujoco_poses(root_pos, root_quat, dof_pos)
     pos, quat = kin.forward(
         kin.tensor(root_pos).reshape(2, 3, 3),
         3.0 * kin.tensor(root_quat).reshape(2, 3, 4),
@@ -78,20 +77,6 @@ def test_unnormalised_root_quaternion_and_batch_shapes() -> None:
     assert empty_pos.shape == (0, 30, 3) and empty_quat.shape == (0, 30, 4)
     with pytest.raises(ValueError, match=r"dof_pos \(...,29\)"):
         kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos[:, :28]))
-
-
-def test_points_give_mujoco_site_positions() -> None:
-    kin = G1Kinematics(dtype=torch.float64)
-    root_pos, root_quat, dof_pos = _random_configs(16, seed=3, kin=kin)
-    _, _, ref_site = _mujoco_poses(root_pos, root_quat, dof_pos)
-    model = load_mj_model(scene=False)
-    names = [model.site(s).name for s in range(model.nsite)]
-    pos, quat = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
-    sites = [kin.spec.sites[n] for n in names]
-    world = kin.points(
-        pos, quat, [kin.body_index(s.body) for s in sites], kin.tensor(np.array([s.pos for s in sites]))
-    )
-    np.testing.assert_allclose(world.numpy(), ref_site, atol=1e-9)
 
 
 def test_gradients_match_finite_differences() -> None:
@@ -136,7 +121,7 @@ def test_fixed_bodies_of_another_mjcf(tmp_path: Path) -> None:
     kin = G1Kinematics(other, dtype=torch.float64)
     assert {"head_link", "camera_link"} <= set(kin.body_names) and len(kin.body_names) == 32
     root_pos, root_quat, dof_pos = _random_configs(16, seed=6, kin=kin)
-    ref_pos, ref_quat, _ = _mujoco_poses(root_pos, root_quat, dof_pos, other)
+    ref_pos, ref_quat = _mujoco_poses(root_pos, root_quat, dof_pos, other)
     pos, quat = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
     assert np.abs(pos.numpy() - ref_pos).max() < 1e-9
     assert _quat_error(quat.numpy(), ref_quat) < 1e-9
