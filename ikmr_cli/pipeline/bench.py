@@ -56,8 +56,8 @@ class BenchOptions:
     device: str = "cpu"
     dtype: str = "float32"
     # Generated clips: 440 ~ ten times the bundled dataset (~90 min of motion, the memory target's set; a
-    # ~5 s conversion, timed over as long as the IK baseline is); 44 ~ the bundled set (~0.5 s, of which
-    # ~0.1 s is start-up: forking the workers, loading the model, filling and draining the pipeline).
+    # ~5 s conversion, timed over as long as the IK baseline is); 44 ~ the bundled set (~0.6 s, of which
+    # ~0.15 s is start-up: forking the workers, loading the model, filling and draining the pipeline).
     clips: int = 440
     checkpoint: Path = paths.DEFAULT_CHECKPOINT
     repeats: int = 5

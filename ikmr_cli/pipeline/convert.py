@@ -279,8 +279,9 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
 
 
 def _groups(done: list[_Clip], workers: int) -> Iterator[list[_Clip]]:
-    """The clips one batch finished, in groups for the workers: split evenly over them (no worker is left
-    idle at the end of a run), at most ``FINISH_FRAMES`` frames or one clip per group."""
+    """The clips one batch finished, in groups for the workers: each group is closed once it holds the
+    workers' even share of the frames, or ``FINISH_FRAMES`` if that is less (no worker is left idle at
+    the end of a run)."""
     frames = min(FINISH_FRAMES, -(-sum(c.root.num_frames for c in done) // workers))
     group, n = [], 0
     for clip in done:
