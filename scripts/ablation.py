@@ -17,9 +17,9 @@ from ikmr_cli.train.losses import LossWeights
 from ikmr_cli.train.pretrain import PretrainConfig, pretrain
 
 VARIANTS = {
-    "paper (recon + align + cycle)": LossWeights(cross=0.0),
-    "paper + cross (shipped)": LossWeights(),
-    "paper + cross + ee": LossWeights(ee=10.0),
+    "paper (recon + align + cycle)": LossWeights(cross=0.0, ee=0.0),
+    "paper + cross": LossWeights(ee=0.0),
+    "paper + cross + ee (the default)": LossWeights(),
 }
 
 

@@ -29,6 +29,11 @@ def convert(
     workers: int = typer.Option(2, "--workers",
                                 help="Worker processes (ikmr: read and write clips; ik, direct: retarget)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar over frames."),
+    fallback: str = typer.Option(
+        "ik", "--fallback",
+        help="ikmr: a clip the guard rejects (inputs far outside the training data, or key bodies far from the "
+             "scaled human keypoints) is redone by the IK teacher (ik) or written as the network made it (none); "
+             "either way it is named, and its manifest record carries the guard's measures."),
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
@@ -37,7 +42,7 @@ def convert(
     try:
         opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method, formats=parse_formats(fmt), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
-                              workers=workers, progress=progress)
+                              workers=workers, progress=progress, fallback=fallback)
         summary = convert_dataset(src, out_dir, opts, echo=typer.echo)
     except (ValueError, FileNotFoundError) as err:  # CheckpointError is a ValueError
         typer.echo(f"error: {err}", err=True)
@@ -49,5 +54,8 @@ def convert(
     for rec in summary.records:
         if rec.status != "ok":
             typer.echo(f"failed: {rec.error}", err=True)
+        elif rec.guard and rec.guard.get("reason"):
+            done = "redone by IK" if rec.fallback == "ik" else "written as the network made it (--fallback none)"
+            typer.echo(f"guard: {rec.source}: {rec.guard['reason']}; {done}", err=True)
     if summary.failed:
         raise typer.Exit(1)

@@ -1,9 +1,7 @@
 """Retarget whole clips in memory with a checkpoint or with the IK baseline, as ``ikmr convert`` does.
 
-ikmr: every clip's windows are packed across clips into batches (``pipeline.windows.WindowPacker``),
-run through ``model.transfer``, overlap-blended back (``pipeline.stitch``), decoded, clamped into the
-joint limits and grounded (``robot.post``): the same steps and post-processing as the converter, on
-``HumanMotion`` records instead of files. IK: ``teacher.retarget_ik`` clip by clip (it clamps and
+ikmr: ``pipeline.infer.retarget_clips``, the converter's own inference path (windows packed across
+clips, transfer, stitch, decode, limits, ground, the guard), on ``HumanMotion`` records instead of files. IK: ``teacher.retarget_ik`` clip by clip (it clamps and
 grounds itself). A ``MotionCache`` keeps retargeted clips on disk per (method, clip, noise) so that an
 interrupted or repeated evaluation does not redo them.
 """
@@ -16,7 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from ikmr_cli import __version__
 from ikmr_cli.human.motion import HumanMotion
@@ -25,11 +22,11 @@ from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
 from ikmr_cli.model.ikmr import IKMR
-from ikmr_cli.pipeline.stitch import stitch
-from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
+from ikmr_cli.pipeline.guard import GuardReport
+from ikmr_cli.pipeline.infer import retarget_clips
+from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import clamp_to_limits, ground_align
 from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.pairs import clip_id
 
@@ -80,6 +77,7 @@ class Method:
     path: Path | None = None
     card: dict = field(default_factory=dict)
     model: IKMR | None = None
+    guard: list[GuardReport] = field(default_factory=list)  # of the last ``retarget`` (checkpoints)
 
     @property
     def window(self) -> WindowSpec:
@@ -103,36 +101,14 @@ def checkpoint_method(path: Path | str) -> Method:
     return Method(name=path.stem, kind=IKMR_KIND, key=checkpoint_sha256(path), path=path, card=card, model=model)
 
 
-@torch.inference_mode()
-def ikmr_motions(model: IKMR, window: WindowSpec, motions: list[HumanMotion], kin: G1Kinematics,
-                 batch: int = 1024) -> list[RobotMotion]:
-    """Retarget clips at the model rate with ``model``: batched windows, overlap blend, decode, post."""
-    param = next(model.parameters())
-    packer = WindowPacker(batch=batch, spec=window)
-    outs = []
-    for i, motion in enumerate(motions):
-        n = packer.add(i, ft.human_features(motion), np.asarray(motion.offsets, dtype=np.float32))
-        outs.append(np.empty((n, window.length, ft.ROBOT_DIM), np.float32))
-    for b in packer.flush():
-        xa = torch.from_numpy(b.xa).to(device=param.device, dtype=param.dtype)
-        sa = torch.from_numpy(b.sa).to(device=param.device, dtype=param.dtype)
-        yb = model.transfer(xa, sa).float().cpu().numpy()
-        keys = np.asarray(b.keys)
-        for k in np.unique(keys):
-            sel = keys == k
-            outs[k][b.index[sel]] = yb[sel]
-    robots = []
-    for motion, windows in zip(motions, outs, strict=True):
-        robot = ft.decode_robot(stitch(windows, motion.num_frames, window), ft.HumanRoot.of(motion), kin.spec, motion.fps)
-        robots.append(ground_align(clamp_to_limits(robot, kin.spec), kin))
-    return robots
-
-
 def retarget(method: Method, motions: list[HumanMotion], kin: G1Kinematics) -> list[RobotMotion]:
-    """Every clip retargeted by ``method`` (clips at the model rate)."""
+    """Every clip retargeted by ``method`` (clips at the model rate); a checkpoint's guard reports are
+    kept in ``method.guard`` (one per clip, in order)."""
     if method.kind == IK:
         return [retarget_ik(m) for m in motions]
-    return ikmr_motions(method.model, method.window, motions, kin)
+    out = retarget_clips(method.model, method.card, motions, kin)
+    method.guard = [r.guard for r in out]
+    return [r.motion for r in out]
 
 
 @dataclass(frozen=True)

@@ -87,8 +87,9 @@ def describe(method: Method) -> dict:
 
 def latent_pairs(clips: list[Clip], teacher: list[RobotMotion], kin: G1Kinematics) -> list[PairClip]:
     """Each held-out human clip paired with its IK output, as features."""
-    return [PairClip(id=c.id, kind="real", xa=ft.human_features(c.motion), yb=ft.robot_features(t, kin.spec),
-                     sa=c.motion.offsets.astype("float32")) for c, t in zip(clips, teacher, strict=True)]
+    inputs = [ft.human_inputs(c.motion) for c in clips]
+    return [PairClip(id=c.id, kind="real", xa=xa, yb=ft.robot_features(t, kin.spec), sa=root.offsets)
+            for c, (root, xa), t in zip(clips, inputs, teacher, strict=True)]
 
 
 def environment() -> dict:

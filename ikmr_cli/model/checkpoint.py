@@ -30,10 +30,17 @@ def card_path(path: Path) -> Path:
     return Path(path).with_suffix(".json")
 
 
-def feature_layout() -> dict:
-    """What the code's feature arrays look like; a card must carry exactly this."""
-    return {"human_dim": ft.HUMAN_DIM, "robot_dim": ft.ROBOT_DIM, "model_fps": ft.MODEL_FPS,
-            "anchor_tau_s": ft.ANCHOR_TAU_S, "robot_joints": list(DOF_ORDER)}
+def feature_layout(kind: str = ft.POSITIONS) -> dict:
+    """What the code's feature arrays look like; a card must carry exactly this for one of the human
+    feature kinds (cards written before the kind was recorded hold rotation features)."""
+    layout = {"human_dim": ft.HUMAN_DIM, "robot_dim": ft.ROBOT_DIM, "model_fps": ft.MODEL_FPS,
+              "anchor_tau_s": ft.ANCHOR_TAU_S, "robot_joints": list(DOF_ORDER)}
+    return layout if kind == ft.ROTATIONS else {**layout, "human_features": kind}
+
+
+def feature_kind(card: dict) -> str:
+    """The human feature kind a checkpoint card was trained on (``features.FEATURE_KINDS``)."""
+    return card.get("features", {}).get("human_features", ft.ROTATIONS)
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -84,7 +91,7 @@ def check_card(card: dict, path: Path) -> IKMRConfig:
     arch = card.get("architecture", {})
     if arch.get("architecture") != ARCHITECTURE:
         raise CheckpointError(f"{where}: architecture {arch.get('architecture')!r}, this ikmr has {ARCHITECTURE!r}")
-    if card.get("features") != feature_layout():
+    if card.get("features") != feature_layout(feature_kind(card)):
         raise CheckpointError(f"{where}: feature layout differs from this ikmr's (retrain or use a matching version)")
     if card.get("skeletons", {}).get("primal") != topo.describe()["primal"]:
         raise CheckpointError(f"{where}: primal skeleton differs from this ikmr's")

@@ -1,8 +1,14 @@
 """Feature arrays the network reads and writes, and the decode of robot features back to a RobotMotion.
 
-Human features (T, 137) per frame: the 6D rotation of each of the 22 SMPL joints relative to its
-parent (the root's replaced by its pitch/roll part in the heading frame), then root height, root
-linear velocity in the heading frame (3) and yaw rate. Robot features (T, 40): the 29 joint angles
+Human features (T, 137) per frame come from joint world positions only (``human/canonical.py``), so
+that every source encoding of the same motion (AMASS rotations, BVH or ASF rigs with their own rest
+poses and bone axes, twists, units) gives the same features. For each of the 21 non-root SMPL joints:
+its position relative to the pelvis in the heading frame, divided by the leg length (3), and the unit
+direction of its bone in the pelvis frame (3). The pelvis joint's six channels hold the pelvis frame's
+pitch/roll in the heading frame (6D; the frame is built from the hip and spine positions). Then the
+root height above the source floor (the clip's standing-ankle line) and the root linear velocity in
+the heading frame, both divided by the leg length, and the yaw rate. A body of any size and any
+length unit therefore gives the same features. Robot features (T, 40): the 29 joint angles
 normalised by their limits to [-1, 1], root height, root orientation in the heading frame (6D), root
 velocity in the heading frame (3), yaw rate. The root goes through the network as rates, so that noise
 on the source root is filtered by it rather than copied; ``decode_robot`` integrates the rates over the
@@ -23,10 +29,11 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.teacher.scaling import compute_scaling
+from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, compute_scaling, source_floor
 
 MODEL_FPS = 30.0
 ANCHOR_TAU_S = 1.0  # complementary-filter time constant: drift slower than this follows the source root
@@ -37,7 +44,12 @@ ANCHOR_TAU_S = 1.0  # complementary-filter time constant: drift slower than this
 DECODE_SMOOTH_FRAMES = 1.0
 NUM_DOF = len(g1.DOF_ORDER)
 
-# Human feature layout.
+# The human features a checkpoint was trained on (its card says which; ``human_inputs`` computes both).
+POSITIONS = "positions-v2"  # from joint positions: every checkpoint trained since December 2026
+ROTATIONS = "rotations-v1"  # the source's local rotations: models/ikmr_g1_v1, kept for comparison
+FEATURE_KINDS = (POSITIONS, ROTATIONS)
+
+# Human feature layout: six channels per SMPL joint, then the root's motion.
 H_ROT = slice(0, 6 * NUM_JOINTS)
 H_HEIGHT = 6 * NUM_JOINTS
 H_VEL = slice(H_HEIGHT + 1, H_HEIGHT + 4)
@@ -127,8 +139,51 @@ def _check_rate(fps: float) -> None:
         raise ValueError(f"features need the model rate {MODEL_FPS:g} fps, got {fps:g} fps: resample first")
 
 
-def human_features(motion: HumanMotion) -> np.ndarray:
-    """(T, HUMAN_DIM) float32 features of a clip already at the model rate."""
+def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(T, HUMAN_DIM) float32 features and the pelvis frame (T, 3, 3) of joint world positions
+    (T, 22, 3) at the model rate; ``offsets`` (22, 3) only give the leg length (bone lengths)."""
+    _check_rate(fps)
+    pos = np.asarray(pos, dtype=np.float64)
+    t = len(pos)
+    unit = canonical.leg_length(offsets)
+    if not unit > 1e-6:
+        raise ValueError("the skeleton has no leg length (hip, knee and ankle bones of zero length)")
+    pelvis = canonical.pelvis_frame(pos)
+    height, tilt, vel, yaw_rate = _root_features(pos[:, 0], pelvis, HUMAN_FORWARD_AXIS, fps)
+    heading_inv = _yaw_matrix(-heading_yaw(pelvis, HUMAN_FORWARD_AXIS))
+    rel = (heading_inv[:, None] @ (pos[:, 1:] - pos[:, :1])[..., None])[..., 0] / unit
+    bones = (pelvis.transpose(0, 2, 1)[:, None] @ canonical.bone_directions(pos)[..., None])[..., 0]
+    joints = np.empty((t, NUM_JOINTS, 6))
+    joints[:, 0] = _rot6d(tilt)
+    joints[:, 1:, :3], joints[:, 1:, 3:] = rel, bones
+    out = np.empty((t, HUMAN_DIM))
+    out[:, H_ROT] = joints.reshape(t, -1)
+    # the floor fit's band is in leg lengths here, so that the length unit cannot change which windows count
+    floor = source_floor(pos[:, KEY_JOINTS] / unit, fps, band=FLOOR_BAND / canonical.MEAN_LEG_M)
+    out[:, H_HEIGHT] = height / unit - floor
+    out[:, H_VEL], out[:, H_YAW_RATE] = vel / unit, yaw_rate
+    return out.astype(np.float32), pelvis
+
+
+def human_inputs(motion: HumanMotion, kind: str = POSITIONS) -> tuple[HumanRoot, np.ndarray]:
+    """What the network and the decode need of a clip at the model rate: its root track (with the
+    pelvis frame from positions and the canonical skeleton S_A) and its features (T, HUMAN_DIM).
+    ``kind`` ROTATIONS gives the inputs of checkpoints trained on rotation features instead."""
+    if kind == ROTATIONS:
+        return _rotation_inputs(motion)
+    if kind != POSITIONS:
+        raise ValueError(f"unknown human feature kind {kind!r} (this ikmr has {', '.join(FEATURE_KINDS)})")
+    pos = canonical.joint_positions(motion)
+    xa, pelvis = features_from_positions(pos, motion.offsets, motion.fps)
+    quat = Rotation.from_matrix(pelvis).as_quat(scalar_first=True)
+    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), quat, canonical.canonical_offsets(motion.offsets),
+                     motion.source)
+    return root, xa
+
+
+def _rotation_inputs(motion: HumanMotion) -> tuple[HumanRoot, np.ndarray]:
+    """The rotation features of ``ROTATIONS`` checkpoints: each joint's local rotation (6D), the root's
+    as pitch/roll in the heading frame, root height and heading-frame velocity in metres, yaw rate."""
     _check_rate(motion.fps)
     t = motion.num_frames
     rot = Rotation.from_quat(motion.quats.reshape(-1, 4), scalar_first=True).as_matrix().reshape(t, NUM_JOINTS, 3, 3)
@@ -137,7 +192,14 @@ def human_features(motion: HumanMotion) -> np.ndarray:
     out = np.empty((t, HUMAN_DIM))
     out[:, H_ROT] = _rot6d(rot).reshape(t, -1)
     out[:, H_HEIGHT], out[:, H_VEL], out[:, H_YAW_RATE] = height, vel, yaw_rate
-    return out.astype(np.float32)
+    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), np.array(motion.quats[:, 0], dtype=np.float64),
+                     np.asarray(motion.offsets, dtype=np.float32), motion.source)
+    return root, out.astype(np.float32)
+
+
+def human_features(motion: HumanMotion, kind: str = POSITIONS) -> np.ndarray:
+    """(T, HUMAN_DIM) float32 features of a clip already at the model rate."""
+    return human_inputs(motion, kind)[1]
 
 
 def robot_features(motion: RobotMotion, spec: g1.G1Spec) -> np.ndarray:
@@ -184,17 +246,15 @@ def _anchor(increments: np.ndarray, source: np.ndarray, fps: float) -> np.ndarra
 
 @dataclass(frozen=True)
 class HumanRoot:
-    """What the decode takes from the human clip: its root track, skeleton and name (a small record,
-    sent between the converter's processes instead of the whole clip)."""
+    """What the decode takes from the human clip: its root track, the pelvis frame built from joint
+    positions (``canonical.pelvis_frame``), the canonical skeleton (S_A, whose leg length scales the
+    root) and its name; a small record, sent between the converter's processes instead of the clip.
+    Build it with ``human_inputs``."""
 
     root_pos: np.ndarray  # (T, 3)
     root_quat: np.ndarray  # (T, 4) wxyz
-    offsets: np.ndarray  # (22, 3)
+    offsets: np.ndarray  # (22, 3) canonical
     source: str = ""
-
-    @classmethod
-    def of(cls, motion: HumanMotion) -> HumanRoot:
-        return cls(motion.root_pos, motion.quats[:, 0].copy(), np.asarray(motion.offsets), motion.source)
 
     @property
     def num_frames(self) -> int:

@@ -136,10 +136,10 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
         seams = window_starts(n, spec)[1:] + spec.overlap // 2
         if n < 4 * spec.length:
             continue
-        xa = torch.from_numpy(cut_windows(ft.human_features(motion), spec)).to(opts.device)
-        sa = torch.as_tensor(np.asarray(motion.offsets), dtype=torch.float32).expand(len(xa), -1, -1).to(opts.device)
+        root, feats = ft.human_inputs(motion)
+        xa = torch.from_numpy(cut_windows(feats, spec)).to(opts.device)
+        sa = torch.as_tensor(root.offsets, dtype=torch.float32).expand(len(xa), -1, -1).to(opts.device)
         yb = model.transfer(xa.to(DTYPES[opts.dtype]), sa.to(DTYPES[opts.dtype])).float().cpu().numpy()
-        root = ft.HumanRoot.of(motion)
         robot = {blend: ft.decode_robot(stitch(yb, n, spec, blend=blend), root, kin.spec, fps)
                  for blend in (True, False)}
         ratios["blend"].append(metrics.seam_jerk_ratio(robot[True].dof_pos, fps, seams.tolist(), spec.overlap))

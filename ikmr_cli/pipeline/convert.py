@@ -20,7 +20,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import partial
 from itertools import groupby
 from pathlib import Path
@@ -33,11 +33,27 @@ from ikmr_cli import paths
 from ikmr_cli.io.atomic import TEMP_SUFFIX
 from ikmr_cli.io.readers import SUPPORTED_SUFFIXES, NotAMotion, ReadOptions, find_motion_files
 from ikmr_cli.model import features as ft
-from ikmr_cli.model.checkpoint import check_device, checkpoint_sha256, load_checkpoint
+from ikmr_cli.model.checkpoint import (
+    check_card,
+    check_device,
+    checkpoint_sha256,
+    feature_kind,
+    load_checkpoint,
+    read_card,
+)
+from ikmr_cli.pipeline.infer import ClipInput, transfer_batch
 from ikmr_cli.pipeline.manifest import Manifest, Record, options_hash
 from ikmr_cli.pipeline.outputs import output_paths
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
-from ikmr_cli.pipeline.work import ClipSettings, Job, WorkerPool, finish_windows, prepare, write_clips
+from ikmr_cli.pipeline.work import (
+    FALLBACKS,
+    ClipSettings,
+    Job,
+    WorkerPool,
+    finish_windows,
+    prepare,
+    write_clips,
+)
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.teacher import retarget_direct, retarget_ik
@@ -71,19 +87,22 @@ class ConvertOptions:
     workers: int = 2  # worker processes (ikmr: read and write; ik, direct: the teacher)
     progress: bool = True
     read: ReadOptions = ReadOptions()  # --body-model, --joint-map, --asf
+    fallback: str = "ik"  # ikmr: what a clip the guard rejects becomes (pipeline.guard)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
         if self.dtype not in DTYPES:
             raise ValueError(f"unknown dtype {self.dtype!r} (choose from {', '.join(DTYPES)})")
+        if self.fallback not in FALLBACKS:
+            raise ValueError(f"unknown fallback {self.fallback!r} (choose from {', '.join(FALLBACKS)})")
         if self.batch < 1 or self.workers < 1:
             raise ValueError("batch and workers must be at least 1")
         if self.method == "ikmr":
             check_device(self.device)
 
     def hashed(self) -> dict:
-        keep = ("method", "formats", "dtype", "fps", "check", "window")
+        keep = ("method", "formats", "dtype", "fps", "check", "window") + (("fallback",) if self.method == "ikmr" else ())
         return {k: v for k, v in asdict(self).items() if k in keep} | {"read": self.read.describe()}
 
 
@@ -182,7 +201,7 @@ class _Clip:
     """A clip in flight: its root track and the model's output windows as they come back."""
 
     job: Job
-    root: ft.HumanRoot
+    input: ClipInput
     windows: np.ndarray  # (W, length, ROBOT_DIM)
     remaining: int
 
@@ -228,7 +247,7 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
 
         def run_batch(batch: Batch) -> None:
             """Model thread: one batch through the model; the clips it completes go to the workers in groups."""
-            yb = _transfer(model, batch, opts.device, DTYPES[opts.dtype])
+            yb = transfer_batch(model, batch)
             start, done = 0, []
             for key, group in groupby(batch.keys):  # a clip's windows are contiguous in a batch
                 sel = slice(start, start + len(list(group)))
@@ -239,7 +258,7 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
                 if clip.remaining == 0:
                     done.append(clips.pop(key))
             for group in _groups(done, opts.workers):
-                fut = pool.submit(finish_windows, [(c.job, c.root, c.windows) for c in group], spec)
+                fut = pool.submit(finish_windows, [(c.job, c.input, c.windows) for c in group], spec)
                 fut.add_done_callback(run.recorder([c.job for c in group]))
                 backlog.push(fut)
 
@@ -266,9 +285,8 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
             if isinstance(prepared, ClipError):
                 run.fail(job, prepared.message)
                 continue
-            root, xa = prepared
-            n = packer.add(job.rel, xa, root.offsets.astype(np.float32))
-            clips[job.rel] = _Clip(job, root, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
+            n = packer.add(job.rel, prepared.xa, prepared.root.offsets)
+            clips[job.rel] = _Clip(job, prepared, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
             for batch in packer.batches():
                 infer(batch)
         for batch in packer.flush():
@@ -282,23 +300,16 @@ def _groups(done: list[_Clip], workers: int) -> Iterator[list[_Clip]]:
     """The clips one batch finished, in groups for the workers: each group is closed once it holds the
     workers' even share of the frames, or ``FINISH_FRAMES`` if that is less (no worker is left idle at
     the end of a run)."""
-    frames = min(FINISH_FRAMES, -(-sum(c.root.num_frames for c in done) // workers))
+    frames = min(FINISH_FRAMES, -(-sum(c.input.num_frames for c in done) // workers))
     group, n = [], 0
     for clip in done:
         group.append(clip)
-        n += clip.root.num_frames
+        n += clip.input.num_frames
         if n >= frames:
             yield group
             group, n = [], 0
     if group:
         yield group
-
-
-@torch.inference_mode()
-def _transfer(model: torch.nn.Module, batch: Batch, device: str, dtype: torch.dtype) -> np.ndarray:
-    xa = torch.from_numpy(batch.xa).to(device=device, dtype=dtype, non_blocking=True)
-    sa = torch.from_numpy(batch.sa).to(device=device, dtype=dtype, non_blocking=True)
-    return model.transfer(xa, sa).float().cpu().numpy()
 
 
 def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOptions()) -> RobotMotion:
@@ -333,7 +344,12 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     manifest = Manifest(out_dir)
     jobs, skipped = plan(src, out_dir, opts, manifest, checkpoint, options)
     summary = ConvertSummary(skipped=skipped)
-    settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read)
+    settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read,
+                            fallback=opts.fallback)
+    if opts.method == "ikmr":  # the workers need the card's feature kind and normalisation (the guard's)
+        card = read_card(Path(opts.checkpoint).with_suffix(".safetensors"))
+        check_card(card, Path(opts.checkpoint))
+        settings = replace(settings, features=feature_kind(card), norm=ft.FeatureNorm.from_dict(card["normalisation"]))
     kin = G1Kinematics()
     start = time.perf_counter()
     with ExitStack() as stack:

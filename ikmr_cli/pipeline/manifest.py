@@ -33,6 +33,8 @@ class Record:
     options: str = ""  # options_hash of the run
     error: str | None = None
     checks: dict | None = None  # physics.checks report, with --check
+    guard: dict | None = None  # ikmr: the guard's measures (pipeline.guard.GuardReport)
+    fallback: str | None = None  # "ik" when the guard rejected the network's output and IK redid the clip
 
 
 def options_hash(options: dict) -> str:

@@ -1,8 +1,10 @@
 """Per-clip work of ``ikmr convert`` and the worker processes that run it.
 
 Two jobs per clip: ``prepare`` (read, resample to the model rate, human features) before the model,
-and ``finish_windows`` (stitch, decode, limits, ground, body poses, checks, every format) after it, which
-takes a few clips per call (their FK and velocities run as one pass).
+and ``finish_windows`` (stitch, decode, limits, ground, body poses, the guard, checks, every format)
+after it, which takes a few clips per call (their FK and velocities run as one pass). Both run the
+stages of the one inference path, ``pipeline.infer``. A clip the guard rejects is redone by the IK
+teacher (``fallback`` "ik") and its record says so.
 Both are many small numpy/torch calls whose Python glue holds the GIL, so threads kept only ~1.35 of
 2 cores busy; worker processes keep ~1.75 busy. Workers are forked from the converter (a spawned
 process would re-import torch, mujoco and scipy, ~2.5 s each), each with one torch thread, and get the
@@ -31,14 +33,18 @@ from ikmr_cli.human.skeleton import share_notice_gate
 from ikmr_cli.io.readers import NotAMotion, ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.physics.checks import check_trajectory
+from ikmr_cli.pipeline.guard import GuardConfig
+from ikmr_cli.pipeline.infer import ClipInput, Retargeted, decode_clip, finish_clips, prepare_clip
 from ikmr_cli.pipeline.manifest import Record
 from ikmr_cli.pipeline.outputs import ClipWriter
-from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import check_motion, clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.parallel import ClipError
+
+FALLBACKS = ("ik", "none")
 
 
 @dataclass(frozen=True)
@@ -61,6 +67,10 @@ class ClipSettings:
     check: bool = False
     read: ReadOptions = ReadOptions()
     fps: float = ft.MODEL_FPS  # the model rate
+    features: str = ft.POSITIONS  # the checkpoint's human feature kind (ikmr)
+    norm: ft.FeatureNorm | None = None  # the checkpoint's normalisation (ikmr: the guard's reference)
+    guard: GuardConfig = GuardConfig()
+    fallback: str = "ik"  # what a clip the guard rejects becomes: redone by IK, or "none" (kept, named)
 
     def failed(self, job: Job, error: str) -> Record:
         """The record of a file that failed; the error names the file."""
@@ -96,10 +106,12 @@ def _within_limits(robot: RobotMotion | ClipError, kin: G1Kinematics) -> RobotMo
 
 
 def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray], settings: ClipSettings,
-           kin: G1Kinematics) -> Record:
+           kin: G1Kinematics, guard: dict | None = None, fallback: str | None = None) -> Record:
     try:
         checks = check_trajectory(robot).to_dict() if settings.check else None
         prov = {"source": str(job.path), "ikmr_version": __version__, "checkpoint_sha256": settings.checkpoint}
+        if fallback:
+            prov["fallback"] = fallback
         writer = ClipWriter(robot, kin, prov, export_fps=settings.export_fps, native=arrays)
         for fmt, rel in job.outputs.items():
             writer.write(fmt, settings.out_dir / rel)
@@ -107,7 +119,22 @@ def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray], settings
         return settings.failed(job, ClipError.from_exception(exc).message)
     return Record(source=str(job.rel), status="ok", frames=robot.num_frames, seconds=robot.num_frames / robot.fps,
                   outputs=[str(p) for p in job.outputs.values()], checkpoint=settings.checkpoint,
-                  options=settings.options, checks=checks)
+                  options=settings.options, checks=checks, guard=guard, fallback=fallback)
+
+
+def _write_guarded(job: Job, out: Retargeted, settings: ClipSettings, kin: G1Kinematics) -> Record:
+    """Write the network's output, or, when the guard rejects it and ``fallback`` is "ik", the IK
+    teacher's retarget of the same file (the record keeps the guard's report and says which)."""
+    guard = out.guard.to_dict()
+    if out.guard.ok or settings.fallback == "none":
+        return _write(job, out.motion, out.arrays, settings, kin, guard)
+    try:
+        robot = clamp_to_limits(retarget_ik(settings.read.read(job.path, settings.fps)), kin.spec)
+        motion, arrays = ground_aligned_arrays([robot], kin)[0]
+    except Exception as exc:  # noqa: BLE001
+        return settings.failed(job, f"the guard rejected the network's output ({out.guard.reason}) and the IK "
+                                    f"fallback failed: {ClipError.from_exception(exc).message}")
+    return _write(job, motion, arrays, settings, kin, guard, fallback="ik")
 
 
 PARENT_POLL_S = 0.5  # how often a worker checks that the converter is still there
@@ -147,34 +174,45 @@ class _FirstCall:
         return first
 
 
-Prepared = tuple[ft.HumanRoot, np.ndarray] | ClipError | NotAMotion
+Prepared = ClipInput | ClipError | NotAMotion
 
 
 def prepare(path: Path) -> Prepared:
-    """Worker: read a file, resample it to the model rate; its root track (what the decode needs) and
-    human features; or why it cannot be used."""
+    """Worker: read a file, resample it to the model rate; its features, root track and guard targets
+    (``infer.prepare_clip``); or why it cannot be used."""
     try:
-        motion = _settings.read.read(path, _settings.fps)
-        return ft.HumanRoot.of(motion), ft.human_features(motion)
+        return prepare_clip(_settings.read.read(path, _settings.fps), _settings.features)
     except NotAMotion as exc:
         return NotAMotion(str(exc))
     except Exception as exc:  # noqa: BLE001 - reported by name, the rest convert
         return ClipError.from_exception(exc)
 
 
-Finished = tuple[Job, ft.HumanRoot, np.ndarray]  # a clip, its root track, its output windows
+Finished = tuple[Job, ClipInput, np.ndarray]  # a clip, its inputs, its output windows
+
+
+def _decoded(windows: np.ndarray, clip: ClipInput, spec: WindowSpec) -> RobotMotion | ClipError:
+    try:
+        robot = decode_clip(windows, clip, spec, _kin)
+        check_motion(robot)
+    except Exception as exc:  # noqa: BLE001
+        return ClipError.from_exception(exc)
+    return robot
 
 
 def finish_windows(clips: Sequence[Finished], spec: WindowSpec) -> list[Record]:
-    """Worker: stitch each clip's output windows, decode them to a RobotMotion, post-process and write
-    (a few clips per call: see ``write_clips``); a record per clip, in order."""
-    decoded = []
-    for job, root, windows in clips:
-        try:
-            decoded.append((job, ft.decode_robot(stitch(windows, root.num_frames, spec), root, _kin.spec, _settings.fps)))
-        except Exception as exc:  # noqa: BLE001
-            decoded.append((job, ClipError.from_exception(exc)))
-    return write_clips(decoded, _settings, _kin)
+    """Worker: stitch, decode, clamp, ground and judge each clip (``infer``; one FK pass over the
+    group), then write it in every format (or its IK fallback); a record per clip, in order. A clip
+    that cannot be decoded is reported by name and the rest of the group is written."""
+    decoded = [(job, clip, _decoded(windows, clip, spec)) for job, clip, windows in clips]
+    good = [(clip, robot) for _, clip, robot in decoded if isinstance(robot, RobotMotion)]
+    try:
+        done = iter(finish_clips([r for _, r in good], [c for c, _ in good], _settings.norm, _kin, _settings.guard))
+    except Exception as exc:  # noqa: BLE001 - not the data (every clip was checked): all are reported
+        error = ClipError.from_exception(exc)
+        decoded = [(job, clip, error) for job, clip, _ in decoded]
+    return [_settings.failed(job, robot.message) if isinstance(robot, ClipError)
+            else _write_guarded(job, next(done), _settings, _kin) for job, _, robot in decoded]
 
 
 class WorkerPool:

@@ -118,10 +118,10 @@ def g1_ankle_height(model: mujoco.MjModel) -> float:
     return float(data.body(ankle).xpos[2] - sole)
 
 
-def source_floor(human_pos: np.ndarray, fps: float) -> np.ndarray:
+def source_floor(human_pos: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.ndarray:
     """The source's floor height (T,) under the human, m: a straight line fitted to the lowest ankle
     height of each 1 s window (every window of walking, standing or jumping holds a planted foot),
-    leaving out windows more than ``FLOOR_BAND`` above the clip's lowest (standing on a box, climbing).
+    leaving out windows more than ``band`` (m) above the clip's lowest (standing on a box, climbing).
 
     Mocap floors drift: on several clips the standing ankle rises 3-7 cm from start to end. A single
     constant would leave the late stance feet hovering once the clip is grounded by its lowest point.
@@ -130,7 +130,7 @@ def source_floor(human_pos: np.ndarray, fps: float) -> np.ndarray:
     window = max(1, int(round(fps)))
     starts = np.arange(0, len(lower), window)
     minima = np.minimum.reduceat(lower, starts)
-    on_floor = minima <= minima.min() + FLOOR_BAND
+    on_floor = minima <= minima.min() + band
     if on_floor.sum() < 3:  # too few floor windows to tell a slope from the motion
         return np.full(len(lower), minima.min())
     centres = np.array([np.argmin(lower[a : a + window]) + a for a in starts], dtype=np.float64)
@@ -171,13 +171,23 @@ def human_keypoints(motion: HumanMotion) -> tuple[np.ndarray, np.ndarray]:
     return pos[:, KEY_JOINTS], rot[:, KEY_JOINTS]
 
 
-def scaled_keypoints(motion: HumanMotion, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
-    """Scaled keypoint positions (T, K, 3), ankles kept above the floor, and the human's key-joint
-    global rotations (T, K, 3, 3)."""
-    pos, rot = human_keypoints(motion)
-    scaling = compute_scaling(motion.offsets, model)
-    scaled = scale_positions(pos, motion.root_pos, scaling, ground_shift(pos, motion.fps, scaling, model))
+def keypoint_targets(joint_pos: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray, fps: float,
+                     model: mujoco.MjModel) -> np.ndarray:
+    """The teacher's targets (T, K, 3) from the human's joint positions (T, 22, 3): keypoints scaled to
+    the G1, the root raised so that a standing foot has the G1's ankle height, no ankle below it."""
+    pos = joint_pos[:, KEY_JOINTS]
+    scaling = compute_scaling(offsets, model)
+    scaled = scale_positions(pos, root_pos, scaling, ground_shift(pos, fps, scaling, model))
     # The floor: a scaled ankle below the G1's ankle height would put the sole into the ground.
     ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
     scaled[:, ankles, 2] = np.maximum(scaled[:, ankles, 2], g1_ankle_height(model))
-    return scaled, rot
+    return scaled
+
+
+def scaled_keypoints(motion: HumanMotion, model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Scaled keypoint positions (T, K, 3) (``keypoint_targets``) and the human's key-joint global
+    rotations (T, K, 3, 3)."""
+    pos, rot = human_fk(
+        np.asarray(motion.quats, dtype=np.float64), np.asarray(motion.root_pos, dtype=np.float64), motion.offsets
+    )
+    return keypoint_targets(pos, motion.root_pos, motion.offsets, motion.fps, model), rot[:, KEY_JOINTS]

@@ -1,6 +1,11 @@
 """The paired training set: PAIRS_DIR/index.jsonl + one npz per clip (docs/architecture.md), as
 features, a train/held-out split by clip id, and random windows of T_w frames.
 
+Augmentation (each a copy of the clip with its own id suffix): the left-right mirror image of both the
+human and the robot (``~mirror``), and changed body proportions (``~body<k>``: the trunk and the arms
+lengthened or shortened relative to the legs). The teacher's targets keep the human's bone directions
+and the robot's bone lengths, so a change of human bone lengths leaves the robot label as it is.
+
 Each clip's features are computed once when the set is loaded; windows are then gathered from one
 concatenated array per domain with a vectorised index, so sampling costs nothing next to a step.
 """
@@ -9,15 +14,17 @@ from __future__ import annotations
 
 import json
 import zlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.human import canonical
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.model import features as ft
 from ikmr_cli.robot.g1 import G1Spec
+from ikmr_cli.robot.mirror import mirror_robot
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.train.losses import Batch
 
@@ -76,22 +83,35 @@ def checked_array(path: Path, data: np.lib.npyio.NpzFile, key: str, shape: tuple
     return arr.astype(np.float64)
 
 
-def noisy_root_features(human: HumanMotion, stds: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+# Bones whose length the proportion augmentation changes (relative to the legs, which set the unit).
+TRUNK_BONES = np.array([SMPL_JOINTS.index(n) for n in ("spine1", "spine2", "spine3", "neck", "head", "left_collar",
+                                                       "right_collar")])
+ARM_BONES = np.array([SMPL_JOINTS.index(f"{s}_{n}") for s in ("left", "right") for n in ("shoulder", "elbow", "wrist")])
+
+
+def noisy_root_features(pos: np.ndarray, offsets: np.ndarray, fps: float, stds: np.ndarray,
+                        rng: np.random.Generator) -> np.ndarray:
     """(K, T, HUMAN_DIM) human features with zero-mean Gaussian noise of each std (m) on the root
-    translation: the robustness experiment's corruption, used as denoising augmentation (the robot
-    target stays the clean one, so the network learns to filter root noise, not to copy it)."""
+    translation (every joint moves with it): the robustness experiment's corruption, used as denoising
+    augmentation (the robot target stays the clean one, so the network learns to filter root noise)."""
     out = []
     for std in stds:
-        noise = rng.normal(0.0, std, size=human.root_pos.shape)
-        out.append(ft.human_features(replace(human, root_pos=human.root_pos + noise)))
-    return np.stack(out) if out else np.zeros((0, human.num_frames, ft.HUMAN_DIM), np.float32)
+        noise = rng.normal(0.0, std, size=(len(pos), 1, 3))
+        out.append(ft.features_from_positions(pos + noise, offsets, fps)[0])
+    return np.stack(out) if out else np.zeros((0, len(pos), ft.HUMAN_DIM), np.float32)
 
 
-def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise_stds: tuple[float, ...] = (),
-              seed: int = 0) -> PairClip:
-    """Read one pair npz (never unpickling) and compute its human and robot features; ``noise_stds``
-    adds one root-noise copy of the human features per std (seeded by ``seed`` and the clip id)."""
-    path = Path(path)
+@dataclass(frozen=True)
+class Augment:
+    """Which augmented copies each clip gets: its mirror image, and ``bodies`` copies with trunk and
+    arm lengths scaled by factors drawn from 1 +- ``body_range``."""
+
+    mirror: bool = False
+    bodies: int = 0
+    body_range: float = 0.15
+
+
+def _read_pair(path: Path) -> tuple[HumanMotion, RobotMotion]:
     try:
         with np.load(path, allow_pickle=False) as data:
             a = {k: checked_array(path, data, k, shape) for k, shape in PAIR_KEYS.items()}
@@ -105,23 +125,53 @@ def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise
     fps = float(a["fps"])
     human = HumanMotion(fps=fps, root_pos=a["human_root_pos"], quats=a["human_quats"], offsets=a["human_offsets"])
     robot = RobotMotion(fps=fps, root_pos=a["robot_root_pos"], root_quat=a["robot_root_quat"], dof_pos=a["robot_dof_pos"])
-    try:
-        xa, yb = ft.human_features(human), ft.robot_features(robot, spec)
-    except ValueError as exc:
-        raise PairsError(f"{path}: {exc}") from exc
+    return human, robot
+
+
+def _clip(cid: str, kind: str, pos: np.ndarray, offsets: np.ndarray, robot: RobotMotion, spec: G1Spec,
+          noise_stds: np.ndarray, rng: np.random.Generator) -> PairClip:
+    xa = ft.features_from_positions(pos, offsets, robot.fps)[0]
+    noisy = noisy_root_features(pos, offsets, robot.fps, noise_stds, rng) if len(noise_stds) else None
+    return PairClip(id=cid, kind=kind, xa=xa, yb=ft.robot_features(robot, spec),
+                    sa=canonical.canonical_offsets(offsets), xa_noisy=noisy)
+
+
+def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise_stds: tuple[float, ...] = (),
+              seed: int = 0, augment: Augment = Augment()) -> list[PairClip]:
+    """Read one pair npz (never unpickling) and compute its human and robot features: the clip first,
+    then its augmented copies (``augment``); ``noise_stds`` adds one root-noise copy of the human
+    features per std to each (seeded by ``seed`` and the clip id)."""
+    path = Path(path)
+    human, robot = _read_pair(path)
     cid = clip_id or path.stem
     rng = np.random.default_rng([seed, zlib.crc32(cid.encode())])
-    noisy = noisy_root_features(human, np.asarray(noise_stds, dtype=np.float64), rng) if noise_stds else None
-    return PairClip(id=cid, kind=kind, xa=xa, yb=yb, sa=a["human_offsets"].astype(np.float32), xa_noisy=noisy)
+    stds = np.asarray(noise_stds, dtype=np.float64)
+    try:
+        pos = canonical.joint_positions(human)
+        clips = [_clip(cid, kind, pos, human.offsets, robot, spec, stds, rng)]
+        if augment.mirror:
+            clips.append(_clip(f"{cid}~mirror", kind, canonical.mirror_positions(pos),
+                               canonical.mirror_offsets(human.offsets), mirror_robot(robot), spec, stds, rng))
+        for k in range(augment.bodies):
+            offsets = np.array(human.offsets, dtype=np.float64)
+            offsets[TRUNK_BONES] *= rng.uniform(1 - augment.body_range, 1 + augment.body_range)
+            offsets[ARM_BONES] *= rng.uniform(1 - augment.body_range, 1 + augment.body_range)
+            body = HumanMotion(fps=human.fps, root_pos=human.root_pos, quats=human.quats, offsets=offsets)
+            clips.append(_clip(f"{cid}~body{k}", kind, canonical.joint_positions(body), offsets, robot, spec, stds, rng))
+    except ValueError as exc:
+        raise PairsError(f"{path}: {exc}") from exc
+    return clips
 
 
 def load_pairs(pairs_dir: Path, spec: G1Spec, ids: list[str] | None = None, noise_stds: tuple[float, ...] = (),
-               seed: int = 0) -> list[PairClip]:
-    """Every finished clip of the index (or only ``ids``), in index order."""
+               seed: int = 0, augment: Augment = Augment()) -> list[PairClip]:
+    """Every finished clip of the index (or only ``ids``), in index order, each followed by its
+    augmented copies."""
     index = read_index(pairs_dir)
     wanted = None if ids is None else set(ids)
-    return [load_pair(Path(pairs_dir) / f"{e['id']}.npz", spec, str(e["id"]), str(e.get("kind", "")), noise_stds, seed)
-            for e in index if wanted is None or str(e["id"]) in wanted]
+    return [clip for e in index if wanted is None or str(e["id"]) in wanted
+            for clip in load_pair(Path(pairs_dir) / f"{e['id']}.npz", spec, str(e["id"]), str(e.get("kind", "")),
+                                  noise_stds, seed, augment)]
 
 
 def read_holdout(value: str | None) -> tuple[str, ...]:

@@ -1,6 +1,6 @@
 """Physics-informed finetuning (paper, "Physics-Informed Finetuning", eqs. 11-12).
 
-1. The pretrained model retargets the human side of every training pair (``evaluate.runner.ikmr_motions``:
+1. The pretrained model retargets the human side of every training pair (``pipeline.infer.retarget_clips``:
    windows, overlap blend, decode, limits, ground, as ``convert``) -> ``OUT_DIR/reference/<id>.npz``.
 2. The MuJoCo tracker plays each reference (``physics.track_dataset``, parallel, resumable)
    -> ``OUT_DIR/sim/<id>.npz``: the physically filtered joint trajectories, with the assist they needed.
@@ -15,6 +15,7 @@ The result is a checkpoint in the usual format whose card names its parent (sha2
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -25,16 +26,21 @@ import torch
 from tqdm import tqdm
 
 from ikmr_cli import __version__
-from ikmr_cli.evaluate.runner import ikmr_motions
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.native import read_native, write_native
 from ikmr_cli.model import features as ft
-from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint, save_checkpoint, write_json
+from ikmr_cli.model.checkpoint import (
+    checkpoint_sha256,
+    feature_kind,
+    load_checkpoint,
+    save_checkpoint,
+    write_json,
+)
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curate_dir
 from ikmr_cli.physics.track_dataset import TrackSummary, track_dataset
 from ikmr_cli.physics.tracker import TrackerConfig
-from ikmr_cli.pipeline.windows import WindowSpec
+from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.train.dataset import (
     PAIR_KEYS,
@@ -127,7 +133,7 @@ def read_pair_human(path: Path) -> HumanMotion:
                        offsets=a["human_offsets"], source=source)
 
 
-def write_references(model: IKMR, window: WindowSpec, pairs_dir: Path, ids: list[str], ref_dir: Path,
+def write_references(model: IKMR, card: dict, pairs_dir: Path, ids: list[str], ref_dir: Path,
                      parent_sha: str, kin: G1Kinematics, chunk: int = 32, progress: bool = True) -> int:
     """Stage 1: the model's output for every pair id without a reference file yet; returns how many written."""
     ref_dir.mkdir(parents=True, exist_ok=True)
@@ -136,7 +142,7 @@ def write_references(model: IKMR, window: WindowSpec, pairs_dir: Path, ids: list
         for start in range(0, len(todo), chunk):
             part = todo[start:start + chunk]
             humans = [read_pair_human(pairs_dir / f"{i}.npz") for i in part]
-            for cid, human, robot in zip(part, humans, ikmr_motions(model, window, humans, kin), strict=True):
+            for cid, human, robot in zip(part, humans, (r.motion for r in retarget_clips(model, card, humans, kin)), strict=True):
                 prov = {"source": human.source, "ikmr_version": __version__, "checkpoint_sha256": parent_sha}
                 write_native(ref_dir / f"{cid}.npz", robot, provenance=prov, kin=kin)
                 bar.update()
@@ -149,7 +155,7 @@ def curated_clips(pairs_dir: Path, sim_dir: Path, curation: Curation, kinds: dic
     clips = []
     for record in curation.kept:
         cid = str(record["id"])
-        pair = load_pair(pairs_dir / f"{cid}.npz", kin.spec, cid, kinds.get(cid, ""))
+        pair = load_pair(pairs_dir / f"{cid}.npz", kin.spec, cid, kinds.get(cid, ""))[0]
         sim, _ = read_native(sim_dir / record["file"])
         yb = ft.robot_features(sim, kin.spec)
         if len(yb) != pair.frames:
@@ -193,14 +199,16 @@ def finetune(checkpoint: Path | str, pairs_dir: Path | str, out_dir: Path | str,
     model, card = load_checkpoint(parent)
     parent_sha = checkpoint_sha256(parent)
     _check_parent(out_dir, parent_sha)
-    window = WindowSpec(int(card["window"]["length"]), int(card["window"]["overlap"]))
-    heldout = set(cfg.holdout) | set(card.get("training", {}).get("data", {}).get("heldout_clips", []))
+    if feature_kind(card) != ft.POSITIONS:
+        raise FinetuneError(f"{parent}: trained on {feature_kind(card)} human features; finetuning reads "
+                            f"{ft.POSITIONS} pairs (finetune a checkpoint trained since, or retrain)")
+    heldout = (*cfg.holdout, *card.get("training", {}).get("data", {}).get("heldout_clips", []))
     index = read_index(pairs_dir)
-    ids = [str(e["id"]) for e in index if str(e["id"]) not in heldout]
+    ids = [str(e["id"]) for e in index if not any(fnmatch.fnmatchcase(str(e["id"]), p) for p in heldout)]
     if not ids:
         raise FinetuneError(f"{pairs_dir}: no training clips left after the held-out list")
     kin = G1Kinematics()
-    written = write_references(model, window, pairs_dir, ids, out_dir / REFERENCE_DIR, parent_sha, kin,
+    written = write_references(model, card, pairs_dir, ids, out_dir / REFERENCE_DIR, parent_sha, kin,
                                progress=progress)
     tracking = track_dataset(out_dir / REFERENCE_DIR, out_dir / SIM_DIR, workers=cfg.workers, cfg=cfg.tracker)
     curation = curate_dir(out_dir / SIM_DIR, cfg.thresholds)

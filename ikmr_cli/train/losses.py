@@ -16,6 +16,10 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.robot.fk import G1Kinematics
 
+# The end-effector term runs the G1's FK (and its backward pass) on every EE_STRIDE-th frame of a
+# window: on a CPU, FK on every frame made a training step ~4x slower, and neighbouring frames add little.
+EE_STRIDE = 4
+
 
 @dataclass(frozen=True)
 class LossWeights:
@@ -26,7 +30,7 @@ class LossWeights:
     align: float = 0.5  # eq. 5, ||E_A(a) - E_B(b)||^2 of paired windows
     cycle: float = 0.1  # eq. 7, ||E_A(D_A(z_A)) - z_A||^2
     cross: float = 2.0  # direct transfer ||D_B(E_A(a)) - b||^2: what convert uses
-    ee: float = 0.0  # end-effector FK term on the transfer (hands and feet, pelvis frame), metres^2
+    ee: float = 10.0  # end-effector FK term on the transfer (hands and feet, pelvis frame), metres^2 (docs/model.md)
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -82,7 +86,8 @@ def pretrain_losses(model: IKMR, batch: Batch, w: LossWeights, ee: EndEffectorFK
         yb_hat = model.decode_b(za, frames)
         out["cross"] = F.mse_loss(yb_hat, yb)
         if w.ee and ee is not None:
-            out["ee"] = F.mse_loss(ee(yb_hat[:, ft.R_DOF]), ee(yb[:, ft.R_DOF]))
+            sub = slice(None, None, EE_STRIDE)
+            out["ee"] = F.mse_loss(ee(yb_hat[:, ft.R_DOF, sub]), ee(yb[:, ft.R_DOF, sub]))
     weights = w.to_dict()
     out["total"] = sum(weights[k] * v for k, v in out.items())
     return out

@@ -4,6 +4,7 @@ can be resumed (weights + optimizer tensors in safetensors, everything else in J
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 import sys
@@ -23,7 +24,7 @@ from ikmr_cli.model.checkpoint import load_checkpoint, save_checkpoint, save_ten
 from ikmr_cli.model.ikmr import IKMR, IKMRConfig
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.g1 import load_spec
-from ikmr_cli.train.dataset import PairClip, PairsError, WindowSampler, load_pairs, read_index
+from ikmr_cli.train.dataset import Augment, PairClip, PairsError, WindowSampler, load_pairs, read_index
 from ikmr_cli.train.losses import Batch, EndEffectorFK, LossWeights, pretrain_losses
 
 RESUME_NAME = "resume"
@@ -49,6 +50,7 @@ class PretrainConfig:
     # source root; a window takes a noisy copy with probability noise_prob (targets stay clean).
     root_noise_stds: tuple[float, ...] = (0.02, 0.05, 0.1)
     noise_prob: float = 0.5
+    augment: Augment = field(default_factory=lambda: Augment(mirror=True, bodies=1))
     device: str = "auto"
     model: IKMRConfig = field(default_factory=IKMRConfig)
     weights: LossWeights = field(default_factory=LossWeights)
@@ -116,14 +118,17 @@ def validate(model: IKMR, tiles: Batch, weights: LossWeights, span: torch.Tensor
 
 
 def _split(pairs_dir: Path, holdout: tuple[str, ...]) -> tuple[list[str], list[str]]:
+    """Train and held-out ids; ``holdout`` holds ids or shell patterns (``amass_like__cmu_02_*``: a
+    whole subject or source kind)."""
     ids = [str(e["id"]) for e in read_index(pairs_dir)]
-    unknown = sorted(set(holdout) - set(ids))
+    unknown = sorted(p for p in holdout if not fnmatch.filter(ids, p))
     if unknown:
         print(f"note: held-out ids not in {pairs_dir}: {', '.join(unknown[:5])}", file=sys.stderr)
-    train = [i for i in ids if i not in holdout]
+    held = {i for p in holdout for i in fnmatch.filter(ids, p)}
+    train = [i for i in ids if i not in held]
     if not train:
         raise PairsError(f"{pairs_dir}: no training clips left after the hold-out list")
-    return train, [i for i in ids if i in holdout]
+    return train, [i for i in ids if i in held]
 
 
 def _data_summary(clips: list[PairClip], val: list[PairClip], pairs_dir: Path) -> dict:
@@ -196,7 +201,7 @@ def pretrain(pairs_dir: Path, out_dir: Path, cfg: PretrainConfig = PretrainConfi
     rng = np.random.default_rng(cfg.seed)
     spec = load_spec()
     train_ids, val_ids = _split(pairs_dir, cfg.holdout)
-    clips = load_pairs(pairs_dir, spec, train_ids, cfg.root_noise_stds, cfg.seed)
+    clips = load_pairs(pairs_dir, spec, train_ids, cfg.root_noise_stds, cfg.seed, cfg.augment)
     val = load_pairs(pairs_dir, spec, val_ids) if val_ids else []
     sampler = WindowSampler(clips, cfg.window, cfg.noise_prob)
     tiles = WindowSampler(val, cfg.window).tiles(cfg.val_windows) if val else None

@@ -4,12 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from ikmr_cli.evaluate.runner import MotionCache, ik_method, ikmr_motions, load_clips, retarget
+from ikmr_cli.evaluate.runner import MotionCache, ik_method, load_clips, retarget
 from ikmr_cli.model import features as ft
-from ikmr_cli.pipeline.stitch import stitch
-from ikmr_cli.pipeline.windows import cut_windows
+from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.post import clamp_to_limits, ground_align
 
 KIN = G1Kinematics()
 
@@ -22,27 +20,14 @@ def test_clips_by_id_at_the_model_rate(clips, motions_dir):
         load_clips(motions_dir / "amass_like", ("nope",))
 
 
-def test_ikmr_motions_are_the_converters_steps(seeded_method, clips):
-    """Windows -> transfer -> overlap blend -> decode -> limits -> ground, one clip by hand."""
-    motion = clips[1].motion
-    window = seeded_method.window
-    xa = torch.from_numpy(cut_windows(ft.human_features(motion), window))
-    sa = torch.as_tensor(motion.offsets, dtype=torch.float32).expand(len(xa), -1, -1)
-    with torch.no_grad():
-        yb = seeded_method.model.transfer(xa, sa).numpy()
-    assert len(yb) == 2  # 77 frames: two windows and one seam
-    expect = ground_align(clamp_to_limits(ft.decode_robot(stitch(yb, 77, window), ft.HumanRoot.of(motion), KIN.spec), KIN.spec), KIN)
-    got = ikmr_motions(seeded_method.model, window, [motion], KIN)[0]
-    np.testing.assert_allclose(got.dof_pos, expect.dof_pos, atol=1e-5)
-    np.testing.assert_allclose(got.root_pos, expect.root_pos, atol=1e-5)
-
-
-def test_batching_across_clips_changes_nothing(seeded_method, clips):
+def test_a_checkpoint_retargets_through_the_one_inference_path(seeded_method, clips):
+    """``retarget`` of a checkpoint is ``pipeline.infer.retarget_clips``, and keeps its guard reports."""
     motions = [c.motion for c in clips]
-    together = ikmr_motions(seeded_method.model, seeded_method.window, motions, KIN, batch=1024)
-    one_by_one = ikmr_motions(seeded_method.model, seeded_method.window, motions, KIN, batch=1)
-    for a, b in zip(together, one_by_one, strict=True):
-        np.testing.assert_allclose(a.dof_pos, b.dof_pos, atol=1e-5)
+    got = retarget(seeded_method, motions, KIN)
+    expect = retarget_clips(seeded_method.model, seeded_method.card, motions, KIN)
+    for a, b in zip(got, expect, strict=True):
+        np.testing.assert_array_equal(a.dof_pos, b.motion.dof_pos)
+    assert seeded_method.guard == [r.guard for r in expect]
 
 
 def test_cache_round_trip_keyed_on_method_clip_noise_seed(tmp_path, clips):

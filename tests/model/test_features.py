@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.model import features as ft
@@ -42,13 +43,14 @@ def test_feature_shapes_and_layout():
     assert np.abs(yb[:, ft.R_DOF]).max() <= 1.0
     # the human and robot roots share heading and tilt, so their heading-frame rates agree (scaled)
     np.testing.assert_allclose(yb[:, ft.R_YAW_RATE], xa[:, ft.H_YAW_RATE], atol=1e-4)
-    np.testing.assert_allclose(yb[:, ft.R_VEL], xa[:, ft.H_VEL] * ft.root_scale(human.offsets), atol=1e-4)
+    unit = canonical.leg_length(human.offsets)  # human root velocities are in leg lengths per second
+    np.testing.assert_allclose(yb[:, ft.R_VEL], xa[:, ft.H_VEL] * unit * ft.root_scale(human.offsets), atol=1e-4)
 
 
 def test_robot_features_decode_round_trip():
     human, robot = _clip(1)
     spec = load_spec()
-    back = ft.decode_robot(ft.robot_features(robot, spec), ft.HumanRoot.of(human), spec, smooth=0.0)
+    back = ft.decode_robot(ft.robot_features(robot, spec), ft.human_inputs(human)[0], spec, smooth=0.0)
     np.testing.assert_allclose(back.dof_pos, robot.dof_pos, atol=2e-5)
     np.testing.assert_allclose(back.root_pos, robot.root_pos, atol=1e-4)
     ang = (Rotation.from_quat(back.root_quat, scalar_first=True).inv()
@@ -62,7 +64,7 @@ def test_decode_is_anchored_and_filters_root_noise():
     spec = load_spec()
     yb = ft.robot_features(robot, spec).astype(np.float64)
     yb[:, ft.R_VEL.start] += 0.5  # a 0.5 m/s forward bias: pure integration drifts 1.5 m in 3 s
-    back = ft.decode_robot(yb, ft.HumanRoot.of(human), spec)
+    back = ft.decode_robot(yb, ft.human_inputs(human)[0], spec)
     err = np.linalg.norm(back.root_pos[:, :2] - robot.root_pos[:, :2], axis=1)
     assert err.max() <= 0.5 * ft.ANCHOR_TAU_S + 1e-6  # bounded by bias * tau, not growing with the clip
 
@@ -71,7 +73,7 @@ def test_decoded_joints_stay_inside_limits_for_extreme_features():
     human, _ = _clip()
     spec = load_spec()
     yb = np.random.default_rng(0).normal(size=(T, ft.ROBOT_DIM)) * 50
-    out = ft.decode_robot(yb, ft.HumanRoot.of(human), spec)
+    out = ft.decode_robot(yb, ft.human_inputs(human)[0], spec)
     assert np.all(out.dof_pos >= spec.lower) and np.all(out.dof_pos <= spec.upper)
 
 
@@ -97,11 +99,11 @@ def test_decode_smoothing_removes_the_frame_rate_ripple():
     human, robot = _clip(3)
     spec = load_spec()
     yb = ft.robot_features(robot, spec)
-    slow = ft.decode_robot(yb, ft.HumanRoot.of(human), spec, smooth=0.0).dof_pos
+    slow = ft.decode_robot(yb, ft.human_inputs(human)[0], spec, smooth=0.0).dof_pos
     ripple = yb.copy()
     ripple[:, ft.R_DOF] += 0.02 * (-1.0) ** np.arange(len(yb))[:, None]
-    raw = ft.decode_robot(ripple, ft.HumanRoot.of(human), spec, smooth=0.0).dof_pos
-    clean = ft.decode_robot(ripple, ft.HumanRoot.of(human), spec).dof_pos
+    raw = ft.decode_robot(ripple, ft.human_inputs(human)[0], spec, smooth=0.0).dof_pos
+    clean = ft.decode_robot(ripple, ft.human_inputs(human)[0], spec).dof_pos
     jerk = lambda q: np.abs(np.diff(q, 3, axis=0)).mean()  # noqa: E731
     assert jerk(clean) < 0.1 * jerk(raw)
     assert np.abs(clean - slow)[5:-5].max() < 0.05

@@ -14,25 +14,29 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import save_checkpoint
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.pipeline import work
+from ikmr_cli.pipeline.infer import ClipInput
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.teacher.parallel import ClipError
+from ikmr_cli.teacher.scaling import KEY_LINKS
 
 
 def _die() -> None:
     os._exit(3)  # a crash in native code, as the pool sees it
 
 
-def _settings(tmp_path: Path) -> work.ClipSettings:
-    return work.ClipSettings(tmp_path, checkpoint="sha", options="opt")
+def _settings(tmp_path: Path, fallback: str = "none") -> work.ClipSettings:
+    return work.ClipSettings(tmp_path, checkpoint="sha", options="opt", norm=ft.FeatureNorm.identity(),
+                             fallback=fallback)
 
 
 def test_a_dead_worker_fails_its_clip_and_the_pool_goes_on(tmp_path: Path, motions_dir: Path) -> None:
     with work.WorkerPool(1, _settings(tmp_path), G1Kinematics()) as pool:
         with pytest.raises(BrokenProcessPool):
             pool.submit(_die).result()
-        root, xa = pool.submit(work.prepare, motions_dir / "amass_like" / "cmu_09_06_poses.npz").result()
-    assert isinstance(root, ft.HumanRoot) and xa.shape == (root.num_frames, ft.HUMAN_DIM)
-    assert xa.dtype == np.float32 and root.root_quat.shape == (root.num_frames, 4)
+        clip = pool.submit(work.prepare, motions_dir / "amass_like" / "cmu_09_06_poses.npz").result()
+    assert isinstance(clip, ClipInput) and clip.xa.shape == (clip.num_frames, ft.HUMAN_DIM)
+    assert clip.xa.dtype == np.float32 and clip.root.root_quat.shape == (clip.num_frames, 4)
+    assert clip.targets.shape == (clip.num_frames, len(KEY_LINKS), 3)
 
 
 def test_prepare_reports_instead_of_raising(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -58,7 +62,7 @@ def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions
     spec, rng = WindowSpec(64, 16), np.random.default_rng(0)
     clips = []
     for name in ("cmu_09_06_poses.npz", "cmu_02_01_walk_poses.npz", "cmu_01_01_poses.npz", "cmu_02_02_poses.npz"):
-        root, _ = work.prepare(motions_dir / "amass_like" / name)
+        root = work.prepare(motions_dir / "amass_like" / name)
         windows = rng.uniform(-0.2, 0.2, (num_windows(root.num_frames, spec), spec.length, ft.ROBOT_DIM))
         rel = Path(f"{len(clips)}_{name}")
         clips.append((work.Job(motions_dir / "amass_like" / name, rel, output_paths(rel, ("npz",))), root,
@@ -77,7 +81,8 @@ def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions
         assert set(together) == set(alone)
         for key in together:
             if together[key].dtype.kind == "f":
-                np.testing.assert_allclose(together[key], alone[key], atol=1e-6, err_msg=key)
+                # velocities difference float32 positions at 30 fps: a rounding of 1e-7 m shows as 3e-6 m/s
+                np.testing.assert_allclose(together[key], alone[key], atol=2e-5 if "vel" in key else 1e-6, err_msg=key)
             else:
                 np.testing.assert_array_equal(together[key], alone[key])
     assert not any((tmp_path / "together").glob("[12]_*"))

@@ -11,11 +11,12 @@ from ikmr_cli.cli import app
 from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.robot.g1 import load_spec
-from ikmr_cli.train.dataset import PairsError, WindowSampler, load_pairs, read_holdout
+from ikmr_cli.train.dataset import Augment, PairsError, WindowSampler, load_pairs, read_holdout
 from ikmr_cli.train.losses import LossWeights
 from ikmr_cli.train.pretrain import PretrainConfig, RunState, load_resume, pretrain, save_resume
 
-FAST = dict(batch=8, val_every=10, val_windows=16, save_every=1000, device="cpu", root_noise_stds=())
+# the tiny set's robot is an arbitrary function of the human: its mirror image is not a retarget
+FAST = dict(batch=8, val_every=10, val_windows=16, save_every=1000, device="cpu", root_noise_stds=(), augment=Augment())
 
 
 def test_dataset_windows(tiny_pairs):

@@ -1,0 +1,121 @@
+"""What every source agrees on: joint world positions, bone lengths, and a pelvis frame built from them.
+
+Readers differ in how they encode a pose (rest pose, bone axes, twist, units), but after forward
+kinematics of the source's own skeleton they agree on where the joints are. The network's inputs are
+therefore built from positions only (``model/features.py``); this module gives the pieces:
+
+- ``joint_positions``: world joint positions (T, 22, 3) of a clip.
+- ``canonical_offsets``: the mean SMPL rest skeleton's bone directions with the source's bone lengths,
+  the same for any rest pose or bone axis convention (the network's static skeleton input S_A).
+- ``pelvis_frame``: the pelvis orientation (T, 3, 3) from the hip and spine joint positions, expressed
+  in SMPL's body convention (x left, y up, z forward) so that it plays the role of AMASS's root
+  orientation without depending on how the source encoded it.
+- ``mirror_positions`` / ``mirror_offsets``: the left-right mirror image, for augmentation.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+
+from ikmr_cli.human.fk import human_fk
+from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_PARENTS, HumanMotion
+from ikmr_cli.human.skeleton import rest_joints, rest_offsets
+
+_J = {n: i for i, n in enumerate(SMPL_JOINTS)}
+PARENTS = np.asarray(SMPL_PARENTS)
+# Each joint's left-right counterpart (itself on the midline).
+MIRROR = np.array([_J[n.replace("left_", "\0").replace("right_", "left_").replace("\0", "right_")] for n in SMPL_JOINTS])
+_LEG_CHAINS = (("left_hip", "left_knee", "left_ankle"), ("right_hip", "right_knee", "right_ankle"))
+_EPS = 1e-9
+MEAN_LEG_M = 0.8955  # ``leg_length`` of the mean neutral SMPL skeleton
+
+
+def joint_positions(motion: HumanMotion) -> np.ndarray:
+    """World joint positions (T, 22, 3) float64: forward kinematics of the clip on its own skeleton."""
+    pos, _ = human_fk(np.array(motion.quats, dtype=np.float64), np.array(motion.root_pos, dtype=np.float64),
+                      np.array(motion.offsets, dtype=np.float64))
+    return pos
+
+
+def bone_lengths(offsets: np.ndarray) -> np.ndarray:
+    """Length (22,) of each joint's bone from its parent (entry 0, the pelvis, is 0)."""
+    lengths = np.linalg.norm(np.asarray(offsets, dtype=np.float64), axis=-1)
+    lengths[0] = 0.0
+    return lengths
+
+
+def leg_length(offsets: np.ndarray) -> float:
+    """Mean over the two legs of hip + thigh + shank bone lengths (pelvis to ankle along the bones), m:
+    the unit the network's positions and root motion are measured in (independent of the rest pose)."""
+    lengths = bone_lengths(offsets)
+    return float(np.mean([sum(lengths[_J[j]] for j in chain) for chain in _LEG_CHAINS]))
+
+
+@cache
+def _mean_offsets() -> np.ndarray:
+    off = rest_offsets("neutral")
+    off.flags.writeable = False
+    return off
+
+
+def canonical_offsets(offsets: np.ndarray) -> np.ndarray:
+    """(22, 3) float32: the mean SMPL rest bone directions scaled to the source's bone lengths."""
+    mean = _mean_offsets()
+    unit = mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), _EPS)
+    out = unit * bone_lengths(offsets)[:, None]
+    out[0] = mean[0]
+    return out.astype(np.float32)
+
+
+def _frame_axes(pos: np.ndarray) -> np.ndarray:
+    """Orthonormal (..., 3, 3) with columns (left, up, forward) from hip and spine1 positions (..., 22, 3)."""
+    left = pos[..., _J["left_hip"], :] - pos[..., _J["right_hip"], :]
+    left = left / np.maximum(np.linalg.norm(left, axis=-1, keepdims=True), _EPS)
+    up = pos[..., _J["spine1"], :] - 0.5 * (pos[..., _J["left_hip"], :] + pos[..., _J["right_hip"], :])
+    up = up - np.sum(up * left, axis=-1, keepdims=True) * left
+    up = up / np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), _EPS)
+    return np.stack([left, up, np.cross(left, up)], axis=-1)
+
+
+@cache
+def _rest_frame() -> np.ndarray:
+    """The (left, up, forward) frame of the mean SMPL skeleton at rest, in SMPL's body frame (near
+    identity). The skeleton is made left-right symmetric first (the mean shape's sides differ by up to
+    1 cm, which tilts the frame by 2 degrees): otherwise a mirrored clip's frame would not be the mirror
+    image of the clip's, and mirrored training pairs would carry a heading offset."""
+    joints = rest_joints(np.array(_mean_offsets()))
+    symmetric = 0.5 * (joints + joints[MIRROR] * np.array([-1.0, 1.0, 1.0]))
+    frame = _frame_axes(symmetric)
+    frame.flags.writeable = False
+    return frame
+
+
+def pelvis_frame(pos: np.ndarray) -> np.ndarray:
+    """Pelvis orientation (T, 3, 3) body -> world from joint positions (T, 22, 3), in SMPL's body
+    convention: at rest, facing +x in a z-up world, it equals the AMASS root orientation."""
+    return _frame_axes(np.asarray(pos, dtype=np.float64)) @ _rest_frame().T
+
+
+def bone_directions(pos: np.ndarray) -> np.ndarray:
+    """Unit vectors (T, 21, 3) from each non-root joint's parent to the joint, world frame (0 where a
+    bone has no length)."""
+    bones = pos[:, 1:] - pos[:, PARENTS[1:]]
+    norm = np.linalg.norm(bones, axis=-1, keepdims=True)
+    return np.where(norm > 1e-6, bones / np.maximum(norm, _EPS), 0.0)
+
+
+def mirror_positions(pos: np.ndarray) -> np.ndarray:
+    """The left-right mirror image of world positions (..., 22, 3) through the world x-z plane."""
+    out = np.asarray(pos)[..., MIRROR, :].copy()
+    out[..., 1] *= -1.0
+    return out
+
+
+def mirror_offsets(offsets: np.ndarray) -> np.ndarray:
+    """The mirrored skeleton's offsets (22, 3): left and right bones swapped, the body's x (left) negated."""
+    out = np.asarray(offsets)[MIRROR].copy()
+    out[:, 0] *= -1.0
+    return out
+

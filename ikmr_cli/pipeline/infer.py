@@ -1,0 +1,113 @@
+"""The network's one inference path: features -> windows -> transfer -> stitch -> decode -> limits ->
+ground, and the guard's verdict on each clip.
+
+The stages are functions so that ``ikmr convert`` can run them in its processes (``prepare_clip`` and
+``finish_clips`` in the workers, ``transfer_batch`` on the model thread: pipeline/work.py and
+convert.py), while ``retarget_clips`` runs the same functions in one process for ``ikmr eval``,
+finetuning, the benchmark and the tests.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+
+import mujoco
+import numpy as np
+import torch
+
+from ikmr_cli.human import canonical
+from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.model import features as ft
+from ikmr_cli.model.checkpoint import feature_kind
+from ikmr_cli.pipeline.guard import GuardConfig, GuardReport, assess
+from ikmr_cli.pipeline.stitch import stitch
+from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
+from ikmr_cli.robot import g1
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.teacher.scaling import keypoint_targets
+
+
+@dataclass(frozen=True)
+class ClipInput:
+    """What the network, the decode and the guard need of one human clip at the model rate."""
+
+    root: ft.HumanRoot
+    xa: np.ndarray  # (T, HUMAN_DIM) features
+    targets: np.ndarray  # (T, K, 3) scaled human keypoints: the teacher's targets, for the guard
+
+    @property
+    def num_frames(self) -> int:
+        return self.root.num_frames
+
+
+@dataclass(frozen=True)
+class Retargeted:
+    """One clip's output: the grounded motion, its native-NPZ arrays (body poses, velocities) and the
+    guard's report."""
+
+    motion: RobotMotion
+    arrays: dict[str, np.ndarray]
+    guard: GuardReport
+
+
+@cache
+def _g1_model() -> mujoco.MjModel:
+    return g1.load_mj_model(scene=False)
+
+
+def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
+    """Features (of the checkpoint's ``kind``), root track and guard targets of a clip at the model rate."""
+    root, xa = ft.human_inputs(motion, kind)
+    pos = canonical.joint_positions(motion)
+    targets = keypoint_targets(pos, np.asarray(motion.root_pos, dtype=np.float64), motion.offsets, motion.fps,
+                               _g1_model())
+    return ClipInput(root, xa, targets)
+
+
+@torch.inference_mode()
+def transfer_batch(model: torch.nn.Module, batch: Batch) -> np.ndarray:
+    """One packed batch of windows through the network, on the model's device and dtype."""
+    param = next(model.parameters())
+    xa = torch.from_numpy(batch.xa).to(device=param.device, dtype=param.dtype, non_blocking=True)
+    sa = torch.from_numpy(batch.sa).to(device=param.device, dtype=param.dtype, non_blocking=True)
+    return model.transfer(xa, sa).float().cpu().numpy()
+
+
+def decode_clip(windows: np.ndarray, clip: ClipInput, spec: WindowSpec, kin: G1Kinematics) -> RobotMotion:
+    """A clip's output windows stitched, decoded and clamped into the joint limits (not yet grounded)."""
+    robot = ft.decode_robot(stitch(windows, clip.num_frames, spec), clip.root, kin.spec)
+    return clamp_to_limits(robot, kin.spec)
+
+
+def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm: ft.FeatureNorm,
+                 kin: G1Kinematics, guard: GuardConfig = GuardConfig()) -> list[Retargeted]:
+    """Ground decoded clips (one FK pass over all of them) and judge each with the guard."""
+    out = []
+    for (motion, arrays), clip in zip(ground_aligned_arrays(robots, kin), clips, strict=True):
+        report = assess(clip.xa, norm, arrays["body_pos_w"], kin.body_names, clip.targets, guard)
+        out.append(Retargeted(motion, arrays, report))
+    return out
+
+
+def retarget_clips(model: torch.nn.Module, card: dict, motions: Sequence[HumanMotion], kin: G1Kinematics,
+                   batch: int = 1024, guard: GuardConfig = GuardConfig()) -> list[Retargeted]:
+    """Every clip (at the model rate) through the whole path in this process, windows packed across clips."""
+    spec = WindowSpec(int(card["window"]["length"]), int(card["window"]["overlap"]))
+    kind = feature_kind(card)
+    clips = [prepare_clip(m, kind) for m in motions]
+    packer = WindowPacker(batch=batch, spec=spec)
+    outs = [np.empty((packer.add(i, c.xa, c.root.offsets), spec.length, ft.ROBOT_DIM), np.float32)
+            for i, c in enumerate(clips)]
+    for b in packer.flush():
+        yb = transfer_batch(model, b)
+        keys = np.asarray(b.keys)
+        for k in np.unique(keys):
+            sel = keys == k
+            outs[k][b.index[sel]] = yb[sel]
+    robots = [decode_clip(w, c, spec, kin) for w, c in zip(outs, clips, strict=True)]
+    norm = ft.FeatureNorm.from_dict(card["normalisation"])
+    return finish_clips(robots, clips, norm, kin, guard)
