@@ -1,10 +1,17 @@
 """BVH motion files into :class:`HumanMotion`: any rig that a naming scheme or a joint map covers.
 
-The hierarchy is ROOT/JOINT blocks with OFFSET and CHANNELS in any order (End Site blocks hold no
-joint). Rotation channels apply in the order listed, intrinsically, in degrees: ``Zrotation Yrotation
-Xrotation`` is ``Rz @ Ry @ Rx``. The root's position channels are its position (a component without a
-channel keeps its OFFSET); other joints' position channels are not used, because the SMPL skeleton
-replaces the file's bone lengths. Units and axes: see :mod:`ikmr_cli.io.rigs`.
+The hierarchy is ROOT/JOINT blocks with OFFSET and CHANNELS in any order; an End Site becomes a joint
+``<parent>/end`` without channels (the tip of its parent's bone: a wrist or toe for rigs without hand or
+toe bones). Rotation channels apply in the order listed, intrinsically, in degrees: ``Zrotation
+Yrotation Xrotation`` is ``Rz @ Ry @ Rx``. Position channels, on the root or any other joint, give the
+joint's translation from its parent in every frame (a component without a channel keeps its OFFSET).
+Writers disagree on what they hold: the translation itself, replacing the OFFSET (as BVH defines it:
+CMU, MotionBuilder), or the displacement from the OFFSET (Reallusion CC3 / iClone roots, ReActIdle's
+root). A non-root joint takes the reading whose mean over the clip lies nearer its OFFSET (a joint
+stays near its rest place): values around the OFFSET replace it, values around zero add to it. The
+root's reading is settled once the up axis is known (:func:`ikmr_cli.io.rigs.to_human_motion`: the one
+that stands the feet nearer the file's floor). With a zero OFFSET the two agree. Units and axes: see
+:mod:`ikmr_cli.io.rigs`.
 """
 
 from __future__ import annotations
@@ -17,8 +24,9 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.amass import MAX_FPS
+from ikmr_cli.io.naming import END_SITE, JointMap, as_joint_map
 from ikmr_cli.io.readers import MotionReadError
-from ikmr_cli.io.rigs import JointMap, SourceMotion, as_joint_map, to_human_motion
+from ikmr_cli.io.rigs import SourceMotion, to_human_motion
 
 _ROTATIONS = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
 _POSITIONS = {"xposition": 0, "yposition": 1, "zposition": 2}
@@ -45,9 +53,10 @@ def _numbers(path: Path, line_no: int, words: list[str], count: int, what: str) 
 
 
 def parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]:
-    """The joints (parents before children) and the index of the MOTION line."""
+    """The joints (parents before children, End Sites after every joint) and the index of the MOTION line."""
     joints: list[BvhJoint] = []
-    stack: list[int] = []  # open blocks: joint index, or -1 for an End Site
+    sites: list[BvhJoint] = []
+    stack: list[int] = []  # open blocks: joint index, or -1 - i for End Site i
     pending: int | None = None
     for i, raw in enumerate(lines):
         words = raw.split()
@@ -57,14 +66,19 @@ def parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]:
         if head == "MOTION":
             if stack or not joints:
                 raise MotionReadError(f"{path}: line {i + 1}: MOTION before the hierarchy is complete")
-            return joints, i
+            return joints + sites, i
         if head in ("ROOT", "JOINT"):
-            if (head == "ROOT") != (not stack) or len(words) < 2:
+            if (head == "ROOT") != (not stack) or len(words) < 2 or (stack and stack[-1] < 0):
                 raise MotionReadError(f"{path}: line {i + 1}: unexpected {raw.strip()!r} (one ROOT, then JOINTs)")
             joints.append(BvhJoint(raw.split(None, 1)[1].strip(), stack[-1] if stack else -1))
             pending = len(joints) - 1
         elif head == "END":
-            pending = -1
+            if not stack or stack[-1] < 0:
+                raise MotionReadError(f"{path}: line {i + 1}: End Site outside a joint")
+            parent = joints[stack[-1]]
+            count = sum(s.parent == stack[-1] for s in sites)
+            sites.append(BvhJoint(f"{parent.name}{END_SITE}{count + 1 if count else ''}", stack[-1]))
+            pending = -len(sites)
         elif head == "{":
             if pending is None:
                 raise MotionReadError(f"{path}: line {i + 1}: '{{' without a joint")
@@ -75,8 +89,8 @@ def parse_hierarchy(path: Path, lines: list[str]) -> tuple[list[BvhJoint], int]:
                 raise MotionReadError(f"{path}: line {i + 1}: unbalanced '}}'")
             stack.pop()
         elif head == "OFFSET" and stack:
-            if stack[-1] >= 0:
-                joints[stack[-1]].offset = _numbers(path, i + 1, words[1:4], 3, "OFFSET")
+            node = joints[stack[-1]] if stack[-1] >= 0 else sites[-1 - stack[-1]]
+            node.offset = _numbers(path, i + 1, words[1:4], 3, "OFFSET")
         elif head == "CHANNELS" and stack and stack[-1] >= 0:
             n = int(_numbers(path, i + 1, words[1:2], 1, "CHANNELS")[0])
             names = [w.lower() for w in words[2:]]
@@ -134,6 +148,26 @@ def _local_rotations(joints: list[BvhJoint], data: np.ndarray) -> np.ndarray:
     return local
 
 
+def _translations(joints: list[BvhJoint], data: np.ndarray) -> dict[int, np.ndarray]:
+    """Per joint with position channels, its translation from its parent (T, 3): the channel values
+    where a component has one, else the OFFSET; for a non-root joint whose channels' mean lies nearer
+    zero than the OFFSET, the OFFSET plus them (see the module docstring)."""
+    out, col = {}, 0
+    for k, joint in enumerate(joints):
+        axes = [(col + i, _POSITIONS[c]) for i, c in enumerate(joint.channels) if c in _POSITIONS]
+        col += len(joint.channels)
+        if not axes:
+            continue
+        cols, dims = (list(v) for v in zip(*axes, strict=True))
+        trans = np.tile(joint.offset, (data.shape[0], 1))
+        trans[:, dims] = data[:, cols]
+        mean = trans[:, dims].mean(0)
+        if k > 0 and np.linalg.norm(mean) < np.linalg.norm(mean - joint.offset[dims]):
+            trans[:, dims] += joint.offset[dims]
+        out[k] = trans
+    return out
+
+
 def parse_bvh(path: str | Path) -> SourceMotion:
     """Parse a BVH file into its skeleton and global joint rotations (file frame and unit)."""
     path = Path(path)
@@ -149,12 +183,14 @@ def parse_bvh(path: str | Path) -> SourceMotion:
     parents = np.array([j.parent for j in joints])
     for k in range(1, len(joints)):  # local to global in place: parents come first
         rot[:, k] = rot[:, parents[k]] @ rot[:, k]
-    root = np.tile(joints[0].offset, (data.shape[0], 1))
-    for i, c in enumerate(joints[0].channels):
-        if c in _POSITIONS:
-            root[:, _POSITIONS[c]] = data[:, i]
+    moved = _translations(joints, data)
+    root = moved.pop(0, np.tile(joints[0].offset, (data.shape[0], 1)))
+    dims = [_POSITIONS[c] for c in joints[0].channels if c in _POSITIONS]
+    root_offset = np.zeros(3)
+    root_offset[dims] = joints[0].offset[dims]
     return SourceMotion(names=tuple(j.name for j in joints), parents=parents,
-                        offsets=np.stack([j.offset for j in joints]), global_rot=rot, root_pos=root, fps=fps)
+                        offsets=np.stack([j.offset for j in joints]), global_rot=rot, root_pos=root, fps=fps,
+                        translations=moved, root_offset=root_offset if root_offset.any() else None)
 
 
 def read_bvh(path: str | Path, *, joint_map: JointMap | str | Path | None = None,

@@ -1,44 +1,57 @@
-"""Skeleton rigs (BVH, ASF/AMC) onto the SMPL 22-joint topology: naming schemes, joint maps, units,
-axes and the rest-pose alignment shared by the BVH and ASF/AMC readers.
+"""Skeleton rigs (BVH, ASF/AMC) onto the SMPL 22-joint topology: units, axes and the rest alignment
+shared by the BVH and ASF/AMC readers (which source joint is which SMPL joint: :mod:`ikmr_cli.io.naming`).
 
 A parsed file is a :class:`SourceMotion`: the file's own skeleton (its rest pose is every rotation at
-identity), global joint rotations per frame and the root path, in the file's frame and units. A rig
-(a built-in naming scheme or a user's joint map) names the source joint of each SMPL joint.
+identity), global joint rotations per frame, the root path and the per-frame translations of any other
+joint that has them, in the file's frame and units. Forward kinematics of the whole source tree gives
+every joint's world position and rotation, so that unmapped joints (twist, share and finger bones, a
+second pelvis or neck link, a static reference root) are composed into the mapped joints below them.
 
-Rest-pose alignment: SMPL joint j takes the global rotation ``S_k`` of its source joint k, corrected at
-rest by ``C_j`` so that j's rest bone (towards the next mapped joint of its chain) lies along the source
-rest bone: ``G_j = S_k C_j``. The pelvis correction aligns SMPL's up (pelvis to spine) and left (right
-hip to left hip) with the source rest skeleton's; the other corrections are that times the shortest
-rotation of the bone in the body frame; a chain end (feet, head, wrists) keeps its parent's correction,
-so at the source rest pose its local rotation is the identity. An SMPL joint without a source joint (a
-rig without collars, toes or a middle spine link) turns with its parent: identity local rotation, its
-chain's bend carried by the mapped joints around it. Offsets are the SMPL mean skeleton (or the user's
-body model), and the root path is scaled by the leg-length ratio SMPL / source so that steps match.
+Rest alignment: SMPL joint j takes the world rotation ``S_k`` of its source joint k, corrected by a
+constant ``C_j`` so that j's bone (towards the next mapped joint of its chain) lies along the source
+bone: ``G_j = W S_k C_j``, where the per-frame swing W (the identity for a rigid chain) turns the bone
+onto the source bone where animated joints between the two ends bend it (not for the bone that ends at
+the neck: the collars hang from that joint too, so it keeps its source frame). The corrections are
+measured against a reference pose:
+
+- ``rest``, for a file whose rest pose stands like SMPL's (each mapped bone within 120 degrees of
+  SMPL's once the pelvises are aligned, so the legs hang below the pelvis: CMU, ASF, T-, A- and
+  arms-down rigs): the pelvis correction aligns SMPL's up (pelvis to spine) and left (right hip to
+  left hip) with the rest skeleton's, the others are that times the shortest rotation of the bone, and
+  a chain end (feet, head, wrists) keeps its parent's correction, so at the source rest pose every
+  local rotation is the identity.
+- ``motion``, for a rest pose that does not stand (bones along each joint's local axis, as in the CC3
+  exports, put the legs along the spine): measured on the clip, in each joint's own frame, so that the
+  result does not depend on how the rig's local axes were set. The pelvis's up is its torso direction
+  over the clip's most upright quarter and its left the hip line; each bone takes its mean direction,
+  turned about itself so that its twist from its parent averages zero; a chain end is turned so that
+  its mean local rotation is the identity.
+
+An SMPL joint without a source joint (a rig without collars, toes or a middle spine link) turns with its
+parent: identity local rotation, its chain's bend carried by the mapped joints around it. Offsets are the
+SMPL mean skeleton (or the user's body model), and the root path is scaled by the leg-length ratio SMPL /
+source so that steps match.
 """
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, HumanMotion
 from ikmr_cli.human.skeleton import BodyModelError, leg_length, rest_joints, rest_offsets
+from ikmr_cli.io.naming import JOINT_INDEX, JointMap, Rig, parse_axis, resolve_rig
 from ikmr_cli.io.readers import MotionReadError
 
+_J = JOINT_INDEX
 CMU_UNIT_M = 0.0254 / 0.45  # CMU/Acclaim length unit: inches times 0.45 (0.056444 m)
 UNITS_M: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": CMU_UNIT_M}
 SMPL_HEAD_TO_ANKLE_M = 1.50  # bone-path length head -> neck -> spine -> pelvis -> hip -> knee -> ankle
-AXES = {"x": 0, "y": 1, "z": 2}
-_J = {name: i for i, name in enumerate(SMPL_JOINTS)}
-# Joints every rig must map: the limbs, the head and the pelvis.
-CORE = tuple(_J[n] for n in ("pelvis", "left_hip", "right_hip", "left_knee", "right_knee", "left_ankle",
-                              "right_ankle", "head", "left_shoulder", "right_shoulder", "left_elbow",
-                              "right_elbow", "left_wrist", "right_wrist"))
+POSED_COS = -0.5  # a rest pose stands like SMPL's when every mapped bone is within 120 degrees of SMPL's
+UPRIGHT_QUANTILE = 0.75  # the motion reference's pelvis up: torso direction over the most upright quarter
 # The child along each joint's chain (-1: a chain end); the pelvis is aligned from hips and spine.
 _CHAIN_CHILD = {"left_hip": "left_knee", "right_hip": "right_knee", "spine1": "spine2", "left_knee": "left_ankle",
                 "right_knee": "right_ankle", "spine2": "spine3", "left_ankle": "left_foot",
@@ -46,10 +59,7 @@ _CHAIN_CHILD = {"left_hip": "left_knee", "right_hip": "right_knee", "spine1": "s
                 "right_collar": "right_shoulder", "left_shoulder": "left_elbow", "right_shoulder": "right_elbow",
                 "left_elbow": "left_wrist", "right_elbow": "right_wrist"}
 CHAIN_CHILD = tuple(_J.get(_CHAIN_CHILD.get(n, ""), -1) for n in SMPL_JOINTS)
-
-
-class UnknownRigError(MotionReadError):
-    """A skeleton whose joint names match no built-in scheme; the message carries a joint-map template."""
+_LH, _RH = _J["left_hip"], _J["right_hip"]
 
 
 @dataclass
@@ -58,176 +68,25 @@ class SourceMotion:
 
     The rest pose is every joint rotation at identity; ``offsets[k]`` is joint k's rest position
     relative to its parent (parents come before children), ``global_rot`` the joints' rotations in
-    the file's world frame and ``root_pos`` joint 0's position per frame.
+    the file's world frame, ``root_pos`` joint 0's position per frame and ``translations[k]`` (T, 3)
+    the local translation of a non-root joint with position channels, which replaces its offset.
+    ``root_offset`` is the root's OFFSET along its position channels where those may hold the
+    displacement from it (BVH writers differ): :func:`to_human_motion` adds it to the whole skeleton
+    when that stands the feet nearer the file's floor (height 0 along the up axis).
     """
 
     names: tuple[str, ...]
-    parents: np.ndarray  # (J,) int, -1 for joint 0
-    offsets: np.ndarray  # (J, 3)
-    global_rot: np.ndarray  # (T, J, 3, 3)
+    parents: np.ndarray  # (_J,) int, -1 for joint 0
+    offsets: np.ndarray  # (_J, 3)
+    global_rot: np.ndarray  # (T, _J, 3, 3)
     root_pos: np.ndarray  # (T, 3)
     fps: float
-
-
-@dataclass
-class JointMap:
-    """A user's rig description: source joint -> SMPL joint, and optional axes and unit."""
-
-    joints: dict[str, str] | None = None  # None: use the built-in naming schemes
-    up_axis: str | None = None  # e.g. "y", "z", "-z"; None: detected (head above the feet)
-    forward_axis: str | None = None  # the rest pose's facing; None: from the hips (left x up)
-    unit_scale: float | None = None  # metres per file unit; None: the file's unit or detected
-
-
-@dataclass(frozen=True)
-class Rig:
-    """A resolved rig: the source joint index of each SMPL joint (-1: none) and where it came from."""
-
-    name: str
-    index: tuple[int, ...]
-
-
-def _scheme(pelvis: str, hip: str, knee: str, ankle: str, toe: str, spine: tuple[str, str, str], neck: str,
-            head: str, collar: str, shoulder: str, elbow: str, wrist: str, sides: tuple[str, str]) -> dict:
-    """SMPL joint -> candidate source names (``{s}`` is the side prefix, candidates split by '|')."""
-    limbs = {"hip": hip, "knee": knee, "ankle": ankle, "foot": toe, "collar": collar, "shoulder": shoulder,
-             "elbow": elbow, "wrist": wrist}
-    out = {"pelvis": pelvis, "spine1": spine[0], "spine2": spine[1], "spine3": spine[2], "neck": neck,
-           "head": head}
-    for side, prefix in zip(("left", "right"), sides, strict=True):
-        out.update({f"{side}_{k}": v.replace("{s}", prefix) for k, v in limbs.items()})
-    return {k: tuple(v.split("|")) for k, v in out.items()}
-
-
-# Built-in naming schemes, matched without namespace and case. CMU rigs have two neck links: SMPL's neck
-# takes the upper one (cgspeed Neck1 / Neck, ASF upperneck), whose bone ends at the head.
-SCHEMES: dict[str, dict[str, tuple[str, ...]]] = {
-    "cmu-cgspeed": _scheme("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase", ("LowerBack", "Spine", "Spine1"),
-                           "Neck1", "Head", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand", ("Left", "Right")),
-    "cmu-cgspeed-hip-knee": _scheme("Hips", "{s}Hip", "{s}Knee", "{s}Ankle", "{s}Toe", ("lowerback", "Chest", "Chest2"),
-                                    "Neck", "Head", "{s}Collar", "{s}Shoulder", "{s}Elbow", "{s}Wrist",
-                                    ("Left", "Right")),
-    "lafan1": _scheme("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "{s}Toe", ("Spine", "Spine1", "Spine2"), "Neck",
-                      "Head", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand", ("Left", "Right")),
-    "mixamo": _scheme("Hips", "{s}UpLeg", "{s}Leg", "{s}Foot", "{s}ToeBase", ("Spine", "Spine1", "Spine2"), "Neck",
-                      "Head", "{s}Shoulder", "{s}Arm", "{s}ForeArm", "{s}Hand", ("Left", "Right")),
-    "daz-secondlife": _scheme("hip", "{s}Thigh|{s}ThighBend", "{s}Shin", "{s}Foot", "{s}Toe",
-                              ("abdomen|abdomenLower", "abdomen2|abdomenUpper", "chest|chestUpper"),
-                              "neck|neckLower", "head", "{s}Collar", "{s}Shldr|{s}ShldrBend",
-                              "{s}ForeArm|{s}ForearmBend", "{s}Hand", ("l", "r")),
-    "cmu-asf": _scheme("root", "{s}femur", "{s}tibia", "{s}foot", "{s}toes", ("lowerback", "upperback", "thorax"),
-                       "upperneck", "head", "{s}clavicle", "{s}humerus", "{s}radius", "{s}wrist", ("l", "r")),
-}
-
-
-def _key(name: str) -> str:
-    """Name as matched against the schemes: no namespace (``mixamorig:Hips`` -> ``hips``), any case."""
-    return name.rsplit(":", 1)[-1].strip().lower()
-
-
-def joint_map_template(names: tuple[str, ...] | list[str]) -> str:
-    """A JSON joint map to fill in: every joint name found, each mapped to "" (fill in an SMPL joint)."""
-    template = {"up_axis": None, "forward_axis": None, "unit_scale": None, "joints": dict.fromkeys(names, "")}
-    return json.dumps(template)
-
-
-def _match_scheme(names: tuple[str, ...], scheme: dict[str, tuple[str, ...]]) -> list[int]:
-    keys: dict[str, int] = {}
-    for i, n in enumerate(names):
-        keys.setdefault(_key(n), i)
-    return [next((keys[c.lower()] for c in scheme.get(j, ()) if c.lower() in keys), -1) for j in SMPL_JOINTS]
-
-
-def _unknown(path: Path, names: tuple[str, ...], why: str) -> UnknownRigError:
-    return UnknownRigError(
-        f"{path}: {why}; joints found: {', '.join(names)}; pass --joint-map FILE (JSON or YAML, source joint "
-        f"-> one of: {', '.join(SMPL_JOINTS)}); template: {joint_map_template(names)}")
-
-
-def resolve_rig(path: Path, names: tuple[str, ...], joint_map: JointMap | None = None) -> Rig:
-    """The rig of a skeleton: the user's joint map when it names joints, else the best built-in scheme."""
-    if joint_map is not None and joint_map.joints:
-        where = {n: i for i, n in enumerate(names)} | {_key(n): i for i, n in enumerate(names) if _key(n)}
-        index = [-1] * NUM_JOINTS
-        for src, dst in joint_map.joints.items():
-            if src not in where and _key(src) not in where:
-                raise MotionReadError(f"{path}: joint map names '{src}', which the skeleton lacks")
-            index[_J[dst]] = where.get(src, where.get(_key(src)))
-        missing = [SMPL_JOINTS[j] for j in CORE if index[j] < 0]
-        if missing:
-            raise _unknown(path, names, f"the joint map leaves {', '.join(missing)} unmapped")
-        return Rig("joint-map", tuple(index))
-    best: Rig | None = None
-    for name, scheme in SCHEMES.items():
-        index = _match_scheme(names, scheme)
-        if all(index[j] >= 0 for j in CORE) and (best is None or _count(index) > _count(best.index)):
-            best = Rig(name, tuple(index))
-    if best is None:
-        raise _unknown(path, names, "unknown rig (joint names match no built-in scheme)")
-    return best
-
-
-def _count(index: tuple[int, ...] | list[int]) -> int:
-    return sum(i >= 0 for i in index)
-
-
-def _axis(path: Path, text: object, what: str) -> np.ndarray:
-    """A signed unit axis from "x", "-y", "+z"."""
-    s = str(text).strip().lower()
-    sign = -1.0 if s.startswith("-") else 1.0
-    s = s.lstrip("+-")
-    if s not in AXES:
-        raise MotionReadError(f"{path}: {what} must be one of x, y, z, -x, -y, -z; got {text!r}")
-    v = np.zeros(3)
-    v[AXES[s]] = sign
-    return v
-
-
-def load_joint_map(path: str | Path) -> JointMap:
-    """Read a joint map (JSON or YAML): ``joints`` {source: SMPL}, optional ``up_axis``, ``forward_axis``,
-    ``unit_scale``; entries mapped to "" or null are ignored (so a filled-in template loads as it is)."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise MotionReadError(f"{path}: cannot read joint map: {err.strerror or err}") from err
-    try:
-        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as err:
-        raise MotionReadError(f"{path}: joint map is not valid {path.suffix.lstrip('.').upper() or 'YAML'}: "
-                              f"{str(err).splitlines()[0]}") from err
-    if not isinstance(data, dict):
-        raise MotionReadError(f"{path}: joint map must be a mapping with 'joints' and optional axes/unit")
-    unknown = set(data) - {"joints", "up_axis", "forward_axis", "unit_scale"}
-    if unknown:
-        raise MotionReadError(f"{path}: joint map has unknown keys {sorted(unknown)}")
-    raw = data.get("joints") or {}
-    if not isinstance(raw, dict):
-        raise MotionReadError(f"{path}: joint map 'joints' must map source joint names to SMPL joint names")
-    joints = {str(k): str(v) for k, v in raw.items() if v not in (None, "")}
-    bad = sorted(v for v in joints.values() if v not in _J)
-    if bad:
-        raise MotionReadError(f"{path}: joint map targets {bad} are not SMPL joints ({', '.join(SMPL_JOINTS)})")
-    twice = sorted({v for v in joints.values() if list(joints.values()).count(v) > 1})
-    if twice:
-        raise MotionReadError(f"{path}: joint map maps several source joints to {twice}")
-    for key in ("up_axis", "forward_axis"):
-        if data.get(key) is not None:
-            _axis(path, data[key], key)
-    scale = data.get("unit_scale")
-    if scale is not None and (not isinstance(scale, int | float) or not np.isfinite(scale) or scale <= 0):
-        raise MotionReadError(f"{path}: joint map unit_scale must be a positive number (metres per file unit)")
-    return JointMap(joints=joints or None, up_axis=data.get("up_axis"), forward_axis=data.get("forward_axis"),
-                    unit_scale=None if scale is None else float(scale))
-
-
-def as_joint_map(joint_map: JointMap | str | Path | None) -> JointMap | None:
-    """A JointMap from a file path (loaded) or as given."""
-    return load_joint_map(joint_map) if isinstance(joint_map, str | Path) else joint_map
+    translations: dict[int, np.ndarray] = field(default_factory=dict)
+    root_offset: np.ndarray | None = None
 
 
 def rest_positions(offsets: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """Joint rest positions (J, 3): offsets accumulated down the tree."""
+    """Joint rest positions (_J, 3): offsets accumulated down the tree."""
     pos = offsets.astype(np.float64).copy()
     for k, p in enumerate(parents):
         if p >= 0:
@@ -236,10 +95,16 @@ def rest_positions(offsets: np.ndarray, parents: np.ndarray) -> np.ndarray:
 
 
 def source_positions(src: SourceMotion) -> np.ndarray:
-    """World joint positions (T, J, 3) of the source skeleton in its own frame and unit."""
+    """World joint positions (T, _J, 3) of the source skeleton in its own frame and unit: every joint's
+    translation (offset, or its channels) turned by all its ancestors' rotations."""
     pos = np.empty(src.global_rot.shape[:2] + (3,))
     for k, p in enumerate(src.parents):
-        pos[:, k] = src.root_pos if p < 0 else pos[:, p] + src.global_rot[:, p] @ src.offsets[k]
+        if p < 0:
+            pos[:, k] = src.root_pos
+        elif k in src.translations:
+            pos[:, k] = pos[:, p] + np.einsum("tij,tj->ti", src.global_rot[:, p], src.translations[k])
+        else:
+            pos[:, k] = pos[:, p] + src.global_rot[:, p] @ src.offsets[k]
     return pos
 
 
@@ -277,25 +142,30 @@ def _snap(v: np.ndarray) -> np.ndarray:
     return out
 
 
-def world_rotation(path: Path, rig: Rig, src: SourceMotion, pos: np.ndarray, jm: JointMap | None) -> np.ndarray:
-    """Rotation (3, 3) from the file's frame to the z-up world: up -> +z, the rest pose's forward -> -y
-    (as AMASS holds CMU captures), left = up x forward -> +x."""
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def world_rotation(path: Path, rig: Rig, src: SourceMotion, pos: np.ndarray, jm: JointMap | None,
+                   use_rest: bool = True) -> np.ndarray:
+    """Rotation (3, 3) from the file's frame to the z-up world: up -> +z, the rest pose's forward (the
+    first frame's where the rest pose does not stand, ``use_rest`` False) -> -y (as AMASS holds CMU
+    captures), left = up x forward -> +x."""
     idx = rig.index
     if jm is not None and jm.up_axis is not None:
-        up = _axis(path, jm.up_axis, "up_axis")
+        up = parse_axis(path, jm.up_axis, "up_axis")
     else:  # the head is above the ankles on average over the clip
         feet = 0.5 * (pos[:, idx[_J["left_ankle"]]] + pos[:, idx[_J["right_ankle"]]])
-        d = pos[:, idx[_J["head"]]] - feet
-        up = _snap((d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)).mean(0))
+        up = _snap(_unit(pos[:, idx[_J["head"]]] - feet).mean(0))
     if jm is not None and jm.forward_axis is not None:
-        fwd = _axis(path, jm.forward_axis, "forward_axis")
+        fwd = parse_axis(path, jm.forward_axis, "forward_axis")
         if abs(fwd @ up) > 0.5:
             raise MotionReadError(f"{path}: forward_axis {jm.forward_axis!r} is not orthogonal to the up axis")
     else:  # left x up at rest, else in the first frame
         rest = rest_positions(src.offsets, src.parents)
         fwd = np.zeros(3)
-        for left in (rest[idx[_J["left_hip"]]] - rest[idx[_J["right_hip"]]],
-                     pos[0, idx[_J["left_hip"]]] - pos[0, idx[_J["right_hip"]]]):
+        lefts = [rest[idx[_LH]] - rest[idx[_RH]]] if use_rest else []
+        for left in lefts + [pos[0, idx[_LH]] - pos[0, idx[_RH]]]:
             f = np.cross(left, up)
             if np.linalg.norm(f) > 0.5 * np.linalg.norm(left) > 0:
                 fwd = _snap(f)
@@ -312,29 +182,143 @@ def _shortest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return Rotation.align_vectors(b[None], a[None])[0].as_matrix()
 
 
-def rest_corrections(rig: Rig, src_rest: np.ndarray, smpl_rest: np.ndarray, eps: float) -> np.ndarray:
-    """Per-SMPL-joint rest corrections C (22, 3, 3): SMPL body frame -> the source joint's rest frame."""
-    idx = rig.index
-    up = next((j for j in (_J["spine3"], _J["neck"], _J["head"])
-               if idx[j] >= 0 and np.linalg.norm(src_rest[idx[j]] - src_rest[idx[0]]) > eps), _J["head"])
-    src_pair = np.stack([src_rest[idx[up]] - src_rest[idx[0]],
-                         src_rest[idx[_J["left_hip"]]] - src_rest[idx[_J["right_hip"]]]])
-    smpl_pair = np.stack([smpl_rest[up] - smpl_rest[0], smpl_rest[_J["left_hip"]] - smpl_rest[_J["right_hip"]]])
-    c0 = Rotation.align_vectors(src_pair, smpl_pair, weights=[np.inf, 1.0])[0].as_matrix()
+def _swings(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per frame, the shortest rotation (T, 3, 3) taking unit vector a[t] onto unit vector b[t]."""
+    axis = np.cross(a, b)
+    sin, cos = np.linalg.norm(axis, axis=-1), np.sum(a * b, axis=-1)
+    flip = (sin < 1e-9) & (cos < 0)  # opposite: half a turn about any axis normal to a
+    axis[flip] = np.cross(a[flip], _snap_rows(a[flip]))
+    angle = np.arctan2(sin, cos)
+    return Rotation.from_rotvec(_unit(axis) * angle[:, None]).as_matrix()
+
+
+def _snap_rows(a: np.ndarray) -> np.ndarray:
+    """For each row, the coordinate axis least aligned with it (so that a cross product is non-zero)."""
+    return np.eye(3)[np.argmin(np.abs(a), axis=-1)]
+
+
+def _pelvis_correction(up: np.ndarray, left: np.ndarray, smpl_rest: np.ndarray, up_joint: int) -> np.ndarray:
+    """SMPL body frame -> the source pelvis frame: SMPL's up (pelvis to ``up_joint``) onto ``up`` and,
+    as near as it allows, SMPL's left (right to left hip) onto ``left``."""
+    smpl_pair = np.stack([smpl_rest[up_joint] - smpl_rest[0], smpl_rest[_LH] - smpl_rest[_RH]])
+    return Rotation.align_vectors(np.stack([up, left]), smpl_pair, weights=[np.inf, 1.0])[0].as_matrix()
+
+
+@dataclass(frozen=True)
+class Chains:
+    """Where each mapped SMPL joint's bone ends: ``child[j]`` the next mapped joint down j's chain whose
+    source joint is away from j's (-1: a chain end); ``up`` the joint that gives the pelvis its up."""
+
+    child: tuple[int, ...]
+    up: int
+
+
+def chains(idx: np.ndarray, pos: np.ndarray, eps: float) -> Chains:
+    """The bone ends (see :class:`Chains`) from the source joints' mean distances over the clip."""
+    def apart(a: int, b: int) -> bool:
+        return bool(np.linalg.norm(pos[:, idx[a]] - pos[:, idx[b]], axis=-1).mean() > eps)
+    child = []
+    for j in range(NUM_JOINTS):
+        c = CHAIN_CHILD[j] if idx[j] >= 0 else -1
+        while c >= 0 and not (idx[c] >= 0 and apart(j, c)):
+            c = CHAIN_CHILD[c]
+        child.append(c)
+    up = next((j for j in (_J["spine3"], _J["neck"], _J["head"]) if idx[j] >= 0 and apart(0, j)), _J["head"])
+    return Chains(tuple(child), up)
+
+
+def rest_corrections(idx: np.ndarray, chain: Chains, src_rest: np.ndarray, smpl_rest: np.ndarray) -> np.ndarray:
+    """Per-SMPL-joint corrections C (22, 3, 3) against the file's rest pose: SMPL body frame -> the source
+    joint's rest frame."""
+    c0 = _pelvis_correction(src_rest[idx[chain.up]] - src_rest[idx[0]], src_rest[idx[_LH]] - src_rest[idx[_RH]],
+                            smpl_rest, chain.up)
     corr = np.tile(np.eye(3), (NUM_JOINTS, 1, 1))
     corr[0] = c0
     for j in range(1, NUM_JOINTS):
         corr[j] = corr[SMPL_PARENTS[j]]  # chain ends (and unmapped joints) keep the parent's correction
-        if idx[j] < 0:
-            continue
-        c = CHAIN_CHILD[j]
-        while c >= 0:  # the next mapped joint down the chain whose rest bone has a length
-            bone = src_rest[idx[c]] - src_rest[idx[j]] if idx[c] >= 0 else np.zeros(3)
-            if np.linalg.norm(bone) > eps:
-                corr[j] = c0 @ _shortest(smpl_rest[c] - smpl_rest[j], c0.T @ bone)
-                break
-            c = CHAIN_CHILD[c]
+        c = chain.child[j]
+        bone = src_rest[idx[c]] - src_rest[idx[j]] if c >= 0 else np.zeros(3)
+        if np.linalg.norm(bone) > 0:
+            corr[j] = c0 @ _shortest(smpl_rest[c] - smpl_rest[j], c0.T @ bone)
     return corr
+
+
+def rest_stands(idx: np.ndarray, chain: Chains, src_rest: np.ndarray, smpl_rest: np.ndarray, eps: float) -> bool:
+    """Whether the file's rest pose stands like SMPL's: hips across the torso, and every mapped bone
+    within 120 degrees of SMPL's once the pelvises are aligned (a rig whose bones all run along one
+    local axis has its legs along its spine at rest, so it fails)."""
+    up, left = src_rest[idx[chain.up]] - src_rest[idx[0]], src_rest[idx[_LH]] - src_rest[idx[_RH]]
+    if min(np.linalg.norm(up), np.linalg.norm(left)) <= eps or abs(_unit(up) @ _unit(left)) > 0.5:
+        return False
+    c0 = _pelvis_correction(up, left, smpl_rest, chain.up)
+    for j, c in enumerate(chain.child):
+        if c < 0:
+            continue
+        bone = c0.T @ (src_rest[idx[c]] - src_rest[idx[j]])
+        if np.linalg.norm(bone) <= eps or _unit(bone) @ _unit(smpl_rest[c] - smpl_rest[j]) < POSED_COS:
+            return False
+    return True
+
+
+def _twist(rot: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Twist angles (T,) of rotations (T, 3, 3) about a unit axis (swing-twist, the twist applied first)."""
+    q = Rotation.from_matrix(rot).as_quat(canonical=True)  # x, y, z, w with w >= 0
+    return 2.0 * np.arctan2(q[:, :3] @ axis, q[:, 3])
+
+
+def _local_frames(rot: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """World vectors v (T, 3) in the frames of rotations rot (T, 3, 3): rot^T v."""
+    return np.einsum("tji,tj->ti", rot, v)
+
+
+def _motion_pelvis(s0: np.ndarray, pos: np.ndarray, idx: np.ndarray, chain: Chains, smpl_rest: np.ndarray,
+                   up_file: np.ndarray) -> np.ndarray:
+    """The pelvis correction against the clip: its torso direction over the most upright quarter of the
+    clip and its hip line, in the pelvis's own frame."""
+    torso = _unit(pos[:, idx[chain.up]] - pos[:, idx[0]])
+    upright = torso @ up_file >= np.quantile(torso @ up_file, UPRIGHT_QUANTILE)
+    up = _local_frames(s0[upright], torso[upright]).mean(0)
+    left = _local_frames(s0, _unit(pos[:, idx[_LH]] - pos[:, idx[_RH]])).mean(0)
+    return _pelvis_correction(up, left, smpl_rest, chain.up)
+
+
+def global_rotations(src: SourceMotion, idx: np.ndarray, pos: np.ndarray, chain: Chains, smpl_rest: np.ndarray,
+                     corr: np.ndarray | None, up_file: np.ndarray) -> np.ndarray:
+    """SMPL global rotations (T, 22, 3, 3) in the file's frame (module docstring): corrections ``corr``
+    from the rest pose, or (None) measured on the clip."""
+    s = src.global_rot
+    glob = np.empty(s.shape[:1] + (NUM_JOINTS, 3, 3))
+    for j in range(NUM_JOINTS):
+        k, p, c = idx[j], SMPL_PARENTS[j], chain.child[j]
+        if k < 0:  # unmapped: turns with its parent
+            glob[:, j] = glob[:, p]
+        elif j == 0:
+            glob[:, 0] = s[:, k] @ (corr[0] if corr is not None else _motion_pelvis(s[:, k], pos, idx, chain,
+                                                                                    smpl_rest, up_file))
+        elif c < 0:  # a chain end: the parent's correction, or a mean local rotation of identity
+            to_parent = np.swapaxes(glob[:, p], -1, -2) @ s[:, k]
+            glob[:, j] = s[:, k] @ (corr[j] if corr is not None else Rotation.from_matrix(to_parent).mean().inv()
+                                    .as_matrix())
+        else:
+            bone = _unit(smpl_rest[c] - smpl_rest[j])
+            target = _unit(pos[:, idx[c]] - pos[:, k])
+            g = s[:, k] @ (corr[j] if corr is not None else _shortest(bone, _local_frames(s[:, k], target).mean(0)))
+            if c != _J["neck"]:  # the torso's top keeps its source frame: the collars hang from it too
+                g = _swings(g @ bone, target) @ g
+            if corr is None:  # turned about the bone so that its twist from the parent averages zero
+                twist = _twist(np.swapaxes(glob[:, p], -1, -2) @ g, bone)
+                mean = np.arctan2(np.sin(twist).mean(), np.cos(twist).mean())
+                g = g @ Rotation.from_rotvec(-mean * bone).as_matrix()
+            glob[:, j] = g
+    return glob
+
+
+def _root_reading(pos: np.ndarray, idx: np.ndarray, offset: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """The root OFFSET where the root's channels are displacements from it (the reading that stands the
+    feet nearer height 0: their lowest twentieth of frames), else zero."""
+    feet = [idx[_J[n]] for n in ("left_ankle", "right_ankle", "left_foot", "right_foot") if idx[_J[n]] >= 0]
+    ground = float(np.quantile((pos[:, feet] @ up).min(axis=1), 0.05))
+    return offset if abs(ground + offset @ up) < abs(ground) else np.zeros(3)
 
 
 def to_human_motion(path: Path, src: SourceMotion, *, fmt: str, joint_map: JointMap | None = None,
@@ -342,7 +326,8 @@ def to_human_motion(path: Path, src: SourceMotion, *, fmt: str, joint_map: Joint
     """Map a parsed rig onto the SMPL topology (see the module docstring) as a :class:`HumanMotion`.
 
     ``unit_scale`` is the file's own statement of its unit (ASF); the joint map's overrides it, and
-    without either the unit is detected from the skeleton's height.
+    without either the unit is detected from the skeleton's height. The reference pose is the joint
+    map's ``reference_pose``, else the rest pose where it stands like SMPL's, else the motion.
     """
     rig = resolve_rig(path, src.names, joint_map)
     idx = np.asarray(rig.index)
@@ -357,25 +342,32 @@ def to_human_motion(path: Path, src: SourceMotion, *, fmt: str, joint_map: Joint
     if unit_scale is None:
         unit_scale = detect_unit(path, _path_length(src.parents, src.offsets, idx[_J["head"]], idx[_J["left_ankle"]]))
     pos = source_positions(src)
-    world = world_rotation(path, rig, src, pos, joint_map)
-    src_rest = rest_positions(src.offsets, src.parents) * unit_scale
-    legs = [np.linalg.norm(src_rest[idx[_J[f"{s}_knee"]]] - src_rest[idx[_J[f"{s}_hip"]]])
-            + np.linalg.norm(src_rest[idx[_J[f"{s}_ankle"]]] - src_rest[idx[_J[f"{s}_knee"]]]) for s in ("left", "right")]
+    pos_m = pos * unit_scale
+    legs = [np.linalg.norm(pos_m[:, idx[_J[f"{s}_knee"]]] - pos_m[:, idx[_J[f"{s}_hip"]]], axis=-1).mean()
+            + np.linalg.norm(pos_m[:, idx[_J[f"{s}_ankle"]]] - pos_m[:, idx[_J[f"{s}_knee"]]], axis=-1).mean()
+            for s in ("left", "right")]
     if min(legs) <= 0:
         raise MotionReadError(f"{path}: the legs of the skeleton have no length")
-    corr = rest_corrections(rig, src_rest, rest_joints(offsets), eps=1e-3 * float(np.mean(legs)))
-    mapped = np.flatnonzero(idx >= 0)
-    glob = np.empty(src.global_rot.shape[:1] + (NUM_JOINTS, 3, 3))
-    glob[:, mapped] = src.global_rot[:, idx[mapped]] @ corr[mapped]
-    for j in np.flatnonzero(idx < 0):  # unmapped: turns with its parent
-        glob[:, j] = glob[:, SMPL_PARENTS[j]]
+    eps = 1e-3 * float(np.mean(legs))
+    chain = chains(idx, pos_m, eps)
+    smpl_rest = rest_joints(offsets)
+    src_rest = rest_positions(src.offsets, src.parents) * unit_scale
+    reference = joint_map.reference_pose if joint_map is not None else None
+    if reference is None:
+        reference = "rest" if rest_stands(idx, chain, src_rest, smpl_rest, eps) else "motion"
+    world = world_rotation(path, rig, src, pos, joint_map, use_rest=reference == "rest")
+    up = world.T @ np.array([0.0, 0.0, 1.0])  # the file's up axis
+    if src.root_offset is not None:
+        pos_m += _root_reading(pos_m, idx, src.root_offset * unit_scale, up)
+    corr = rest_corrections(idx, chain, src_rest, smpl_rest) if reference == "rest" else None
+    glob = global_rotations(src, idx, pos_m, chain, smpl_rest, corr, up)
     local = np.empty_like(glob)
     local[:, 0] = world @ glob[:, 0]
     parents = np.asarray(SMPL_PARENTS[1:])
     local[:, 1:] = np.swapaxes(glob[:, parents], -1, -2) @ glob[:, 1:]
     quats = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat(scalar_first=True).reshape(-1, NUM_JOINTS, 4)
     scale = leg_length(offsets) / float(np.mean(legs))
-    root = pos[:, idx[0]] @ world.T * (unit_scale * scale)
-    present = tuple(SMPL_JOINTS[j] for j in mapped)
+    root = pos_m[:, idx[0]] @ world.T * scale
+    present = tuple(SMPL_JOINTS[j] for j in np.flatnonzero(idx >= 0))
     return HumanMotion(fps=src.fps, root_pos=root, quats=quats, offsets=offsets, source=str(path),
                        format=f"{fmt}:{rig.name}", joints_present=present)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -18,13 +19,24 @@ def _inspect(*args: str | Path):
     return runner.invoke(app, ["inspect", *map(str, args)])
 
 
+# The shared set per folder and suffix (its README.md): AMASS layout, CMU BVH, CMU ASF/AMC, CMU motions
+# on a Reallusion CC3 rig, ReActIdle's Blender-style rig.
+SHARED_COUNTS = {("amass_like", ".npz"): 44, ("cmu_bvh", ".bvh"): 5, ("cmu_asf_amc", ".amc"): 45,
+                 ("cmu_cc3_bvh", ".bvh"): 23, ("reactidle_bvh", ".bvh"): 10}
+RIG_FORMATS = {"cmu_bvh": ("bvh:cmu-cgspeed", "bvh:cmu-cgspeed-hip-knee"), "cmu_asf_amc": ("amc:cmu-asf",),
+               "cmu_cc3_bvh": ("bvh:reallusion-cc3",), "reactidle_bvh": ("bvh:blender",)}
+
+
 def test_inspect_every_shared_motion(motions_dir):
-    """All 84 files (AMASS-like npz, CMU BVH, CMU ASF/AMC) in one call; the npz agree with clips.json."""
+    """Every shared file (127: AMASS-like npz, CMU BVH and ASF/AMC, CC3 and Blender-style BVH) in one
+    call, none needing a joint map; the npz agree with clips.json, the rigs with their naming scheme."""
     result = _inspect(motions_dir, "--json")
     assert result.exit_code == 0, result.output
     reports = json.loads(result.stdout)
-    suffixes = [Path(r["path"]).suffix for r in reports]
-    assert (suffixes.count(".npz"), suffixes.count(".bvh"), suffixes.count(".amc")) == (44, 5, 35)
+    def by_folder(paths) -> Counter:
+        return Counter((Path(p).relative_to(motions_dir).parts[0], Path(p).suffix) for p in paths)
+    listing = [p for p in motions_dir.rglob("*") if p.suffix in (".npz", ".bvh", ".amc") and p.is_file()]
+    assert by_folder(r["path"] for r in reports) == by_folder(listing) == SHARED_COUNTS
     assert all(r["error"] is None and r["frames"] > 1 and r["duration_s"] > 0 for r in reports)
     clips = {str(motions_dir / c["file"]): c for c in json.loads((motions_dir / "clips.json").read_text())["clips"]}
     for r in (r for r in reports if r["path"].endswith(".npz")):
@@ -32,6 +44,10 @@ def test_inspect_every_shared_motion(motions_dir):
         assert r["format"] == "amass-smplh" and r["frames"] == clip["frames"]
         assert r["fps"] == pytest.approx(clip["fps"]) and r["duration_s"] == pytest.approx(clip["frames"] / clip["fps"])
         assert 1.4 < r["body_height_m"] < 1.6 and r["root_travel_m"] >= 0.0 and len(r["joints_present"]) == 22
+    for r in (r for r in reports if not r["path"].endswith(".npz")):
+        folder = Path(r["path"]).relative_to(motions_dir).parts[0]
+        assert r["format"] in RIG_FORMATS[folder], r
+        assert {"pelvis", "head", "left_wrist", "right_ankle"} <= set(r["joints_present"]), r
 
 
 def _broken_dir(root: Path, walk: Path) -> list[str]:

@@ -2,7 +2,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from ikmr_cli.evaluate.runner import MotionCache, ik_method, load_clips, retarget
 from ikmr_cli.model import features as ft

@@ -51,14 +51,18 @@ def test_channels_apply_in_the_order_listed(tmp_path: Path) -> None:
     path = tmp_path / "tiny.bvh"
     path.write_text(TINY + "\n".join(" ".join(map(str, r)) for r in ROWS) + "\n")
     src = parse_bvh(path)
-    assert src.names == ("Root", "Arm", "Leg") and list(src.parents) == [-1, 0, 0] and src.fps == pytest.approx(100)
+    # the End Site is a joint after all the others, named after its parent, turning with it
+    assert src.names == ("Root", "Arm", "Leg", "Arm/end") and list(src.parents) == [-1, 0, 0, 1]
+    assert src.fps == pytest.approx(100)
     root = _axis("y", 30) @ _axis("x", 40) @ _axis("z", 50)
     np.testing.assert_allclose(src.global_rot[0, 0], root, atol=1e-12)
     np.testing.assert_allclose(src.global_rot[0, 1], root @ _axis("z", 60) @ _axis("x", 70), atol=1e-12)
     np.testing.assert_allclose(src.global_rot[0, 2], root @ _axis("x", 5) @ _axis("y", 15) @ _axis("z", 25),
                                atol=1e-12)
     np.testing.assert_allclose(src.root_pos, [[10.0, 2.0, 20.0], [0.0, 2.0, 0.0]])  # Y keeps its OFFSET
-    np.testing.assert_allclose(src.offsets[1:], [[0, 1, 0], [0, -1, 0]])
+    np.testing.assert_allclose(src.offsets[1:], [[0, 1, 0], [0, -1, 0], [0, 0.5, 0]])
+    np.testing.assert_allclose(src.global_rot[:, 3], src.global_rot[:, 1], atol=1e-12)
+    assert src.translations == {} and list(src.root_offset) == [1.0, 0.0, 3.0]  # X and Z have channels
 
 
 @pytest.mark.parametrize(("body", "reason"), [

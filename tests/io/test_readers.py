@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -20,12 +21,22 @@ from ikmr_cli.io.readers import (
     root_travel,
 )
 
+# The shared set, per folder and suffix (README.md there): the AMASS layout, CMU BVH, CMU ASF/AMC,
+# CMU motions on a Reallusion CC3 rig and ReActIdle's Blender-style rig.
+SHARED_COUNTS = {("amass_like", ".npz"): 44, ("cmu_bvh", ".bvh"): 5, ("cmu_asf_amc", ".amc"): 45,
+                 ("cmu_cc3_bvh", ".bvh"): 23, ("reactidle_bvh", ".bvh"): 10}
+
+
+def _by_folder(motions_dir, files) -> Counter:
+    """Motion files per (top folder, suffix)."""
+    return Counter((f.relative_to(motions_dir).parts[0], f.suffix) for f in files)
+
 
 def test_find_motion_files_in_the_shared_motions(motions_dir):
     files = find_motion_files(motions_dir)
     assert files == sorted(files)
-    by_suffix = {s: sum(f.suffix == s for f in files) for s in SUPPORTED_SUFFIXES}
-    assert by_suffix == {".npz": 44, ".bvh": 5, ".amc": 35}
+    listing = [p for p in motions_dir.rglob("*") if p.suffix in SUPPORTED_SUFFIXES and p.is_file()]
+    assert _by_folder(motions_dir, files) == _by_folder(motions_dir, listing) == SHARED_COUNTS
 
 
 def test_find_motion_files_skips_shape_files(tmp_path):

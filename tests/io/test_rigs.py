@@ -13,9 +13,10 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_PARENTS
-from ikmr_cli.io.bvh import read_bvh
+from ikmr_cli.io.bvh import parse_bvh, read_bvh
+from ikmr_cli.io.naming import UnknownRigError, load_joint_map
 from ikmr_cli.io.readers import MotionReadError
-from ikmr_cli.io.rigs import CHAIN_CHILD, UNITS_M, UnknownRigError, load_joint_map
+from ikmr_cli.io.rigs import CHAIN_CHILD, UNITS_M, SourceMotion, source_positions, to_human_motion
 
 # A small human in metres, y-up, facing +z, +x on its left: (SMPL joint, parent, offset).
 _LEFT = [("left_hip", "pelvis", (0.09, -0.05, 0.0)), ("left_knee", "left_hip", (0.01, -0.42, 0.01)),
@@ -54,6 +55,12 @@ RIGS = {
                      "mixamorig:Neck", "mixamorig:Head", ("Left", "Right"), "mixamorig:{s}UpLeg",
                      "mixamorig:{s}Leg", "mixamorig:{s}Foot", "mixamorig:{s}ToeBase", "mixamorig:{s}Shoulder",
                      "mixamorig:{s}Arm", "mixamorig:{s}ForeArm", "mixamorig:{s}Hand"),
+    "reallusion-cc3": _names("CC_Base_Hip", ("CC_Base_Waist", "CC_Base_Spine01", "CC_Base_Spine02"),
+                             "CC_Base_NeckTwist01", "CC_Base_Head", ("L", "R"), "CC_Base_{s}_Thigh", "CC_Base_{s}_Calf",
+                             "CC_Base_{s}_Foot", "CC_Base_{s}_ToeBase", "CC_Base_{s}_Clavicle", "CC_Base_{s}_Upperarm",
+                             "CC_Base_{s}_Forearm", "CC_Base_{s}_Hand"),
+    "blender": _names("pelvis", ("spine", "spine.001", "spine.002"), "neck", "head", (".L", ".R"), "thigh{s}",
+                      "shin{s}", "foot{s}", "toe{s}", "shoulder{s}", "upper_arm{s}", "forearm{s}", "hand{s}"),
     "daz-secondlife": _names("hip", ("abdomen", None, "chest"), "neck", "head", ("l", "r"), "{s}Thigh", "{s}Shin",
                              "{s}Foot", None, "{s}Collar", "{s}Shldr", "{s}ForeArm", "{s}Hand"),
 }
@@ -71,11 +78,13 @@ def _motion(frames: int = 6, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 def write_bvh(path: Path, names: dict[str, str | None], *, unit_m: float = 1.0, z_up: bool = False,
               orders: str | list[str] = "ZYX", seed: int = 0, six_channels: bool = False,
-              rest_turn: np.ndarray | None = None) -> Path:
+              rest_turn: np.ndarray | None = None, displacements: bool = False) -> Path:
     """A BVH of the small human with the rig's names: joints the rig lacks are merged into their child
     (and hold no rotation), lengths in ``unit_m`` metres, y-up or z-up, any rotation channel order.
     ``rest_turn`` Q turns the rest skeleton (offsets Q o) and the rotations with it (root L Q^T, the
-    others Q L Q^T), so the posed motion stays the same while the rest pose is not upright."""
+    others Q L Q^T), so the posed motion stays the same while the rest pose is not upright.
+    ``six_channels``: every joint has position channels (its offset); ``displacements``: position
+    channels hold the displacement from the OFFSET (Reallusion style) rather than the translation."""
     local, path_m = _motion(seed=seed)
     frame = Y_TO_Z if z_up else np.eye(3)
     turn = np.eye(3) if rest_turn is None else rest_turn
@@ -118,7 +127,8 @@ def write_bvh(path: Path, names: dict[str, str | None], *, unit_m: float = 1.0, 
         row = []
         for k in walk:
             if k == 0 or six_channels:
-                row += list(frame @ path_m[t] / unit_m) if k == 0 else list(offsets[k])
+                row += list(frame @ path_m[t] / unit_m - (offsets[k] if displacements else 0)) if k == 0 \
+                    else list(offsets[k] * (not displacements))
             r = Rotation.from_matrix(frame @ local[t, k] @ frame.T)
             row += list(r.as_euler(order_of[k], degrees=True))
         lines.append(" ".join(f"{v:.9f}" for v in row))
@@ -196,6 +206,86 @@ def test_a_rest_pose_that_is_not_upright_gives_the_same_motion(tmp_path: Path) -
     np.testing.assert_allclose(np.abs(np.sum(other.quats * ref.quats, -1)), 1.0, atol=1e-6)
 
 
+def test_position_channels_as_displacements_give_the_same_motion(tmp_path: Path) -> None:
+    """Position channels holding the displacement from the OFFSET (the root's here is the pelvis height,
+    the others' their bones) read like channels holding the translation itself."""
+    ref = read_bvh(write_bvh(tmp_path / "ref.bvh", RIGS["reallusion-cc3"], unit_m=0.01, six_channels=True))
+    moved = read_bvh(write_bvh(tmp_path / "moved.bvh", RIGS["reallusion-cc3"], unit_m=0.01, six_channels=True,
+                               displacements=True))
+    np.testing.assert_allclose(moved.root_pos, ref.root_pos, atol=1e-6)
+    np.testing.assert_allclose(_positions(moved), _positions(ref), atol=1e-6)
+
+
+def _under_a_reference_root(path: Path, out: Path, turn: np.ndarray, shift: np.ndarray) -> Path:
+    """The BVH at ``path`` (pelvis channels XYZ position, ZYX rotation) below a new root that holds the
+    whole motion's frame: the root turns by ``turn`` and sits at ``shift`` (six constant channels, like
+    Reallusion's RL_BoneRoot); the pelvis's channels are re-expressed in the root's frame."""
+    lines = path.read_text().splitlines()
+    motion = lines.index("MOTION")
+    rows = np.array([ln.split() for ln in lines[motion + 3:]], dtype=float)
+    pelvis = Rotation.from_euler("ZYX", rows[:, 3:6], degrees=True).as_matrix()
+    rows[:, 3:6] = Rotation.from_matrix(turn.T @ pelvis).as_euler("ZYX", degrees=True)
+    rows[:, :3] = (rows[:, :3] - shift) @ turn
+    offset = np.array(lines[3].split()[1:], dtype=float)  # the pelvis OFFSET, now in the root's frame
+    lines[3] = "  OFFSET " + " ".join(f"{v:.9f}" for v in turn.T @ (offset - shift))
+    root = list(shift) + list(Rotation.from_matrix(turn).as_euler("ZYX", degrees=True))
+    hierarchy = ["HIERARCHY", "ROOT RL_BoneRoot", "{", "  OFFSET 0 0 0",
+                 "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation",
+                 lines[1].replace("ROOT", "JOINT"), *lines[2:motion], "}"]
+    body = [" ".join(f"{v:.9f}" for v in root + list(row)) for row in rows]
+    out.write_text("\n".join(hierarchy + lines[motion:motion + 3] + body) + "\n")
+    return out
+
+
+def test_a_static_reference_root_above_the_pelvis(tmp_path: Path) -> None:
+    """A root above the pelvis that turns and shifts the whole motion (as CC3's RL_BoneRoot does): the
+    pelvis's world position and rotation compose it, so the motion read is the same."""
+    bvh = write_bvh(tmp_path / "ref.bvh", RIGS["reallusion-cc3"])
+    turn = Rotation.from_euler("xz", [-90, 30], degrees=True).as_matrix()
+    wrapped = _under_a_reference_root(bvh, tmp_path / "wrapped.bvh", turn, np.array([0.4, 0.0, -0.7]))
+    ref, got = read_bvh(bvh), read_bvh(wrapped)
+    assert got.format == "bvh:reallusion-cc3"
+    np.testing.assert_allclose(got.root_pos, ref.root_pos, atol=1e-6)
+    np.testing.assert_allclose(_positions(got), _positions(ref), atol=1e-6)
+    np.testing.assert_allclose(np.abs(np.sum(got.quats * ref.quats, -1)), 1.0, atol=1e-6)
+
+
+def _with_a_link(src: SourceMotion, child: str, name: str, turn: np.ndarray) -> SourceMotion:
+    """``src`` with an unmapped joint ``name`` halfway along the bone to ``child``, turning by ``turn``
+    (T, 3, 3) from its parent; ``child`` keeps its world rotation and its half of the bone."""
+    c = src.names.index(child)
+    p = int(src.parents[c])
+    order = [*range(c), None, *range(c, len(src.names))]  # the new joint goes just before the child
+    where = {old: new for new, old in enumerate(order)} | {-1: -1}
+    parents = np.array([where[p] if k is None else c if k == c else where[int(src.parents[k])] for k in order])
+    offsets = np.stack([0.5 * src.offsets[c] if k is None else src.offsets[k] * (0.5 if k == c else 1.0)
+                        for k in order])
+    glob = np.stack([src.global_rot[:, p] @ turn if k is None else src.global_rot[:, k] for k in order], axis=1)
+    return SourceMotion(names=tuple(name if k is None else src.names[k] for k in order), parents=parents,
+                        offsets=offsets, global_rot=glob, root_pos=src.root_pos, fps=src.fps)
+
+
+def test_an_animated_unmapped_link_is_composed_into_the_bone(tmp_path: Path) -> None:
+    """An unmapped joint that turns between two mapped ones (a twist or share bone, CC3's second neck
+    link) bends the source bone: SMPL's bone follows the source joints' world positions in every frame."""
+    bvh = write_bvh(tmp_path / "a.bvh", RIGS["reallusion-cc3"])
+    src = parse_bvh(bvh)
+    turn = Rotation.from_rotvec(np.random.default_rng(1).normal(0, 0.3, (src.root_pos.shape[0], 3))).as_matrix()
+    linked = _with_a_link(src, "CC_Base_L_Calf", "CC_Base_L_ThighShareBone", turn)
+    motion = to_human_motion(bvh, linked, fmt="bvh")
+    assert motion.format == "bvh:reallusion-cc3"
+    source = source_positions(linked)
+    want = (Y_TO_Z @ (source[:, linked.names.index("CC_Base_L_Calf")]
+                      - source[:, linked.names.index("CC_Base_L_Thigh")]).T).T
+    pos = _positions(motion)
+    got = pos[:, SMPL_JOINTS.index("left_knee")] - pos[:, SMPL_JOINTS.index("left_hip")]
+    cos = np.sum(want * got, -1) / np.linalg.norm(want, axis=-1) / np.linalg.norm(got, axis=-1)
+    assert cos.min() > 0.99999
+    straight = _positions(read_bvh(bvh))  # the link is not rigid: without it the knee sits elsewhere
+    assert np.linalg.norm(straight[:, SMPL_JOINTS.index("left_knee")] - pos[:, SMPL_JOINTS.index("left_knee")],
+                          axis=-1).max() > 0.02
+
+
 def test_unit_override_in_a_joint_map(tmp_path: Path) -> None:
     bvh = write_bvh(tmp_path / "cm.bvh", RIGS["lafan1"], unit_m=0.01)
     auto = read_bvh(bvh)
@@ -247,6 +337,7 @@ def test_joint_map_errors_are_one_line(tmp_path: Path) -> None:
         "short.json": ({"joints": {"bn_00": "pelvis"}}, "leaves left_hip, right_hip"),
         "axis.json": ({"up_axis": "w"}, "up_axis must be one of"),
         "keys.json": ({"jonts": {}}, "unknown keys"),
+        "reference.json": ({"reference_pose": "tpose"}, "reference_pose must be one of rest, motion"),
     }
     for name, (content, reason) in cases.items():
         (tmp_path / name).write_text(json.dumps(content))
