@@ -1,24 +1,31 @@
 #!/usr/bin/env bash
-# The exact sequence that produced models/ikmr_g1*.{safetensors,json} and docs/evaluation/ (dev script:
-# reads the real clips in ../shared/motions). Every step resumes when rerun. WORK holds the data.
+# The exact sequence that produced models/ikmr_g1_v2.{safetensors,json} (the default models/ikmr_g1) and
+# docs/evaluation/ (dev script: reads the real clips in ../shared/motions). Every step resumes when rerun.
+# WORK holds the data. models/ikmr_g1_v1 is the previous default (rotation features), kept for comparison;
+# it came from the same synthetic corpus and the amass_like clips (the sequence of ikmr 0.x, in git history).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . .venv/bin/activate 2>/dev/null || true
 WORK=${WORK:-/work/data}
-SHARED=../shared/motions
+SHARED=$(cd ../shared/motions && pwd)
+# Every real source kind under one root, so that pair ids name their source (<folder>__<file stem>) and
+# scripts/holdout.txt can hold out whole subjects and performers across every encoding.
+mkdir -p "$WORK/real"
+for kind in amass_like cmu_bvh cmu_asf_amc cmu_cc3_bvh reactidle_bvh; do ln -sfn "$SHARED/$kind" "$WORK/real/$kind"; done
+ikmr pairs "$WORK/real" "$WORK/pairs_v2" --workers 2
 ikmr synth "$WORK/synth_train" --clips 240 --minutes 40 --seed 1 --no-progress
-ikmr pairs "$SHARED/amass_like" "$WORK/pairs_v1" --workers 2
-ikmr pairs "$WORK/synth_train" "$WORK/pairs_v1" --workers 2
-ikmr train "$WORK/pairs_v1" "$WORK/run_v1" --minutes 40 --steps 100000 --holdout scripts/holdout.txt \
-    --name ikmr_g1_pretrain
-cp "$WORK/run_v1/ikmr_g1_pretrain".{safetensors,json} models/
-ikmr finetune models/ikmr_g1_pretrain.safetensors "$WORK/pairs_v1" "$WORK/ft_v1" --workers 2 \
-    --minutes 12 --name ikmr_g1_finetune
-cp "$WORK/ft_v1/ikmr_g1_finetune".{safetensors,json} models/
-# The default (models/ikmr_g1.*) links to whichever of the two is better on the held-out clips.
-ikmr eval models/ikmr_g1_pretrain.safetensors models/ikmr_g1_finetune.safetensors \
-    --data "$SHARED/amass_like" --clips scripts/holdout.txt --out docs/evaluation --cache "$WORK/eval_cache"
+ikmr pairs "$WORK/synth_train" "$WORK/pairs_v2" --workers 2
+# Position features, mirror and body-proportion augmentation, root-noise copies, the end-effector loss
+# (the defaults of PretrainConfig). One torch thread: on the 2-core machine the other core did the rest.
+OMP_NUM_THREADS=1 ikmr train "$WORK/pairs_v2" "$WORK/run_v2" --minutes "${TRAIN_MINUTES:-75}" --steps 100000 \
+    --holdout scripts/holdout.txt --name ikmr_g1_v2
+cp "$WORK/run_v2/ikmr_g1_v2".{safetensors,json} models/
+ln -sfn ikmr_g1_v2.safetensors models/ikmr_g1.safetensors
+ln -sfn ikmr_g1_v2.json models/ikmr_g1.json
+# The held-out clips of every source kind, as links, for ikmr eval (the same patterns as the hold-out).
+python scripts/heldout_tree.py "$SHARED" "$WORK/heldout"
+ikmr eval models/ikmr_g1_v1.safetensors models/ikmr_g1_v2.safetensors --data "$WORK/heldout" \
+    --out docs/evaluation --cache "$WORK/eval_cache"
 ikmr synth "$WORK/synth_heldout" --clips 24 --minutes 4 --seed 2 --no-progress
-ikmr eval models/ikmr_g1_pretrain.safetensors models/ikmr_g1_finetune.safetensors \
-    --data "$WORK/synth_heldout" --out docs/evaluation_synth --noise 0,0.05 --cache "$WORK/eval_cache"
-python scripts/ablation.py "$WORK/pairs_v1" "$WORK/ablation_steps" --steps 2000
+ikmr eval models/ikmr_g1_v1.safetensors models/ikmr_g1_v2.safetensors --data "$WORK/synth_heldout" \
+    --out docs/evaluation_synth --noise 0,0.05 --cache "$WORK/eval_cache"

@@ -1,5 +1,6 @@
 """What one method's clean (noise-free) outputs are like: throughput, smoothness (paper Table 2), seams,
-key-body error against the IK teacher, joint limits, MuJoCo feasibility checks, and how much assistance
+key-body error and pelvis height against the IK teacher (pooled and per clip), the guard's verdicts
+(how many clips the converter would redo by IK), joint limits, MuJoCo feasibility checks, and how much assistance
 the tracker needs to play them. Every figure is a ``metrics`` function on the output arrays; figures over
 several clips pool the clips (weighted by the samples each per-clip mean is over, or the max for worsts).
 """
@@ -49,6 +50,7 @@ class Quality:
     track_body_err_m: float | None
     track_diverged: int
     curated_fraction: float  # clips within the finetune curation thresholds (a diverged clip is not)
+    fallback_clips: list[str] | None = None  # checkpoints: the clips the guard rejects (the converter redoes them by IK)
     per_clip: dict[str, dict] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
@@ -96,7 +98,8 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
     frames = [c.frames for c in clips]
     per_clip: dict[str, dict] = {}
     stats, reports, seams = [], [], []
-    for clip, out in zip(clips, outputs, strict=True):
+    guards = method.guard if method.kind != IK else [None] * len(clips)
+    for clip, out, teach, guard in zip(clips, outputs, teacher, guards, strict=True):
         report, st = check_trajectory(out), _track_stats(out, tracker)
         ratio = seam_ratio(out, window)
         reports.append(report)
@@ -111,6 +114,11 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
             "failed_checks": [r.name for r in report.results if r.status != PASS and r.status != "skip"],
             "tracker": st.to_dict() if st is not None else "diverged",
         }
+        if method.kind != IK:
+            kb = metrics.key_body_error(key_bodies(out, kin), key_bodies(teach, kin))
+            per_clip[clip.id] |= {"key_body_mean_cm": kb.mean_cm, "key_body_p95_cm": kb.p95_cm,
+                                  "pelvis_height_cm": 100.0 * float(np.mean(out.root_pos[:, 2] - teach.root_pos[:, 2])),
+                                  "guard": guard.to_dict()}
     kb = None
     if method.kind != IK:
         kb = metrics.key_body_error(np.concatenate([key_bodies(o, kin) for o in outputs]),
@@ -143,5 +151,6 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
         track_body_err_m=pooled([s.mean_body_err for s in tracked], tracked_frames) if tracked else None,
         track_diverged=len(clips) - len(tracked),
         curated_fraction=len(curate(records, curation).kept) / len(clips),
+        fallback_clips=None if method.kind == IK else [c.id for c, g in zip(clips, guards, strict=True) if not g.ok],
         per_clip=per_clip,
     )

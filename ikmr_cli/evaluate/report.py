@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from ikmr_cli.evaluate.suite import Evaluation
@@ -76,6 +77,55 @@ def finetune_rows(ev: Evaluation) -> list[str]:
                 "", "; ".join(f"{k}: {'—' if v is None else 'yes' if v else 'no'}" for k, v in verdict.items()) + ".",
                 ""]
     return out
+
+
+def source_kind(clip_id: str) -> str:
+    """A clip's source kind: the first folder of its path under the data root (``clip_id`` joins the
+    folders with ``__``), or "(top level)"."""
+    return clip_id.split("__", 1)[0] if "__" in clip_id else "(top level)"
+
+
+def source_rows(ev: Evaluation) -> list[str]:
+    """By source kind and per clip, for every checkpoint: key-body distance to the teacher, pelvis height
+    against the teacher's, and the clips the guard rejects (the converter redoes those by IK)."""
+    checkpoints = [r for r in ev.quality if r.fallback_clips is not None]
+    if not checkpoints:
+        return []
+    kinds = sorted({source_kind(c["id"]) for c in ev.clips})
+    rows = []
+    for r in checkpoints:
+        for kind in kinds:
+            clips = [v | {"id": k} for k, v in r.per_clip.items() if source_kind(k) == kind]
+            mean = np.average([c["key_body_mean_cm"] for c in clips], weights=[c["frames"] for c in clips])
+            rows.append([r.method, kind, str(len(clips)), _num(mean, ".1f"),
+                         _num(max(c["key_body_p95_cm"] for c in clips), ".1f"),
+                         _num(max(c["key_body_mean_cm"] for c in clips), ".1f"),
+                         _num(max(abs(c["pelvis_height_cm"]) for c in clips), ".1f"),
+                         str(sum(1 for c in clips if c["id"] in r.fallback_clips))])
+    per_clip = [[r.method, k, _num(v["key_body_mean_cm"], ".1f"), _num(v["key_body_p95_cm"], ".1f"),
+                 _num(v["pelvis_height_cm"], "+.1f"), _num(100 * v["guard"]["outlier_share"], ".2f"),
+                 _num(100 * v["guard"]["key_body_m"], ".1f"), "IK" if k in r.fallback_clips else ""]
+                for r in checkpoints for k, v in r.per_clip.items()]
+    return [
+        "## By source kind",
+        "",
+        "Per source kind (the clip's first folder): key-body distance to the IK teacher (frame-weighted mean "
+        "over the clips, the largest clip p95, the largest clip mean), the largest mean pelvis height "
+        "difference to the teacher's, and how many clips the guard rejects (`ikmr convert` redoes them by IK "
+        "with the default `--fallback ik`).",
+        "",
+        _table(["method", "source", "clips", "key-body mean (cm)", "worst clip p95 (cm)", "worst clip mean (cm)",
+                "worst pelvis height (cm)", "guard rejects"], rows),
+        "",
+        "## Per clip",
+        "",
+        "Key-body distance to the teacher, mean pelvis height minus the teacher's, and the guard's measures: "
+        "inputs beyond 6 sigma of the training data, key bodies from the scaled human keypoints.",
+        "",
+        _table(["method", "clip", "key-body mean (cm)", "p95 (cm)", "pelvis height (cm)", "guard: inputs > 6σ (%)",
+                "guard: from keypoints (cm)", "fallback"], per_clip),
+        "",
+    ]
 
 
 def markdown(ev: Evaluation) -> str:
@@ -158,6 +208,7 @@ def markdown(ev: Evaluation) -> str:
                [[r.method, _num(r.key_body_mean_cm, ".2f"), _num(r.key_body_p95_cm, ".2f")]
                 for r in ev.quality if r.key_body_mean_cm is not None]),
         "",
+        *source_rows(ev),
         "## Joint limits",
         "",
         _table(["method", "frames outside a limit", "worst excess (rad)"],

@@ -8,7 +8,8 @@ which callers skip with a notice. Format readers are imported on first use.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+import sys
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -61,8 +62,31 @@ def read_motion(path: str | Path, *, body_model: str | Path | None = None,
     """
     from ikmr_cli.human.resample import resample
 
-    motion = _read(Path(path), body_model, joint_map, asf, fps)
+    motion = without_reference_frames(_read(Path(path), body_model, joint_map, asf, fps))
     return motion if fps is None or motion.fps == fps else resample(motion, fps)
+
+
+# A leading frame whose root is this far from the next one, and REFERENCE_STEPS times the clip's median
+# root step, is a reference (bind) pose the exporter put first, not motion: several CC3 re-exports of
+# CMU clips start with the rig 2 m away (a jump of 120 m/s at 60 fps).
+REFERENCE_JUMP_M = 0.25
+REFERENCE_STEPS = 20.0
+
+
+def without_reference_frames(motion: HumanMotion, max_frames: int = 2) -> HumanMotion:
+    """The clip without up to ``max_frames`` leading reference-pose frames (a notice names each)."""
+    steps = np.linalg.norm(np.diff(motion.root_pos, axis=0), axis=-1)
+    if len(steps) < 2 * max_frames + 2:
+        return motion
+    typical = float(np.median(steps))
+    drop = 0
+    while drop < max_frames and steps[drop] > max(REFERENCE_JUMP_M, REFERENCE_STEPS * typical):
+        drop += 1
+    if not drop:
+        return motion
+    print(f"notice: {motion.source}: the first {drop} frame(s) are a reference pose {steps[0]:.2f} m from the "
+          "motion; dropped", file=sys.stderr)
+    return replace(motion, root_pos=motion.root_pos[drop:], quats=motion.quats[drop:])
 
 
 def _read(path: Path, body_model: str | Path | None, joint_map: str | Path | None, asf: str | Path | None,

@@ -1,5 +1,5 @@
 """The network's one inference path: features -> windows -> transfer -> stitch -> decode -> limits ->
-ground, and the guard's verdict on each clip.
+ground (frame by frame: stance feet on the floor), and the guard's verdict on each clip.
 
 The stages are functions so that ``ikmr convert`` can run them in its processes (``prepare_clip`` and
 ``finish_clips`` in the workers, ``transfer_batch`` on the model thread: pipeline/work.py and
@@ -27,7 +27,7 @@ from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.robot.post import CONTACT_BAND_M, clamp_to_limits, ground_aligned_arrays
 from ikmr_cli.teacher.scaling import keypoint_targets
 
 
@@ -85,9 +85,11 @@ def decode_clip(windows: np.ndarray, clip: ClipInput, spec: WindowSpec, kin: G1K
 
 def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm: ft.FeatureNorm,
                  kin: G1Kinematics, guard: GuardConfig = GuardConfig()) -> list[Retargeted]:
-    """Ground decoded clips (one FK pass over all of them) and judge each with the guard."""
+    """Ground decoded clips frame by frame (stance soles on the floor, ``post.CONTACT_BAND_M``; one FK
+    pass over all of them) and judge each with the guard."""
     out = []
-    for (motion, arrays), clip in zip(ground_aligned_arrays(robots, kin), clips, strict=True):
+    grounded = ground_aligned_arrays(robots, kin, contact_band=CONTACT_BAND_M)
+    for (motion, arrays), clip in zip(grounded, clips, strict=True):
         report = assess(clip.xa, norm, arrays["body_pos_w"], kin.body_names, clip.targets, guard)
         out.append(Retargeted(motion, arrays, report))
     return out

@@ -61,7 +61,7 @@ def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
         return _lowest_sole(*_fk(motion, kin), kin).cpu().double().numpy()
 
 
-def _lower(motion: RobotMotion, dz: float) -> RobotMotion:
+def _lower(motion: RobotMotion, dz: float | np.ndarray) -> RobotMotion:
     root_pos = motion.root_pos.astype(np.float64, copy=True)
     root_pos[:, 2] -= dz
     return replace(motion, root_pos=root_pos)
@@ -72,11 +72,20 @@ def ground_align(motion: RobotMotion, kin: G1Kinematics) -> RobotMotion:
     return _lower(motion, float(sole_heights(motion, kin).min()))
 
 
+# Per-frame grounding (``contact_band``): a frame whose lowest sole point is within this band of the
+# floor (or below it) is a stance frame and is lowered or raised onto z = 0; a frame higher than that is
+# in flight and keeps its height above the band, so the map from raw to grounded sole height is continuous.
+CONTACT_BAND_M = 0.05
+
+
 def ground_aligned_arrays(
-    motions: Sequence[RobotMotion], kin: G1Kinematics
+    motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band: float | None = None
 ) -> list[tuple[RobotMotion, dict[str, np.ndarray]]]:
     """``ground_align`` and ``trajectory_arrays`` of each clip (all at one rate), from one FK pass over
-    the frames of all of them; each clip is aligned on its own lowest sole point."""
+    the frames of all of them; each clip is aligned on its own lowest sole point. With ``contact_band``
+    (m) every frame is grounded on its own instead: its root height moves by min(lowest sole, band), so
+    that stance feet rest on the floor frame by frame (a clip's single low frame cannot lift the rest of
+    it off the floor) and no frame is below it."""
     if not motions:
         return []
     for motion in motions:
@@ -88,9 +97,14 @@ def ground_aligned_arrays(
     cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
     with torch.no_grad():
         pos, quat = kin.forward(*(kin.tensor(cat[k]) for k in ("root_pos", "root_quat", "dof_pos")))
-        dz = np.minimum.reduceat(_lowest_sole(pos, quat, kin).cpu().double().numpy(), np.cumsum(lengths) - lengths)
-        pos[..., 2] -= torch.from_numpy(np.repeat(dz, lengths)[:, None]).to(pos)
-    aligned = [_lower(m, float(d)) for m, d in zip(motions, dz, strict=True)]
+        lowest = _lowest_sole(pos, quat, kin).cpu().double().numpy()
+        if contact_band is None:
+            dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
+        else:
+            dz = np.minimum(lowest, contact_band)
+        pos[..., 2] -= torch.from_numpy(dz[:, None]).to(pos)
+    starts = np.cumsum(lengths) - lengths
+    aligned = [_lower(m, dz[a:a + n]) for m, a, n in zip(motions, starts, lengths, strict=True)]
     whole = RobotMotion(fps, np.concatenate([m.root_pos for m in aligned]), cat["root_quat"], cat["dof_pos"])
     arrays = _native_arrays(whole, kin, kin.spec, pos, quat, lengths)
     bounds = np.cumsum(lengths)[:-1]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,3 +118,18 @@ def test_find_motion_files_follows_linked_folders_once(tmp_path):
     (data / "loop").symlink_to(tmp_path / "set", target_is_directory=True)  # a link back up the tree
     names = [p.relative_to(tmp_path / "set").as_posix() for p in find_motion_files(tmp_path / "set")]
     assert names == ["CMU/01/a_poses.npz"]
+
+
+def test_a_leading_reference_pose_is_dropped(motions_dir: Path, capsys: pytest.CaptureFixture) -> None:
+    """Several CC3 re-exports start with the rig 1.7-2.5 m away from the motion (a bind pose as frame 0):
+    that frame is dropped with a notice; a clip that starts moving normally keeps every frame."""
+    from ikmr_cli.io.bvh import parse_bvh
+
+    path = motions_dir / "cmu_cc3_bvh" / "007_04.bvh"
+    motion = read_motion(path)
+    assert motion.num_frames == len(parse_bvh(path).root_pos) - 1
+    assert "reference pose" in capsys.readouterr().err
+    steps = np.linalg.norm(np.diff(motion.root_pos, axis=0), axis=-1)
+    assert steps.max() < 0.1
+    clean = motions_dir / "cmu_cc3_bvh" / "007_01.bvh"
+    assert read_motion(clean).num_frames == len(parse_bvh(clean).root_pos)

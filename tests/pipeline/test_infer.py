@@ -20,7 +20,7 @@ from ikmr_cli.pipeline.infer import decode_clip, prepare_clip, retarget_clips, t
 from ikmr_cli.pipeline.manifest import MANIFEST_NAME
 from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.post import ground_aligned_arrays
+from ikmr_cli.robot.post import CONTACT_BAND_M, ground_aligned_arrays, sole_heights
 from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.scaling import KEY_LINKS
 
@@ -46,9 +46,10 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     packer = WindowPacker(batch=1024, spec=spec)
     packer.add(0, clip.xa, clip.root.offsets)
     windows = np.concatenate([transfer_batch(model, b) for b in packer.flush()])
-    motion, arrays = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN)[0]
+    motion, arrays = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN, CONTACT_BAND_M)[0]
     np.testing.assert_allclose(got[2].motion.dof_pos, motion.dof_pos, atol=1e-5)
     np.testing.assert_allclose(got[2].motion.root_pos, motion.root_pos, atol=1e-5)
+    assert sole_heights(motion, KIN).min() > -1e-4  # grounded frame by frame: never below the floor
     norm = ft.FeatureNorm.from_dict(card["normalisation"])
     report = got[2].guard
     assert report.outlier_share == pytest.approx(guard.outlier_share(clip.xa, norm, 6.0))

@@ -191,3 +191,25 @@ def test_bad_motion_is_rejected(kin: G1Kinematics) -> None:
     )
     with pytest.raises(ValueError, match="clip.npz: dof_pos has shape"):
         trajectory_arrays(short, kin)
+
+
+def test_frame_by_frame_grounding_puts_stance_on_the_floor_and_keeps_flight() -> None:
+    """With a contact band, a frame whose lowest sole is within the band lands on z = 0 (a single low frame
+    no longer lifts the whole clip) and a frame higher than the band keeps its height above it."""
+    kin = G1Kinematics()
+    t = 30
+    root = np.zeros((t, 3))
+    root[:, 2] = 0.80
+    root[10, 2] = 0.70  # one frame 10 cm low: per-clip grounding would lift every other frame by 10 cm
+    root[20:25, 2] = 1.10  # a jump: 30 cm up for five frames
+    motion = RobotMotion(fps=30.0, root_pos=root, root_quat=np.tile([1.0, 0, 0, 0], (t, 1)), dof_pos=np.zeros((t, 29)))
+    raw = sole_heights(motion, kin)
+    (per_frame, _), = ground_aligned_arrays([motion], kin, contact_band=0.05)
+    (per_clip, _), = ground_aligned_arrays([motion], kin)
+    grounded = sole_heights(per_frame, kin)
+    stance = np.abs(root[:, 2] - 0.80) < 0.01
+    np.testing.assert_allclose(grounded[stance], 0.0, atol=1e-6)
+    np.testing.assert_allclose(grounded[10], 0.0, atol=1e-6)
+    np.testing.assert_allclose(grounded[20:25], raw[20:25] - 0.05, atol=1e-6)
+    assert grounded.min() > -1e-6
+    assert sole_heights(per_clip, kin)[stance].min() > 0.09  # what the clip-wide minimum did
