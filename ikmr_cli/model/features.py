@@ -165,15 +165,17 @@ def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) ->
     return out.astype(np.float32), pelvis
 
 
-def human_inputs(motion: HumanMotion, kind: str = POSITIONS) -> tuple[HumanRoot, np.ndarray]:
+def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | None = None
+                 ) -> tuple[HumanRoot, np.ndarray]:
     """What the network and the decode need of a clip at the model rate: its root track (with the
     pelvis frame from positions and the canonical skeleton S_A) and its features (T, HUMAN_DIM).
-    ``kind`` ROTATIONS gives the inputs of checkpoints trained on rotation features instead."""
+    ``kind`` ROTATIONS gives the inputs of checkpoints trained on rotation features instead; ``pos``:
+    the clip's joint positions (``canonical.joint_positions``) when the caller has them already."""
     if kind == ROTATIONS:
         return _rotation_inputs(motion)
     if kind != POSITIONS:
         raise ValueError(f"unknown human feature kind {kind!r} (this ikmr has {', '.join(FEATURE_KINDS)})")
-    pos = canonical.joint_positions(motion)
+    pos = canonical.joint_positions(motion) if pos is None else pos
     xa, pelvis = features_from_positions(pos, motion.offsets, motion.fps)
     quat = Rotation.from_matrix(pelvis).as_quat(scalar_first=True)
     root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), quat, canonical.canonical_offsets(motion.offsets),

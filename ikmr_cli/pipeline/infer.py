@@ -61,8 +61,8 @@ def _g1_model() -> mujoco.MjModel:
 
 def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     """Features (of the checkpoint's ``kind``), root track and guard targets of a clip at the model rate."""
-    root, xa = ft.human_inputs(motion, kind)
     pos = canonical.joint_positions(motion)
+    root, xa = ft.human_inputs(motion, kind, pos)
     targets = keypoint_targets(pos, np.asarray(motion.root_pos, dtype=np.float64), motion.offsets, motion.fps,
                                _g1_model())
     return ClipInput(root, xa, targets)

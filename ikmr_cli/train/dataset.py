@@ -2,8 +2,9 @@
 features, a train/held-out split by clip id, and random windows of T_w frames.
 
 Augmentation (each a copy of the clip with its own id suffix): the left-right mirror image of both the
-human and the robot (``~mirror``), and changed body proportions (``~body<k>``: the trunk and the arms
-lengthened or shortened relative to the legs). The teacher's targets keep the human's bone directions
+human and the robot (``~mirror``), changed body proportions (``~body<k>``: the trunk and the arms
+lengthened or shortened relative to the legs), and the pair played faster or slower (``~speed<k>``).
+Overall body size needs no copies: every human input is measured in leg lengths. The teacher's targets keep the human's bone directions
 and the robot's bone lengths, so a change of human bone lengths leaves the robot label as it is.
 
 Each clip's features are computed once when the set is loaded; windows are then gathered from one
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import json
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,8 @@ import torch
 
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.resample import resample
+from ikmr_cli.io.exports import resample_robot
 from ikmr_cli.model import features as ft
 from ikmr_cli.robot.g1 import G1Spec
 from ikmr_cli.robot.mirror import mirror_robot
@@ -109,6 +112,8 @@ class Augment:
     mirror: bool = False
     bodies: int = 0
     body_range: float = 0.15
+    speeds: int = 0  # copies played faster or slower, by a factor drawn log-uniformly from 1 / speed_range .. speed_range
+    speed_range: float = 1.25
 
 
 def _read_pair(path: Path) -> tuple[HumanMotion, RobotMotion]:
@@ -126,6 +131,16 @@ def _read_pair(path: Path) -> tuple[HumanMotion, RobotMotion]:
     human = HumanMotion(fps=fps, root_pos=a["human_root_pos"], quats=a["human_quats"], offsets=a["human_offsets"])
     robot = RobotMotion(fps=fps, root_pos=a["robot_root_pos"], root_quat=a["robot_root_quat"], dof_pos=a["robot_dof_pos"])
     return human, robot
+
+
+def _played_at(human: HumanMotion, robot: RobotMotion, factor: float) -> tuple[HumanMotion, RobotMotion]:
+    """Both sides of a pair played ``factor`` times faster, at the pair's rate (slerp for rotations, linear
+    for positions and joints: the IK teacher labels poses, so a faster pose sequence keeps its labels)."""
+    human = resample(replace(human, fps=human.fps * factor), human.fps)
+    robot = resample_robot(replace(robot, fps=robot.fps * factor), robot.fps)
+    n = min(human.num_frames, robot.num_frames)
+    return (replace(human, root_pos=human.root_pos[:n], quats=human.quats[:n]),
+            replace(robot, root_pos=robot.root_pos[:n], root_quat=robot.root_quat[:n], dof_pos=robot.dof_pos[:n]))
 
 
 def _clip(cid: str, kind: str, pos: np.ndarray, offsets: np.ndarray, robot: RobotMotion, spec: G1Spec,
@@ -158,6 +173,10 @@ def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise
             offsets[ARM_BONES] *= rng.uniform(1 - augment.body_range, 1 + augment.body_range)
             body = HumanMotion(fps=human.fps, root_pos=human.root_pos, quats=human.quats, offsets=offsets)
             clips.append(_clip(f"{cid}~body{k}", kind, canonical.joint_positions(body), offsets, robot, spec, stds, rng))
+        for k in range(augment.speeds):
+            fast_human, fast_robot = _played_at(human, robot, float(np.exp(rng.uniform(-1, 1) * np.log(augment.speed_range))))
+            clips.append(_clip(f"{cid}~speed{k}", kind, canonical.joint_positions(fast_human), human.offsets, fast_robot,
+                               spec, stds, rng))
     except ValueError as exc:
         raise PairsError(f"{path}: {exc}") from exc
     return clips

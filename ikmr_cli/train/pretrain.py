@@ -50,7 +50,7 @@ class PretrainConfig:
     # source root; a window takes a noisy copy with probability noise_prob (targets stay clean).
     root_noise_stds: tuple[float, ...] = (0.02, 0.05, 0.1)
     noise_prob: float = 0.5
-    augment: Augment = field(default_factory=lambda: Augment(mirror=True, bodies=1))
+    augment: Augment = field(default_factory=lambda: Augment(mirror=True, bodies=1, speeds=1))
     device: str = "auto"
     model: IKMRConfig = field(default_factory=IKMRConfig)
     weights: LossWeights = field(default_factory=LossWeights)

@@ -4,22 +4,22 @@ Held out of training by whole subject or performer (scripts/holdout.txt): CMU su
 every encoding (AMASS layout, BVH, ASF/AMC, the CC3 rig) and three ReActIdle performers. Each clip is
 cut to its first CLIP_FRAMES frames so that the IK teacher (the reference) stays quick. The bars are the
 real-sources issue's: every clip's mean key-body distance to the teacher <= 10 cm, pelvis height
-within 5 cm of the teacher's, and no clip rejected by the guard. Wrong inputs (a person lying down:
-a wrong up axis; arms swapped) must be rejected and redone by IK.
+within 5 cm of the teacher's, and no clip rejected by the guard. Wrong joint maps (a wrong up axis,
+the arms swapped) must be rejected; a wrong unit scale changes nothing (inputs are in leg lengths).
 """
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from ikmr_cli import paths
 from ikmr_cli.evaluate.quality import key_bodies
-from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import feature_kind, load_checkpoint
@@ -70,28 +70,50 @@ def test_held_out_real_clips_match_the_teacher(shipped, held_out) -> None:
     assert not problems, "\n".join(problems)
 
 
-def _lying_down(motion: HumanMotion) -> HumanMotion:
-    """A wrong up axis: the whole clip turned 90 degrees about the world x axis."""
-    turn = Rotation.from_euler("x", 90, degrees=True)
-    root = (turn * Rotation.from_quat(motion.quats[:, 0], scalar_first=True)).as_quat(scalar_first=True)
-    quats = motion.quats.copy()
-    quats[:, 0] = root
-    return replace(motion, quats=quats, root_pos=turn.apply(motion.root_pos))
+CMU_MAP = {
+    "Hips": "pelvis", "LeftUpLeg": "left_hip", "LeftLeg": "left_knee", "LeftFoot": "left_ankle",
+    "LeftToeBase": "left_foot", "RightUpLeg": "right_hip", "RightLeg": "right_knee", "RightFoot": "right_ankle",
+    "RightToeBase": "right_foot", "LowerBack": "spine1", "Spine": "spine2", "Spine1": "spine3", "Neck": "neck",
+    "Head": "head", "LeftShoulder": "left_collar", "LeftArm": "left_shoulder", "LeftForeArm": "left_elbow",
+    "LeftHand": "left_wrist", "RightShoulder": "right_collar", "RightArm": "right_shoulder",
+    "RightForeArm": "right_elbow", "RightHand": "right_wrist",
+}
+SWAP = {"left_": "right_", "right_": "left_"}
+WALK = "cmu_bvh/cmu_02_01_walk.bvh"
 
 
-def _arms_swapped(motion: HumanMotion) -> HumanMotion:
-    """A joint map with the arms swapped: each arm's rotations drive the other arm."""
-    quats = motion.quats.copy()
-    for part in ("collar", "shoulder", "elbow", "wrist"):
-        left, right = SMPL_JOINTS.index(f"left_{part}"), SMPL_JOINTS.index(f"right_{part}")
-        quats[:, [left, right]] = motion.quats[:, [right, left]]
-    return replace(motion, quats=quats)
+def _read_with(motions_dir: Path, tmp_path: Path, **joint_map) -> HumanMotion:
+    path = tmp_path / "map.json"
+    path.write_text(json.dumps({"joints": CMU_MAP} | joint_map))
+    return _cut(read_motion(motions_dir / WALK, joint_map=path, fps=ft.MODEL_FPS))
 
 
-@pytest.mark.parametrize("wrong", [_lying_down, _arms_swapped], ids=["wrong-up-axis", "arms-swapped"])
-def test_the_guard_rejects_a_wrong_input(shipped, held_out, wrong) -> None:
+def _arms_swapped() -> dict:
+    arms = ("collar", "shoulder", "elbow", "wrist")
+    return {"joints": {k: next((SWAP[p] + v[len(p):] for p in SWAP if v.startswith(p) and v.endswith(arms)), v)
+                       for k, v in CMU_MAP.items()}}
+
+
+@pytest.mark.parametrize("wrong", [{"up_axis": "z"}, {"up_axis": "-y"}, _arms_swapped()],
+                         ids=["wrong-up-axis", "upside-down", "arms-swapped"])
+def test_the_guard_rejects_a_wrong_input(shipped, motions_dir, tmp_path, wrong) -> None:
+    """A joint map with a wrong up axis or the arms swapped: the clip is rejected (and, in the converter,
+    redone by IK); the right map on the same file passes."""
     model, card = shipped
-    walk = held_out[HELD_OUT.index("cmu_bvh/cmu_02_01_walk.bvh")]
-    ok, bad = retarget_clips(model, card, [walk, wrong(walk)], KIN)
-    assert ok.guard.ok
-    assert not bad.guard.ok, bad.guard
+    right, bad = (_read_with(motions_dir, tmp_path, **m) for m in ({}, wrong))
+    ok, rejected = retarget_clips(model, card, [right, bad], KIN)
+    assert ok.guard.ok, ok.guard
+    assert not rejected.guard.ok, rejected.guard
+
+
+def test_a_wrong_unit_scale_changes_nothing(shipped, motions_dir, tmp_path) -> None:
+    """Every input is measured in leg lengths, so a clip read in the wrong unit (here 100x too large) gives
+    the same robot motion: nothing for the guard to catch."""
+    model, card = shipped
+    metres = _read_with(motions_dir, tmp_path)
+    scaled = _read_with(motions_dir, tmp_path, unit_scale=100 * 0.0254 / 0.45)
+    assert abs(scaled.root_pos[:, 2].mean() / metres.root_pos[:, 2].mean() - 100) < 1
+    a, b = retarget_clips(model, card, [metres, scaled], KIN)
+    assert a.guard.ok and b.guard.ok
+    dist = np.linalg.norm(key_bodies(a.motion, KIN) - key_bodies(b.motion, KIN), axis=-1)
+    assert dist.mean() < 0.01

@@ -131,3 +131,18 @@ def test_root_noise_augmentation(tiny_pairs):
     plain = WindowSampler(clean, 16).sample(32, np.random.default_rng(0))
     assert torch.equal(batch.yb, plain.yb)  # targets stay clean
     assert not torch.allclose(batch.xa[..., ft.H_HEIGHT], plain.xa[..., ft.H_HEIGHT])
+
+
+def test_augmented_copies(tiny_pairs):
+    """Each clip is followed by its mirror image, a copy with other trunk and arm lengths (the robot label
+    kept) and a copy played at another speed (both sides resampled, the same frame count)."""
+    spec = load_spec()
+    plain = load_pairs(tiny_pairs, spec, ["clip00"])
+    clips = load_pairs(tiny_pairs, spec, ["clip00"], augment=Augment(mirror=True, bodies=1, speeds=1))
+    assert [c.id for c in clips] == ["clip00", "clip00~mirror", "clip00~body0", "clip00~speed0"]
+    orig, mirror, body, speed = clips
+    np.testing.assert_array_equal(orig.xa, plain[0].xa)
+    np.testing.assert_array_equal(body.yb, orig.yb)
+    assert not np.allclose(body.xa, orig.xa) and not np.allclose(mirror.yb, orig.yb)
+    assert len(speed.xa) == len(speed.yb) and 0.75 < len(speed.xa) / len(orig.xa) < 1.3
+    assert len(speed.xa) != len(orig.xa)
