@@ -9,7 +9,7 @@ from typer.testing import CliRunner
 from ikmr_cli import metrics
 from ikmr_cli.cli import app
 from ikmr_cli.evaluate.robustness import key_joint_positions, noisy_root
-from ikmr_cli.evaluate.runner import checkpoint_method, ikmr_motions, load_clips
+from ikmr_cli.evaluate.runner import checkpoint_method, load_clips, retarget
 from ikmr_cli.evaluate.suite import latent_pairs
 from ikmr_cli.model.latent import latent_correlation
 from ikmr_cli.robot.fk import G1Kinematics
@@ -65,14 +65,14 @@ def test_numbers_are_the_metrics_on_the_same_arrays(evaluated, motions_dir):
     clips = load_clips(root / "src")
     method = checkpoint_method(ckpt)
     ik = [retarget_ik(c.motion) for c in clips]
-    ours = ikmr_motions(method.model, method.window, [c.motion for c in clips], kin)
+    ours = retarget(method, [c.motion for c in clips], kin)
     for clip, a, b in zip(clips, ik, ours, strict=True):
         assert q["IK (mink)"]["per_clip"][clip.id]["mean_jerk_rad_s3"] == metrics.mean_joint_jerk(a.dof_pos, 30.0)
         assert q["tiny"]["per_clip"][clip.id]["mean_acc_rad_s2"] == metrics.mean_joint_acceleration(b.dof_pos, 30.0)
     assert q["tiny"]["frames_per_s"] > 0 and q["IK (mink)"]["key_body_mean_cm"] is None
     # robustness: the tiny model on the 5 cm noisy walk, recomputed from the same seeded noise
     walk = clips[1]
-    noisy = ikmr_motions(method.model, method.window, [noisy_root(walk.motion, 0.05, 0, walk.id)], kin)[0]
+    noisy = retarget(method, [noisy_root(walk.motion, 0.05, 0, walk.id)], kin)[0]
     point = next(p for p in ev["robustness"] if p["method"] == "tiny" and p["noise"] == 0.05)
     clean_pos, pos = key_joint_positions(ours[1], kin), key_joint_positions(noisy, kin)
     assert np.isclose(point["per_clip"][walk.id]["akte_m"], metrics.akte(clean_pos, pos))

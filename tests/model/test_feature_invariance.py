@@ -50,35 +50,20 @@ def _walk(seed: int = 0) -> HumanMotion:
     return HumanMotion(fps=ft.MODEL_FPS, root_pos=root, quats=quats, offsets=1.07 * rest_offsets("female"))
 
 
-def _reexpress(m: HumanMotion, c: np.ndarray) -> HumanMotion:
-    """The same motion with each joint's frame turned by a constant rotation c[j] (22, 3, 3).
-
-    FK: pos_k = pos_p + G_p off_k, G_k = G_p R_k. With G'_j = G_j c_j the positions stay if
-    off'_k = c_p^T off_k, and R'_j = c_p^T R_j c_j (R'_0 = R_0 c_0): another rest pose and bone axes.
-    """
-    r = _mats(np.asarray(m.quats, dtype=np.float64))
-    new = np.empty_like(r)
-    new[:, 0] = r[:, 0] @ c[0]
-    new[:, 1:] = c[PARENTS[1:]].transpose(0, 2, 1) @ r[:, 1:] @ c[1:]
-    off = np.array(m.offsets, dtype=np.float64)
-    off[1:] = (c[PARENTS[1:]].transpose(0, 2, 1) @ off[1:, :, None])[..., 0]
-    return HumanMotion(fps=m.fps, root_pos=np.array(m.root_pos), quats=_quats(new), offsets=off)
-
-
 def _same_motion(a: HumanMotion, b: HumanMotion) -> None:
     """Positions agree to 1e-9 m (measured ~1e-15), then features to EXACT."""
     np.testing.assert_allclose(canonical.joint_positions(b), canonical.joint_positions(a), atol=1e-9)
     np.testing.assert_allclose(ft.human_features(b), ft.human_features(a), atol=EXACT)
 
 
-def test_random_rest_pose_and_twists_change_nothing():
+def test_random_rest_pose_and_twists_change_nothing(reexpress):
     m = _walk()
-    changed = _reexpress(m, Rotation.random(NUM_JOINTS, random_state=5).as_matrix())
+    changed = reexpress(m, Rotation.random(NUM_JOINTS, random_state=5).as_matrix())
     assert np.abs(changed.offsets - m.offsets).max() > 0.05 and np.abs(changed.quats - m.quats).max() > 0.5
     _same_motion(m, changed)
 
 
-def test_a_rig_with_bones_along_local_x_changes_nothing():
+def test_a_rig_with_bones_along_local_x_changes_nothing(reexpress):
     """BVH-style: each joint's frame has its main child's bone on +x (random twist about it)."""
     m = _walk(1)
     rng = np.random.default_rng(6)
@@ -87,7 +72,7 @@ def test_a_rig_with_bones_along_local_x_changes_nothing():
         d = m.offsets[child] / np.linalg.norm(m.offsets[child])
         align, _ = Rotation.align_vectors(d[None], [[1.0, 0.0, 0.0]])  # align @ x = d
         c[j] = (align * Rotation.from_rotvec([rng.uniform(-np.pi, np.pi), 0.0, 0.0])).as_matrix()
-    rig = _reexpress(m, c)
+    rig = reexpress(m, c)
     for child in MAIN_CHILD.values():
         np.testing.assert_allclose(rig.offsets[child], [np.linalg.norm(m.offsets[child]), 0.0, 0.0], atol=1e-9)
     _same_motion(m, rig)

@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.human.skeleton import rest_offsets
+from ikmr_cli.human.skeleton import rest_joints, rest_offsets
 from ikmr_cli.model import features as ft
 from ikmr_cli.robot.g1 import load_spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -25,8 +25,12 @@ def _clip(seed: int = 0) -> tuple[HumanMotion, RobotMotion]:
     tilt = Rotation.from_euler("xy", np.stack([0.1 * np.sin(2 * t), 0.05 * np.cos(3 * t)], 1))
     quats = np.tile([1.0, 0, 0, 0], (T, 22, 1))
     quats[:, 1:] = Rotation.from_rotvec(rng.normal(size=(T * 21, 3)) * 0.2).as_quat(scalar_first=True).reshape(T, 21, 4)
-    quats[:, 0] = (Rotation.from_euler("z", yaw[:, None]) * tilt * SMPL_REST_TO_WORLD).as_quat(scalar_first=True)
     offsets = rest_offsets("neutral")
+    # the root rotation whose pelvis frame (built from hip and spine positions, ``canonical.pelvis_frame``)
+    # is exactly yaw * tilt * SMPL_REST_TO_WORLD: the mean skeleton's hips sit ~1 deg off its symmetric frame
+    own = Rotation.from_matrix(canonical._frame_axes(rest_joints(offsets)) @ canonical._rest_frame().T)
+    quats[:, 0] = (Rotation.from_euler("z", yaw[:, None]) * tilt * SMPL_REST_TO_WORLD * own.inv()).as_quat(
+        scalar_first=True)
     human = HumanMotion(fps=ft.MODEL_FPS, root_pos=root, quats=quats, offsets=offsets)
     u = np.sin(np.outer(t, rng.uniform(0.5, 3, 29)) + rng.uniform(0, 6, 29)) * 0.9
     robot = RobotMotion(fps=ft.MODEL_FPS, root_pos=root * ft.root_scale(offsets),

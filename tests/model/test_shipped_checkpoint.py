@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from ikmr_cli import paths
 from ikmr_cli.evaluate.quality import key_bodies
@@ -117,3 +118,23 @@ def test_a_wrong_unit_scale_changes_nothing(shipped, motions_dir, tmp_path) -> N
     assert a.guard.ok and b.guard.ok
     dist = np.linalg.norm(key_bodies(a.motion, KIN) - key_bodies(b.motion, KIN), axis=-1)
     assert dist.mean() < 0.01
+
+
+def test_other_encodings_give_the_same_robot(shipped, held_out, reexpress) -> None:
+    """A held-out clip re-encoded with other rest poses, bone axes and twists (every joint's frame turned
+    by a random constant rotation: the joint positions stay), and the same clip moved 5 m and turned
+    by 2 rad: the robot's key bodies stay within 1 cm (the moved one, once moved back)."""
+    model, card = shipped
+    clip = held_out[HELD_OUT.index("cmu_asf_amc/02/02_02.amc")]
+    twisted = reexpress(clip, Rotation.random(len(clip.offsets), random_state=7).as_matrix())
+    turn = Rotation.from_euler("z", 2.0)
+    root = (turn * Rotation.from_quat(clip.quats[:, 0], scalar_first=True)).as_quat(scalar_first=True)
+    quats = clip.quats.copy()
+    quats[:, 0] = root
+    moved = replace(clip, quats=quats, root_pos=turn.apply(clip.root_pos) + [5.0, -3.0, 0.0])
+    base, other, away = retarget_clips(model, card, [clip, twisted, moved], KIN)
+    ref = key_bodies(base.motion, KIN)
+    assert np.linalg.norm(key_bodies(other.motion, KIN) - ref, axis=-1).max() < 0.01
+    turned = turn.inv().apply(key_bodies(away.motion, KIN).reshape(-1, 3)).reshape(ref.shape)
+    back = turned - (turned[0, 0] - ref[0, 0])  # the robot moves by the scaled offset: align the first pelvis
+    assert np.linalg.norm(back - ref, axis=-1).mean() < 0.01
