@@ -32,9 +32,11 @@ def card_path(path: Path) -> Path:
 
 def feature_layout(kind: str = ft.POSITIONS) -> dict:
     """What the code's feature arrays look like; a card must carry exactly this for one of the human
-    feature kinds (cards written before the kind was recorded hold rotation features)."""
+    feature kinds (cards written before the kind was recorded hold rotation features). The decode's
+    settings (the anchor's time constant) are the code's, not the card's: older cards that record one
+    are read all the same."""
     layout = {"human_dim": ft.HUMAN_DIM, "robot_dim": ft.ROBOT_DIM, "model_fps": ft.MODEL_FPS,
-              "anchor_tau_s": ft.ANCHOR_TAU_S, "robot_joints": list(DOF_ORDER)}
+              "robot_joints": list(DOF_ORDER)}
     return layout if kind == ft.ROTATIONS else {**layout, "human_features": kind}
 
 
@@ -91,7 +93,8 @@ def check_card(card: dict, path: Path) -> IKMRConfig:
     arch = card.get("architecture", {})
     if arch.get("architecture") != ARCHITECTURE:
         raise CheckpointError(f"{where}: architecture {arch.get('architecture')!r}, this ikmr has {ARCHITECTURE!r}")
-    if card.get("features") != feature_layout(feature_kind(card)):
+    features = card.get("features", {})
+    if any(features.get(k) != v for k, v in feature_layout(feature_kind(card)).items()):
         raise CheckpointError(f"{where}: feature layout differs from this ikmr's (retrain or use a matching version)")
     if card.get("skeletons", {}).get("primal") != topo.describe()["primal"]:
         raise CheckpointError(f"{where}: primal skeleton differs from this ikmr's")

@@ -36,7 +36,13 @@ from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, compute_scaling, source_floor
 
 MODEL_FPS = 30.0
-ANCHOR_TAU_S = 1.0  # complementary-filter time constant: drift slower than this follows the source root
+# The decode's anchor to the scaled source root (``_anchor``): motion slower than about this follows the
+# source, faster motion is the network's. Measured on held-out real clips (v2 at 4k steps): tau 1 s with
+# a first-order filter left the pelvis 7 cm off the teacher's (key bodies 8.4 cm mean); 0.5 s second
+# order: 5.8 cm, and key-joint error under 5 cm root noise 3.0 -> 2.3 cm (MKJA 11.8 -> 15.7 m/s^2, the
+# teacher's 149); 0.15 s: 5.6 cm but 3.3 cm and 39 m/s^2.
+ANCHOR_TAU_S = 0.5
+ANCHOR_DAMPING = 1.0
 # D_B upsamples time with transposed convolutions, which leave a ripple at the frame rate's Nyquist
 # frequency (a checkerboard: 65 % of second differences flip sign on held-out clips, tripling jerk). A
 # fixed zero-phase Gaussian low-pass of this std (frames) on the stitched output removes it (gain 0.007
@@ -231,19 +237,22 @@ def _root_scale(offsets: bytes) -> float:  # one skeleton per dataset subject: c
 
 
 def _anchor(increments: np.ndarray, source: np.ndarray, fps: float) -> np.ndarray:
-    """Complementary filter x[t+1] = (1 - a)(x[t] + inc[t]) + a src[t+1], x[0] = src[0], a = dt / (tau + dt).
+    """Second-order complementary filter: the integrated increments pulled onto the source by
+    x[t+1] = x[t] + inc[t] + k1 e[t] + c[t], c[t+1] = c[t] + k2 e[t], e = src - x, x[0] = src[0]
+    (k1 = 2 zeta w dt, k2 = (w dt)^2, w = 1 / ANCHOR_TAU_S, zeta = ANCHOR_DAMPING).
 
-    A first-order low-pass (time constant ANCHOR_TAU_S) on the source plus the complementary high-pass
-    on the integrated increments, computed as one linear recursion (scipy lfilter) over the clip.
+    The source passes through a low-pass of bandwidth w, the increments through the complementary
+    high-pass; the integral state c makes a constant bias of the increments (a network velocity a few
+    per cent off) cost no lasting offset, where a first-order filter kept bias x tau (7 cm on held-out
+    walks). One linear recursion over the clip (two scipy lfilter passes on deviations from src[0]).
     """
-    dt = 1.0 / fps
-    a = dt / (ANCHOR_TAU_S + dt)
     if len(source) < 2:
         return source.copy()
-    u = (1.0 - a) * increments[:-1] + a * source[1:]
-    zi = (1.0 - a) * source[0]
-    rest, _ = lfilter([1.0], [1.0, -(1.0 - a)], u, axis=0, zi=zi[None])
-    return np.concatenate([source[:1], rest], axis=0)
+    dt = 1.0 / fps
+    k1, k2 = 2.0 * ANCHOR_DAMPING * dt / ANCHOR_TAU_S, (dt / ANCHOR_TAU_S) ** 2
+    den = [1.0, k1 - 2.0, 1.0 - k1 + k2]
+    dev = source - source[:1]
+    return source[:1] + lfilter([0.0, 1.0, -1.0], den, increments, axis=0) + lfilter([0.0, k1, k2 - k1], den, dev, axis=0)
 
 
 @dataclass(frozen=True)

@@ -70,7 +70,8 @@ def test_decode_is_anchored_and_filters_root_noise():
     yb[:, ft.R_VEL.start] += 0.5  # a 0.5 m/s forward bias: pure integration drifts 1.5 m in 3 s
     back = ft.decode_robot(yb, ft.human_inputs(human)[0], spec)
     err = np.linalg.norm(back.root_pos[:, :2] - robot.root_pos[:, :2], axis=1)
-    assert err.max() <= 0.5 * ft.ANCHOR_TAU_S + 1e-6  # bounded by bias * tau, not growing with the clip
+    assert err.max() <= 0.5 * ft.ANCHOR_TAU_S  # a transient below bias * tau, never growing with the clip
+    assert err[-15:].max() < 0.02  # and the second-order anchor leaves no lasting offset from a constant bias
 
 
 def test_decoded_joints_stay_inside_limits_for_extreme_features():
