@@ -88,7 +88,7 @@ def describe(method: Method) -> dict:
 def latent_pairs(clips: list[Clip], teacher: list[RobotMotion], kin: G1Kinematics) -> list[PairClip]:
     """Each held-out human clip paired with its IK output, as features."""
     inputs = [ft.human_inputs(c.motion) for c in clips]
-    return [PairClip(id=c.id, kind="real", xa=xa, yb=ft.robot_features(t, kin.spec), sa=root.offsets)
+    return [PairClip(id=c.id, kind="real", xa=xa, yb=ft.robot_features(t, kin.spec), sa=root.static)
             for c, (root, xa), t in zip(clips, inputs, teacher, strict=True)]
 
 

@@ -184,9 +184,18 @@ def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | N
     pos = canonical.joint_positions(motion) if pos is None else pos
     xa, pelvis = features_from_positions(pos, motion.offsets, motion.fps)
     quat = Rotation.from_matrix(pelvis).as_quat(scalar_first=True)
-    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), quat, canonical.canonical_offsets(motion.offsets),
+    offsets = canonical.canonical_offsets(motion.offsets)
+    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), quat, offsets, skeleton_input(offsets),
                      motion.source)
     return root, xa
+
+
+def skeleton_input(offsets: np.ndarray) -> np.ndarray:
+    """S_A (22, 3) float32: a skeleton's offsets scaled to the mean SMPL leg length, so that, like every
+    other input, it does not depend on the body's size or the length unit (a clip in centimetres
+    otherwise gave the network offsets 100x anything it had seen)."""
+    return (np.asarray(offsets, dtype=np.float64) * (canonical.MEAN_LEG_M / canonical.leg_length(offsets))).astype(
+        np.float32)
 
 
 def _rotation_inputs(motion: HumanMotion) -> tuple[HumanRoot, np.ndarray]:
@@ -200,8 +209,9 @@ def _rotation_inputs(motion: HumanMotion) -> tuple[HumanRoot, np.ndarray]:
     out = np.empty((t, HUMAN_DIM))
     out[:, H_ROT] = _rot6d(rot).reshape(t, -1)
     out[:, H_HEIGHT], out[:, H_VEL], out[:, H_YAW_RATE] = height, vel, yaw_rate
+    offsets = np.asarray(motion.offsets, dtype=np.float32)
     root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), np.array(motion.quats[:, 0], dtype=np.float64),
-                     np.asarray(motion.offsets, dtype=np.float32), motion.source)
+                     offsets, offsets, motion.source)
     return root, out.astype(np.float32)
 
 
@@ -264,7 +274,8 @@ class HumanRoot:
 
     root_pos: np.ndarray  # (T, 3)
     root_quat: np.ndarray  # (T, 4) wxyz
-    offsets: np.ndarray  # (22, 3) canonical
+    offsets: np.ndarray  # (22, 3) canonical, metres: the leg length scales the root
+    static: np.ndarray  # (22, 3) the network's skeleton input S_A (``skeleton_input``)
     source: str = ""
 
     @property

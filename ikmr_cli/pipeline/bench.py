@@ -138,7 +138,7 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
             continue
         root, feats = ft.human_inputs(motion)
         xa = torch.from_numpy(cut_windows(feats, spec)).to(opts.device)
-        sa = torch.as_tensor(root.offsets, dtype=torch.float32).expand(len(xa), -1, -1).to(opts.device)
+        sa = torch.as_tensor(root.static, dtype=torch.float32).expand(len(xa), -1, -1).to(opts.device)
         yb = model.transfer(xa.to(DTYPES[opts.dtype]), sa.to(DTYPES[opts.dtype])).float().cpu().numpy()
         robot = {blend: ft.decode_robot(stitch(yb, n, spec, blend=blend), root, kin.spec, fps)
                  for blend in (True, False)}

@@ -285,7 +285,7 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
             if isinstance(prepared, ClipError):
                 run.fail(job, prepared.message)
                 continue
-            n = packer.add(job.rel, prepared.xa, prepared.root.offsets)
+            n = packer.add(job.rel, prepared.xa, prepared.root.static)
             clips[job.rel] = _Clip(job, prepared, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
             for batch in packer.batches():
                 infer(batch)

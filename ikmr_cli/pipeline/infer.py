@@ -102,7 +102,7 @@ def retarget_clips(model: torch.nn.Module, card: dict, motions: Sequence[HumanMo
     kind = feature_kind(card)
     clips = [prepare_clip(m, kind) for m in motions]
     packer = WindowPacker(batch=batch, spec=spec)
-    outs = [np.empty((packer.add(i, c.xa, c.root.offsets), spec.length, ft.ROBOT_DIM), np.float32)
+    outs = [np.empty((packer.add(i, c.xa, c.root.static), spec.length, ft.ROBOT_DIM), np.float32)
             for i, c in enumerate(clips)]
     for b in packer.flush():
         yb = transfer_batch(model, b)

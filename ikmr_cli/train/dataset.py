@@ -148,7 +148,7 @@ def _clip(cid: str, kind: str, pos: np.ndarray, offsets: np.ndarray, robot: Robo
     xa = ft.features_from_positions(pos, offsets, robot.fps)[0]
     noisy = noisy_root_features(pos, offsets, robot.fps, noise_stds, rng) if len(noise_stds) else None
     return PairClip(id=cid, kind=kind, xa=xa, yb=ft.robot_features(robot, spec),
-                    sa=canonical.canonical_offsets(offsets), xa_noisy=noisy)
+                    sa=ft.skeleton_input(canonical.canonical_offsets(offsets)), xa_noisy=noisy)
 
 
 def load_pair(path: Path, spec: G1Spec, clip_id: str = "", kind: str = "", noise_stds: tuple[float, ...] = (),

@@ -108,12 +108,12 @@ def test_the_guard_rejects_a_wrong_input(shipped, motions_dir, tmp_path, wrong) 
 
 
 def test_a_wrong_unit_scale_changes_nothing(shipped, motions_dir, tmp_path) -> None:
-    """Every input is measured in leg lengths, so a clip read in the wrong unit (here 100x too large) gives
-    the same robot motion: nothing for the guard to catch."""
+    """A BVH/ASF rig's unit is absorbed by the reader (it fits the rig to the SMPL skeleton); a clip that
+    reaches the network in the wrong unit anyway (here centimetres: skeleton and root 100x) gives the
+    same robot motion, because every input is measured in leg lengths: nothing for the guard to catch."""
     model, card = shipped
     metres = _read_with(motions_dir, tmp_path)
-    scaled = _read_with(motions_dir, tmp_path, unit_scale=100 * 0.0254 / 0.45)
-    assert abs(scaled.root_pos[:, 2].mean() / metres.root_pos[:, 2].mean() - 100) < 1
+    scaled = replace(metres, root_pos=100 * metres.root_pos, offsets=100 * metres.offsets)
     a, b = retarget_clips(model, card, [metres, scaled], KIN)
     assert a.guard.ok and b.guard.ok
     dist = np.linalg.norm(key_bodies(a.motion, KIN) - key_bodies(b.motion, KIN), axis=-1)

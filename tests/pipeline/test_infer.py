@@ -44,7 +44,7 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     clip = prepare_clip(motions[2])
     spec = WindowSpec(64, 16)
     packer = WindowPacker(batch=1024, spec=spec)
-    packer.add(0, clip.xa, clip.root.offsets)
+    packer.add(0, clip.xa, clip.root.static)
     windows = np.concatenate([transfer_batch(model, b) for b in packer.flush()])
     motion, arrays = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN, CONTACT_BAND_M)[0]
     np.testing.assert_allclose(got[2].motion.dof_pos, motion.dof_pos, atol=1e-5)
