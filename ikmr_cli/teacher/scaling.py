@@ -96,6 +96,13 @@ def _leg_length(pos: np.ndarray, pelvis: int, ankles: tuple[int, int]) -> float:
 
 def compute_scaling(offsets: np.ndarray, model: mujoco.MjModel) -> Scaling:
     """Length ratios between the G1's rest key bodies and the human's rest joints (no tuned tables)."""
+    offsets = np.asarray(offsets, dtype=np.float64)
+    return _scaling(offsets.tobytes(), model)
+
+
+@lru_cache(maxsize=256)  # one skeleton per dataset subject: computed once each
+def _scaling(offsets: bytes, model: mujoco.MjModel) -> Scaling:
+    offsets = np.frombuffer(offsets).reshape(-1, 3)
     human = human_rest_positions(offsets)[KEY_JOINTS]
     robot = g1_rest_positions(model)
     child = np.arange(1, len(KEYPOINTS))
@@ -108,6 +115,7 @@ def compute_scaling(offsets: np.ndarray, model: mujoco.MjModel) -> Scaling:
     return Scaling(segment_ratio=ratio, leg_ratio=leg)
 
 
+@lru_cache(maxsize=8)  # one per model, like g1_rest_positions
 def g1_ankle_height(model: mujoco.MjModel) -> float:
     """Height (m) of the G1's ankle key body above its lowest foot collision point, joints at zero."""
     data = mujoco.MjData(model)
