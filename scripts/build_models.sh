@@ -26,6 +26,3 @@ ln -sfn ikmr_g1_v2.json models/ikmr_g1.json
 python scripts/heldout_tree.py "$SHARED" "$WORK/heldout"
 ikmr eval models/ikmr_g1_v1.safetensors models/ikmr_g1_v2.safetensors --data "$WORK/heldout" \
     --out docs/evaluation --cache "$WORK/eval_cache"
-ikmr synth "$WORK/synth_heldout" --clips 24 --minutes 4 --seed 2 --no-progress
-ikmr eval models/ikmr_g1_v1.safetensors models/ikmr_g1_v2.safetensors --data "$WORK/synth_heldout" \
-    --out docs/evaluation_synth --noise 0,0.05 --cache "$WORK/eval_cache"
