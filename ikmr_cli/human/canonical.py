@@ -18,9 +18,9 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, HumanMotion
+from ikmr_cli.human.fk import human_fk
+from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_PARENTS, HumanMotion
 from ikmr_cli.human.skeleton import rest_joints, rest_offsets
 
 _J = {n: i for i, n in enumerate(SMPL_JOINTS)}
@@ -33,21 +33,8 @@ MEAN_LEG_M = 0.8955  # ``leg_length`` of the mean neutral SMPL skeleton
 
 
 def joint_positions(motion: HumanMotion) -> np.ndarray:
-    """World joint positions (T, 22, 3) float64: forward kinematics of the clip on its own skeleton
-    (``human.fk.human_fk``'s chain, in numpy: on the converter's hot path one clip's FK in torch cost
-    10x the rest of its features)."""
-    t = motion.num_frames
-    local = Rotation.from_quat(np.asarray(motion.quats, dtype=np.float64).reshape(-1, 4),
-                               scalar_first=True).as_matrix().reshape(t, NUM_JOINTS, 3, 3)
-    offsets = np.asarray(motion.offsets, dtype=np.float64)
-    glob = np.empty_like(local)
-    pos = np.empty((t, NUM_JOINTS, 3))
-    glob[:, 0], pos[:, 0] = local[:, 0], np.asarray(motion.root_pos, dtype=np.float64)
-    for j in range(1, NUM_JOINTS):
-        p = PARENTS[j]
-        pos[:, j] = pos[:, p] + glob[:, p] @ offsets[j]
-        glob[:, j] = glob[:, p] @ local[:, j]
-    return pos
+    """World joint positions (T, 22, 3) float64: forward kinematics of the clip on its own skeleton."""
+    return human_fk(np.asarray(motion.quats, dtype=np.float64), motion.root_pos, motion.offsets)[0]
 
 
 def bone_lengths(offsets: np.ndarray) -> np.ndarray:

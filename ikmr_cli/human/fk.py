@@ -1,7 +1,9 @@
 """Forward kinematics of the SMPL 22-joint body: world joint positions and global rotations.
 
-Torch, batched over any leading dims (frames, windows, clips), float32 or float64, on any device;
-numpy in gives numpy out. The loop runs over the 22 joints of the chain only, never over frames.
+Batched over any leading dims (frames, windows, clips). Torch in: float32 or float64 on any device.
+numpy in gives numpy out (in the input's float dtype), computed in numpy float64 (scipy rotations, numpy products): on the CPU hot
+path (one clip's features in the converter) torch's per-op overhead on these small arrays cost 10x.
+The loop runs over the 22 joints of the chain only, never over frames.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 from pytorch_kinematics.transforms import quaternion_to_matrix
+from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS
 
@@ -25,7 +28,8 @@ def human_fk(quats: Array, root_pos: Array, offsets: Array) -> tuple[Array, Arra
     (``offsets[0]`` is unused here).
     A joint sits at ``parent_pos + G_parent @ offset`` and turns by ``G = G_parent @ R_local``.
     """
-    as_numpy = isinstance(quats, np.ndarray)
+    if isinstance(quats, np.ndarray):
+        return _human_fk_numpy(quats, root_pos, offsets)
     q = torch.as_tensor(quats)
     if not q.is_floating_point():
         q = q.to(torch.float64)
@@ -42,7 +46,23 @@ def human_fk(quats: Array, root_pos: Array, offsets: Array) -> tuple[Array, Arra
         p = SMPL_PARENTS[j]
         pos.append(pos[p] + (rots[p] @ off[j]).squeeze(-1))
         rots.append(rots[p] @ local[j])
-    joint_pos, global_rot = torch.stack(pos, dim=-2), torch.stack(rots, dim=-3)
-    if as_numpy:
-        return joint_pos.numpy(), global_rot.numpy()
-    return joint_pos, global_rot
+    return torch.stack(pos, dim=-2), torch.stack(rots, dim=-3)
+
+
+def _human_fk_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``human_fk`` on numpy arrays: computed in float64, returned in the quaternions' float dtype."""
+    dtype = quats.dtype if np.issubdtype(quats.dtype, np.floating) else np.float64
+    q = np.asarray(quats, dtype=np.float64)
+    if q.shape[-2:] != (NUM_JOINTS, 4):
+        raise ValueError(f"quats must be (..., {NUM_JOINTS}, 4), got {q.shape}")
+    batch = q.shape[:-2]
+    local = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(*batch, NUM_JOINTS, 3, 3)
+    off = np.broadcast_to(np.asarray(offsets, dtype=np.float64), (*batch, NUM_JOINTS, 3))
+    rots = np.empty_like(local)
+    pos = np.empty((*batch, NUM_JOINTS, 3))
+    rots[..., 0, :, :], pos[..., 0, :] = local[..., 0, :, :], np.asarray(root_pos, dtype=np.float64)
+    for j in range(1, NUM_JOINTS):
+        p = SMPL_PARENTS[j]
+        pos[..., j, :] = pos[..., p, :] + (rots[..., p, :, :] @ off[..., j, :, None])[..., 0]
+        rots[..., j, :, :] = rots[..., p, :, :] @ local[..., j, :, :]
+    return pos.astype(dtype, copy=False), rots.astype(dtype, copy=False)

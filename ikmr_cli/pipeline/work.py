@@ -194,10 +194,9 @@ Finished = tuple[Job, ClipInput, np.ndarray]  # a clip, its inputs, its output w
 def _decoded(windows: np.ndarray, clip: ClipInput, spec: WindowSpec) -> RobotMotion | ClipError:
     try:
         robot = decode_clip(windows, clip, spec, _kin)
-        check_motion(robot)
     except Exception as exc:  # noqa: BLE001
         return ClipError.from_exception(exc)
-    return robot
+    return _within_limits(robot, _kin)
 
 
 def finish_windows(clips: Sequence[Finished], spec: WindowSpec) -> list[Record]:
