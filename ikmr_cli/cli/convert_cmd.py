@@ -34,6 +34,10 @@ def convert(
         help="ikmr: a clip the guard rejects (inputs far outside the training data, or key bodies far from the "
              "scaled human keypoints) is redone by the IK teacher (ik) or written as the network made it (none); "
              "either way it is named, and its manifest record carries the guard's measures."),
+    refine: bool = typer.Option(
+        True, "--refine/--no-refine",
+        help="ikmr: a few batched Gauss-Newton steps on the network's output: key bodies toward the scaled human "
+             "keypoints, planted soles flat on the floor, arm/body and leg/leg capsules apart (docs/model.md)."),
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
@@ -42,7 +46,8 @@ def convert(
     try:
         opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method, formats=parse_formats(fmt), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
-                              workers=workers, progress=progress, fallback=fallback)
+                              workers=workers, progress=progress, fallback=fallback,
+                              refine=refine)
         summary = convert_dataset(src, out_dir, opts, echo=typer.echo)
     except (ValueError, FileNotFoundError) as err:  # CheckpointError is a ValueError
         typer.echo(f"error: {err}", err=True)

@@ -32,6 +32,8 @@ def eval_cmd(
     seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
     cache: Path = typer.Option(None, "--cache", help="Cache of noisy outputs [default: ~/.cache/ikmr/eval]."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Recompute every noisy output."),
+    unrefined: bool = typer.Option(False, "--unrefined",
+                                   help="Also evaluate each checkpoint without the refinement (convert --no-refine)."),
 ) -> None:
     """Throughput, smoothness, robustness to root noise, seams, key-body error, limits, checks,
     tracker assistance and latent correlation; every number measured by this run."""
@@ -42,10 +44,10 @@ def eval_cmd(
     from ikmr_cli.train.dataset import read_holdout
 
     cfg = EvalConfig(noises=_floats(noise), seed=seed, ids=read_holdout(clips),
-                     cache=None if no_cache else (cache or default_cache()))
+                     cache=None if no_cache else (cache or default_cache()), unrefined=unrefined)
     # The command as it reruns (every option spelt out, the cache left out: it changes no number).
     words = ["eval", *map(str, checkpoints), "--data", str(data), "--out", str(out), "--noise", noise,
-             *(["--clips", clips] if clips else []), "--seed", str(seed)]
+             *(["--clips", clips] if clips else []), "--seed", str(seed), *(["--unrefined"] if unrefined else [])]
     try:
         ev = evaluate(checkpoints, data, cfg, command="ikmr " + shlex.join(words))
     except (CheckpointError, MotionReadError, FileNotFoundError, ValueError) as exc:

@@ -23,10 +23,11 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.pipeline.guard import GuardReport
-from ikmr_cli.pipeline.infer import retarget_clips
+from ikmr_cli.pipeline.infer import inference_settings, retarget_clips
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.pairs import clip_id
 
@@ -78,6 +79,16 @@ class Method:
     card: dict = field(default_factory=dict)
     model: IKMR | None = None
     guard: list[GuardReport] = field(default_factory=list)  # of the last ``retarget`` (checkpoints)
+    refine: bool = True  # checkpoints: the converter's refinement of the network's output (robot.refine)
+
+    @property
+    def settings(self) -> str:
+        """What besides ``key`` its outputs depend on (the inference path's settings; "" for IK)."""
+        return inference_settings(self.refinement) if self.kind == IKMR_KIND else ""
+
+    @property
+    def refinement(self) -> RefineConfig | None:
+        return RefineConfig() if self.refine else None
 
     @property
     def window(self) -> WindowSpec:
@@ -94,11 +105,13 @@ def ik_method() -> Method:
     return Method(name="IK (mink)", kind=IK, key=f"ik-{__version__}")
 
 
-def checkpoint_method(path: Path | str) -> Method:
-    """A checkpoint as a method, named by its file stem (the card says what it is)."""
+def checkpoint_method(path: Path | str, refine: bool = True) -> Method:
+    """A checkpoint as a method, named by its file stem (the card says what it is); ``refine`` False:
+    without the refinement, named "<stem> unrefined"."""
     path = Path(path).with_suffix(".safetensors")
     model, card = load_checkpoint(path)
-    return Method(name=path.stem, kind=IKMR_KIND, key=checkpoint_sha256(path), path=path, card=card, model=model)
+    return Method(name=path.stem + ("" if refine else " unrefined"), kind=IKMR_KIND, key=checkpoint_sha256(path),
+                  path=path, card=card, model=model, refine=refine)
 
 
 def retarget(method: Method, motions: list[HumanMotion], kin: G1Kinematics) -> list[RobotMotion]:
@@ -106,7 +119,7 @@ def retarget(method: Method, motions: list[HumanMotion], kin: G1Kinematics) -> l
     kept in ``method.guard`` (one per clip, in order)."""
     if method.kind == IK:
         return [retarget_ik(m) for m in motions]
-    out = retarget_clips(method.model, method.card, motions, kin)
+    out = retarget_clips(method.model, method.card, motions, kin, refinement=method.refinement)
     method.guard = [r.guard for r in out]
     return [r.motion for r in out]
 
@@ -118,7 +131,8 @@ class MotionCache:
     root: Path | None
 
     def _path(self, method: Method, clip_sha: str, noise: float, seed: int) -> Path:
-        key = json.dumps([method.key, clip_sha, round(float(noise), 9), seed, __version__])
+        key = json.dumps([method.key, clip_sha, round(float(noise), 9), seed, __version__]
+                         + ([method.settings] if method.settings else []))
         return self.root / f"{hashlib.sha256(key.encode()).hexdigest()[:24]}.npz"
 
     def get(self, method: Method, clip_sha: str, noise: float, seed: int) -> RobotMotion | None:

@@ -43,6 +43,7 @@ class EvalConfig:
     cache: Path | None = field(default_factory=default_cache)
     curation: CurationThresholds = FINETUNE_THRESHOLDS
     progress: bool = True
+    unrefined: bool = False  # also each checkpoint without the refinement (robot.refine)
 
 
 @dataclass
@@ -101,6 +102,8 @@ def evaluate(checkpoints: list[Path], data: Path, cfg: EvalConfig = EvalConfig()
     """Run every measurement of ``ikmr eval`` (see the module docstring)."""
     clips = load_clips(data, cfg.ids)
     methods = [ik_method(), *(checkpoint_method(p) for p in checkpoints)]
+    if cfg.unrefined:
+        methods += [checkpoint_method(p, refine=False) for p in checkpoints]
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
         raise ValueError(f"two checkpoints share a name ({', '.join(names[1:])}): give them distinct file stems")
@@ -118,7 +121,7 @@ def evaluate(checkpoints: list[Path], data: Path, cfg: EvalConfig = EvalConfig()
     latent = {}
     if len(clips) >= 2:
         pairs = latent_pairs(clips, clean[methods[0].name], kin)
-        latent = {m.name: latent_correlation(m.model, pairs) for m in methods if m.model is not None}
+        latent = {m.name: latent_correlation(m.model, pairs) for m in methods if m.model is not None and m.refine}
     return Evaluation(
         command=command, data=str(data), clips=[{"id": c.id, "path": str(c.path), "frames": c.frames} for c in clips],
         methods=[describe(m) for m in methods], quality=results, robustness=points, latent=latent,

@@ -38,10 +38,11 @@ BEYONDMIMIC_FPS = 50.0
 
 
 def resample_robot(motion: RobotMotion, fps: float) -> RobotMotion:
-    """The same trajectory at ``fps``: linear for positions and joints, slerp for the root rotation."""
+    """The same trajectory at ``fps``: linear for positions and joints, slerp for the root rotation,
+    the nearest frame's foot contacts."""
     n = motion.num_frames
     if n < 2 or abs(fps - motion.fps) < 1e-9:
-        return RobotMotion(fps, motion.root_pos, motion.root_quat, motion.dof_pos, motion.source)
+        return RobotMotion(fps, motion.root_pos, motion.root_quat, motion.dof_pos, motion.source, motion.contacts)
     times = np.arange(n) / motion.fps
     t_out = np.minimum(np.arange(0.0, times[-1] + 1e-9, 1.0 / fps), times[-1])
     u = t_out * motion.fps
@@ -52,8 +53,9 @@ def resample_robot(motion: RobotMotion, fps: float) -> RobotMotion:
         return x[i0] * (1.0 - a) + x[i0 + 1] * a
 
     rot = Slerp(times, Rotation.from_quat(motion.root_quat, scalar_first=True))(t_out)
+    contacts = None if motion.contacts is None else motion.contacts[np.rint(u).astype(int)]
     return RobotMotion(fps, lerp(motion.root_pos), rot.as_quat(scalar_first=True), lerp(motion.dof_pos),
-                       motion.source)
+                       motion.source, contacts)
 
 
 def _fps_array(arrays: dict) -> np.ndarray:

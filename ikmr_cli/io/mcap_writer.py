@@ -2,8 +2,10 @@
 
 One ``foxglove.FrameTransforms`` message per frame on ``/tf`` (every link's pose in its parent link's
 frame, the pelvis in ``world``), and one ``foxglove.JointStates`` message per frame on
-``/joint_states`` (the 29 joints: position and velocity). Schemas are the protobuf ones of the maintained
-``foxglove-schemas-protobuf`` package, written through ``mcap-protobuf-support``.
+``/joint_states`` (the 29 joints: position and velocity), and, when the source's foot contacts are known,
+one ``google.protobuf.BoolValue`` per frame on ``/contacts/left`` and ``/contacts/right`` (plottable as
+``.value``). Schemas are the protobuf ones of the maintained ``foxglove-schemas-protobuf`` package (and
+protobuf's own well-known types), written through ``mcap-protobuf-support``.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
 from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
+from google.protobuf.wrappers_pb2 import BoolValue
 from mcap_protobuf.writer import Writer
 from scipy.spatial.transform import Rotation
 
@@ -27,6 +30,7 @@ from ikmr_cli.robot.g1 import load_mj_model
 
 TF_TOPIC = "/tf"
 JOINT_TOPIC = "/joint_states"
+CONTACT_TOPICS = ("/contacts/left", "/contacts/right")
 WORLD_FRAME = "world"
 
 
@@ -67,6 +71,7 @@ def write_mcap(path: Path, arrays: dict) -> None:
     q, qd = np.asarray(arrays["dof_pos"]).tolist(), np.asarray(arrays["dof_vel"]).tolist()
     trans, quat = trans.tolist(), quat.tolist()
     dt_ns = 1e9 / float(arrays["fps"])
+    contacts = np.asarray(arrays["contacts"], dtype=bool).tolist() if "contacts" in arrays else None
     with atomic(Path(path)) as tmp, open(tmp, "wb") as fh:
         writer = Writer(fh)
         for f in range(len(q)):
@@ -83,4 +88,7 @@ def write_mcap(path: Path, arrays: dict) -> None:
                 JointState(name=n, position=p, velocity=v) for n, p, v in zip(joints, q[f], qd[f], strict=True)
             ])
             writer.write_message(JOINT_TOPIC, js, log_time=ns, publish_time=ns)
+            if contacts is not None:
+                for topic, down in zip(CONTACT_TOPICS, contacts[f], strict=True):
+                    writer.write_message(topic, BoolValue(value=down), log_time=ns, publish_time=ns)
         writer.finish()

@@ -2,7 +2,8 @@
 
 Arrays: ``fps`` (float64), ``joint_names`` (29,), ``dof_pos``/``dof_vel`` (T,29), ``root_pos``,
 ``root_quat`` (wxyz), ``root_lin_vel``, ``root_ang_vel`` (world), ``body_names`` (B,), ``body_pos_w``,
-``body_quat_w`` (wxyz), ``body_lin_vel_w``, ``body_ang_vel_w`` (float32); provenance ``source``,
+``body_quat_w`` (wxyz), ``body_lin_vel_w``, ``body_ang_vel_w`` (float32), ``contacts`` (T,2) bool (left,
+right foot stance of the source; written when known, optional on reading); provenance ``source``,
 ``ikmr_version``, ``checkpoint_sha256`` (and any further string entries) as 0-d unicode arrays. No
 object arrays: the file loads with ``allow_pickle=False``.
 """
@@ -38,6 +39,7 @@ _OPTIONAL_ARRAYS: dict[str, tuple[str | int, ...]] = {
     "body_ang_vel_w": ("T", "B", 3),
 }
 _NAMES = ("joint_names", "body_names")
+_CONTACTS = "contacts"
 
 
 class TrajectoryReadError(ValueError):
@@ -94,6 +96,9 @@ def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
         raise TrajectoryReadError(f"{path}: no frames")
     for key, shape in {**_ARRAYS, **{k: v for k, v in _OPTIONAL_ARRAYS.items() if k in data}}.items():
         _check_array(path, key, data[key], tuple(dims.get(d, d) for d in shape))
+    contacts = data.get(_CONTACTS)
+    if contacts is not None and (contacts.dtype != np.bool_ or contacts.shape != (dims["T"], 2)):
+        raise TrajectoryReadError(f"{path}: contacts must be a (T, 2) bool array, got {contacts.dtype} {contacts.shape}")
     norm = np.linalg.norm(data["root_quat"], axis=-1)
     if np.abs(norm - 1.0).max() > 1e-3:
         raise TrajectoryReadError(
@@ -101,7 +106,7 @@ def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
         )
     provenance = {}
     for key, value in data.items():
-        if key in _NAMES or key in _ARRAYS or key in _OPTIONAL_ARRAYS or key == "fps":
+        if key in _NAMES or key in _ARRAYS or key in _OPTIONAL_ARRAYS or key in ("fps", _CONTACTS):
             continue
         if value.shape != () or value.dtype.kind != "U":
             raise TrajectoryReadError(f"{path}: provenance entry {key} must be a string")
@@ -112,6 +117,7 @@ def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
         root_quat=data["root_quat"].astype(np.float64),
         dof_pos=data["dof_pos"].astype(np.float64),
         source=provenance["source"],
+        contacts=contacts,
     )
     return motion, provenance
 

@@ -45,9 +45,12 @@ ANCHOR_TAU_S = 0.5
 ANCHOR_DAMPING = 1.0
 # D_B upsamples time with transposed convolutions, which leave a ripple at the frame rate's Nyquist
 # frequency (a checkerboard: 65 % of second differences flip sign on held-out clips, tripling jerk). A
-# fixed zero-phase Gaussian low-pass of this std (frames) on the stitched output removes it (gain 0.007
-# at 15 Hz, 0.84 at 3 Hz, at 30 fps); 0 turns it off.
-DECODE_SMOOTH_FRAMES = 1.0
+# fixed zero-phase Gaussian low-pass of this std (frames) on the stitched output removes it (gain 1e-5
+# at 15 Hz, 0.64 at 3 Hz, at 30 fps); 0 turns it off. At 1.0 frame (gain 0.007 at 15 Hz) enough ripple
+# was left to make the network's feet slide (60 cm/s in stance on ten held-out clips, 44 at 1.5) and the
+# refinement's last, unsmoothed step carry it into the joints (jerk 0.94x the teacher's, 0.44x at 1.5);
+# key bodies moved by less than 0.1 cm (the refinement restores what the low-pass takes: robot/refine.py).
+DECODE_SMOOTH_FRAMES = 1.5
 NUM_DOF = len(g1.DOF_ORDER)
 
 # The human features a checkpoint was trained on (its card says which; ``human_inputs`` computes both).

@@ -56,7 +56,9 @@ from ikmr_cli.pipeline.work import (
 )
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.teacher import retarget_direct, retarget_ik
+from ikmr_cli.teacher.contact import motion_contacts
 from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 METHODS = ("ikmr", "ik", "direct")
@@ -88,6 +90,7 @@ class ConvertOptions:
     progress: bool = True
     read: ReadOptions = ReadOptions()  # --body-model, --joint-map, --asf
     fallback: str = "ik"  # ikmr: what a clip the guard rejects becomes (pipeline.guard)
+    refine: bool = True  # ikmr: the batched refinement of the network's output (robot.refine)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -102,7 +105,8 @@ class ConvertOptions:
             check_device(self.device)
 
     def hashed(self) -> dict:
-        keep = ("method", "formats", "dtype", "fps", "check", "window") + (("fallback",) if self.method == "ikmr" else ())
+        keep = ("method", "formats", "dtype", "fps", "check", "window") + (
+            ("fallback", "refine") if self.method == "ikmr" else ())
         return {k: v for k, v in asdict(self).items() if k in keep} | {"read": self.read.describe()}
 
 
@@ -313,9 +317,11 @@ def _groups(done: list[_Clip], workers: int) -> Iterator[list[_Clip]]:
 
 
 def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOptions()) -> RobotMotion:
-    """Process-pool work for ik/direct: read, resample to the model rate, retarget."""
+    """Process-pool work for ik/direct: read, resample to the model rate, retarget; the source's foot
+    contacts go with it."""
     motion = read.read(path, fps)
-    return retarget_ik(motion) if method == "ik" else retarget_direct(motion)
+    robot = retarget_ik(motion) if method == "ik" else retarget_direct(motion)
+    return replace(robot, contacts=motion_contacts(motion))
 
 
 def _run_teacher(run: _Run, jobs: list[Job]) -> None:
@@ -345,7 +351,7 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     jobs, skipped = plan(src, out_dir, opts, manifest, checkpoint, options)
     summary = ConvertSummary(skipped=skipped)
     settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read,
-                            fallback=opts.fallback)
+                            fallback=opts.fallback, refine=RefineConfig() if opts.refine else None)
     if opts.method == "ikmr":  # the workers need the card's feature kind and normalisation (the guard's)
         card = read_card(Path(opts.checkpoint).with_suffix(".safetensors"))
         check_card(card, Path(opts.checkpoint))

@@ -9,13 +9,16 @@ finetuning, the benchmark and the tests.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import cache
 
 import mujoco
 import numpy as np
 import torch
+from scipy.ndimage import gaussian_filter1d
 
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import HumanMotion
@@ -28,7 +31,15 @@ from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import CONTACT_BAND_M, clamp_to_limits, ground_aligned_arrays
-from ikmr_cli.teacher.scaling import keypoint_targets
+from ikmr_cli.robot.refine import RefineConfig, refine
+from ikmr_cli.teacher import contact
+from ikmr_cli.teacher.contact import plant_feet, source_contacts
+from ikmr_cli.teacher.scaling import KEY_NAMES, keypoint_targets
+
+# The refinement's targets follow the scaled root low-passed by a Gaussian of this std (s): the
+# network's root is robust to noise on the source root, and its targets must not bring the noise back.
+GOAL_ROOT_SMOOTH_S = 0.2
+ANKLES = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
 
 
 @dataclass(frozen=True)
@@ -38,6 +49,9 @@ class ClipInput:
     root: ft.HumanRoot
     xa: np.ndarray  # (T, HUMAN_DIM) features
     targets: np.ndarray  # (T, K, 3) scaled human keypoints: the teacher's targets, for the guard
+    contacts: np.ndarray  # (T, 2) bool: the source's left/right foot stance (heel or toe down)
+    planted: np.ndarray  # (T, 2) bool: heel down, the feet the refinement holds flat and still
+    goals: np.ndarray  # (T, K, 3) the refinement's targets: ``targets`` on a smooth root, ankles planted
 
     @property
     def num_frames(self) -> int:
@@ -54,6 +68,15 @@ class Retargeted:
     guard: GuardReport
 
 
+def inference_settings(refinement: RefineConfig | None) -> str:
+    """A short key of every setting of this path besides the weights (cached outputs are keyed on it)."""
+    settings = {"decode_smooth": ft.DECODE_SMOOTH_FRAMES, "anchor": [ft.ANCHOR_TAU_S, ft.ANCHOR_DAMPING],
+                "goal_root_smooth": GOAL_ROOT_SMOOTH_S, "band": CONTACT_BAND_M,
+                "contacts": [contact.ENTER, contact.EXIT, contact.SPEED_SMOOTH_S],
+                "refine": asdict(refinement) if refinement is not None else None}
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
+
+
 @cache
 def _g1_model() -> mujoco.MjModel:
     return g1.load_mj_model(scene=False)
@@ -63,9 +86,17 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     """Features (of the checkpoint's ``kind``), root track and guard targets of a clip at the model rate."""
     pos = canonical.joint_positions(motion)
     root, xa = ft.human_inputs(motion, kind, pos)
-    targets = keypoint_targets(pos, np.asarray(motion.root_pos, dtype=np.float64), motion.offsets, motion.fps,
-                               _g1_model())
-    return ClipInput(root, xa, targets)
+    root_pos = np.asarray(motion.root_pos, dtype=np.float64)
+    model = _g1_model()
+    targets = keypoint_targets(pos, root_pos, motion.offsets, motion.fps, model)
+    # The refinement's view of the clip: the body about a low-passed root (the source's root noise is
+    # not brought back), from which its targets, the floor under them and the foot contacts all come.
+    smooth_root = gaussian_filter1d(root_pos, GOAL_ROOT_SMOOTH_S * motion.fps, axis=0, mode="nearest")
+    steady = pos + (smooth_root - root_pos)[:, None]
+    goals = keypoint_targets(steady, smooth_root, motion.offsets, motion.fps, model)
+    contacts, planted = source_contacts(steady, motion.fps), source_contacts(steady, motion.fps, ("ankle",))
+    goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)[0]
+    return ClipInput(root, xa, targets, contacts, planted, goals)
 
 
 @torch.inference_mode()
@@ -84,9 +115,13 @@ def decode_clip(windows: np.ndarray, clip: ClipInput, spec: WindowSpec, kin: G1K
 
 
 def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm: ft.FeatureNorm,
-                 kin: G1Kinematics, guard: GuardConfig = GuardConfig()) -> list[Retargeted]:
-    """Ground decoded clips frame by frame (stance soles on the floor, ``post.CONTACT_BAND_M``; one FK
-    pass over all of them) and judge each with the guard."""
+                 kin: G1Kinematics, guard: GuardConfig = GuardConfig(),
+                 refinement: RefineConfig | None = RefineConfig()) -> list[Retargeted]:
+    """Refine decoded clips (``robot.refine``; None: off), ground them frame by frame (stance soles on
+    the floor, ``post.CONTACT_BAND_M``; one FK pass over all of them) and judge each with the guard."""
+    if refinement is not None:
+        robots = refine(robots, [c.goals for c in clips], [c.planted for c in clips], KEY_NAMES, kin, refinement)
+    robots = [replace(r, contacts=c.contacts) for r, c in zip(robots, clips, strict=True)]
     out = []
     grounded = ground_aligned_arrays(robots, kin, contact_band=CONTACT_BAND_M)
     for (motion, arrays), clip in zip(grounded, clips, strict=True):
@@ -96,7 +131,8 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
 
 
 def retarget_clips(model: torch.nn.Module, card: dict, motions: Sequence[HumanMotion], kin: G1Kinematics,
-                   batch: int = 1024, guard: GuardConfig = GuardConfig()) -> list[Retargeted]:
+                   batch: int = 1024, guard: GuardConfig = GuardConfig(),
+                   refinement: RefineConfig | None = RefineConfig()) -> list[Retargeted]:
     """Every clip (at the model rate) through the whole path in this process, windows packed across clips."""
     spec = WindowSpec(int(card["window"]["length"]), int(card["window"]["overlap"]))
     kind = feature_kind(card)
@@ -112,4 +148,4 @@ def retarget_clips(model: torch.nn.Module, card: dict, motions: Sequence[HumanMo
             outs[k][b.index[sel]] = yb[sel]
     robots = [decode_clip(w, c, spec, kin) for w, c in zip(outs, clips, strict=True)]
     norm = ft.FeatureNorm.from_dict(card["normalisation"])
-    return finish_clips(robots, clips, norm, kin, guard)
+    return finish_clips(robots, clips, norm, kin, guard, refinement)

@@ -22,7 +22,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +41,9 @@ from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import check_motion, clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.teacher import retarget_ik
+from ikmr_cli.teacher.contact import motion_contacts
 from ikmr_cli.teacher.parallel import ClipError
 
 FALLBACKS = ("ik", "none")
@@ -71,6 +73,7 @@ class ClipSettings:
     norm: ft.FeatureNorm | None = None  # the checkpoint's normalisation (ikmr: the guard's reference)
     guard: GuardConfig = GuardConfig()
     fallback: str = "ik"  # what a clip the guard rejects becomes: redone by IK, or "none" (kept, named)
+    refine: RefineConfig | None = RefineConfig()  # the network output's refinement (None: off)
 
     def failed(self, job: Job, error: str) -> Record:
         """The record of a file that failed; the error names the file."""
@@ -129,7 +132,8 @@ def _write_guarded(job: Job, out: Retargeted, settings: ClipSettings, kin: G1Kin
     if out.guard.ok or settings.fallback == "none":
         return _write(job, out.motion, out.arrays, settings, kin, guard)
     try:
-        robot = clamp_to_limits(retarget_ik(settings.read.read(job.path, settings.fps)), kin.spec)
+        human = settings.read.read(job.path, settings.fps)
+        robot = replace(clamp_to_limits(retarget_ik(human), kin.spec), contacts=motion_contacts(human))
         motion, arrays = ground_aligned_arrays([robot], kin)[0]
     except Exception as exc:  # noqa: BLE001
         return settings.failed(job, f"the guard rejected the network's output ({out.guard.reason}) and the IK "
@@ -200,13 +204,14 @@ def _decoded(windows: np.ndarray, clip: ClipInput, spec: WindowSpec) -> RobotMot
 
 
 def finish_windows(clips: Sequence[Finished], spec: WindowSpec) -> list[Record]:
-    """Worker: stitch, decode, clamp, ground and judge each clip (``infer``; one FK pass over the
+    """Worker: stitch, decode, clamp, refine, ground and judge each clip (``infer``; batched over the
     group), then write it in every format (or its IK fallback); a record per clip, in order. A clip
     that cannot be decoded is reported by name and the rest of the group is written."""
     decoded = [(job, clip, _decoded(windows, clip, spec)) for job, clip, windows in clips]
     good = [(clip, robot) for _, clip, robot in decoded if isinstance(robot, RobotMotion)]
     try:
-        done = iter(finish_clips([r for _, r in good], [c for c, _ in good], _settings.norm, _kin, _settings.guard))
+        done = iter(finish_clips([r for _, r in good], [c for c, _ in good], _settings.norm, _kin, _settings.guard,
+                                 _settings.refine))
     except Exception as exc:  # noqa: BLE001 - not the data (every clip was checked): all are reported
         error = ClipError.from_exception(exc)
         decoded = [(job, clip, error) for job, clip, _ in decoded]

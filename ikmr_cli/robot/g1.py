@@ -88,6 +88,21 @@ KEY_BODIES: dict[str, str] = {
 FOOT_BODIES: dict[str, str] = {"left": "left_ankle_roll_link", "right": "right_ankle_roll_link"}
 PALM_SITES: dict[str, str] = {"left": "left_palm", "right": "right_palm"}
 
+# Collision capsules that can meet in a motion (the teacher's collision limit, the refinement's penalty):
+# each arm's forearm, wrist and hand against the trunk and thighs, and one leg against the other.
+ARM_GEOMS: dict[str, tuple[str, ...]] = {
+    side: (f"{side}_elbow_yaw_collision", f"{side}_wrist_collision", f"{side}_hand_collision")
+    for side in ("left", "right")
+}
+BODY_GEOMS: tuple[str, ...] = (
+    "torso_collision", "pelvis_collision", "left_hip_collision", "right_hip_collision",
+    "left_thigh_collision", "right_thigh_collision",
+)  # fmt: skip
+LEG_GEOMS: dict[str, tuple[str, ...]] = {
+    side: (f"{side}_thigh_collision", f"{side}_shin_collision", f"{side}_linkage_brace_collision")
+    for side in ("left", "right")
+}
+
 
 @dataclass(frozen=True)
 class BodyPoint:

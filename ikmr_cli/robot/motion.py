@@ -16,6 +16,7 @@ class RobotMotion:
     root_quat: np.ndarray  # (T, 4) wxyz
     dof_pos: np.ndarray  # (T, 29)
     source: str = ""
+    contacts: np.ndarray | None = None  # (T, 2) bool: left/right foot stance of the source, when known
 
     @property
     def num_frames(self) -> int:

@@ -109,7 +109,12 @@ def ground_aligned_arrays(
     arrays = _native_arrays(whole, kin, kin.spec, pos, quat, lengths)
     bounds = np.cumsum(lengths)[:-1]
     per_frame = {k: np.split(v, bounds) for k, v in arrays.items() if v.ndim and k not in _NAMES}
-    return [(m, arrays | {k: v[i] for k, v in per_frame.items()}) for i, m in enumerate(aligned)]
+    return [(m, arrays | {k: v[i] for k, v in per_frame.items()} | _contacts(m)) for i, m in enumerate(aligned)]
+
+
+def _contacts(motion: RobotMotion) -> dict[str, np.ndarray]:
+    """The native ``contacts`` entry of a clip whose source's foot contacts are known."""
+    return {} if motion.contacts is None else {"contacts": np.asarray(motion.contacts, dtype=bool)}
 
 
 def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
@@ -146,7 +151,7 @@ def trajectory_arrays(
     """Every array of the native trajectory NPZ (DESIGN.md), plus body_lin_vel_w / body_ang_vel_w:
     float32 trajectories, float64 ``fps``, unicode name arrays."""
     pos, quat = _fk(motion, kin)
-    return _native_arrays(motion, kin, spec if spec is not None else kin.spec, pos, quat, [motion.num_frames])
+    return _native_arrays(motion, kin, spec if spec is not None else kin.spec, pos, quat, [motion.num_frames]) | _contacts(motion)
 
 
 _NAMES = ("joint_names", "body_names")
@@ -194,6 +199,8 @@ def check_motion(motion: RobotMotion) -> None:
             )
         if not np.isfinite(arr).all():
             raise ValueError(f"{motion.source or 'motion'}: {name} holds NaN or Inf")
+    if motion.contacts is not None and np.shape(motion.contacts) != (t, 2):
+        raise ValueError(f"{motion.source or 'motion'}: contacts has shape {np.shape(motion.contacts)}, expected (T, 2)")
     if not (np.isfinite(motion.fps) and motion.fps > 0):
         raise ValueError(f"{motion.source or 'motion'}: fps {motion.fps} is not positive")
 

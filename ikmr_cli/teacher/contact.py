@@ -11,10 +11,24 @@ target is lower than the clip's lowest planted height, so a foot is never asked 
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
+from ikmr_cli.human import canonical
+from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.metrics import foot_contact
+from ikmr_cli.teacher.scaling import KEY_JOINTS, floor_line, source_floor
 
 RAMP_S = 0.1  # blend time on each side of a contact run
+
+# The source's foot contacts (``source_contacts``): a foot enters stance when its ankle or its toe is
+# within ENTER of that joint's floor and slower than ENTER's speed, and stays in it until neither is
+# within EXIT (hysteresis: a foot hovering at one threshold does not flicker). Heights in m above the
+# joint's own floor line (the ankle sits ~8 cm above the sole: its floor is its standing height), speeds
+# in m/s of the joint, from positions low-passed over SPEED_SMOOTH_S.
+ENTER = (0.03, 0.4)
+EXIT = (0.06, 0.8)
+SPEED_SMOOTH_S = 0.05
+FOOT_JOINTS = {"ankle": ("left_ankle", "right_ankle"), "toe": ("left_foot", "right_foot")}
 
 
 def contact_runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -30,10 +44,52 @@ def _ramp_weights(frames: int, start: int, stop: int, ramp: int) -> np.ndarray:
     return np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)
 
 
-def plant_feet(ankle_pos: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Planted ankle targets (T, F, 3) and the contact mask (T, F) from scaled ankles (T, F, 3)."""
+def source_contacts(joint_pos: np.ndarray, fps: float, parts: tuple[str, ...] = ("ankle", "toe")) -> np.ndarray:
+    """Left/right stance (T, 2) bool of a human clip from its joint positions (T, 22, 3), z up, m: a foot
+    is down when any of its ``parts`` (``FOOT_JOINTS`` keys) is; ``("ankle",)`` gives heel contact, the
+    flat-foot phase of a stance (the toe-off that follows is the toe's alone)."""
+    enter = np.zeros((len(joint_pos), 2), dtype=bool)
+    stay = enter.copy()
+    for part in parts:
+        joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
+        if part == "ankle":
+            floor = source_floor(joint_pos[:, KEY_JOINTS], fps)
+        else:
+            floor = floor_line(joints[..., 2].min(axis=1), fps)
+        h, v = joints[..., 2] - floor[:, None], _speed(joints, fps)
+        enter |= (h <= ENTER[0]) & (v <= ENTER[1])
+        stay |= (h <= EXIT[0]) & (v <= EXIT[1])
+    return hysteresis(enter, stay)
+
+
+def motion_contacts(motion: HumanMotion) -> np.ndarray:
+    """``source_contacts`` of a clip (its joint positions by the clip's own forward kinematics)."""
+    return source_contacts(canonical.joint_positions(motion), motion.fps)
+
+
+def _speed(pos: np.ndarray, fps: float) -> np.ndarray:
+    """Speed (T, F) of points (T, F, 3), from positions low-passed over ``SPEED_SMOOTH_S``."""
+    if len(pos) < 2:
+        return np.zeros(pos.shape[:2])
+    smooth = gaussian_filter1d(pos, SPEED_SMOOTH_S * fps, axis=0, mode="nearest")
+    return np.linalg.norm(np.gradient(smooth, 1.0 / fps, axis=0), axis=-1)
+
+
+def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    """On from a frame where ``enter`` holds until the first frame where ``stay`` does not (``enter``
+    implies ``stay``), along axis 0; vectorised: on where the last enter is later than the last exit."""
+    t = np.arange(len(enter)).reshape((-1,) + (1,) * (enter.ndim - 1))
+    last_in = np.maximum.accumulate(np.where(enter, t, -1), axis=0)
+    last_out = np.maximum.accumulate(np.where(~stay, t, -1), axis=0)
+    return last_in > last_out
+
+
+def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Planted ankle targets (T, F, 3) and the contact mask (T, F) from scaled ankles (T, F, 3); the mask
+    is ``contact`` when given, else ``metrics.foot_contact`` on the ankles' heights (the teacher's)."""
     lowest = ankle_pos[..., 2].min(axis=0)
-    contact = foot_contact(ankle_pos[..., 2] - lowest, fps)
+    if contact is None:
+        contact = foot_contact(ankle_pos[..., 2] - lowest, fps)
     out = ankle_pos.copy()
     ramp = max(1, int(round(RAMP_S * fps)))
     for f in range(ankle_pos.shape[1]):

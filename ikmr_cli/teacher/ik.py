@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.g1 import load_mj_model, load_spec
+from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import clamp_to_limits, ground_align
 from ikmr_cli.teacher.contact import plant_feet
@@ -61,14 +61,6 @@ TASK_COSTS: dict[str, tuple[float, float]] = {
 }
 # Rest pose: the trunk's orientation cost, high enough that the heavy ankle tasks cannot tilt it.
 REST_UPRIGHT_COST = 10.0
-ARM_GEOMS: dict[str, tuple[str, ...]] = {
-    side: (f"{side}_elbow_yaw_collision", f"{side}_wrist_collision", f"{side}_hand_collision")
-    for side in ("left", "right")
-}
-BODY_GEOMS: tuple[str, ...] = (
-    "torso_collision", "pelvis_collision", "left_hip_collision", "right_hip_collision",
-    "left_thigh_collision", "right_thigh_collision",
-)  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -135,6 +135,11 @@ def source_floor(human_pos: np.ndarray, fps: float, band: float = FLOOR_BAND) ->
     constant would leave the late stance feet hovering once the clip is grounded by its lowest point.
     """
     lower = human_pos[:, [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")], 2].min(axis=1)
+    return floor_line(lower, fps, band)
+
+
+def floor_line(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.ndarray:
+    """``source_floor`` of any lowest-point height track (T,): the line through its 1 s window minima."""
     window = max(1, int(round(fps)))
     starts = np.arange(0, len(lower), window)
     minima = np.minimum.reduceat(lower, starts)

@@ -56,7 +56,8 @@ def test_every_format_mirrored_and_rerun_skips(motions_dir: Path, checkpoint: Pa
             assert abs(t50 - 1 - (motion.num_frames - 1) * 50 / 30) < 1
         with open(paths["mcap"], "rb") as fh:
             stats = make_reader(fh).get_summary().statistics
-        assert stats.message_count == 2 * motion.num_frames
+        # /tf, /joint_states and the two contact topics: one message per frame each
+        assert stats.message_count == 4 * motion.num_frames and motion.contacts.shape == (motion.num_frames, 2)
         assert np.loadtxt(paths["csv"], delimiter=",").reshape(-1, 36).shape[0] == motion.num_frames
     records = [json.loads(line) for line in (out / MANIFEST_NAME).read_text().splitlines()]
     assert sorted(r["source"] for r in records) == sorted((*CLIPS[:2], BVH))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,8 @@ from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.post import CONTACT_BAND_M, ground_aligned_arrays, sole_heights
 from ikmr_cli.teacher import retarget_ik
-from ikmr_cli.teacher.scaling import KEY_LINKS
+from ikmr_cli.robot.refine import refine
+from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
 
 KIN = G1Kinematics()
 CLIPS = ("amass_like/amp_humanoid_run_poses.npz", "amass_like/cmu_09_06_poses.npz",
@@ -36,7 +38,7 @@ def checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Path) -> None:
-    """One clip by hand (features, windows, transfer, stitch, decode, limits, ground) equals the
+    """One clip by hand (features, windows, transfer, stitch, decode, limits, refine, ground) equals the
     batched path over several clips; the guard measures what its functions measure."""
     model, card = load_checkpoint(checkpoint)
     motions = [read_motion(motions_dir / c, fps=ft.MODEL_FPS) for c in CLIPS]
@@ -46,9 +48,13 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     packer = WindowPacker(batch=1024, spec=spec)
     packer.add(0, clip.xa, clip.root.static)
     windows = np.concatenate([transfer_batch(model, b) for b in packer.flush()])
-    motion, arrays = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN, CONTACT_BAND_M)[0]
-    np.testing.assert_allclose(got[2].motion.dof_pos, motion.dof_pos, atol=1e-5)
-    np.testing.assert_allclose(got[2].motion.root_pos, motion.root_pos, atol=1e-5)
+    refined = refine([decode_clip(windows, clip, spec, KIN)], [clip.goals], [clip.planted], KEY_NAMES, KIN)[0]
+    motion, arrays = ground_aligned_arrays([replace(refined, contacts=clip.contacts)], KIN, CONTACT_BAND_M)[0]
+    # float32 solves batched with other clips' frames round differently, and a capsule pair at the edge
+    # of its live band may then be live in one and not the other: equal to 0.1 degree and 1 mm
+    np.testing.assert_allclose(got[2].motion.dof_pos, motion.dof_pos, atol=2e-3)
+    np.testing.assert_allclose(got[2].motion.root_pos, motion.root_pos, atol=1e-3)
+    np.testing.assert_array_equal(got[2].arrays["contacts"], clip.contacts)
     assert sole_heights(motion, KIN).min() > -1e-4  # grounded frame by frame: never below the floor
     norm = ft.FeatureNorm.from_dict(card["normalisation"])
     report = got[2].guard

@@ -16,9 +16,8 @@ from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.robot.post import body_poses, sole_heights
 from ikmr_cli.teacher.contact import plant_feet
+from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS
 from ikmr_cli.teacher.ik import (
-    ARM_GEOMS,
-    BODY_GEOMS,
     IKConfig,
     ik_kinematics,
     ik_solver,
