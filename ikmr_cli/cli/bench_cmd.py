@@ -19,6 +19,8 @@ def _table(r: dict) -> str:
         ("end to end", f"{r['end_to_end_fps']:,.0f} frames/s, median of "
                        f"{', '.join(f'{x:,.0f}' for x in r['end_to_end_fps_runs'])} ({r['end_to_end_files']} files, "
                        f"{r['end_to_end_frames']} frames, {r['source_minutes']:.1f} min of motion)"),
+        ("refinement", f"{r['refine_fps']:,.0f} frames/s alone, {r['refine_us_per_frame']:.0f} us per frame "
+                       f"({r['refine_frames']} frames; end to end ran with it {'on' if r['refine'] else 'off'})"),
         ("IK baseline", f"{r['ik_fps']:,.0f} frames/s ({r['ik_note']})"),
         ("ratio", f"end to end {r['ratio_end_to_end']:.1f}x IK, model only {r['ratio_model']:.1f}x IK"),
         ("seam jerk", f"{r['seam_jerk_ratio']:.3f} blended (overlap {r['overlap']}), "
@@ -44,12 +46,15 @@ def bench(
     checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint."),
     workers: int = typer.Option(2, "--workers", help="Worker processes of the converter."),
     repeats: int = typer.Option(3, "--repeats", help="End-to-end runs; the median is reported."),
+    refine: bool = typer.Option(True, "--refine/--no-refine",
+                                help="End to end with the converter's refinement stage (the default) or without."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Throughput of the model, of `ikmr convert`, and of the IK baseline, measured in the same run."""
     try:
         result = run_bench(BenchOptions(batch=batch, window=window, device=device, dtype=dtype, clips=clips,
-                                        checkpoint=checkpoint, workers=workers, e2e_repeats=repeats))
+                                        checkpoint=checkpoint, workers=workers, e2e_repeats=repeats,
+                                        refine=refine))
     except (ValueError, FileNotFoundError) as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(2) from err

@@ -30,7 +30,12 @@ from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import CONTACT_BAND_M, clamp_to_limits, ground_aligned_arrays
+from ikmr_cli.robot.post import (
+    CONTACT_BAND_M,
+    clamp_to_limits,
+    ground_aligned_arrays,
+    grounded_body_positions,
+)
 from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.teacher import contact
 from ikmr_cli.teacher.contact import plant_feet, source_contacts
@@ -88,13 +93,16 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     root, xa = ft.human_inputs(motion, kind, pos)
     root_pos = np.asarray(motion.root_pos, dtype=np.float64)
     model = _g1_model()
-    targets = keypoint_targets(pos, root_pos, motion.offsets, motion.fps, model)
+    # Scaled on the canonical skeleton (root.offsets): the source's own rest pose would change the leg
+    # ratio with the encoding (a rig's bent rest pose shortens its pelvis-to-ankle distance).
+    targets = keypoint_targets(pos, root_pos, root.offsets, motion.fps, model)
     # The refinement's view of the clip: the body about a low-passed root (the source's root noise is
     # not brought back), from which its targets, the floor under them and the foot contacts all come.
     smooth_root = gaussian_filter1d(root_pos, GOAL_ROOT_SMOOTH_S * motion.fps, axis=0, mode="nearest")
     steady = pos + (smooth_root - root_pos)[:, None]
-    goals = keypoint_targets(steady, smooth_root, motion.offsets, motion.fps, model)
-    contacts, planted = source_contacts(steady, motion.fps), source_contacts(steady, motion.fps, ("ankle",))
+    goals = keypoint_targets(steady, smooth_root, root.offsets, motion.fps, model)
+    leg = canonical.leg_length(motion.offsets)
+    contacts, planted = source_contacts(steady, motion.fps, leg), source_contacts(steady, motion.fps, leg, ("ankle",))
     goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)[0]
     return ClipInput(root, xa, targets, contacts, planted, goals)
 
@@ -118,14 +126,21 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
                  kin: G1Kinematics, guard: GuardConfig = GuardConfig(),
                  refinement: RefineConfig | None = RefineConfig()) -> list[Retargeted]:
     """Refine decoded clips (``robot.refine``; None: off), ground them frame by frame (stance soles on
-    the floor, ``post.CONTACT_BAND_M``; one FK pass over all of them) and judge each with the guard."""
+    the floor, ``post.CONTACT_BAND_M``; one FK pass over all of them) and judge each with the guard.
+
+    The guard judges the network's own output, grounded the same way: the refinement pulls key bodies
+    toward the very keypoints the guard measures against, and would hide a clip the network got wrong
+    (arms swapped: 34 cm from the keypoints unrefined, 11 cm refined)."""
+    judged = None
     if refinement is not None:
+        judged = grounded_body_positions(robots, kin, CONTACT_BAND_M)
         robots = refine(robots, [c.goals for c in clips], [c.planted for c in clips], KEY_NAMES, kin, refinement)
     robots = [replace(r, contacts=c.contacts) for r, c in zip(robots, clips, strict=True)]
     out = []
     grounded = ground_aligned_arrays(robots, kin, contact_band=CONTACT_BAND_M)
-    for (motion, arrays), clip in zip(grounded, clips, strict=True):
-        report = assess(clip.xa, norm, arrays["body_pos_w"], kin.body_names, clip.targets, guard)
+    for i, ((motion, arrays), clip) in enumerate(zip(grounded, clips, strict=True)):
+        body_pos = arrays["body_pos_w"] if judged is None else judged[i]
+        report = assess(clip.xa, norm, body_pos, kin.body_names, clip.targets, guard)
         out.append(Retargeted(motion, arrays, report))
     return out
 

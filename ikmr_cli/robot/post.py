@@ -88,21 +88,10 @@ def ground_aligned_arrays(
     it off the floor) and no frame is below it."""
     if not motions:
         return []
-    for motion in motions:
-        check_motion(motion)
     fps = motions[0].fps
     if any(m.fps != fps for m in motions):
         raise ValueError(f"clips aligned together must share one rate, got {sorted({m.fps for m in motions})}")
-    lengths = np.array([m.num_frames for m in motions])
-    cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
-    with torch.no_grad():
-        pos, quat = kin.forward(*(kin.tensor(cat[k]) for k in ("root_pos", "root_quat", "dof_pos")))
-        lowest = _lowest_sole(pos, quat, kin).cpu().double().numpy()
-        if contact_band is None:
-            dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
-        else:
-            dz = np.minimum(lowest, contact_band)
-        pos[..., 2] -= torch.from_numpy(dz[:, None]).to(pos)
+    lengths, cat, pos, quat, dz = _grounded_fk(motions, kin, contact_band)
     starts = np.cumsum(lengths) - lengths
     aligned = [_lower(m, dz[a:a + n]) for m, a, n in zip(motions, starts, lengths, strict=True)]
     whole = RobotMotion(fps, np.concatenate([m.root_pos for m in aligned]), cat["root_quat"], cat["dof_pos"])
@@ -115,6 +104,34 @@ def ground_aligned_arrays(
 def _contacts(motion: RobotMotion) -> dict[str, np.ndarray]:
     """The native ``contacts`` entry of a clip whose source's foot contacts are known."""
     return {} if motion.contacts is None else {"contacts": np.asarray(motion.contacts, dtype=bool)}
+
+
+def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band: float | None):
+    """Clip lengths, the concatenated arrays, FK of all frames lowered as ``ground_aligned_arrays`` says,
+    and each frame's lowering (m)."""
+    for motion in motions:
+        check_motion(motion)
+    lengths = np.array([m.num_frames for m in motions])
+    cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
+    with torch.no_grad():
+        pos, quat = kin.forward(*(kin.tensor(cat[k]) for k in ("root_pos", "root_quat", "dof_pos")))
+        lowest = _lowest_sole(pos, quat, kin).cpu().double().numpy()
+        if contact_band is None:
+            dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
+        else:
+            dz = np.minimum(lowest, contact_band)
+        pos[..., 2] -= torch.from_numpy(dz[:, None]).to(pos)
+    return lengths, cat, pos, quat, dz
+
+
+def grounded_body_positions(motions: Sequence[RobotMotion], kin: G1Kinematics,
+                            contact_band: float | None = None) -> list[np.ndarray]:
+    """Each clip's body positions (T, B, 3) as ``ground_aligned_arrays`` would write them, without the
+    rest of its arrays (one FK pass)."""
+    if not motions:
+        return []
+    lengths, _, pos, _, _ = _grounded_fk(motions, kin, contact_band)
+    return np.split(pos.cpu().numpy(), np.cumsum(lengths)[:-1])
 
 
 def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:

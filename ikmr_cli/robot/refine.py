@@ -136,8 +136,8 @@ def _structure(kin: G1Kinematics) -> _Structure:
 def _point_jacobian(p: torch.Tensor, body: torch.Tensor, root: torch.Tensor, axes: torch.Tensor,
                     moment: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
     """dp/dx (N, P, 3, NUM_VARS) of world points p (N, P, 3) fixed on ``body`` (P,)."""
-    n, k = p.shape[:2]
-    jac = p.new_zeros(n, k, 3, NUM_VARS)
+    n, m = p.shape[:2]
+    jac = p.new_zeros(n, m, 3, NUM_VARS)
     v = p - root[:, None]
     for i in range(3):
         jac[:, :, i, i] = 1.0
@@ -150,8 +150,8 @@ def _point_jacobian(p: torch.Tensor, body: torch.Tensor, root: torch.Tensor, axe
     q = [p[:, :, None, i] for i in range(3)]  # (N, P, 1)
     mask = moves[body]  # (P, J)
     for i in range(3):
-        j, l = (i + 1) % 3, (i + 2) % 3
-        jac[:, :, i, 6:] = (a[j] * q[l] - a[l] * q[j] - moment[:, None, :, i]) * mask
+        j, k = (i + 1) % 3, (i + 2) % 3
+        jac[:, :, i, 6:] = (a[j] * q[k] - a[k] * q[j] - moment[:, None, :, i]) * mask
     return jac
 
 
@@ -204,7 +204,8 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     live = [i for i, k in enumerate(key_names) if cfg.key_weights.get(k, 0.0) > 0]
     goal = goal[:, live]
     weight = torch.sqrt(t([cfg.key_weights[key_names[i]] for i in live]))
-    key_body = torch.as_tensor([kin.body_index(g1.KEY_BODIES[key_names[i]]) for i in live], device=kin.device)
+    key_body = torch.as_tensor([kin.body_index(g1.KEY_BODIES[key_names[i]]) for i in live], dtype=torch.long,
+                               device=kin.device)
     lower, upper = t(kin.spec.lower), t(kin.spec.upper)
     prior = t(np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(lower), cfg.dof_prior)])
     total = torch.zeros(len(dof), NUM_VARS, dtype=kin.dtype, device=kin.device)  # change from the network

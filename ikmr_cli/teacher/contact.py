@@ -16,7 +16,7 @@ from scipy.ndimage import gaussian_filter1d
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.metrics import foot_contact
-from ikmr_cli.teacher.scaling import KEY_JOINTS, floor_line, source_floor
+from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, floor_line, source_floor
 
 RAMP_S = 0.1  # blend time on each side of a contact run
 
@@ -24,7 +24,8 @@ RAMP_S = 0.1  # blend time on each side of a contact run
 # within ENTER of that joint's floor and slower than ENTER's speed, and stays in it until neither is
 # within EXIT (hysteresis: a foot hovering at one threshold does not flicker). Heights in m above the
 # joint's own floor line (the ankle sits ~8 cm above the sole: its floor is its standing height), speeds
-# in m/s of the joint, from positions low-passed over SPEED_SMOOTH_S.
+# in m/s of the joint, from positions low-passed over SPEED_SMOOTH_S; both for a body of the mean SMPL
+# leg length and scaled with the clip's (so that a clip in another unit gets the same contacts).
 ENTER = (0.03, 0.4)
 EXIT = (0.06, 0.8)
 SPEED_SMOOTH_S = 0.05
@@ -44,19 +45,22 @@ def _ramp_weights(frames: int, start: int, stop: int, ramp: int) -> np.ndarray:
     return np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)
 
 
-def source_contacts(joint_pos: np.ndarray, fps: float, parts: tuple[str, ...] = ("ankle", "toe")) -> np.ndarray:
-    """Left/right stance (T, 2) bool of a human clip from its joint positions (T, 22, 3), z up, m: a foot
-    is down when any of its ``parts`` (``FOOT_JOINTS`` keys) is; ``("ankle",)`` gives heel contact, the
-    flat-foot phase of a stance (the toe-off that follows is the toe's alone)."""
+def source_contacts(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M,
+                    parts: tuple[str, ...] = ("ankle", "toe")) -> np.ndarray:
+    """Left/right stance (T, 2) bool of a human clip from its joint positions (T, 22, 3), z up, in the
+    unit of ``leg`` (its leg length, ``canonical.leg_length``): a foot is down when any of its ``parts``
+    (``FOOT_JOINTS`` keys) is; ``("ankle",)`` gives heel contact, the flat-foot phase of a stance (the
+    toe-off that follows is the toe's alone)."""
+    scale = leg / canonical.MEAN_LEG_M
     enter = np.zeros((len(joint_pos), 2), dtype=bool)
     stay = enter.copy()
     for part in parts:
         joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
         if part == "ankle":
-            floor = source_floor(joint_pos[:, KEY_JOINTS], fps)
+            floor = source_floor(joint_pos[:, KEY_JOINTS], fps, band=FLOOR_BAND * scale)
         else:
-            floor = floor_line(joints[..., 2].min(axis=1), fps)
-        h, v = joints[..., 2] - floor[:, None], _speed(joints, fps)
+            floor = floor_line(joints[..., 2].min(axis=1), fps, band=FLOOR_BAND * scale)
+        h, v = (joints[..., 2] - floor[:, None]) / scale, _speed(joints, fps) / scale
         enter |= (h <= ENTER[0]) & (v <= ENTER[1])
         stay |= (h <= EXIT[0]) & (v <= EXIT[1])
     return hysteresis(enter, stay)
@@ -64,7 +68,7 @@ def source_contacts(joint_pos: np.ndarray, fps: float, parts: tuple[str, ...] = 
 
 def motion_contacts(motion: HumanMotion) -> np.ndarray:
     """``source_contacts`` of a clip (its joint positions by the clip's own forward kinematics)."""
-    return source_contacts(canonical.joint_positions(motion), motion.fps)
+    return source_contacts(canonical.joint_positions(motion), motion.fps, canonical.leg_length(motion.offsets))
 
 
 def _speed(pos: np.ndarray, fps: float) -> np.ndarray:

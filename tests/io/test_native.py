@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -158,3 +159,18 @@ def test_bad_files_raise_one_line_errors_naming_the_file(tmp_path: Path, written
             read_native(path)
         message = str(err.value)
         assert message.startswith(f"{path}: ") and "\n" not in message, case
+
+
+def test_foot_contacts_round_trip_and_are_checked(tmp_path: Path, motion: RobotMotion, kin: G1Kinematics) -> None:
+    contacts = np.zeros((motion.num_frames, 2), bool)
+    contacts[:10, 0] = contacts[5:, 1] = True
+    path = write_native(tmp_path / "c.npz", replace(motion, contacts=contacts), provenance=PROVENANCE, kin=kin)
+    back, prov = read_native(path)
+    np.testing.assert_array_equal(back.contacts, contacts)
+    assert "contacts" not in prov
+    assert read_native(write_native(tmp_path / "none.npz", motion, provenance=PROVENANCE, kin=kin))[0].contacts is None
+    with np.load(path) as z:
+        data = dict(z)
+    np.savez(tmp_path / "bad.npz", **(data | {"contacts": contacts.astype(np.float32)}))
+    with pytest.raises(TrajectoryReadError, match="contacts must be a"):
+        read_native(tmp_path / "bad.npz")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -189,3 +190,54 @@ def test_contact_point_of_a_foot_pivoting_on_its_toe_does_not_slide():
     # The same sole dragged 1 cm per frame: the track follows it.
     points[..., 0] += 0.01 * np.arange(30)[:, None]
     assert np.diff(contact_track(points)[:, 0]) == pytest.approx(np.full(29, 0.01), abs=1e-4)
+
+
+def _mujoco_counts(motion: RobotMotion, th: CheckThresholds) -> tuple[set[int], set[int], np.ndarray]:
+    """Straight from MuJoCo, frame by frame on the scene (no lowering, no sweep): frames with two robot
+    geoms interpenetrating deeper than ``self_depth`` (MuJoCo's own parent/child and <exclude>
+    filtering, plus the documented collapsed-adjacent pairs), frames with a geom deeper than
+    ``ground_depth`` in the floor, and whether some geom is within ``contact_band`` of the floor."""
+    from ikmr_cli.physics.sweep import collapsed_adjacent_pairs
+
+    model = load_mj_model()
+    data = mujoco.MjData(model)
+    skip = collapsed_adjacent_pairs(model)
+    floor = [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0]
+    robot = [g for g in range(model.ngeom) if model.geom_bodyid[g] != 0 and model.geom_contype[g]]
+    selfs, ground, support = set(), set(), np.zeros(motion.num_frames, bool)
+    for t in range(motion.num_frames):
+        data.qpos[:3], data.qpos[3:7], data.qpos[7:] = motion.root_pos[t], motion.root_quat[t], motion.dof_pos[t]
+        mujoco.mj_forward(model, data)
+        for c in data.contact[: data.ncon]:
+            b1, b2 = sorted(int(model.geom_bodyid[g]) for g in c.geom)
+            if b1 == 0 and c.dist < -th.ground_depth:
+                ground.add(t)
+            elif b1 != 0 and c.dist < -th.self_depth and (b1, b2) not in skip:
+                selfs.add(t)
+        support[t] = any(mujoco.mj_geomDistance(model, data, f, g, th.contact_band + 0.01, None) <= th.contact_band
+                         for f in floor for g in robot)
+    return selfs, ground, support
+
+
+def _frames(ranges: list[tuple[int, int]]) -> set[int]:
+    return {t for a, b in ranges for t in range(a, b + 1)}
+
+
+def test_self_collision_penetration_and_floating_agree_with_mujoco_contacts(teacher_walk):
+    """The three checks count exactly the frames MuJoCo's own collision detection gives on the same
+    trajectory: a real walk with the left arm driven into the torso (frames 5-15), the robot sunk 3 cm
+    (frames 30-34) and lifted 30 cm for 0.8 s (frames 45-68)."""
+    motion = replace(teacher_walk, root_pos=teacher_walk.root_pos.copy(), dof_pos=teacher_walk.dof_pos.copy())
+    motion.dof_pos[5:16, J["left_shoulder_roll_joint"]] = -0.6
+    motion.dof_pos[5:16, J["left_shoulder_yaw_joint"]] = 1.2
+    motion.dof_pos[5:16, J["left_elbow_joint"]] = 1.8
+    motion.root_pos[30:35, 2] -= 0.03
+    motion.root_pos[45:69, 2] += 0.3
+    th = CheckThresholds()
+    report = check_trajectory(motion, th)
+    selfs, ground, support = _mujoco_counts(motion, th)
+    assert selfs and ground and not support[45:69].any()  # the test data has each problem
+    assert _frames(report.result("self_collision").frames) == selfs
+    assert _frames(report.result("ground_penetration").frames) == ground
+    flights = [r for r in frame_ranges(~support) if (r[1] - r[0] + 1) / motion.fps > th.max_flight_s]
+    assert report.result("floating").frames == flights

@@ -26,4 +26,6 @@ def test_bench_reports_every_figure(tmp_path: Path) -> None:
     assert len(r["end_to_end_fps_runs"]) == 2 and min(r["end_to_end_fps_runs"]) <= r["end_to_end_fps"]
     assert min(r["model_fps"], r["end_to_end_fps"], r["ik_fps"], r["peak_rss_mb"]) > 0
     assert 0 < r["seam_jerk_ratio"] < 10 and 0 < r["seam_jerk_ratio_no_blend"] < 10
+    assert r["refine"] and r["refine_frames"] > 2 * 64
+    assert r["refine_us_per_frame"] == pytest.approx(1e6 / r["refine_fps"])
     assert not list(tmp_path.glob("ikmr-bench-*"))  # the generated dataset is removed

@@ -22,8 +22,8 @@ from ikmr_cli.pipeline.manifest import MANIFEST_NAME
 from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.post import CONTACT_BAND_M, ground_aligned_arrays, sole_heights
-from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.robot.refine import refine
+from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
 
 KIN = G1Kinematics()
@@ -59,8 +59,16 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     norm = ft.FeatureNorm.from_dict(card["normalisation"])
     report = got[2].guard
     assert report.outlier_share == pytest.approx(guard.outlier_share(clip.xa, norm, 6.0))
+    # the guard judges the network's own output (grounded, not refined)
+    raw, _ = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN, CONTACT_BAND_M)[0]
     assert report.key_body_m == pytest.approx(
-        guard.key_body_distance(arrays["body_pos_w"], KIN.body_names, clip.targets), rel=1e-4)
+        guard.key_body_distance(_fk_positions(raw), KIN.body_names, clip.targets), rel=1e-3)
+
+
+def _fk_positions(motion) -> np.ndarray:
+    from ikmr_cli.robot.post import body_poses
+
+    return body_poses(motion, KIN)[0]
 
 
 def test_guard_measures_and_verdict() -> None:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ikmr_cli.teacher.contact import contact_runs, plant_feet
+from ikmr_cli.human import canonical
+from ikmr_cli.io.readers import read_motion
+from ikmr_cli.teacher.contact import contact_runs, hysteresis, plant_feet, source_contacts
 
 FPS = 30.0
 
@@ -35,3 +37,36 @@ def test_planted_foot_holds_still_and_never_sinks():
     # ramps: the 15 cm the source drifted is caught up over 3 frames, never in one jump
     assert np.abs(np.diff(out[:, 0, 0])).max() < 0.08
     np.testing.assert_allclose(out[45:, 0], src[45:, 0])  # far from contact the source is untouched
+
+
+def test_hysteresis_enters_on_enter_and_leaves_when_stay_fails() -> None:
+    enter = np.array([0, 1, 0, 0, 0, 0, 1, 0], bool)
+    stay = np.array([0, 1, 1, 1, 0, 1, 1, 1], bool)
+    assert hysteresis(enter, stay).tolist() == [False, True, True, True, False, False, True, True]
+
+
+def test_source_contacts_of_a_real_walk_and_a_real_idle(motions_dir) -> None:
+    """A CMU walk: each foot down for about half the frames, alternating (mostly one foot at a time,
+    a foot always down); a standing idle: both feet down throughout. Heel contact is part of contact."""
+    walk = canonical.joint_positions(read_motion(motions_dir / "cmu_bvh" / "cmu_02_01_walk.bvh", fps=30.0))
+    down = source_contacts(walk, 30.0)
+    heel = source_contacts(walk, 30.0, parts=("ankle",))
+    assert ((0.35 < down.mean(axis=0)) & (down.mean(axis=0) < 0.8)).all()
+    assert down.any(axis=1).mean() > 0.9 and (down.sum(axis=1) == 1).mean() > 0.4
+    assert (down | ~heel).all() and heel.sum() < down.sum()
+    changes = np.abs(np.diff(down.astype(int), axis=0)).sum()
+    assert changes <= 4 * 3 + 2  # about four steps in 2.9 s: no flicker
+    idle = canonical.joint_positions(read_motion(motions_dir / "reactidle_bvh" / "000_genuine.bvh", fps=30.0))
+    assert source_contacts(idle, 30.0).mean() > 0.95
+
+
+def test_source_contacts_follow_the_floor_wherever_it_is(motions_dir) -> None:
+    walk = canonical.joint_positions(read_motion(motions_dir / "cmu_bvh" / "cmu_02_01_walk.bvh", fps=30.0))
+    moved = walk + np.array([3.0, -2.0, 0.4])
+    np.testing.assert_array_equal(source_contacts(moved, 30.0), source_contacts(walk, 30.0))
+
+
+def test_source_contacts_do_not_depend_on_the_unit(motions_dir) -> None:
+    walk = canonical.joint_positions(read_motion(motions_dir / "cmu_bvh" / "cmu_02_01_walk.bvh", fps=30.0))
+    np.testing.assert_array_equal(source_contacts(100 * walk, 30.0, leg=100 * canonical.MEAN_LEG_M),
+                                  source_contacts(walk, 30.0))

@@ -14,9 +14,9 @@ from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
 from ikmr_cli.human.resample import resample
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
+from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS
 from ikmr_cli.robot.post import body_poses, sole_heights
 from ikmr_cli.teacher.contact import plant_feet
-from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS
 from ikmr_cli.teacher.ik import (
     IKConfig,
     ik_kinematics,

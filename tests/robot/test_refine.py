@@ -1,0 +1,134 @@
+"""The batched refinement: its Jacobians, and each of its terms doing what it says on crafted poses."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from pytorch_kinematics import transforms as tf
+
+from ikmr_cli.robot import g1, refine
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import body_poses, sole_heights
+
+KIN = G1Kinematics()
+KIN64 = G1Kinematics(dtype=torch.float64)
+NAMES = tuple(g1.KEY_BODIES)
+J = {name: i for i, name in enumerate(g1.DOF_ORDER)}
+T = 20
+
+
+def _home(frames: int = T) -> RobotMotion:
+    q = g1.load_mj_model().key("home").qpos
+    return RobotMotion(30.0, np.tile(q[:3], (frames, 1)), np.tile(q[3:7], (frames, 1)), np.tile(q[7:], (frames, 1)))
+
+
+def _key_positions(motion: RobotMotion) -> np.ndarray:
+    return body_poses(motion, KIN64)[0][:, [KIN64.body_index(g1.KEY_BODIES[k]) for k in NAMES]]
+
+
+def _structure_terms(kin: G1Kinematics, motion: RobotMotion):
+    s = refine._structure(kin)
+    root, quat, dof = (kin.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos))
+    pos, bq = kin.forward(root, quat, dof)
+    rot = tf.quaternion_to_matrix(bq)
+    axes = (rot[:, s.joint_body] @ s.axis[..., None])[..., 0]
+    return s, root, pos, axes, torch.linalg.cross(axes, pos[:, s.joint_body])
+
+
+def test_point_jacobian_matches_finite_differences() -> None:
+    rng = np.random.default_rng(0)
+    spec = KIN64.spec
+    motion = RobotMotion(30.0, rng.normal(0, 0.3, (1, 3)), tf.random_quaternions(1, dtype=torch.float64).numpy(),
+                         rng.uniform(spec.lower, spec.upper, (1, 29)))
+    s, root, pos, axes, moment = _structure_terms(KIN64, motion)
+    bodies = torch.arange(len(KIN64.body_names))
+    jac = refine._point_jacobian(pos, bodies, root, axes, moment, s.moves)[0].numpy()  # (B, 3, V)
+    eps = 1e-6
+    for v in range(refine.NUM_VARS):
+        step = np.zeros(refine.NUM_VARS)
+        step[v] = eps
+        moved = replace(motion, root_pos=motion.root_pos + step[:3], dof_pos=motion.dof_pos + step[6:],
+                        root_quat=tf.quaternion_multiply(tf.axis_angle_to_quaternion(torch.tensor(step[3:6])),
+                                                         torch.tensor(motion.root_quat)).numpy())
+        numeric = (body_poses(moved, KIN64)[0][0] - pos[0].numpy()) / eps
+        np.testing.assert_allclose(jac[:, :, v], numeric, atol=1e-5, err_msg=f"variable {v}")
+
+
+def test_key_bodies_move_onto_reachable_targets_within_the_limits() -> None:
+    """Targets from a nearby pose (every joint 0.15 rad away, the root 3 cm): the key bodies close most
+    of the gap in three steps, and no joint leaves its range."""
+    motion = _home()
+    rng = np.random.default_rng(1)
+    other = replace(motion, root_pos=motion.root_pos + [0.03, -0.02, 0.0],
+                    dof_pos=np.clip(motion.dof_pos + rng.normal(0, 0.15, motion.dof_pos.shape),
+                                    KIN.spec.lower, KIN.spec.upper))
+    goal = _key_positions(other)
+    weights = {k: 1.0 for k in NAMES}
+    cfg = refine.RefineConfig(key_weights=weights, collision=0.0, sole=0.0)
+    out = refine.refine([motion], [goal], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
+    before = np.linalg.norm(_key_positions(motion) - goal, axis=-1).mean()
+    after = np.linalg.norm(_key_positions(out) - goal, axis=-1).mean()
+    assert after < 0.3 * before
+    assert (out.dof_pos >= KIN.spec.lower - 1e-6).all() and (out.dof_pos <= KIN.spec.upper + 1e-6).all()
+
+
+def test_a_pose_on_its_own_targets_is_left_alone() -> None:
+    motion = _home()
+    out = refine.refine([motion], [_key_positions(motion)], [np.ones((T, 2), bool)], NAMES, KIN)[0]
+    np.testing.assert_allclose(out.dof_pos, motion.dof_pos, atol=2e-3)
+    np.testing.assert_allclose(out.root_pos, motion.root_pos, atol=1e-3)
+
+
+def test_planted_soles_are_put_flat_on_the_floor() -> None:
+    """The robot 3 cm in the air with its left ankle pitched: planted, both soles end on z = 0, flat."""
+    motion = _home()
+    motion.root_pos[:, 2] += 0.03
+    motion.dof_pos[:, J["left_ankle_pitch_joint"]] += 0.15
+    cfg = refine.RefineConfig(key_weights={}, collision=0.0)
+    out = refine.refine([motion], [np.zeros((T, len(NAMES), 3))], [np.ones((T, 2), bool)], NAMES, KIN, cfg)[0]
+    s, root, pos, _, _ = _structure_terms(KIN64, out)
+    rot = tf.quaternion_to_matrix(KIN64.forward(*(KIN64.tensor(x) for x in (out.root_pos, out.root_quat,
+                                                                             out.dof_pos)))[1])
+    lowest = (pos[:, s.sole_body] + (rot[:, s.sole_body] @ s.sole_local[..., None])[..., 0])[..., 2] - s.sole_radius
+    assert np.abs(lowest.numpy()).max() < 0.005  # every sole point of both feet on the floor: flat
+    assert sole_heights(motion, KIN).min() > 0.005  # it started off the floor
+
+
+def test_a_hand_inside_the_hip_is_pushed_out() -> None:
+    """The left arm folded down into the hip and thigh: the capsule term separates them."""
+    motion = _home()
+    motion.dof_pos[:, J["left_shoulder_roll_joint"]] = -0.35
+    motion.dof_pos[:, J["left_elbow_joint"]] = 0.0
+
+    def worst_overlap(m: RobotMotion) -> float:
+        s, root, pos, _, _ = _structure_terms(KIN, m)
+        rot = tf.quaternion_to_matrix(KIN.forward(*(KIN.tensor(x) for x in (m.root_pos, m.root_quat, m.dof_pos)))[1])
+        ends = pos[:, s.geom_body, None] + (rot[:, s.geom_body, None] @ s.geom_ends[..., None])[..., 0]
+        a, b = s.pairs[:, 0], s.pairs[:, 1]
+        c1, c2 = refine._closest(ends[:, a, 0], ends[:, a, 1], ends[:, b, 0], ends[:, b, 1])
+        return float((s.geom_radius[a] + s.geom_radius[b] - torch.linalg.vector_norm(c1 - c2, dim=-1)).max())
+
+    assert worst_overlap(motion) > 0.02
+    cfg = refine.RefineConfig(key_weights={}, sole=0.0, iterations=4)
+    out = refine.refine([motion], [np.zeros((T, len(NAMES), 3))], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
+    assert worst_overlap(out) < 0.005
+
+
+def test_closest_points_of_segments() -> None:
+    p1, q1 = torch.tensor([[0.0, 0, 0]]), torch.tensor([[1.0, 0, 0]])
+    p2, q2 = torch.tensor([[0.5, -1, 1]]), torch.tensor([[0.5, 1, 1]])
+    c1, c2 = refine._closest(p1, q1, p2, q2)
+    assert c1.tolist() == [[0.5, 0, 0]] and c2.tolist() == [[0.5, 0, 1]]
+    c1, c2 = refine._closest(p1, q1, torch.tensor([[2.0, 0, 1]]), torch.tensor([[2.0, 0, 1]]))  # a point
+    assert c1.tolist() == [[1.0, 0, 0]] and c2.tolist() == [[2.0, 0, 1]]
+
+
+@pytest.mark.parametrize("iterations", [0])
+def test_no_iterations_is_the_identity(iterations: int) -> None:
+    motion = _home()
+    cfg = refine.RefineConfig(iterations=iterations)
+    assert refine.refine([motion], [_key_positions(motion)], [np.ones((T, 2), bool)], NAMES, KIN, cfg) == [motion]
