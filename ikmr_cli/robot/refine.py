@@ -61,6 +61,8 @@ class RefineConfig:
     contact_ramp_frames: float = 2.0  # Gaussian std (frames) of the stance weights' rise and fall
     sharp_iterations: int = 1  # the last steps are not smoothed (so that short collisions are resolved)
     damping: float = 1e-4
+    max_arm_step: float = 0.1  # rad an arm joint may move in one step (0.3 measured: 9 frames on ten
+    # held-out clips with a wrist or shoulder jump over 0.5 rad, the checker's discontinuity; 0.1: none)
 
 
 @dataclass(frozen=True)
@@ -209,12 +211,18 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     lower, upper = t(kin.spec.lower), t(kin.spec.upper)
     prior = t(np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(lower), cfg.dof_prior)])
     total = torch.zeros(len(dof), NUM_VARS, dtype=kin.dtype, device=kin.device)  # change from the network
+    arm = [6 + j for j, n in enumerate(kin.spec.joint_names) if any(p in n for p in ("shoulder", "elbow", "wrist"))]
+    reach = torch.full((NUM_VARS,), float("inf"), dtype=kin.dtype, device=kin.device)
+    reach[arm] = cfg.max_arm_step
     with torch.no_grad():
         for it in range(cfg.iterations):
             hess, grad = _normal_equations(root, quat, dof, goal, stance, weight, key_body, s, kin, cfg)
             hess = hess + torch.diag_embed(prior + cfg.damping)
             grad = grad + prior * total
             step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky(hess))[..., 0]
+            # A trust region on the arms: no arm joint moves more than max_arm_step (rad) in a step,
+            # so that a capsule pair live in one frame and not in the next cannot make a jump there.
+            step = torch.maximum(torch.minimum(step, reach), -reach)
             if it < cfg.iterations - cfg.sharp_iterations:
                 step = t(_smooth(step.cpu().numpy(), lengths, cfg.smooth_frames))
             total = total + step
