@@ -1,0 +1,82 @@
+"""Frame counts of the plausible-outputs issue on a held-out tree: the IK teacher, a checkpoint refined
+(the converter's default) and unrefined (`convert --no-refine`), side by side.
+
+Per method, pooled over every frame of every clip (``ikmr validate``'s checks, which agree with
+MuJoCo's own contacts: tests/physics/test_checks.py):
+- frames with two robot geoms interpenetrating deeper than 1 cm (``self_collision``);
+- frames with no robot geom within 3 cm of the floor (the contact band), and clips passing ``floating``;
+- frames with a geom more than 1 cm in the floor, and clips passing ``ground_penetration``;
+- stance-foot sliding: ``foot_skating`` pooled over the clips' contact steps (cm/s).
+
+    python scripts/plausibility.py /work/data/heldout models/ikmr_g1.safetensors [--cache DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from tqdm import tqdm
+
+from ikmr_cli.evaluate.runner import MotionCache, checkpoint_method, ik_method, load_clips, retarget
+from ikmr_cli.physics.checks import CheckThresholds, check_trajectory
+from ikmr_cli.robot.fk import G1Kinematics
+
+
+def counts(outputs, th: CheckThresholds) -> dict:
+    frames = selfs = air = sunk = floats = grounds = 0
+    slide, steps = 0.0, 0
+    for motion in outputs:
+        report = check_trajectory(motion, th)
+        res = {r.name: r for r in report.results}
+        frames += motion.num_frames
+        selfs += sum(b - a + 1 for a, b in res["self_collision"].frames)
+        air += int((report.series["floor_dist"] > th.contact_band).sum())
+        sunk += sum(b - a + 1 for a, b in res["ground_penetration"].frames)
+        floats += res["floating"].status == "pass"
+        grounds += res["ground_penetration"].status == "pass"
+        down = report.series["feet_down"]
+        n = int((down[1:] & down[:-1]).sum())
+        slide, steps = slide + res["foot_skating"].value * n, steps + n
+    clips = len(outputs)
+    return {"frames": frames, "self_collision_frames": selfs / frames, "no_floor_contact_frames": air / frames,
+            "penetration_frames": sunk / frames, "floating_pass": floats / clips,
+            "ground_penetration_pass": grounds / clips, "stance_sliding_cm_s": slide / max(steps, 1)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("data", type=Path)
+    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("--cache", type=Path, default=None, help="cache of the teacher's outputs (MotionCache)")
+    ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
+    args = ap.parse_args()
+    clips, kin, th = load_clips(args.data), G1Kinematics(), CheckThresholds()
+    cache = MotionCache(args.cache)
+    methods = [ik_method(), checkpoint_method(args.checkpoint), checkpoint_method(args.checkpoint, refine=False)]
+    table = {}
+    for method in tqdm(methods, desc="methods"):
+        if method.kind == "ik":
+            outputs = [cache.get(method, c.sha256, 0.0, 0) for c in clips]
+            todo = [i for i, o in enumerate(outputs) if o is None]
+            for i, motion in zip(todo, retarget(method, [clips[i].motion for i in todo], kin), strict=True):
+                cache.put(method, clips[i].sha256, 0.0, 0, motion)
+                outputs[i] = motion
+        else:
+            outputs = retarget(method, [c.motion for c in clips], kin)
+        table[method.name] = counts(outputs, th)
+    print("| method | self-collision > 1 cm (frames) | no geom within 3 cm of the floor (frames) | "
+          "in the floor > 1 cm (frames) | floating pass (clips) | ground_penetration pass (clips) | "
+          "stance sliding (cm/s) |")
+    print("|---|---|---|---|---|---|---|")
+    for name, c in table.items():
+        print(f"| {name} | {100 * c['self_collision_frames']:.1f} % | {100 * c['no_floor_contact_frames']:.1f} % | "
+              f"{100 * c['penetration_frames']:.1f} % | {100 * c['floating_pass']:.0f} % | "
+              f"{100 * c['ground_penetration_pass']:.0f} % | {c['stance_sliding_cm_s']:.1f} |")
+    if args.out:
+        args.out.write_text(json.dumps(table, indent=1))
+
+
+if __name__ == "__main__":
+    main()
