@@ -25,7 +25,7 @@ KEY_JOINT_BODIES: tuple[str, ...] = (
 
 
 @dataclass(frozen=True)
-class PositionError:
+class PositionErrorStats:
     """Per-body, per-frame Euclidean position error summarised in centimetres."""
 
     mean_cm: float
@@ -58,13 +58,13 @@ def finite_difference(x, fps: float, order: int):
     return x * float(fps) ** order
 
 
-def key_body_error(pred: np.ndarray, target: np.ndarray) -> PositionError:
+def key_body_error(pred: np.ndarray, target: np.ndarray) -> PositionErrorStats:
     """Key-body position error in cm: Euclidean distance per body and frame, its mean and 95th percentile.
 
     ``pred`` and ``target`` are (T, K, 3) in metres (e.g. robot key bodies against scaled human keypoints).
     """
     dist = np.linalg.norm(np.asarray(pred, float) - np.asarray(target, float), axis=-1) * 100.0
-    return PositionError(mean_cm=float(dist.mean()), p95_cm=float(np.percentile(dist, 95)))
+    return PositionErrorStats(mean_cm=float(dist.mean()), p95_cm=float(np.percentile(dist, 95)))
 
 
 def limit_excess(dof_pos: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from ikmr_cli import paths
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
 from ikmr_cli.pipeline.bench import BenchOptions, run_bench
 
 
@@ -51,11 +51,8 @@ def bench(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Throughput of the model, of `ikmr convert`, and of the IK baseline, measured in the same run."""
-    try:
+    with reported():
         result = run_bench(BenchOptions(batch=batch, window=window, device=device, dtype=dtype, clips=clips,
                                         checkpoint=checkpoint, workers=workers, e2e_repeats=repeats,
                                         refine=refine))
-    except (ValueError, FileNotFoundError) as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(2) from err
     typer.echo(json.dumps(result) if as_json else _table(result))

@@ -8,7 +8,9 @@ import typer
 
 from ikmr_cli import paths
 from ikmr_cli.cli import options
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
+from ikmr_cli.errors import EXIT_FAILED
+from ikmr_cli.io.exports import BEYONDMIMIC_FPS
 from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.outputs import FORMATS, parse_formats
 
@@ -18,12 +20,13 @@ def convert(
     src: Path = typer.Argument(..., help="A motion file or a dataset folder (AMASS layout, BVH, ASF/AMC)."),
     out_dir: Path = typer.Argument(..., help="Output folder; its tree mirrors the source tree."),
     method: str = typer.Option("ikmr", "--method", help="ikmr (the network), ik (mink IK baseline) or direct."),
-    fmt: str = typer.Option("npz", "--format", help=f"Comma-separated formats: {', '.join(FORMATS)}."),
+    fmt: list[str] = typer.Option(["npz"], "--format", metavar="FORMAT[,...]", help=f"Output formats, repeated or comma-separated: "
+                                  f"{', '.join(FORMATS)}."),
     checkpoint: Path = typer.Option(paths.DEFAULT_CHECKPOINT, "--checkpoint", help="Model checkpoint (ikmr)."),
     batch: int = typer.Option(1024, "--batch", help="Windows per model call."),
     device: str = typer.Option("cpu", "--device", help="cpu or cuda."),
     dtype: str = typer.Option("float32", "--dtype", help="float32 or bfloat16."),
-    fps: float = typer.Option(50.0, "--fps", help="Rate of the BeyondMimic and holosoma exports."),
+    fps: float = typer.Option(BEYONDMIMIC_FPS, "--fps", help="Rate of the BeyondMimic and holosoma exports."),
     check: bool = typer.Option(False, "--check", help="Run the MuJoCo feasibility checks per file."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Redo files that are already done."),
     workers: int = typer.Option(2, "--workers",
@@ -43,24 +46,20 @@ def convert(
     asf: Path | None = options.ASF,
 ) -> None:
     """Convert motion files to G1 trajectories; exit 0 only if every file converted."""
-    try:
-        opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method, formats=parse_formats(fmt), checkpoint=checkpoint, batch=batch,
+    with reported(f"interrupted: the files finished so far are in {out_dir} (manifest.jsonl); "
+                  "run the same command again to convert the rest"):
+        opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method,
+                              formats=parse_formats(options.comma_list(fmt)), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
-                              workers=workers, progress=progress, fallback=fallback,
-                              refine=refine)
+                              workers=workers, progress=progress, fallback=fallback, refine=refine)
         summary = convert_dataset(src, out_dir, opts, echo=typer.echo)
-    except (ValueError, FileNotFoundError) as err:  # CheckpointError is a ValueError
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(2) from err
-    except KeyboardInterrupt:
-        typer.echo(f"\ninterrupted: the files finished so far are in {out_dir} (manifest.jsonl); "
-                   "run the same command again to convert the rest", err=True)
-        raise typer.Exit(130) from None
     for rec in summary.records:
-        if rec.status != "ok":
+        if rec.status == "skipped":
+            typer.echo(f"skipped: {rec.error}", err=True)
+        elif rec.status != "ok":
             typer.echo(f"failed: {rec.error}", err=True)
         elif rec.guard and rec.guard.get("reason"):
             done = "redone by IK" if rec.fallback == "ik" else "written as the network made it (--fallback none)"
             typer.echo(f"guard: {rec.source}: {rec.guard['reason']}; {done}", err=True)
     if summary.failed:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)

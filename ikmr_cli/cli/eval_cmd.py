@@ -7,17 +7,18 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli import options
+from ikmr_cli.cli.app import app, reported
 from ikmr_cli.evaluate.suite import DEFAULT_NOISES, default_cache
 
 
-def _floats(text: str) -> tuple[float, ...]:
+def _floats(texts: list[str]) -> tuple[float, ...]:
     try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+        values = tuple(map(float, texts))
     except ValueError as exc:
-        raise typer.BadParameter(f"{text!r} is not a comma-separated list of numbers") from exc
+        raise typer.BadParameter(f"{','.join(texts)!r} is not a comma-separated list of numbers") from exc
     if not values or any(v < 0 for v in values):
-        raise typer.BadParameter(f"{text!r}: give one or more noise stds >= 0 (m)")
+        raise typer.BadParameter(f"{','.join(texts)!r}: give one or more noise stds >= 0 (m)")
     return values
 
 
@@ -26,9 +27,9 @@ def eval_cmd(
     checkpoints: list[Path] = typer.Argument(..., help="Checkpoints (.safetensors with their .json cards)."),
     data: Path = typer.Option(..., "--data", help="Folder (or file) of held-out motion clips."),
     out: Path = typer.Option(Path("docs/evaluation"), "--out", help="Where evaluation.md, .json and PNGs go."),
-    noise: str = typer.Option(",".join(f"{n:g}" for n in DEFAULT_NOISES), "--noise",
-                              help="Root-translation noise stds (m), comma-separated."),
-    clips: str = typer.Option("", "--clips", help="Only these clip ids: a file (one a line) or id,id,..."),
+    noise: list[str] = typer.Option([",".join(f"{n:g}" for n in DEFAULT_NOISES)], "--noise", metavar="STD[,...]",
+                                    help="Root-translation noise stds (m), repeated or comma-separated."),
+    clips: list[str] = typer.Option([], "--clips", metavar="FILE|ID[,...]", help="Only these clip ids: files (one a line) or id,id,..."),
     seed: int = typer.Option(0, "--seed", help="Seed of the noise."),
     cache: Path = typer.Option(None, "--cache", help="Cache of noisy outputs [default: ~/.cache/ikmr/eval]."),
     no_cache: bool = typer.Option(False, "--no-cache", help="Recompute every noisy output."),
@@ -39,21 +40,17 @@ def eval_cmd(
     tracker assistance and latent correlation; every number measured by this run."""
     from ikmr_cli.evaluate.report import write_report
     from ikmr_cli.evaluate.suite import EvalConfig, evaluate
-    from ikmr_cli.io.readers import MotionReadError
-    from ikmr_cli.model.checkpoint import CheckpointError
-    from ikmr_cli.train.dataset import read_holdout
 
-    cfg = EvalConfig(noises=_floats(noise), seed=seed, ids=read_holdout(clips),
-                     cache=None if no_cache else (cache or default_cache()), unrefined=unrefined)
-    # The command as it reruns (every option spelt out, the cache left out: it changes no number).
-    words = ["eval", *map(str, checkpoints), "--data", str(data), "--out", str(out), "--noise", noise,
-             *(["--clips", clips] if clips else []), "--seed", str(seed), *(["--unrefined"] if unrefined else [])]
-    try:
+    noises = options.comma_list(noise)
+    with reported():
+        cfg = EvalConfig(noises=_floats(noises), seed=seed, ids=options.clip_ids(clips),
+                         cache=None if no_cache else (cache or default_cache()), unrefined=unrefined)
+        # The command as it reruns (every option spelt out, the cache left out: it changes no number).
+        words = ["eval", *map(str, checkpoints), "--data", str(data), "--out", str(out), "--noise", ",".join(noises),
+                 *(w for c in clips for w in ("--clips", c)), "--seed", str(seed),
+                 *(["--unrefined"] if unrefined else [])]
         ev = evaluate(checkpoints, data, cfg, command="ikmr " + shlex.join(words))
-    except (CheckpointError, MotionReadError, FileNotFoundError, ValueError) as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from exc
-    md = write_report(ev, out)
+        md = write_report(ev, out)
     for q in ev.quality:
         assist = "diverged" if q.assist_mean_force_bw is None else f"{q.assist_mean_force_bw:.3f} BW"
         typer.echo(f"{q.method}: {q.frames_per_s:,.0f} frames/s, jerk {q.mean_jerk_rad_s3:.1f} rad/s^3, "

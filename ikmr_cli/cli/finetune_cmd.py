@@ -8,7 +8,8 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli import options
+from ikmr_cli.cli.app import app, reported
 from ikmr_cli.train.finetune import FINETUNE_THRESHOLDS, FinetuneConfig
 
 C, F = FINETUNE_THRESHOLDS, FinetuneConfig()
@@ -25,7 +26,7 @@ def finetune(
     batch: int = typer.Option(F.batch, "--batch", min=1, help="Windows per step."),
     lr: float = typer.Option(F.lr, "--lr", help="Base learning rate."),
     ee: float = typer.Option(F.ee, "--ee", min=0.0, help="Weight of the hand/foot FK loss (lambda_ee)."),
-    holdout: str = typer.Option("", "--holdout", help="More clip ids never used: a file or id,id,..."),
+    holdout: list[str] = typer.Option([], "--holdout", metavar="FILE|ID[,...]", help="More clip ids never used: files or id,id,..."),
     device: str = typer.Option(F.device, "--device", help="auto, cpu or cuda[:N]."),
     name: str = typer.Option(F.name, "--name", help="Checkpoint name (<name>.safetensors/.json)."),
     seed: int = typer.Option(F.seed, "--seed"),
@@ -38,22 +39,16 @@ def finetune(
 ) -> None:
     """Retarget the training clips with CHECKPOINT, track them in MuJoCo, curate, and finetune D_B
     (E_A frozen) on the simulated targets with reconstruction + FK end-effector loss. Resumable."""
-    from ikmr_cli.model.checkpoint import CheckpointError
     from ikmr_cli.physics.curate import CurationThresholds
-    from ikmr_cli.train.dataset import PairsError, read_holdout
-    from ikmr_cli.train.finetune import FinetuneError
     from ikmr_cli.train.finetune import finetune as run
 
     thresholds = CurationThresholds(mean_force_bw=mean_force_bw, peak_force_bw=peak_force_bw,
                                     mean_torque=mean_torque, mean_joint_err=mean_joint_err,
                                     mean_body_err=mean_body_err)
     cfg = FinetuneConfig(name=name, steps=steps, minutes=minutes, batch=batch, lr=lr, ee=ee, seed=seed,
-                         workers=workers, holdout=read_holdout(holdout), device=device, thresholds=thresholds)
-    try:
+                         workers=workers, holdout=options.clip_ids(holdout), device=device, thresholds=thresholds)
+    with reported():
         result = run(checkpoint, pairs_dir, out_dir, cfg, resume=resume, command="ikmr " + shlex.join(sys.argv[1:]))
-    except (CheckpointError, PairsError, FinetuneError, FileNotFoundError) as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from exc
     for path, reason in result.tracking.failed:
         typer.echo(f"tracking failed: {path}: {reason}", err=True)
     for record, why in result.curation.dropped:

@@ -9,9 +9,9 @@ from pathlib import Path
 import typer
 
 from ikmr_cli.cli import options
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
+from ikmr_cli.errors import EXIT_FAILED
 from ikmr_cli.human.motion import NUM_JOINTS
-from ikmr_cli.human.skeleton import BodyModelError
 from ikmr_cli.io.readers import FileReport, inspect_paths
 
 
@@ -31,11 +31,8 @@ def inspect(
     asf: Path | None = options.ASF,
 ) -> None:
     """Show what is in motion files: format, frames, fps, duration, body height, root travel."""
-    try:
+    with reported():
         reports = inspect_paths(files, body_model=body_model, joint_map=joint_map, asf=asf)
-    except BodyModelError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(2) from err
     if as_json:
         typer.echo(json.dumps([dataclasses.asdict(r) for r in reports], indent=1))
     else:
@@ -47,4 +44,4 @@ def inspect(
             else:
                 typer.echo(_line(r))
     if any(r.error is not None for r in reports):
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)

@@ -6,11 +6,11 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
-from ikmr_cli.model.checkpoint import CheckpointError, load_checkpoint
+from ikmr_cli.cli.app import app, reported
+from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.model.latent import latent_correlation, plot_correlation, spread
 from ikmr_cli.robot.g1 import load_spec
-from ikmr_cli.train.dataset import PairsError, load_pairs, read_index
+from ikmr_cli.train.dataset import load_pairs, read_index
 
 
 @app.command()
@@ -21,13 +21,10 @@ def latent(
     clips: int = typer.Option(24, "--clips", help="How many paired clips (spread over the index)."),
 ) -> None:
     """Correlation matrix between the human and robot latents of N paired clips."""
-    try:
+    with reported():
         model, _ = load_checkpoint(checkpoint)
         ids = spread([str(e["id"]) for e in read_index(pairs_dir)], clips)
         report = latent_correlation(model, load_pairs(pairs_dir, load_spec(), ids))
-    except (CheckpointError, PairsError, ValueError) as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from exc
-    plot_correlation(report, out)
+        plot_correlation(report, out)
     typer.echo(report.summary())
     typer.echo(f"wrote {out}")

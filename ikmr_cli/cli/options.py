@@ -1,4 +1,4 @@
-"""Options several commands share (reading motion files)."""
+"""Options several commands share (reading motion files) and how list options read."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from ikmr_cli.io.readers import ReadOptions
+from ikmr_cli.train.dataset import read_holdout
 
 BODY_MODEL = typer.Option(None, "--body-model", help="Your SMPL-H/SMPL-X model .npz (exact skeleton from betas).")
 JOINT_MAP = typer.Option(
@@ -16,3 +17,14 @@ ASF = typer.Option(None, "--asf", help="ASF skeleton for .amc files (default: th
 
 def read_options(body_model: Path | None, joint_map: Path | None, asf: Path | None) -> ReadOptions:
     return ReadOptions(body_model=body_model, joint_map=joint_map, asf=asf)
+
+
+def comma_list(values: list[str] | None) -> list[str]:
+    """A list option's values, given repeated or comma-separated alike (``--format npz --format mcap``
+    is ``--format npz,mcap``), in order, without repeats."""
+    return list(dict.fromkeys(v.strip() for value in values or () for v in value.split(",") if v.strip()))
+
+
+def clip_ids(values: list[str] | None) -> tuple[str, ...]:
+    """Clip ids of a list option whose values are files (one id a line) or id,id,... lists."""
+    return tuple(dict.fromkeys(i for value in values or () for i in read_holdout(value)))

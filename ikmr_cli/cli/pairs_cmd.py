@@ -7,7 +7,8 @@ from pathlib import Path
 import typer
 
 from ikmr_cli.cli import options
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
+from ikmr_cli.errors import EXIT_FAILED
 from ikmr_cli.model.features import MODEL_FPS
 from ikmr_cli.teacher.pairs import build_pairs
 
@@ -24,17 +25,16 @@ def pairs(
     asf: Path | None = options.ASF,
 ) -> None:
     """Run the IK teacher over a dataset; reruns skip clips already in OUT_DIR/index.jsonl."""
-    try:
+    with reported():
         summary = build_pairs(src_dir, out_dir, workers=workers, fps=fps, limit=limit,
                               read=options.read_options(body_model, joint_map, asf))
-    except FileNotFoundError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from exc
+    for path, reason in summary.broken:
+        typer.echo(f"skipped: {path}: {reason}", err=True)
     for path, reason in summary.failed:
         typer.echo(f"failed: {path}: {reason}", err=True)
     typer.echo(
         f"pairs: {summary.clips} clips, {summary.frames} frames in {summary.seconds:.1f} s "
-        f"({summary.frames_per_s:.0f} frames/s), {summary.skipped} skipped, {len(summary.failed)} failed"
+        f"({summary.frames_per_s:.0f} frames/s), {summary.skipped + len(summary.broken)} skipped, {len(summary.failed)} failed"
     )
     if summary.failed:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)

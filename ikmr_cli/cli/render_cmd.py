@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
 
 
 @app.command()
@@ -23,16 +23,13 @@ def render(
     frames: int = typer.Option(6, "--frames", min=1, help="Key frames in a .png strip."),
 ) -> None:
     """Render a trajectory with a tracking camera, no display needed (EGL or OSMesa)."""
-    from ikmr_cli.io.native import TrajectoryReadError, read_native
-    from ikmr_cli.io.readers import MotionReadError, NotAMotion, read_motion
-    from ikmr_cli.physics.render import RenderConfig, RenderError, render_trajectory
+    from ikmr_cli.io.native import read_native
+    from ikmr_cli.io.readers import read_motion
+    from ikmr_cli.physics.render import RenderConfig, render_trajectory
 
-    try:
+    with reported():
         motion, _ = read_native(traj)
         human = read_motion(source) if source is not None else None
         cfg = RenderConfig(width=width, height=height, fps=fps, strip_frames=frames)
         path = render_trajectory(motion, out, cfg, human=human, xml=robot_xml)
-    except (TrajectoryReadError, MotionReadError, NotAMotion, RenderError, ValueError) as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from exc
     typer.echo(f"wrote {path}")

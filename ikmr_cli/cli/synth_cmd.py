@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli import options
+from ikmr_cli.cli.app import app, reported
 from ikmr_cli.human.synth import DATASET, KINDS, synthesize_dataset
 
 
@@ -16,18 +17,15 @@ def synth(
     clips: int = typer.Option(24, "--clips", help="Number of clips."),
     seed: int = typer.Option(0, "--seed", help="Random seed: the same seed writes the same motions."),
     minutes: float = typer.Option(4.0, "--minutes", help="Total minutes of motion, shared by the clips."),
-    kinds: str = typer.Option(",".join(KINDS), "--kinds", help="Comma-separated motion kinds, dealt in turn."),
+    kinds: list[str] = typer.Option([",".join(KINDS)], "--kinds", metavar="KIND[,...]",
+                                    help="Motion kinds, repeated or comma-separated, dealt in turn."),
     fps: float = typer.Option(30.0, "--fps", help="Frame rate of the clips (30 or 60 are usual)."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Show a progress bar over clips."),
 ) -> None:
     """Synthesise varied human motion (walks, runs, turns, reaches, kicks, squats, jumps, ...)."""
-    wanted = [k.strip() for k in kinds.split(",") if k.strip()]
-    try:
-        summary = synthesize_dataset(out_dir, n_clips=clips, seed=seed, minutes=minutes, kinds=wanted,
-                                     fps=fps, progress=progress)
-    except ValueError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(2) from err
+    with reported():
+        summary = synthesize_dataset(out_dir, n_clips=clips, seed=seed, minutes=minutes,
+                                     kinds=options.comma_list(kinds), fps=fps, progress=progress)
     kinds_line = ", ".join(f"{k} {n}" for k, n in sorted(summary.per_kind.items()))
     typer.echo(f"wrote {len(summary.files)} clips, {summary.frames} frames, {summary.seconds:.1f} s of motion "
                f"to {Path(out_dir) / DATASET} ({kinds_line})")

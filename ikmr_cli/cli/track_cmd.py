@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
+from ikmr_cli.errors import EXIT_FAILED
 from ikmr_cli.physics.curate import CurationThresholds
 from ikmr_cli.physics.tracker import TrackerConfig
 
@@ -33,17 +34,14 @@ def track(
 ) -> None:
     """Track every trajectory; reruns skip clips already in OUT_DIR/index.jsonl.
 
-    Exit status 0 on success, 1 when any clip failed, 2 when IN_DIR is missing.
+    Exit status 0 on success, 1 when any clip failed, 2 when IN_DIR is missing (see ``ikmr_cli.errors``).
     """
     from ikmr_cli.physics.curate import curate_dir
     from ikmr_cli.physics.track_dataset import track_dataset
 
     cfg = TrackerConfig(max_dt=max_dt, max_force_bw=max_force_bw, max_torque=max_torque)
-    try:
+    with reported():
         summary = track_dataset(in_dir, out_dir, workers=workers, cfg=cfg)
-    except FileNotFoundError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from exc
     for path, reason in summary.failed:
         typer.echo(f"failed: {path}: {reason}", err=True)
     sim_s = sum(r["frames"] / r["fps"] for r in summary.records)
@@ -57,9 +55,10 @@ def track(
             mean_force_bw=mean_force_bw, peak_force_bw=peak_force_bw, mean_torque=mean_torque,
             mean_joint_err=mean_joint_err, mean_body_err=mean_body_err,
         )  # fmt: skip
-        result = curate_dir(out_dir, thresholds)
+        with reported():
+            result = curate_dir(out_dir, thresholds)
         for record, why in result.dropped:
             typer.echo(f"dropped {record['id']}: {'; '.join(why)}")
         typer.echo(f"{result.summary()} -> {out_dir / 'curated.jsonl'}")
     if summary.failed:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)

@@ -8,9 +8,8 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
-from ikmr_cli.model.checkpoint import CheckpointError
-from ikmr_cli.train.dataset import PairsError, read_holdout
+from ikmr_cli.cli import options
+from ikmr_cli.cli.app import app, reported
 from ikmr_cli.train.pretrain import PretrainConfig, pretrain
 
 
@@ -22,18 +21,15 @@ def train(
     steps: int = typer.Option(PretrainConfig.steps, "--steps", help="Step budget."),
     resume: bool = typer.Option(True, "--resume/--no-resume", help="Continue from OUT_DIR's last checkpoint."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:N]."),
-    holdout: str = typer.Option("", "--holdout", help="Held-out clip ids: a file (one a line) or id,id,..."),
+    holdout: list[str] = typer.Option([], "--holdout", metavar="FILE|ID[,...]", help="Held-out clip ids: files (one a line) or id,id,..."),
     batch: int = typer.Option(PretrainConfig.batch, "--batch", help="Windows per step."),
     seed: int = typer.Option(PretrainConfig.seed, "--seed"),
     name: str = typer.Option(PretrainConfig.name, "--name", help="Checkpoint name (<name>.safetensors/.json)."),
 ) -> None:
     """Train the IKMR network on paired clips (CPU or CUDA), resumable, with held-out validation."""
     cfg = PretrainConfig(name=name, steps=steps, minutes=minutes, batch=batch, seed=seed,
-                         holdout=read_holdout(holdout), device=device)
+                         holdout=options.clip_ids(holdout), device=device)
     command = "ikmr " + shlex.join(sys.argv[1:])
-    try:
+    with reported():
         ckpt = pretrain(pairs_dir, out_dir, cfg, resume=resume, command=command)
-    except (PairsError, CheckpointError, ValueError) as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(1) from exc
     typer.echo(f"wrote {ckpt} and {ckpt.with_suffix('.json')}")

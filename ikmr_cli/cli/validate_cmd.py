@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from ikmr_cli.cli.app import app
+from ikmr_cli.cli.app import app, reported
 from ikmr_cli.physics.checks import CheckThresholds
 
 D = CheckThresholds()
@@ -51,7 +51,8 @@ def validate(
         ground_depth=ground_depth, contact_band=contact_band, contact_vz=contact_vz, max_flight_s=max_flight_s,
         skate_cm_s=skate_cm_s, jump_rad=jump_rad, jump_m=jump_m, quat_tol=quat_tol,
     )  # fmt: skip
-    result = validate_paths(list(paths), thresholds, xml=robot_xml)
+    with reported():
+        result = validate_paths(list(paths), thresholds, xml=robot_xml)
     if as_json:
         typer.echo(json.dumps(result.to_dict(), indent=1))
     else:
@@ -60,10 +61,11 @@ def validate(
         if len(result.outcomes) > 1 or result.skipped:
             typer.echo(result.summary())
     if plot is not None:
-        spec = load_spec(robot_xml)
         readable = [o for o in result.outcomes if o.report]
-        for o in readable:
-            out = plot if len(readable) == 1 else plot.with_name(f"{plot.stem}_{o.path.stem}{plot.suffix}")
-            plot_report(o.motion, o.report, spec, out)
-            typer.echo(f"plot: {out}", err=as_json)
+        with reported():
+            spec = load_spec(robot_xml)
+            for o in readable:
+                out = plot if len(readable) == 1 else plot.with_name(f"{plot.stem}_{o.path.stem}{plot.suffix}")
+                plot_report(o.motion, o.report, spec, out)
+                typer.echo(f"plot: {out}", err=as_json)
     raise typer.Exit(result.exit_code)

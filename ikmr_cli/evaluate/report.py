@@ -11,8 +11,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ikmr_cli.evaluate.suite import Evaluation
-from ikmr_cli.io.atomic import save_figure, write_text
+from ikmr_cli.files import save_figure, write_text
+from ikmr_cli.model import features as ft
 from ikmr_cli.model.latent import plot_correlation
+from ikmr_cli.robot.g1 import NUM_DOF
 
 ROBUSTNESS_PNG = "robustness.png"
 
@@ -146,8 +148,8 @@ def markdown(ev: Evaluation) -> str:
         "",
         "## Data",
         "",
-        f"{len(ev.clips)} clips from `{ev.data}`, {frames} frames at the model rate (30 fps, "
-        f"{frames / 30.0:.1f} s): " + ", ".join(f"{c['id']} ({c['frames']})" for c in ev.clips) + ".",
+        f"{len(ev.clips)} clips from `{ev.data}`, {frames} frames at the model rate ({ft.MODEL_FPS:g} fps, "
+        f"{frames / ft.MODEL_FPS:.1f} s): " + ", ".join(f"{c['id']} ({c['frames']})" for c in ev.clips) + ".",
         "",
         "## Methods",
         "",
@@ -168,7 +170,7 @@ def markdown(ev: Evaluation) -> str:
         "",
         "## Smoothness (paper Table 2)",
         "",
-        "Mean absolute joint acceleration and jerk over the 29 joints and all frames (finite differences).",
+        f"Mean absolute joint acceleration and jerk over the {NUM_DOF} joints and all frames (finite differences).",
         "",
         _table(["method", "mean acc (rad/s²)", "mean jerk (rad/s³)"],
                [[r.method, _num(r.mean_acc_rad_s2, ".2f"), _num(r.mean_jerk_rad_s3, ".1f")] for r in ev.quality]),

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from ikmr_cli import __version__
+from ikmr_cli.errors import InputError
+from ikmr_cli.files import NpzReadError, open_npz, save_npz
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.io.atomic import save_npz
 from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
@@ -64,7 +65,7 @@ def load_clips(data: Path, ids: tuple[str, ...] = ()) -> list[Clip]:
             continue
         clips.append(Clip(cid, path, hashlib.sha256(path.read_bytes()).hexdigest(), motion))
     if not clips:
-        raise ValueError(f"{data}: no motion clips" + (f" with the ids {', '.join(ids[:4])}" if ids else ""))
+        raise InputError(f"{data}: no motion clips" + (f" with the ids {', '.join(ids[:4])}" if ids else ""))
     return clips
 
 
@@ -140,9 +141,9 @@ class MotionCache:
             return None
         path = self._path(method, clip_sha, noise, seed)
         try:
-            with np.load(path, allow_pickle=False) as z:
+            with open_npz(path) as z:
                 return RobotMotion(float(z["fps"]), z["root_pos"], z["root_quat"], z["dof_pos"], str(z["source"]))
-        except (OSError, KeyError, ValueError):
+        except NpzReadError:
             return None  # absent or unreadable: recompute
 
     def put(self, method: Method, clip_sha: str, noise: float, seed: int, motion: RobotMotion) -> None:

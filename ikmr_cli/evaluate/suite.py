@@ -16,16 +16,17 @@ from pathlib import Path
 import torch
 
 from ikmr_cli import __version__
+from ikmr_cli.errors import UsageError
 from ikmr_cli.evaluate.quality import Quality, quality, timed_retarget
 from ikmr_cli.evaluate.robustness import RobustnessPoint, robustness
 from ikmr_cli.evaluate.runner import Clip, Method, MotionCache, checkpoint_method, ik_method, load_clips
 from ikmr_cli.model import features as ft
+from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.latent import LatentReport, latent_correlation
 from ikmr_cli.physics.curate import CurationThresholds
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.train.dataset import PairClip
 from ikmr_cli.train.finetune import FINETUNE_THRESHOLDS
 
 DEFAULT_NOISES = (0.0, 0.01, 0.02, 0.05, 0.1)
@@ -106,7 +107,7 @@ def evaluate(checkpoints: list[Path], data: Path, cfg: EvalConfig = EvalConfig()
         methods += [checkpoint_method(p, refine=False) for p in checkpoints]
     names = [m.name for m in methods]
     if len(set(names)) != len(names):
-        raise ValueError(f"two checkpoints share a name ({', '.join(names[1:])}): give them distinct file stems")
+        raise UsageError(f"two checkpoints share a name ({', '.join(names[1:])}): give them distinct file stems")
     kin = G1Kinematics()
     window = next((m.window for m in methods if m.path), WindowSpec())
     clean: dict[str, list[RobotMotion]] = {}

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 # The 22 SMPL body joints that drive the robot (hands, jaw and eyes are ignored).
 SMPL_JOINTS: tuple[str, ...] = (
@@ -15,6 +16,9 @@ SMPL_JOINTS: tuple[str, ...] = (
 )
 SMPL_PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19)
 NUM_JOINTS = len(SMPL_JOINTS)
+# SMPL's rest body frame (+x left, +y up, +z forward) into the z-up world facing +x (+y left):
+# the human's global root orientation when it stands at rest facing the G1's forward axis.
+SMPL_REST_TO_WORLD = Rotation.from_matrix([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
 @dataclass

@@ -11,12 +11,13 @@ from __future__ import annotations
 import functools
 import json
 import sys
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from ikmr_cli.errors import InputError
+from ikmr_cli.files import NpzArrays, open_npz
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS
 from ikmr_cli.paths import SMPL_SKELETON_JSON
@@ -29,7 +30,7 @@ _LEG_BONES = ((SMPL_JOINTS.index("left_knee"), SMPL_JOINTS.index("left_ankle")),
               (SMPL_JOINTS.index("right_knee"), SMPL_JOINTS.index("right_ankle")))
 
 
-class BodyModelError(ValueError):
+class BodyModelError(InputError):
     """A body-model file that cannot be used (one line naming the file and the reason)."""
 
 
@@ -40,12 +41,12 @@ def normalize_gender(gender: str | bytes | np.ndarray) -> str:
     if isinstance(gender, bytes):
         gender = gender.decode("utf-8", errors="replace")
     if not isinstance(gender, str):
-        raise ValueError(f"gender must be a string, got {type(gender).__name__}")
+        raise InputError(f"gender must be a string, got {type(gender).__name__}")
     g = gender.strip().lower()
     for name in GENDERS:
         if g in (name, name[0]):
             return name
-    raise ValueError(f"unknown gender {gender!r} (expected neutral, male or female)")
+    raise InputError(f"unknown gender {gender!r} (expected neutral, male or female)")
 
 
 @functools.cache
@@ -57,9 +58,13 @@ def _mean_joints() -> dict[str, np.ndarray]:
     return {g: np.asarray(asset["rest_joints"][g], dtype=np.float64) for g in GENDERS}
 
 
-# Decides whether this process says the notice: every process by default; processes that convert one
-# dataset together share one gate (``share_notice_gate``), so that the notice appears once per run.
+# The approximation's notice: what it says is the library's, how it is worded for the user (the option
+# that avoids it) is the caller's (``word_notice``). Processes that convert one dataset together share
+# one gate (``share_notice_gate``), so that the notice appears once per run.
+APPROXIMATION = (f"the mean SMPL skeleton is scaled to the stature betas imply ({MEAN_STATURE_M} m + "
+                 f"{STATURE_PER_BETA0_M} m * betas[0]), an approximation")
 _notice_gate: Callable[[], bool] | None = None
+_wording: Callable[[str], str] = "notice: no body model given: {}".format
 
 
 def share_notice_gate(gate: Callable[[], bool]) -> None:
@@ -68,22 +73,23 @@ def share_notice_gate(gate: Callable[[], bool]) -> None:
     _notice_gate = gate
 
 
+def word_notice(wording: Callable[[str], str]) -> None:
+    """How the approximation's notice (``APPROXIMATION``) reads on stderr."""
+    global _wording
+    _wording = wording
+
+
 @functools.cache
 def _notice_approximation() -> None:
     if _notice_gate is not None and not _notice_gate():
         return
-    print("notice: no --body-model given: the mean SMPL skeleton is scaled to the stature betas imply "
-          f"({MEAN_STATURE_M} m + {STATURE_PER_BETA0_M} m * betas[0]), an approximation", file=sys.stderr)
+    print(_wording(APPROXIMATION), file=sys.stderr)
 
 
-def _model_array(path: Path, model: np.lib.npyio.NpzFile, key: str, ndim: int) -> np.ndarray:
-    if key not in model.files:
+def _model_array(path: Path, model: NpzArrays, key: str, ndim: int) -> np.ndarray:
+    if key not in model:
         raise BodyModelError(f"{path}: body model lacks '{key}' (needs J_regressor, v_template, shapedirs)")
-    try:
-        arr = model[key]
-    except ValueError as err:
-        raise BodyModelError(f"{path}: '{key}' is an object array that would need pickle "
-                             "(store it as a dense numeric array)") from err
+    arr = model[key]
     if arr.ndim != ndim or not np.issubdtype(arr.dtype, np.number) or not np.isfinite(arr).all():
         raise BodyModelError(f"{path}: '{key}' must be a finite numeric {ndim}-d array, got {arr.dtype} {arr.shape}")
     return arr.astype(np.float64)
@@ -93,11 +99,7 @@ def _model_array(path: Path, model: np.lib.npyio.NpzFile, key: str, ndim: int) -
 def _regressed_joints(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(J_regressor @ v_template (22, 3), J_regressor @ shapedirs (22, 3, B)) of a model file, cached:
     the joints are linear in betas, so only these small arrays are kept."""
-    if not path.is_file():
-        raise BodyModelError(f"{path}: body model file not found")
-    if not zipfile.is_zipfile(path):
-        raise BodyModelError(f"{path}: body model is not an .npz archive")
-    with np.load(path, allow_pickle=False) as model:
+    with open_npz(path, BodyModelError) as model:
         regressor = _model_array(path, model, "J_regressor", 2)
         template = _model_array(path, model, "v_template", 2)
         shapedirs = _model_array(path, model, "shapedirs", 3)
@@ -115,7 +117,7 @@ def stature_scale(betas: np.ndarray) -> float:
     beta0 = float(betas[0]) if betas.size else 0.0
     stature = MEAN_STATURE_M + STATURE_PER_BETA0_M * beta0
     if stature <= 0.5 * MEAN_STATURE_M:
-        raise ValueError(f"betas[0] = {beta0:g} implies an implausible stature of {stature:.2f} m")
+        raise InputError(f"betas[0] = {beta0:g} implies an implausible stature of {stature:.2f} m")
     return stature / MEAN_STATURE_M
 
 
@@ -137,7 +139,7 @@ def rest_offsets(gender: str | bytes = "neutral", betas: np.ndarray | None = Non
     """
     betas = np.zeros(0) if betas is None else np.asarray(betas, dtype=np.float64).reshape(-1)
     if not np.isfinite(betas).all():
-        raise ValueError("betas hold NaN/Inf values")
+        raise InputError("betas hold NaN/Inf values")
     if body_model is not None:
         template, dirs = _regressed_joints(Path(body_model).expanduser().resolve())
         n = min(betas.size, dirs.shape[-1])

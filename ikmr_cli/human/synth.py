@@ -19,6 +19,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
+from ikmr_cli.errors import UsageError
+from ikmr_cli.files import save_npz
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS
 from ikmr_cli.human.skeleton import GENDERS, normalize_gender, rest_offsets
@@ -34,7 +36,6 @@ from ikmr_cli.human.synth_pose import (
     standing,
     to_quats,
 )
-from ikmr_cli.io.atomic import save_npz
 
 LOCOMOTION = ("walk", "walk_slow", "walk_fast", "jog", "run", "backwards", "sidestep", "turn", "turn_in_place")
 KINDS: tuple[str, ...] = (*LOCOMOTION, *ACTIONS, "jump", "jump_forward", "transition", "random")
@@ -57,7 +58,7 @@ def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float, rng:
         return random_poses(n, fps, base, yaw0, rng)
     if kind == "transition":
         return _transition(n, fps, base, yaw0, rng, leg)
-    raise ValueError(f"unknown motion kind '{kind}' (known: {', '.join(KINDS)})")
+    raise UsageError(f"unknown motion kind '{kind}' (known: {', '.join(KINDS)})")
 
 
 def _transition(n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
@@ -192,9 +193,9 @@ def synthesize_clip(kind: str, seed: int, duration_s: float, fps: float = 30.0,
     ``betas`` / ``gender`` default to a random body drawn from the seed.
     """
     if kind not in KINDS:
-        raise ValueError(f"unknown motion kind '{kind}' (known: {', '.join(KINDS)})")
+        raise UsageError(f"unknown motion kind '{kind}' (known: {', '.join(KINDS)})")
     if not (10.0 <= fps <= 240.0) or not (duration_s > 0):
-        raise ValueError(f"need 10 <= fps <= 240 and a positive duration, got fps={fps}, duration_s={duration_s}")
+        raise UsageError(f"need 10 <= fps <= 240 and a positive duration, got fps={fps}, duration_s={duration_s}")
     rng = np.random.default_rng(seed)
     body_betas, body_gender = sample_body(rng)
     if betas is not None:
@@ -246,9 +247,9 @@ def synthesize_dataset(out_dir: str | Path, n_clips: int = 24, seed: int = 0, mi
     """
     unknown = [k for k in kinds if k not in KINDS]
     if unknown or not kinds:
-        raise ValueError(f"unknown motion kind(s) {unknown or kinds} (known: {', '.join(KINDS)})")
+        raise UsageError(f"unknown motion kind(s) {unknown or kinds} (known: {', '.join(KINDS)})")
     if n_clips < 1 or not minutes > 0:
-        raise ValueError(f"need at least one clip and positive minutes, got {n_clips} clips, {minutes} min")
+        raise UsageError(f"need at least one clip and positive minutes, got {n_clips} clips, {minutes} min")
     rng = np.random.default_rng([seed, 0])
     subjects = [sample_body(np.random.default_rng([seed, 1, s])) for s in range(max(1, math.ceil(n_clips / 6)))]
     weights = rng.uniform(0.7, 1.3, n_clips)

@@ -7,14 +7,13 @@ orientation maps SMPL's y-up body into the world, and SMPL places the pelvis at 
 
 from __future__ import annotations
 
-import zipfile
-import zlib
 from pathlib import Path
 
 import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
 
+from ikmr_cli.files import NpzArrays, open_npz
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.resample import exact_frames
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
@@ -26,27 +25,14 @@ POSE_LAYOUTS = {156: "amass-smplh", 165: "amass-smplx", 72: "smpl"}  # poses wid
 _BODY = 3 * NUM_JOINTS  # root + 21 body joints, axis-angle
 
 
-def _get(path: Path, npz: np.lib.npyio.NpzFile, key: str) -> np.ndarray:
-    try:
-        return npz[key]
-    except ValueError as err:
-        if "allow_pickle" in str(err):  # numpy refuses object arrays without pickle
-            raise MotionReadError(f"{path}: '{key}' is an object array that would need pickle (refused)") from err
-        raise MotionReadError(f"{path}: cannot read '{key}': {err}") from err
-    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as err:
-        raise MotionReadError(f"{path}: cannot read '{key}': {err}") from err
-
-
-def _numeric(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
+def _numeric(path: Path, npz: NpzArrays, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
     """A finite float64 array of ``shape`` (a None entry: any size; None: any shape) stored under ``key``."""
     return _finite(path, key, _array(path, npz, key, shape))
 
 
-def _array(path: Path, npz: np.lib.npyio.NpzFile, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
+def _array(path: Path, npz: NpzArrays, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
     """The numeric array of ``shape`` (as in ``_numeric``) stored under ``key``, as stored."""
-    if key not in npz.files:
-        raise MotionReadError(f"{path}: missing key '{key}'")
-    arr = _get(path, npz, key)
+    arr = npz[key]
     if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise MotionReadError(f"{path}: '{key}' must be numeric, got dtype {arr.dtype}")
     if shape is not None and (arr.ndim != len(shape) or
@@ -63,7 +49,7 @@ def _finite(path: Path, key: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _body_pose(path: Path, npz: np.lib.npyio.NpzFile) -> tuple[np.ndarray, str]:
+def _body_pose(path: Path, npz: NpzArrays) -> tuple[np.ndarray, str]:
     """Axis-angle of the 22 body joints (T, 66) and the format name."""
     if "pose_body" in npz.files or "root_orient" in npz.files:
         body = _numeric(path, npz, "pose_body", (None, _BODY - 3))
@@ -79,7 +65,7 @@ def _body_pose(path: Path, npz: np.lib.npyio.NpzFile) -> tuple[np.ndarray, str]:
     return _finite(path, "poses", poses[:, :_BODY]), POSE_LAYOUTS[poses.shape[1]]
 
 
-def _fps(path: Path, npz: np.lib.npyio.NpzFile) -> float:
+def _fps(path: Path, npz: NpzArrays) -> float:
     key = next((k for k in FPS_KEYS if k in npz.files), None)
     if key is None:
         raise MotionReadError(f"{path}: missing key 'mocap_framerate' (or {', '.join(FPS_KEYS[1:])})")
@@ -92,7 +78,7 @@ def _fps(path: Path, npz: np.lib.npyio.NpzFile) -> float:
     return fps
 
 
-def _betas(path: Path, npz: np.lib.npyio.NpzFile) -> np.ndarray:
+def _betas(path: Path, npz: NpzArrays) -> np.ndarray:
     """Shape coefficients (N,), also accepted as (1, N); zeros (the mean shape) when absent."""
     if "betas" not in npz.files:
         return np.zeros(16)
@@ -102,10 +88,10 @@ def _betas(path: Path, npz: np.lib.npyio.NpzFile) -> np.ndarray:
     return betas.reshape(-1)
 
 
-def _gender(path: Path, npz: np.lib.npyio.NpzFile) -> str:
+def _gender(path: Path, npz: NpzArrays) -> str:
     if "gender" not in npz.files:
         return "neutral"
-    raw = _get(path, npz, "gender")
+    raw = npz["gender"]
     try:
         return normalize_gender(raw)
     except ValueError as err:
@@ -120,25 +106,13 @@ def read_amass(path: str | Path, *, body_model: str | Path | None = None, fps: f
     path = Path(path)
     if is_shape_file(path):
         raise NotAMotion(f"{path}: an AMASS body-shape file, not a motion (skipped)")
-    if not path.is_file():
-        raise MotionReadError(f"{path}: no such file")
-    try:
-        with path.open("rb") as f:
-            magic = f.read(4)
-    except OSError as err:
-        raise MotionReadError(f"{path}: cannot read: {err.strerror}") from err
-    if magic != b"PK\x03\x04":
-        raise MotionReadError(f"{path}: not an .npz archive")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            pose, fmt = _body_pose(path, npz)
-            frames = pose.shape[0]
-            if frames < 2:
-                raise MotionReadError(f"{path}: {frames} frame(s); a motion needs at least 2")
-            trans = _numeric(path, npz, "trans", (frames, 3))
-            source_fps, betas, gender = _fps(path, npz), _betas(path, npz), _gender(path, npz)
-    except (OSError, EOFError, zipfile.BadZipFile) as err:
-        raise MotionReadError(f"{path}: unreadable .npz (truncated or corrupt): {err}") from err
+    with open_npz(path, MotionReadError) as npz:
+        pose, fmt = _body_pose(path, npz)
+        frames = pose.shape[0]
+        if frames < 2:
+            raise MotionReadError(f"{path}: {frames} frame(s); a motion needs at least 2")
+        trans = _numeric(path, npz, "trans", (frames, 3))
+        source_fps, betas, gender = _fps(path, npz), _betas(path, npz), _gender(path, npz)
     try:
         offsets = rest_offsets(gender, betas, body_model)
     except BodyModelError:

@@ -26,7 +26,8 @@ from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.amass import MAX_FPS
 from ikmr_cli.io.naming import END_SITE, JointMap, as_joint_map
 from ikmr_cli.io.readers import MotionReadError
-from ikmr_cli.io.rigs import SourceMotion, to_human_motion
+from ikmr_cli.io.rigs import to_human_motion
+from ikmr_cli.io.source_motion import SourceMotion
 
 _ROTATIONS = {"xrotation": "X", "yrotation": "Y", "zrotation": "Z"}
 _POSITIONS = {"xposition": 0, "yposition": 1, "zposition": 2}

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ikmr_cli.io.atomic import atomic
+from ikmr_cli.files import atomic
 from ikmr_cli.robot.g1 import load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 

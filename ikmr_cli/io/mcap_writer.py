@@ -25,7 +25,7 @@ from google.protobuf.wrappers_pb2 import BoolValue
 from mcap_protobuf.writer import Writer
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.io.atomic import atomic
+from ikmr_cli.files import atomic
 from ikmr_cli.robot.g1 import load_mj_model
 
 TF_TOPIC = "/tf"

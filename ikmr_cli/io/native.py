@@ -10,14 +10,14 @@ object arrays: the file loads with ``allow_pickle=False``.
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
-from ikmr_cli.io.atomic import save_npz
+from ikmr_cli.errors import InputError
+from ikmr_cli.files import open_npz, save_npz
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.g1 import DOF_ORDER, G1Spec
+from ikmr_cli.robot.g1 import DOF_ORDER, NUM_DOF, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import trajectory_arrays
 
@@ -25,8 +25,8 @@ PROVENANCE_KEYS = ("source", "ikmr_version", "checkpoint_sha256")
 
 # Trajectory arrays and their trailing shapes ("T" frames, "B" bodies); the optional ones may be absent.
 _ARRAYS: dict[str, tuple[str | int, ...]] = {
-    "dof_pos": ("T", 29),
-    "dof_vel": ("T", 29),
+    "dof_pos": ("T", NUM_DOF),
+    "dof_vel": ("T", NUM_DOF),
     "root_pos": ("T", 3),
     "root_quat": ("T", 4),
     "root_lin_vel": ("T", 3),
@@ -42,7 +42,7 @@ _NAMES = ("joint_names", "body_names")
 _CONTACTS = "contacts"
 
 
-class TrajectoryReadError(ValueError):
+class TrajectoryReadError(InputError):
     """A native trajectory file that cannot be used; the message names the file and the reason."""
 
 
@@ -79,7 +79,8 @@ def write_native(
 def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
     """Load and validate a native trajectory; returns the motion and its provenance strings."""
     path = Path(path)
-    data = _load(path)
+    with open_npz(path, TrajectoryReadError) as npz:
+        data = npz.all()
     missing = [k for k in ("fps", *_NAMES, *_ARRAYS, *PROVENANCE_KEYS) if k not in data]
     if missing:
         raise TrajectoryReadError(f"{path}: missing key(s) {', '.join(missing)}")
@@ -122,25 +123,6 @@ def read_native(path: str | Path) -> tuple[RobotMotion, dict[str, str]]:
     return motion, provenance
 
 
-def _load(path: Path) -> dict[str, np.ndarray]:
-    """All entries of an npz without unpickling anything; every failure is a TrajectoryReadError."""
-    try:
-        with path.open("rb") as f:
-            magic = f.read(4)
-        if magic != b"PK\x03\x04":
-            raise TrajectoryReadError(f"{path}: not an npz archive (no zip header)")
-        with np.load(path, allow_pickle=False) as npz:
-            return {key: npz[key] for key in npz.files}
-    except TrajectoryReadError:
-        raise
-    except FileNotFoundError:
-        raise TrajectoryReadError(f"{path}: no such file") from None
-    except ValueError as exc:  # object arrays, refused without allow_pickle
-        raise TrajectoryReadError(f"{path}: unreadable without pickle ({_first_line(exc)})") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise TrajectoryReadError(f"{path}: not a readable npz ({_first_line(exc)})") from None
-
-
 def _check_array(path: Path, key: str, arr: np.ndarray, shape: tuple[int, ...]) -> None:
     if arr.dtype.kind != "f":
         raise TrajectoryReadError(f"{path}: {key} has dtype {arr.dtype}, expected floating point")
@@ -148,8 +130,3 @@ def _check_array(path: Path, key: str, arr: np.ndarray, shape: tuple[int, ...]) 
         raise TrajectoryReadError(f"{path}: {key} has shape {arr.shape}, expected {shape}")
     if not np.isfinite(arr).all():
         raise TrajectoryReadError(f"{path}: {key} holds NaN or Inf")
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__

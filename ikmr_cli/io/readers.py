@@ -7,6 +7,7 @@ which callers skip with a notice. Format readers are imported on first use.
 
 from __future__ import annotations
 
+import errno
 import os
 import sys
 from dataclasses import dataclass, replace
@@ -14,17 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
+from ikmr_cli.errors import InputError, Skipped
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.skeleton import body_height
 
 SUPPORTED_SUFFIXES: tuple[str, ...] = (".npz", ".bvh", ".amc")
 
 
-class MotionReadError(ValueError):
+class MotionReadError(InputError):
     """A motion file that cannot be read; the message is one line naming the file and the problem."""
 
 
-class NotAMotion(Exception):
+class NotAMotion(Skipped):
     """A dataset file that holds no motion (``*_stagei.npz``, ``shape.npz``): skip it with a notice."""
 
 
@@ -110,24 +112,58 @@ def _read(path: Path, body_model: str | Path | None, joint_map: str | Path | Non
                           f"{', '.join(SUPPORTED_SUFFIXES)})")
 
 
-def find_motion_files(root: str | Path) -> list[Path]:
+@dataclass(frozen=True)
+class MotionTree:
+    """The motion files under a root, and the links in it that lead nowhere (path, reason)."""
+
+    files: list[Path]
+    broken: list[tuple[Path, str]]
+
+
+def _broken_link(path: Path) -> str | None:
+    """Why a link is unusable (dangling, a loop), or None when it is no link or leads somewhere."""
+    if not path.is_symlink():
+        return None
+    try:
+        path.stat()
+    except FileNotFoundError:
+        return f"dangling link (to {os.readlink(path)})"
+    except OSError as exc:
+        return "link loop" if exc.errno == errno.ELOOP else f"unusable link ({exc.strerror})"
+    return None
+
+
+def scan_motion_files(root: str | Path) -> MotionTree:
     """Motion files under ``root`` (recursively, sorted), skipping body-shape files; a file is kept as is.
 
     Linked directories are followed (datasets are often assembled from links), each real directory
-    read once, so that a link back up the tree cannot loop."""
+    read once, so that a link back up the tree cannot loop. Links that lead nowhere (dangling, in a
+    loop) are returned by name with the reason, for the caller to report."""
     root = Path(root)
     if not root.is_dir():
-        return [root]
-    found, seen = [], set()
+        return MotionTree([root], [])
+    found, broken, seen = [], [], set()
     for folder, subdirs, names in os.walk(root, followlinks=True):
         real = os.path.realpath(folder)
         if real in seen:
             subdirs[:] = []
+            loop = next((up for up in Path(folder).parents if os.path.realpath(up) == real), None)
+            if loop is not None:  # not merely a second link to one folder: the tree would never end
+                broken.append((Path(folder), f"link loop (back to {loop})"))
             continue
         seen.add(real)
-        found += [p for p in (Path(folder) / n for n in names)
-                  if p.suffix.lower() in SUPPORTED_SUFFIXES and p.is_file() and not is_shape_file(p)]
-    return sorted(found)
+        for path in (Path(folder) / n for n in names):
+            reason = _broken_link(path)
+            if reason is not None:
+                broken.append((path, reason))
+            elif path.suffix.lower() in SUPPORTED_SUFFIXES and path.is_file() and not is_shape_file(path):
+                found.append(path)
+    return MotionTree(sorted(found), sorted(broken))
+
+
+def find_motion_files(root: str | Path) -> list[Path]:
+    """The motion files of :func:`scan_motion_files` (for callers that report no broken links)."""
+    return scan_motion_files(root).files
 
 
 @dataclass

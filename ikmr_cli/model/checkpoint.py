@@ -13,7 +13,8 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from ikmr_cli import __version__, paths
-from ikmr_cli.io.atomic import atomic, write_text
+from ikmr_cli.errors import InputError, UsageError
+from ikmr_cli.files import atomic, write_text
 from ikmr_cli.model import features as ft
 from ikmr_cli.model import topology as topo
 from ikmr_cli.model.ikmr import ARCHITECTURE, IKMR, IKMRConfig
@@ -22,7 +23,7 @@ from ikmr_cli.robot.g1 import DOF_ORDER
 CARD_FORMAT = "ikmr-checkpoint-v1"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint that cannot be used with this code (one line naming the file and the reason)."""
 
 
@@ -105,15 +106,15 @@ def check_card(card: dict, path: Path) -> IKMRConfig:
 
 
 def check_device(device: str) -> None:
-    """Raise ValueError (one line) unless ``device`` is usable here: ``cpu``, or ``cuda``/``cuda:N`` with a GPU."""
+    """Raise UsageError (one line) unless ``device`` is usable here: ``cpu``, or ``cuda``/``cuda:N`` with a GPU."""
     try:
         dev = torch.device(device)
     except RuntimeError as exc:
-        raise ValueError(f"unknown device {device!r} (use cpu or cuda)") from exc
+        raise UsageError(f"unknown device {device!r} (use cpu or cuda)") from exc
     if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r}: no CUDA GPU is available to torch {torch.__version__} here (use cpu)")
+        raise UsageError(f"device {device!r}: no CUDA GPU is available to torch {torch.__version__} here (use cpu)")
     if dev.type not in ("cpu", "cuda"):
-        raise ValueError(f"device {device!r}: only cpu and cuda are supported")
+        raise UsageError(f"device {device!r}: only cpu and cuda are supported")
 
 
 def load_checkpoint(path: Path | str = paths.DEFAULT_CHECKPOINT, device: str | torch.device = "cpu",

@@ -29,6 +29,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.errors import InputError
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
 from ikmr_cli.robot import g1
@@ -51,7 +52,7 @@ ANCHOR_DAMPING = 1.0
 # refinement's last, unsmoothed step carry it into the joints (jerk 0.94x the teacher's, 0.44x at 1.5);
 # key bodies moved by less than 0.1 cm (the refinement restores what the low-pass takes: robot/refine.py).
 DECODE_SMOOTH_FRAMES = 1.5
-NUM_DOF = len(g1.DOF_ORDER)
+NUM_DOF = g1.NUM_DOF
 
 # The human features a checkpoint was trained on (its card says which; ``human_inputs`` computes both).
 POSITIONS = "positions-v2"  # from joint positions: every checkpoint trained since December 2026
@@ -104,6 +105,22 @@ class FeatureNorm:
     @classmethod
     def from_dict(cls, d: dict[str, list[float]]) -> FeatureNorm:
         return cls(*(np.asarray(d[k], dtype=np.float64) for k in ("mean_a", "std_a", "mean_b", "std_b")))
+
+
+@dataclass
+class PairClip:
+    """One paired clip (human and robot) as features at the model rate: what training and the latent analysis read."""
+
+    id: str
+    kind: str
+    xa: np.ndarray  # (T, HUMAN_DIM)
+    yb: np.ndarray  # (T, ROBOT_DIM)
+    sa: np.ndarray  # (22, 3)
+    xa_noisy: np.ndarray | None = None  # (K, T, HUMAN_DIM): xa with Gaussian noise on the source root
+
+    @property
+    def frames(self) -> int:
+        return len(self.xa)
 
 
 def _rot6d(mat: np.ndarray) -> np.ndarray:
@@ -183,7 +200,7 @@ def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | N
     if kind == ROTATIONS:
         return _rotation_inputs(motion)
     if kind != POSITIONS:
-        raise ValueError(f"unknown human feature kind {kind!r} (this ikmr has {', '.join(FEATURE_KINDS)})")
+        raise InputError(f"unknown human feature kind {kind!r} (this ikmr has {', '.join(FEATURE_KINDS)})")
     pos = canonical.joint_positions(motion) if pos is None else pos
     xa, pelvis = features_from_positions(pos, motion.offsets, motion.fps)
     quat = Rotation.from_matrix(pelvis).as_quat(scalar_first=True)

@@ -11,9 +11,10 @@ import numpy as np
 import torch
 from matplotlib.figure import Figure
 
-from ikmr_cli.io.atomic import save_figure
+from ikmr_cli.errors import InputError
+from ikmr_cli.files import save_figure
+from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.ikmr import IKMR
-from ikmr_cli.train.dataset import PairClip
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ def pearson(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def latent_correlation(model: IKMR, clips: list[PairClip]) -> LatentReport:
     """Correlation of every human clip latent with every robot clip latent."""
     if len(clips) < 2:
-        raise ValueError("latent analysis needs at least 2 paired clips")
+        raise InputError("latent analysis needs at least 2 paired clips")
     za, zb = zip(*(clip_latents(model, c) for c in clips), strict=True)
     return LatentReport(ids=[c.id for c in clips], corr=pearson(np.stack(za), np.stack(zb)))
 

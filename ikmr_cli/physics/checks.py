@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
 from ikmr_cli.physics.sweep import Sweep, sweep
-from ikmr_cli.robot.g1 import G1Spec, load_mj_model, load_spec
+from ikmr_cli.robot.g1 import NUM_DOF, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
@@ -223,7 +223,7 @@ def _quaternion(motion: RobotMotion, th: CheckThresholds) -> CheckResult:
 
 def _discontinuity(motion: RobotMotion, spec: G1Spec, th: CheckThresholds) -> CheckResult:
     T = motion.num_frames
-    joint_step = np.zeros((T, 29))
+    joint_step = np.zeros((T, NUM_DOF))
     joint_step[1:] = np.abs(np.diff(motion.dof_pos, axis=0))
     root_step, rot_step = np.zeros(T), np.zeros(T)
     if T > 1:
@@ -231,11 +231,11 @@ def _discontinuity(motion: RobotMotion, spec: G1Spec, th: CheckThresholds) -> Ch
         rot = Rotation.from_quat(motion.root_quat, scalar_first=True)
         rot_step[1:] = (rot[:-1].inv() * rot[1:]).magnitude()
     steps = np.concatenate([joint_step, rot_step[:, None], root_step[:, None]], axis=1)
-    limits = np.concatenate([np.full(30, th.jump_rad), [th.jump_m]])
+    limits = np.concatenate([np.full(NUM_DOF + 1, th.jump_rad), [th.jump_m]])  # joints, root rotation
     bad = steps > limits
     names = (*spec.joint_names, "root_rotation", "root_position")
     return _result(
-        "discontinuity", bad.any(1), steps[:, :30].max(initial=0.0), "rad/frame", th.jump_rad,
+        "discontinuity", bad.any(1), steps[:, :NUM_DOF + 1].max(initial=0.0), "rad/frame", th.jump_rad,
         details=_per_column(names, bad, steps), note=f"root position threshold {th.jump_m} m/frame",
     )  # fmt: skip
 

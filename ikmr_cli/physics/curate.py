@@ -12,7 +12,8 @@ from collections import Counter
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
-from ikmr_cli.io.atomic import write_text
+from ikmr_cli.errors import InputError, InputNotFound
+from ikmr_cli.files import read_jsonl, write_text
 from ikmr_cli.teacher.pairs import INDEX
 
 CURATED = "curated.jsonl"
@@ -50,7 +51,7 @@ def reasons(record: dict, thresholds: CurationThresholds) -> list[str]:
     out = []
     for f in fields(thresholds):
         if f.name not in record:
-            raise ValueError(f"index record {record.get('id', '?')!r} has no {f.name}")
+            raise InputError(f"index record {record.get('id', '?')!r} has no {f.name}")
         value, limit = float(record[f.name]), getattr(thresholds, f.name)
         if not value <= limit:  # NaN fails too
             out.append(f"{f.name} {value:.4g} > {limit:.4g}")
@@ -73,15 +74,11 @@ def read_index(out_dir: str | Path) -> list[dict]:
     """The index records of ``out_dir`` whose output file exists, the last one per clip id."""
     path = Path(out_dir) / INDEX
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no tracking index")
+        raise InputNotFound(f"{path}: no tracking index")
     records: dict[str, dict] = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            continue  # a line cut short by a crash
+    for n, record in read_jsonl(path):
         if not isinstance(record, dict) or "id" not in record or "file" not in record:
-            raise ValueError(f"{path}:{n}: not a tracking record")
+            raise InputError(f"{path}:{n}: not a tracking record")
         if (path.parent / record["file"]).is_file():
             records[record["id"]] = record
     return list(records.values())

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from ikmr_cli.files import save_figure
 from ikmr_cli.physics.checks import CheckReport
 from ikmr_cli.robot.g1 import G1Spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -51,12 +51,5 @@ def plot_report(motion: RobotMotion, report: CheckReport, spec: G1Spec, out: str
     ax.set_title("torque ratio (inverse dynamics, base wrench carried by the feet)", fontsize=8)
     verdict = "PASS" if report.passed else "FAIL"
     fig.suptitle(f"{Path(report.source).name or 'trajectory'}: {verdict}", fontsize=10)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp{out.suffix}")
-    try:
-        fig.savefig(tmp, dpi=110, format=out.suffix.lstrip(".") or "png")
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    save_figure(out, fig)
     return out

@@ -20,6 +20,8 @@ import mujoco
 import numpy as np
 
 from ikmr_cli import paths
+from ikmr_cli.errors import IkmrError
+from ikmr_cli.files import atomic
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_PARENTS, HumanMotion
 from ikmr_cli.physics.sweep import motion_qpos
@@ -32,7 +34,7 @@ HUMAN_RGBA = np.array([1.0, 0.55, 0.1, 0.8], dtype=np.float32)
 VIDEO_SUFFIXES = (".mp4", ".gif")
 
 
-class RenderError(RuntimeError):
+class RenderError(IkmrError, RuntimeError):
     """Rendering is impossible here (no OpenGL backend, no video encoder) or the output is unsupported."""
 
 
@@ -196,28 +198,16 @@ def render_trajectory(
     if suffix == ".png":
         frames = np.linspace(0, motion.num_frames - 1, max(cfg.strip_frames, 1)).round().astype(int)
         images = render_frames(motion, frames, cfg, human=human, xml=xml)
-        _write_atomic(out, lambda tmp: iio.imwrite(tmp, np.concatenate(list(images), axis=1)))
+        with atomic(out, keep_suffix=True) as tmp:
+            iio.imwrite(tmp, np.concatenate(list(images), axis=1))
         return out
     out_fps = cfg.fps or min(motion.fps, 50.0)
     images = render_frames(
         motion, frame_indices(motion.num_frames, motion.fps, out_fps), cfg, human=human, xml=xml
     )
-    if suffix == ".gif":
-        _write_atomic(out, lambda tmp: iio.imwrite(tmp, images, duration=1000.0 / out_fps, loop=0))
-    else:
-        _write_atomic(
-            out, lambda tmp: iio.imwrite(tmp, images, fps=out_fps, codec="libx264", plugin="FFMPEG")
-        )
+    with atomic(out, keep_suffix=True) as tmp:
+        if suffix == ".gif":
+            iio.imwrite(tmp, images, duration=1000.0 / out_fps, loop=0)
+        else:
+            iio.imwrite(tmp, images, fps=out_fps, codec="libx264", plugin="FFMPEG")
     return out
-
-
-def _write_atomic(out: Path, write) -> None:
-    """Write through a temporary file with the same suffix in the target folder, then rename into place."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.stem}.{os.getpid()}.tmp{out.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, out)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

@@ -7,16 +7,16 @@ the clips already indexed.
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ikmr_cli.errors import InputNotFound
+from ikmr_cli.files import append_jsonl
 from ikmr_cli.io.native import read_native, write_native
+from ikmr_cli.parallel import ClipFailure, map_clips
 from ikmr_cli.physics.tracker import TrackerConfig, track, tracker_for
 from ikmr_cli.teacher.pairs import INDEX, clip_id, finished_ids
-from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 
 @dataclass(frozen=True)
@@ -60,7 +60,7 @@ def track_dataset(
     ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped."""
     in_dir, out_dir = Path(in_dir), Path(out_dir)
     if not in_dir.is_dir():
-        raise FileNotFoundError(f"{in_dir}: no such directory")
+        raise InputNotFound(f"{in_dir}: no such directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     done, summary, jobs = finished_ids(out_dir), TrackSummary(), []
     for path in sorted(in_dir.rglob("*.npz")):
@@ -72,14 +72,11 @@ def track_dataset(
         else:
             jobs.append(TrackJob(path, cid, out_dir, cfg))
     start = time.perf_counter()
-    with open(out_dir / INDEX, "a") as index:
-        for job, result in map_clips(track_clip, jobs, workers, desc="track"):
-            if isinstance(result, ClipError):
-                summary.failed.append((job.path, result.message))
-                continue
-            index.write(json.dumps(result) + "\n")
-            index.flush()
-            os.fsync(index.fileno())
-            summary.records.append(result)
+    for job, result in map_clips(track_clip, jobs, workers, desc="track"):
+        if isinstance(result, ClipFailure):
+            summary.failed.append((job.path, result.message))
+            continue
+        append_jsonl(out_dir / INDEX, result, fsync=True)
+        summary.records.append(result)
     summary.seconds = time.perf_counter() - start
     return summary

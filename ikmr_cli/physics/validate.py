@@ -1,6 +1,7 @@
 """Validate native trajectory files (or folders of them): what ``ikmr validate`` runs.
 
-Exit status: 0 when every file passes, 1 when some check fails, 2 when some input cannot be read.
+Exit status (``ikmr_cli.errors``): 0 when every file passes, 1 when some check fails, 2 when some input
+cannot be read.
 A folder contributes every native trajectory NPZ under it; other NPZ files there (exports in
 another format) are skipped and counted.
 """
@@ -11,8 +12,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
+from ikmr_cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from ikmr_cli.files import NpzReadError, open_npz
 from ikmr_cli.io.native import TrajectoryReadError, read_native
 from ikmr_cli.physics.checks import FAIL, CheckReport, CheckThresholds, check_trajectory
 from ikmr_cli.robot.motion import RobotMotion
@@ -40,8 +41,8 @@ class Validation:
     @property
     def exit_code(self) -> int:
         if any(o.error for o in self.outcomes):
-            return 2
-        return 1 if any(not o.report.passed for o in self.outcomes) else 0
+            return EXIT_USAGE
+        return EXIT_FAILED if any(not o.report.passed for o in self.outcomes) else EXIT_OK
 
     def summary(self) -> str:
         """One paragraph: counts of passing, failing, unreadable and skipped files, failures per check."""
@@ -74,9 +75,9 @@ class Validation:
 def is_native_npz(path: Path) -> bool:
     """Whether an NPZ holds a native trajectory (an unreadable file counts as one, so it gets reported)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open_npz(path) as data:
             return NATIVE_KEYS <= set(data.files)
-    except (OSError, ValueError):
+    except NpzReadError:
         return True
 
 

@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 from ikmr_cli import metrics, paths
+from ikmr_cli.errors import Failed, InputError
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.human.synth import synthesize_dataset
 from ikmr_cli.io.readers import find_motion_files, read_motion
@@ -154,7 +155,7 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
             y32 = ref.transfer(xa, sa).cpu().numpy()
             dist.append(_key_body_cm(robot[True], ft.decode_robot(stitch(y32, n, spec), root, kin.spec, fps), kin))
     if not ratios["blend"]:
-        raise ValueError(f"no clip is long enough (>= {4 * spec.length} frames) to measure seams")
+        raise InputError(f"no clip is long enough (>= {4 * spec.length} frames) to measure seams")
     out = {"seam_jerk_ratio": float(np.mean(ratios["blend"])),
            "seam_jerk_ratio_no_blend": float(np.mean(ratios["hard"])), "seam_clips": len(ratios["blend"])}
     if dist:
@@ -204,7 +205,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
                 for i in range(max(1, opts.e2e_repeats))]
         failed = next((r for r in runs if r.failed), None)
         if failed is not None:
-            raise RuntimeError(f"end-to-end run failed on {failed.failed} generated clips: {failed.records[0].error}")
+            raise Failed(f"end-to-end run failed on {failed.failed} generated clips: {failed.records[0].error}")
         e2e = sorted(runs, key=lambda r: r.frames_per_s)[len(runs) // 2]
         e2e_rss = peak_rss_mb(opts.workers)
         ik_solver()  # build the IK model and tasks before timing, as the model is loaded before

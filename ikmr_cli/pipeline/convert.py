@@ -14,13 +14,12 @@ outputs, so a rerun after any interruption redoes exactly the files that have no
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import ExitStack
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from itertools import groupby
 from pathlib import Path
@@ -30,10 +29,13 @@ import torch
 from tqdm import tqdm
 
 from ikmr_cli import paths
-from ikmr_cli.io.atomic import TEMP_SUFFIX
-from ikmr_cli.io.readers import SUPPORTED_SUFFIXES, NotAMotion, ReadOptions, find_motion_files
+from ikmr_cli.errors import InputNotFound, OutputError, UsageError
+from ikmr_cli.files import TEMP_SUFFIX
+from ikmr_cli.io.exports import BEYONDMIMIC_FPS
+from ikmr_cli.io.readers import SUPPORTED_SUFFIXES, ReadOptions, scan_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import (
+    CheckpointError,
     check_card,
     check_device,
     checkpoint_sha256,
@@ -41,9 +43,11 @@ from ikmr_cli.model.checkpoint import (
     load_checkpoint,
     read_card,
 )
+from ikmr_cli.parallel import ClipFailure, map_clips
 from ikmr_cli.pipeline.infer import ClipInput, transfer_batch
-from ikmr_cli.pipeline.manifest import Manifest, Record, options_hash
+from ikmr_cli.pipeline.manifest import Manifest, options_hash
 from ikmr_cli.pipeline.outputs import output_paths
+from ikmr_cli.pipeline.runstate import ConvertSummary, RunState
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
 from ikmr_cli.pipeline.work import (
     FALLBACKS,
@@ -59,7 +63,6 @@ from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.teacher import retarget_direct, retarget_ik
 from ikmr_cli.teacher.contact import motion_contacts
-from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 METHODS = ("ikmr", "ik", "direct")
 # Queued windows worth a model call of their own while the next file is still being read (batches
@@ -82,7 +85,7 @@ class ConvertOptions:
     batch: int = 1024  # windows per model call
     device: str = "cpu"
     dtype: str = "float32"
-    fps: float = 50.0  # rate of the BeyondMimic / holosoma exports
+    fps: float = BEYONDMIMIC_FPS  # rate of the BeyondMimic / holosoma exports
     window: int | None = None  # window length; default the checkpoint's
     check: bool = False
     overwrite: bool = False
@@ -94,13 +97,13 @@ class ConvertOptions:
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
-            raise ValueError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
+            raise UsageError(f"unknown method {self.method!r} (choose from {', '.join(METHODS)})")
         if self.dtype not in DTYPES:
-            raise ValueError(f"unknown dtype {self.dtype!r} (choose from {', '.join(DTYPES)})")
+            raise UsageError(f"unknown dtype {self.dtype!r} (choose from {', '.join(DTYPES)})")
         if self.fallback not in FALLBACKS:
-            raise ValueError(f"unknown fallback {self.fallback!r} (choose from {', '.join(FALLBACKS)})")
+            raise UsageError(f"unknown fallback {self.fallback!r} (choose from {', '.join(FALLBACKS)})")
         if self.batch < 1 or self.workers < 1:
-            raise ValueError("batch and workers must be at least 1")
+            raise UsageError("batch and workers must be at least 1")
         if self.method == "ikmr":
             check_device(self.device)
 
@@ -108,70 +111,6 @@ class ConvertOptions:
         keep = ("method", "formats", "dtype", "fps", "check", "window") + (
             ("fallback", "refine") if self.method == "ikmr" else ())
         return {k: v for k, v in asdict(self).items() if k in keep} | {"read": self.read.describe()}
-
-
-@dataclass
-class ConvertSummary:
-    """Counts of a run and its records (failed ones carry the reason)."""
-
-    ok: int = 0
-    failed: int = 0
-    skipped: int = 0
-    frames: int = 0
-    seconds: float = 0.0
-    records: list[Record] = field(default_factory=list)
-
-    @property
-    def frames_per_s(self) -> float:
-        return self.frames / self.seconds if self.seconds > 0 else 0.0
-
-    def table(self) -> str:
-        rows = [("files ok", f"{self.ok}"), ("files failed", f"{self.failed}"), ("files skipped", f"{self.skipped}"),
-                ("frames", f"{self.frames}"), ("wall time", f"{self.seconds:.2f} s"),
-                ("frames/s", f"{self.frames_per_s:,.0f}")]
-        return "\n".join(f"{k:<14}{v:>14}" for k, v in rows)
-
-
-@dataclass
-class _Run:
-    """State shared by the threads of one run: manifest, summary, progress bar (under one lock)."""
-
-    settings: ClipSettings
-    opts: ConvertOptions
-    kin: G1Kinematics
-    manifest: Manifest
-    summary: ConvertSummary
-    bar: tqdm
-    lock: threading.Lock = field(default_factory=threading.Lock)
-
-    def record(self, rec: Record) -> None:
-        self.manifest.append(rec)
-        with self.lock:
-            self.summary.records.append(rec)
-            if rec.status == "ok":
-                self.summary.ok += 1
-                self.summary.frames += rec.frames
-                self.bar.update(rec.frames)
-            else:
-                self.summary.failed += 1
-
-    def fail(self, job: Job, error: str) -> None:
-        self.record(self.settings.failed(job, error))
-
-    def recorder(self, jobs: list[Job]) -> Callable[[Future], None]:
-        """A done-callback that records a worker's Records (or the reason its worker died)."""
-        def done(fut: Future) -> None:
-            if fut.cancelled():  # stopped before it began (Ctrl-C): no record, a rerun converts it
-                return
-            try:
-                records = fut.result()
-            except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clips only
-                for job in jobs:
-                    self.fail(job, f"worker process died: {ClipError.from_exception(exc).message}")
-                return
-            for rec in records:
-                self.record(rec)
-        return done
 
 
 def remove_stale_temps(out_dir: Path) -> int:
@@ -183,21 +122,24 @@ def remove_stale_temps(out_dir: Path) -> int:
 
 
 def plan(src: Path, out_dir: Path, opts: ConvertOptions, manifest: Manifest, checkpoint: str,
-         options: str) -> tuple[list[Job], int]:
-    """The files to convert (mirrored output paths) and how many are skipped as already done."""
+         options: str) -> tuple[list[Job], int, list[tuple[Path, Path, str]]]:
+    """The files to convert (mirrored output paths), how many are skipped as already done, and the
+    links that lead nowhere (path, path under the source root, reason)."""
     src = Path(src)
     root = src if src.is_dir() else src.parent
-    files = find_motion_files(src)
-    if not files:
-        raise FileNotFoundError(f"{src}: no motion files ({', '.join(SUPPORTED_SUFFIXES)}) in this directory")
+    tree = scan_motion_files(src)
+    if not tree.files:
+        raise InputNotFound(f"{src}: no motion files ({', '.join(SUPPORTED_SUFFIXES)}) in this directory"
+                            + "".join(f"; {path}: {why}" for path, why in tree.broken[:3]))
+    broken = [(path, path.relative_to(root), why) for path, why in tree.broken]
     jobs, skipped = [], 0
-    for path in files:
+    for path in tree.files:
         rel = path.relative_to(root)
         if not opts.overwrite and manifest.is_done(str(rel), checkpoint, options, out_dir):
             skipped += 1
             continue
         jobs.append(Job(path, rel, output_paths(rel, opts.formats)))
-    return jobs, skipped
+    return jobs, skipped, broken
 
 
 @dataclass
@@ -226,8 +168,7 @@ class _Bounded:
         self.items.clear()
 
 
-def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
-    opts = run.opts
+def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: WorkerPool) -> None:
     # The model runs on its own thread with the cores the worker processes leave (at least one): intra-op
     # threads spinning against busy cores cost more than they gain.
     model_threads = {"initializer": torch.set_num_threads,
@@ -261,7 +202,7 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
                     done.append(clips.pop(key))
-            for group in _groups(done, opts.workers):
+            for group in _groups(done, opts.workers) if run.stopped is None else ():
                 fut = pool.submit(finish_windows, [(c.job, c.input, c.windows) for c in group], spec)
                 fut.add_done_callback(run.recorder([c.job for c in group]))
                 backlog.push(fut)
@@ -273,7 +214,7 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
                 running.popleft().result()
 
         refill()
-        while ahead:
+        while ahead and run.stopped is None:
             job, fut = ahead.popleft()
             refill()
             while not fut.done() and packer.pending >= min(opts.batch, EARLY_WINDOWS):
@@ -281,20 +222,21 @@ def _run_ikmr(run: _Run, jobs: list[Job], pool: WorkerPool) -> None:
             try:
                 prepared = fut.result()
             except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
-                prepared = ClipError(f"worker process died: {ClipError.from_exception(exc).message}")
-            if isinstance(prepared, NotAMotion):
-                with run.lock:
-                    run.summary.skipped += 1
-                continue
-            if isinstance(prepared, ClipError):
-                run.fail(job, prepared.message)
+                prepared = ClipFailure(f"worker process died: {ClipFailure.from_exception(exc).message}")
+            if isinstance(prepared, ClipFailure):
+                if prepared.skipped:
+                    with run.lock:
+                        run.summary.skipped += 1
+                else:
+                    run.fail(job, prepared.message)
                 continue
             n = packer.add(job.rel, prepared.xa, prepared.root.static)
             clips[job.rel] = _Clip(job, prepared, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
             for batch in packer.batches():
                 infer(batch)
-        for batch in packer.flush():
-            infer(batch)
+        if run.stopped is None:
+            for batch in packer.flush():
+                infer(batch)
         while running:
             running.popleft().result()
         backlog.drain()
@@ -324,15 +266,22 @@ def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOp
     return replace(robot, contacts=motion_contacts(motion))
 
 
-def _run_teacher(run: _Run, jobs: list[Job]) -> None:
+def _run_teacher(run: RunState, opts: ConvertOptions, jobs: list[Job]) -> None:
     by_path = {job.path: job for job in jobs}
-    fn = partial(teacher_clip, method=run.opts.method, fps=ft.MODEL_FPS, read=run.opts.read)
-    for path, result in map_clips(fn, list(by_path), workers=run.opts.workers, desc=run.opts.method):
+    fn = partial(teacher_clip, method=opts.method, fps=ft.MODEL_FPS, read=opts.read)
+    clips = map_clips(fn, list(by_path), workers=opts.workers, desc=opts.method, progress=opts.progress)
+    for path, result in clips:
         job = by_path[path]
-        if isinstance(result, ClipError):
+        if isinstance(result, ClipFailure):
             run.fail(job, result.message)
-        else:
+            continue
+        try:
             run.record(write_clips([(job, result)], run.settings, run.kin)[0])
+        except OutputError as exc:
+            run.stop(exc)
+        if run.stopped is not None:
+            clips.close()  # the clips not yet started are cancelled
+            return
 
 
 def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOptions(),
@@ -340,15 +289,18 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     """Convert every motion file under ``src`` into ``out_dir``; see the module docstring."""
     src, out_dir = Path(src), Path(out_dir)
     if not src.exists():
-        raise FileNotFoundError(f"{src}: no such file or directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_temps(out_dir)
+        raise InputNotFound(f"{src}: no such file or directory")
     if opts.method == "ikmr" and not Path(opts.checkpoint).with_suffix(".safetensors").is_file():
-        raise FileNotFoundError(f"{opts.checkpoint}: checkpoint not found (pass --checkpoint, or use --method ik)")
+        raise CheckpointError(f"{opts.checkpoint}: checkpoint not found (pass --checkpoint, or use --method ik)")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        remove_stale_temps(out_dir)
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot write ({exc.strerror or exc}); nothing converted") from exc
     checkpoint = checkpoint_sha256(opts.checkpoint) if opts.method == "ikmr" else opts.method
     options = options_hash(opts.hashed())
     manifest = Manifest(out_dir)
-    jobs, skipped = plan(src, out_dir, opts, manifest, checkpoint, options)
+    jobs, skipped, broken = plan(src, out_dir, opts, manifest, checkpoint, options)
     summary = ConvertSummary(skipped=skipped)
     settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read,
                             fallback=opts.fallback, refine=RefineConfig() if opts.refine else None)
@@ -364,12 +316,22 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
         pool = stack.enter_context(WorkerPool(opts.workers, settings, kin)) if jobs and opts.method == "ikmr" else None
         bar = stack.enter_context(tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress,
                                        desc="convert", dynamic_ncols=True))
-        run = _Run(settings, opts, kin, manifest, summary, bar)
+        run = RunState(settings, kin, manifest, summary, bar)
+        for path, rel, why in broken:
+            run.record(settings.skipped(path, rel, why))
         if pool is not None:
-            _run_ikmr(run, jobs, pool)
+            _run_ikmr(run, opts, jobs, pool)
         elif jobs:
-            _run_teacher(run, jobs)
+            _run_teacher(run, opts, jobs)
     summary.seconds = time.perf_counter() - start
-    manifest.compact()
+    if run.stopped is None:
+        try:
+            manifest.compact()
+        except OutputError as exc:
+            run.stop(exc)
+    if run.stopped is not None:
+        done = summary.ok + skipped
+        raise OutputError(f"{run.stopped}; {done} of {len(jobs) + skipped} files are done; "
+                          "free space and rerun to resume")
     echo(summary.table())
     return summary

@@ -15,7 +15,7 @@ import threading
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from ikmr_cli.io.atomic import atomic
+from ikmr_cli.files import append_jsonl, atomic, read_jsonl
 
 MANIFEST_NAME = "manifest.jsonl"
 
@@ -25,7 +25,7 @@ class Record:
     """What happened to one source file (paths relative to the source root and out_dir)."""
 
     source: str
-    status: str  # "ok" | "failed"
+    status: str  # "ok" | "failed" | "skipped" (a source entry that is no file: ``error`` says why)
     frames: int = 0  # output frames at the model rate
     seconds: float = 0.0  # duration of the clip
     outputs: list[str] = field(default_factory=list)
@@ -43,15 +43,6 @@ def options_hash(options: dict) -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
-def file_sha256(path: Path) -> str:
-    """sha256 of a file, read in chunks."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 class Manifest:
     """Append-only JSONL log of records, keyed by source path (the last record of a source wins)."""
 
@@ -60,15 +51,14 @@ class Manifest:
         self.records: dict[str, Record] = {}
         self._lock = threading.Lock()
         if self.path.exists():
-            text = self.path.read_text(encoding="utf-8")
-            if text and not text.endswith("\n"):  # cut an interrupted last line before appending
-                text = text[: text.rfind("\n") + 1]
-                os.truncate(self.path, len(text.encode("utf-8")))
-            for line in text.splitlines():
+            data = self.path.read_bytes()
+            if data and not data.endswith(b"\n"):  # cut an interrupted last line before appending
+                os.truncate(self.path, data.rfind(b"\n") + 1)
+            for _, value in read_jsonl(self.path):
                 try:
-                    rec = Record(**json.loads(line))
-                except (json.JSONDecodeError, TypeError):
-                    continue  # the half-written line of an interrupted run
+                    rec = Record(**value)
+                except TypeError:
+                    continue  # a line of another shape
                 self.records[rec.source] = rec
 
     def is_done(self, source: str, checkpoint: str, options: str, out_dir: Path) -> bool:
@@ -80,16 +70,16 @@ class Manifest:
     def append(self, rec: Record) -> None:
         """Add a record: one line, written through to the OS at once, so a killed converter keeps every
         record it appended (a kill can at worst cut this one line). Not fsynced: the outputs it names
-        are not either (a power cut can lose both, and the rerun then redoes the file). Thread-safe."""
-        line = json.dumps(asdict(rec)) + "\n"
+        are not either (a power cut can lose both, and the rerun then redoes the file). A line that
+        cannot be written whole (a full disk) is cut off again and raised as ``OutputError``.
+        Thread-safe."""
         with self._lock:
+            append_jsonl(self.path, asdict(rec))
             self.records[rec.source] = rec
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with open(self.path, "a", encoding="utf-8") as fh:
-                fh.write(line)
 
     def compact(self) -> None:
-        """Rewrite the file atomically with one record per source file."""
+        """Rewrite the file atomically with one record per source file (``OutputError`` when it cannot
+        be: the appended file stays as it was, as valid)."""
         with atomic(self.path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
             for source in sorted(self.records):
                 fh.write(json.dumps(asdict(self.records[source])) + "\n")

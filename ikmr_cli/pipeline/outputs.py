@@ -8,9 +8,11 @@ that rate.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ikmr_cli.errors import UsageError
 from ikmr_cli.io import exports
 from ikmr_cli.io.mcap_writer import write_mcap
 from ikmr_cli.io.native import write_native
@@ -29,12 +31,13 @@ SUFFIX: dict[str, str] = {
 FORMATS: tuple[str, ...] = tuple(SUFFIX)
 
 
-def parse_formats(text: str) -> tuple[str, ...]:
-    """``"npz,mcap"`` -> ("npz", "mcap"); unknown names are refused with the list of known ones."""
-    names = tuple(dict.fromkeys(s.strip().lower() for s in text.split(",") if s.strip()))
+def parse_formats(names: Sequence[str]) -> tuple[str, ...]:
+    """Format names (any case, in order, without repeats); unknown ones are refused with the list of
+    known ones."""
+    names = tuple(dict.fromkeys(n.lower() for n in names))
     bad = [n for n in names if n not in SUFFIX]
     if bad or not names:
-        raise ValueError(f"unknown format {', '.join(bad) or repr(text)} (choose from {', '.join(FORMATS)})")
+        raise UsageError(f"unknown format {', '.join(bad) or 'none given'} (choose from {', '.join(FORMATS)})")
     return names
 
 
@@ -85,4 +88,4 @@ class ClipWriter:
         elif fmt == "gmr":
             exports.write_gmr(path, self.arrays())
         else:
-            raise ValueError(f"unknown format {fmt!r}")
+            raise UsageError(f"unknown format {fmt!r}")

@@ -29,9 +29,12 @@ import numpy as np
 import torch
 
 from ikmr_cli import __version__
+from ikmr_cli.errors import OutputError
 from ikmr_cli.human.skeleton import share_notice_gate
-from ikmr_cli.io.readers import NotAMotion, ReadOptions
+from ikmr_cli.io.exports import BEYONDMIMIC_FPS
+from ikmr_cli.io.readers import ReadOptions
 from ikmr_cli.model import features as ft
+from ikmr_cli.parallel import ClipFailure
 from ikmr_cli.physics.checks import check_trajectory
 from ikmr_cli.pipeline.guard import GuardConfig
 from ikmr_cli.pipeline.infer import ClipInput, Retargeted, decode_clip, finish_clips, prepare_clip
@@ -44,7 +47,6 @@ from ikmr_cli.robot.post import check_motion, clamp_to_limits, ground_aligned_ar
 from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.contact import motion_contacts
-from ikmr_cli.teacher.parallel import ClipError
 
 FALLBACKS = ("ik", "none")
 
@@ -65,7 +67,7 @@ class ClipSettings:
     out_dir: Path
     checkpoint: str  # sha256 of the checkpoint, or the method name for ik/direct
     options: str  # options_hash of the run
-    export_fps: float = 50.0
+    export_fps: float = BEYONDMIMIC_FPS
     check: bool = False
     read: ReadOptions = ReadOptions()
     fps: float = ft.MODEL_FPS  # the model rate
@@ -80,31 +82,36 @@ class ClipSettings:
         return Record(source=str(job.rel), status="failed", checkpoint=self.checkpoint, options=self.options,
                       error=error if str(job.path) in error else f"{job.path}: {error}")
 
+    def skipped(self, path: Path, rel: Path, reason: str) -> Record:
+        """The record of a source entry that is not converted (a link that leads nowhere), with why."""
+        return Record(source=str(rel), status="skipped", checkpoint=self.checkpoint, options=self.options,
+                      error=f"{path}: {reason}")
 
-def write_clips(clips: Sequence[tuple[Job, RobotMotion | ClipError]], settings: ClipSettings,
+
+def write_clips(clips: Sequence[tuple[Job, RobotMotion | ClipFailure]], settings: ClipSettings,
                 kin: G1Kinematics) -> list[Record]:
     """Post-process retargeted clips (limits, then ground and body poses from one FK pass over all of
     them, checks) and write each in every format; a record per clip, in order. A clip that failed
-    before (a ``ClipError``) or fails here is reported by name; the others are still written."""
+    before (a ``ClipFailure``) or fails here is reported by name; the others are still written."""
     clips = [(job, _within_limits(robot, kin)) for job, robot in clips]
     try:
         posted = iter(ground_aligned_arrays([r for _, r in clips if isinstance(r, RobotMotion)], kin))
     except Exception as exc:  # noqa: BLE001 - not the data (every clip was checked): all are reported
-        error = ClipError.from_exception(exc)
+        error = ClipFailure.from_exception(exc)
         clips = [(job, error) for job, _ in clips]
-    return [settings.failed(job, robot.message) if isinstance(robot, ClipError)
+    return [settings.failed(job, robot.message) if isinstance(robot, ClipFailure)
             else _write(job, *next(posted), settings, kin) for job, robot in clips]
 
 
-def _within_limits(robot: RobotMotion | ClipError, kin: G1Kinematics) -> RobotMotion | ClipError:
+def _within_limits(robot: RobotMotion | ClipFailure, kin: G1Kinematics) -> RobotMotion | ClipFailure:
     """The clip clamped to the joint limits and checked (shapes, finite values), or why it cannot be."""
-    if isinstance(robot, ClipError):
+    if isinstance(robot, ClipFailure):
         return robot
     try:
         robot = clamp_to_limits(robot, kin.spec)
         check_motion(robot)
     except Exception as exc:  # noqa: BLE001
-        return ClipError.from_exception(exc)
+        return ClipFailure.from_exception(exc)
     return robot
 
 
@@ -118,8 +125,10 @@ def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray], settings
         writer = ClipWriter(robot, kin, prov, export_fps=settings.export_fps, native=arrays)
         for fmt, rel in job.outputs.items():
             writer.write(fmt, settings.out_dir / rel)
+    except OutputError:
+        raise  # the output side (a full disk): not this clip's fault, and the next one would fail alike
     except Exception as exc:  # noqa: BLE001 - one bad clip is reported, the rest convert
-        return settings.failed(job, ClipError.from_exception(exc).message)
+        return settings.failed(job, ClipFailure.from_exception(exc).message)
     return Record(source=str(job.rel), status="ok", frames=robot.num_frames, seconds=robot.num_frames / robot.fps,
                   outputs=[str(p) for p in job.outputs.values()], checkpoint=settings.checkpoint,
                   options=settings.options, checks=checks, guard=guard, fallback=fallback)
@@ -137,7 +146,7 @@ def _write_guarded(job: Job, out: Retargeted, settings: ClipSettings, kin: G1Kin
         motion, arrays = ground_aligned_arrays([robot], kin)[0]
     except Exception as exc:  # noqa: BLE001
         return settings.failed(job, f"the guard rejected the network's output ({out.guard.reason}) and the IK "
-                                    f"fallback failed: {ClipError.from_exception(exc).message}")
+                                    f"fallback failed: {ClipFailure.from_exception(exc).message}")
     return _write(job, motion, arrays, settings, kin, guard, fallback="ik")
 
 
@@ -178,45 +187,48 @@ class _FirstCall:
         return first
 
 
-Prepared = ClipInput | ClipError | NotAMotion
-
-
-def prepare(path: Path) -> Prepared:
+def prepare(path: Path) -> ClipInput | ClipFailure:
     """Worker: read a file, resample it to the model rate; its features, root track and guard targets
-    (``infer.prepare_clip``); or why it cannot be used."""
+    (``infer.prepare_clip``); or why it cannot be used (``skipped`` when it is no motion)."""
     try:
         return prepare_clip(_settings.read.read(path, _settings.fps), _settings.features)
-    except NotAMotion as exc:
-        return NotAMotion(str(exc))
     except Exception as exc:  # noqa: BLE001 - reported by name, the rest convert
-        return ClipError.from_exception(exc)
+        return ClipFailure.from_exception(exc)
 
 
 Finished = tuple[Job, ClipInput, np.ndarray]  # a clip, its inputs, its output windows
 
 
-def _decoded(windows: np.ndarray, clip: ClipInput, spec: WindowSpec) -> RobotMotion | ClipError:
+def _decoded(windows: np.ndarray, clip: ClipInput, spec: WindowSpec) -> RobotMotion | ClipFailure:
     try:
         robot = decode_clip(windows, clip, spec, _kin)
     except Exception as exc:  # noqa: BLE001
-        return ClipError.from_exception(exc)
+        return ClipFailure.from_exception(exc)
     return _within_limits(robot, _kin)
 
 
 def finish_windows(clips: Sequence[Finished], spec: WindowSpec) -> list[Record]:
     """Worker: stitch, decode, clamp, refine, ground and judge each clip (``infer``; batched over the
     group), then write it in every format (or its IK fallback); a record per clip, in order. A clip
-    that cannot be decoded is reported by name and the rest of the group is written."""
+    that cannot be decoded is reported by name and the rest of the group is written. An output-side
+    failure ends the group: its ``OutputError`` carries the records of the clips written before it."""
     decoded = [(job, clip, _decoded(windows, clip, spec)) for job, clip, windows in clips]
     good = [(clip, robot) for _, clip, robot in decoded if isinstance(robot, RobotMotion)]
     try:
         done = iter(finish_clips([r for _, r in good], [c for c, _ in good], _settings.norm, _kin, _settings.guard,
                                  _settings.refine))
     except Exception as exc:  # noqa: BLE001 - not the data (every clip was checked): all are reported
-        error = ClipError.from_exception(exc)
+        error = ClipFailure.from_exception(exc)
         decoded = [(job, clip, error) for job, clip, _ in decoded]
-    return [_settings.failed(job, robot.message) if isinstance(robot, ClipError)
-            else _write_guarded(job, next(done), _settings, _kin) for job, _, robot in decoded]
+    records: list[Record] = []
+    for job, _, robot in decoded:
+        try:
+            records.append(_settings.failed(job, robot.message) if isinstance(robot, ClipFailure)
+                           else _write_guarded(job, next(done), _settings, _kin))
+        except OutputError as exc:
+            exc.finished = tuple(records)
+            raise
+    return records
 
 
 class WorkerPool:

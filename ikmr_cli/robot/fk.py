@@ -33,6 +33,7 @@ import torch
 from pytorch_kinematics import transforms as tf
 
 from ikmr_cli import paths
+from ikmr_cli.errors import InputError
 from ikmr_cli.robot.g1 import G1Spec, load_mj_model, spec_from_model
 
 
@@ -59,16 +60,16 @@ class G1Kinematics:
         """Per body below the pelvis (MJCF order, parents first): parent, dof index, constant maps."""
         xml = self.spec.xml
         if model.body_jntnum[1] != 1 or model.jnt_type[model.body_jntadr[1]] != mujoco.mjtJoint.mjJNT_FREE:
-            raise ValueError(f"{xml}: the first body must carry the free joint")
+            raise InputError(f"{xml}: the first body must carry the free joint")
         dof_index = {name: i for i, name in enumerate(self.spec.joint_names)}
         fixed = len(dof_index)  # a fixed body reads the zero column appended to dof_pos
         parents, dofs, axes = [], [], []
         for b in range(2, model.nbody):
             name, jid = model.body(b).name, model.body_jntadr[b]
             if model.body_jntnum[b] > 1 or model.body_parentid[b] < 1:
-                raise ValueError(f"{xml}: body {name!r} must hang below the pelvis on one hinge or none")
+                raise InputError(f"{xml}: body {name!r} must hang below the pelvis on one hinge or none")
             if jid >= 0 and np.any(model.jnt_pos[jid] != 0.0):
-                raise ValueError(f"{xml}: hinge {model.joint(jid).name!r} is off its body origin")
+                raise InputError(f"{xml}: hinge {model.joint(jid).name!r} is off its body origin")
             parents.append(int(model.body_parentid[b] - 1))
             dofs.append(dof_index[model.joint(jid).name] if jid >= 0 else fixed)
             axes.append(model.jnt_axis[jid] if jid >= 0 else np.zeros(3))
@@ -112,7 +113,7 @@ class G1Kinematics:
         """(…,3), (…,4) wxyz, (…,29) -> body positions (…,B,3) and orientations (…,B,4) wxyz."""
         lead, ndof = dof_pos.shape[:-1], len(self.spec.joint_names)
         if dof_pos.shape[-1] != ndof or root_pos.shape != (*lead, 3) or root_quat.shape != (*lead, 4):
-            raise ValueError(
+            raise InputError(
                 f"G1 FK wants root_pos (...,3), root_quat (...,4), dof_pos (...,{ndof}); got "
                 f"{tuple(root_pos.shape)}, {tuple(root_quat.shape)}, {tuple(dof_pos.shape)}"
             )

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli import paths
+from ikmr_cli.errors import InputError
 
 # Unitree motor velocity limits (rad/s), from the public G1 fact sheet (g1_29dof.json); the order is `dof_order`.
 VELOCITY_LIMITS: dict[str, float] = {
@@ -66,6 +67,7 @@ VELOCITY_LIMITS: dict[str, float] = {
 
 # The project's joint order (the fact sheet's `dof_order`): left leg 6, right leg 6, waist 3, arms 7 + 7.
 DOF_ORDER: tuple[str, ...] = tuple(VELOCITY_LIMITS)
+NUM_DOF = len(DOF_ORDER)
 
 # Semantic name -> G1 body whose frame origin sits at that human joint centre (see module docstring).
 KEY_BODIES: dict[str, str] = {
@@ -142,7 +144,7 @@ class G1Spec:
         """The palm centres ("left"/"right"); the project's MJCF has them, other G1 MJCFs may not."""
         missing = [name for name in PALM_SITES.values() if name not in self.sites]
         if missing:
-            raise ValueError(f"{self.xml}: G1 MJCF has no site {', '.join(missing)}")
+            raise InputError(f"{self.xml}: G1 MJCF has no site {', '.join(missing)}")
         return {side: self.sites[name] for side, name in PALM_SITES.items()}
 
 
@@ -158,7 +160,7 @@ def load_mj_model(xml: str | Path | None = None, scene: bool = True) -> mujoco.M
             spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.05])
         return spec.compile()
     except (ValueError, OSError) as exc:
-        raise ValueError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from exc
+        raise InputError(f"{path}: cannot load MJCF: {str(exc).splitlines()[0]}") from exc
 
 
 def load_spec(xml: str | Path | None = None) -> G1Spec:
@@ -173,7 +175,7 @@ def spec_from_model(model: mujoco.MjModel, xml: Path) -> G1Spec:
     body_names = tuple(model.body(b).name for b in range(1, model.nbody))
     for name in (*KEY_BODIES.values(), *FOOT_BODIES.values()):
         if name not in body_names:
-            raise ValueError(f"{xml}: G1 MJCF has no body {name!r}")
+            raise InputError(f"{xml}: G1 MJCF has no body {name!r}")
     sites = {
         model.site(s).name: BodyPoint(model.body(model.site_bodyid[s]).name, model.site_pos[s].copy())
         for s in range(model.nsite)
@@ -195,9 +197,9 @@ def spec_from_model(model: mujoco.MjModel, xml: Path) -> G1Spec:
 def _joint_id(model: mujoco.MjModel, name: str, xml: Path) -> int:
     jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
     if jid < 0:
-        raise ValueError(f"{xml}: G1 MJCF has no joint {name!r}")
+        raise InputError(f"{xml}: G1 MJCF has no joint {name!r}")
     if model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_HINGE or not model.jnt_limited[jid]:
-        raise ValueError(f"{xml}: joint {name!r} is not a limited hinge")
+        raise InputError(f"{xml}: joint {name!r} is not a limited hinge")
     return jid
 
 
@@ -212,7 +214,7 @@ def _effort_limit(model: mujoco.MjModel, jid: int, xml: Path) -> float:
         is_motor = model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
         if is_motor and model.actuator_ctrllimited[a]:
             return float(np.abs(model.actuator_ctrlrange[a]).max() * abs(model.actuator_gear[a, 0]))
-    raise ValueError(f"{xml}: no torque limit for joint {model.joint(jid).name!r}")
+    raise InputError(f"{xml}: no torque limit for joint {model.joint(jid).name!r}")
 
 
 def _sole_points(model: mujoco.MjModel, body: str, xml: Path) -> SolePoints:
@@ -233,5 +235,5 @@ def _sole_points(model: mujoco.MjModel, body: str, xml: Path) -> SolePoints:
             points.append(model.geom_pos[g])
             radius.append(model.geom_size[g, 0])
     if not points:
-        raise ValueError(f"{xml}: foot body {body!r} has no collision capsules or spheres")
+        raise InputError(f"{xml}: foot body {body!r} has no collision capsules or spheres")
     return SolePoints(body, np.array(points), np.array(radius))

@@ -19,7 +19,7 @@ import torch
 from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.g1 import G1Spec
+from ikmr_cli.robot.g1 import NUM_DOF, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
 
 
@@ -207,7 +207,7 @@ def _native_arrays(
 def check_motion(motion: RobotMotion) -> None:
     """Raise ValueError unless the clip's arrays have consistent shapes, finite values and fps > 0."""
     t = motion.dof_pos.shape[0] if motion.dof_pos.ndim == 2 else -1
-    shapes = {"dof_pos": (t, 29), "root_pos": (t, 3), "root_quat": (t, 4)}
+    shapes = {"dof_pos": (t, NUM_DOF), "root_pos": (t, 3), "root_quat": (t, 4)}
     for name, shape in shapes.items():
         arr = getattr(motion, name)
         if arr.shape != shape or t < 1:

@@ -20,11 +20,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.fk import human_fk
-from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import clamp_to_limits, ground_align
 from ikmr_cli.teacher.ik import IKConfig, body_rotations, ik_kinematics, ik_solver
-from ikmr_cli.teacher.scaling import SMPL_REST_TO_WORLD, compute_scaling
+from ikmr_cli.teacher.scaling import compute_scaling
 
 _AXIS = {(1.0, 0.0, 0.0): "X", (0.0, 1.0, 0.0): "Y", (0.0, 0.0, 1.0): "Z"}
 

@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -34,7 +34,6 @@ from ikmr_cli.teacher.floor import FloorLimit
 from ikmr_cli.teacher.scaling import (
     KEY_LINKS,
     KEY_NAMES,
-    SMPL_REST_TO_WORLD,
     compute_scaling,
     human_keypoints,
     scale_positions,

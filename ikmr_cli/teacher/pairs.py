@@ -3,19 +3,17 @@
 
 from __future__ import annotations
 
-import json
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ikmr_cli.io.atomic import save_npz
-from ikmr_cli.io.readers import NotAMotion, ReadOptions, find_motion_files
-from ikmr_cli.model.features import MODEL_FPS
+from ikmr_cli.errors import InputNotFound
+from ikmr_cli.files import append_jsonl, open_npz, read_jsonl, save_npz
+from ikmr_cli.io.readers import ReadOptions, scan_motion_files
+from ikmr_cli.parallel import ClipFailure, map_clips
 from ikmr_cli.teacher.ik import retarget_ik
-from ikmr_cli.teacher.parallel import ClipError, map_clips
 
 INDEX = "index.jsonl"
 
@@ -34,13 +32,14 @@ class PairJob:
 @dataclass
 class PairsSummary:
     """What a run did: clips and frames labelled, wall time, clips skipped (already done or not
-    motions) and failures with their reasons."""
+    motions), links in the source tree that lead nowhere and failures, with their reasons."""
 
     clips: int = 0
     frames: int = 0
     seconds: float = 0.0
     skipped: int = 0
     failed: list[tuple[Path, str]] = field(default_factory=list)
+    broken: list[tuple[Path, str]] = field(default_factory=list)
 
     @property
     def frames_per_s(self) -> float:
@@ -59,8 +58,8 @@ def is_synth(path: Path) -> bool:
         return True
     if path.suffix.lower() != ".npz":
         return False
-    with np.load(path, allow_pickle=False) as data:
-        return "ikmr_synth" in data.files
+    with open_npz(path) as data:
+        return "ikmr_synth" in data
 
 
 def finished_ids(out_dir: Path) -> set[str]:
@@ -68,15 +67,7 @@ def finished_ids(out_dir: Path) -> set[str]:
     index = out_dir / INDEX
     if not index.is_file():
         return set()
-    done = set()
-    for line in index.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if (out_dir / f"{rec['id']}.npz").is_file():
-            done.add(rec["id"])
-    return done
+    return {rec["id"] for _, rec in read_jsonl(index) if (out_dir / f"{rec['id']}.npz").is_file()}
 
 
 def label_clip(job: PairJob) -> dict:
@@ -106,17 +97,19 @@ def label_clip(job: PairJob) -> dict:
     }
 
 
-def build_pairs(src: Path, out_dir: Path, workers: int = 1, fps: float = MODEL_FPS, limit: int | None = None,
+def build_pairs(src: Path, out_dir: Path, *, fps: float, workers: int = 1, limit: int | None = None,
                 read: ReadOptions = ReadOptions()) -> PairsSummary:
-    """Label every motion file under ``src`` into ``out_dir``; clips already in the index are skipped."""
+    """Label every motion file under ``src`` into ``out_dir`` at ``fps`` (the model rate, which the
+    caller knows); clips already in the index are skipped."""
     src, out_dir = Path(src), Path(out_dir)
     if not src.exists():
-        raise FileNotFoundError(f"{src}: no such file or directory")
+        raise InputNotFound(f"{src}: no such file or directory")
     out_dir.mkdir(parents=True, exist_ok=True)
-    summary = PairsSummary()
+    tree = scan_motion_files(src)
+    summary = PairsSummary(broken=tree.broken)
     done = finished_ids(out_dir)
     jobs = []
-    for path in find_motion_files(src):
+    for path in tree.files:
         cid = clip_id(path, src)
         if cid in done:
             summary.skipped += 1
@@ -124,18 +117,15 @@ def build_pairs(src: Path, out_dir: Path, workers: int = 1, fps: float = MODEL_F
             jobs.append(PairJob(path, cid, out_dir, fps, read))
     jobs = jobs[:limit] if limit is not None else jobs
     start = time.perf_counter()
-    with open(out_dir / INDEX, "a") as index:
-        for job, result in map_clips(label_clip, jobs, workers, desc="pairs"):
-            if isinstance(result, ClipError):
-                if result.message.startswith(f"{NotAMotion.__name__}:"):
-                    summary.skipped += 1
-                else:
-                    summary.failed.append((job.path, result.message))
-                continue
-            index.write(json.dumps(result) + "\n")
-            index.flush()
-            os.fsync(index.fileno())
-            summary.clips += 1
-            summary.frames += result["frames"]
+    for job, result in map_clips(label_clip, jobs, workers, desc="pairs"):
+        if isinstance(result, ClipFailure):
+            if result.skipped:
+                summary.skipped += 1
+            else:
+                summary.failed.append((job.path, result.message))
+            continue
+        append_jsonl(out_dir / INDEX, result, fsync=True)
+        summary.clips += 1
+        summary.frames += result["frames"]
     summary.seconds = time.perf_counter() - start
     return summary

@@ -14,17 +14,11 @@ from functools import lru_cache
 
 import mujoco
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.fk import human_fk
-from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.human.skeleton import rest_joints
 from ikmr_cli.robot.g1 import KEY_BODIES
-
-# SMPL's rest body frame (+x left, +y up, +z forward) into the z-up world facing +x (+y left):
-# the human's global root orientation when it stands at rest facing the G1's forward axis.
-SMPL_REST_TO_WORLD = Rotation.from_matrix([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-
 
 FLOOR_BAND = 0.1  # m: a window whose lowest ankle is this far above the clip's lowest is off the floor
 

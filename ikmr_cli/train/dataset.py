@@ -13,7 +13,6 @@ concatenated array per domain with a vectorised index, so sampling costs nothing
 
 from __future__ import annotations
 
-import json
 import zlib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -21,11 +20,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ikmr_cli.errors import InputError
+from ikmr_cli.files import NpzArrays, open_npz, read_jsonl
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.resample import resample
 from ikmr_cli.io.exports import resample_robot
 from ikmr_cli.model import features as ft
+from ikmr_cli.model.features import PairClip
 from ikmr_cli.robot.g1 import G1Spec
 from ikmr_cli.robot.mirror import mirror_robot
 from ikmr_cli.robot.motion import RobotMotion
@@ -38,24 +40,8 @@ PAIR_KEYS = {
 }
 
 
-class PairsError(ValueError):
+class PairsError(InputError):
     """A pairs directory or pair file that cannot be used (one line naming the file and the reason)."""
-
-
-@dataclass
-class PairClip:
-    """One paired clip as features at the model rate."""
-
-    id: str
-    kind: str
-    xa: np.ndarray  # (T, HUMAN_DIM)
-    yb: np.ndarray  # (T, ROBOT_DIM)
-    sa: np.ndarray  # (22, 3)
-    xa_noisy: np.ndarray | None = None  # (K, T, HUMAN_DIM): xa with Gaussian noise on the source root
-
-    @property
-    def frames(self) -> int:
-        return len(self.xa)
 
 
 def read_index(pairs_dir: Path) -> list[dict]:
@@ -64,20 +50,14 @@ def read_index(pairs_dir: Path) -> list[dict]:
     if not path.is_file():
         raise PairsError(f"{path}: no index.jsonl (is this an `ikmr pairs` output directory?)")
     entries: dict[str, dict] = {}
-    for n, line in enumerate(path.read_text().splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            entry = json.loads(line)
-            entries[str(entry["id"])] = entry
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            raise PairsError(f"{path}: line {n} is not an index entry ({exc})") from exc
+    for n, entry in read_jsonl(path):
+        if not isinstance(entry, dict) or "id" not in entry:
+            raise PairsError(f"{path}: line {n} is not an index entry")
+        entries[str(entry["id"])] = entry
     return list(entries.values())
 
 
-def checked_array(path: Path, data: np.lib.npyio.NpzFile, key: str, shape: tuple) -> np.ndarray:
-    if key not in data.files:
-        raise PairsError(f"{path}: missing array {key!r}")
+def checked_array(path: Path, data: NpzArrays, key: str, shape: tuple) -> np.ndarray:
     arr = data[key]
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
         raise PairsError(f"{path}: {key!r} has shape {arr.shape}, expected {shape}")
@@ -117,13 +97,8 @@ class Augment:
 
 
 def _read_pair(path: Path) -> tuple[HumanMotion, RobotMotion]:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            a = {k: checked_array(path, data, k, shape) for k, shape in PAIR_KEYS.items()}
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, PairsError):
-            raise
-        raise PairsError(f"{path}: not a readable npz ({exc})") from exc
+    with open_npz(path, PairsError) as data:
+        a = {k: checked_array(path, data, k, shape) for k, shape in PAIR_KEYS.items()}
     frames = {len(a[k]) for k in PAIR_KEYS if k not in ("fps", "human_offsets")}
     if len(frames) != 1 or frames == {0}:
         raise PairsError(f"{path}: human and robot arrays disagree on the frame count ({sorted(frames)})")

@@ -26,6 +26,8 @@ import torch
 from tqdm import tqdm
 
 from ikmr_cli import __version__
+from ikmr_cli.errors import Failed, InputError
+from ikmr_cli.files import open_npz
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.native import read_native, write_native
 from ikmr_cli.model import features as ft
@@ -36,6 +38,7 @@ from ikmr_cli.model.checkpoint import (
     save_checkpoint,
     write_json,
 )
+from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curate_dir
 from ikmr_cli.physics.track_dataset import TrackSummary, track_dataset
@@ -44,7 +47,6 @@ from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.train.dataset import (
     PAIR_KEYS,
-    PairClip,
     PairsError,
     WindowSampler,
     checked_array,
@@ -78,8 +80,12 @@ FINETUNE_THRESHOLDS = CurationThresholds(
 )  # fmt: skip
 
 
-class FinetuneError(ValueError):
+class FinetuneError(InputError):
     """Finetuning cannot go on (one line naming the file or folder and the reason)."""
+
+
+class NothingCurated(FinetuneError, Failed):
+    """Every training clip failed curation: the thresholds judged them all (exit code 1, not 2)."""
 
 
 @dataclass(frozen=True)
@@ -120,15 +126,10 @@ class FinetuneResult:
 
 def read_pair_human(path: Path) -> HumanMotion:
     """The human side of one pair npz (never unpickling) as a HumanMotion at the pair's rate."""
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            a = {k: checked_array(path, data, k, PAIR_KEYS[k]) for k in ("fps", "human_quats", "human_root_pos",
-                                                                  "human_offsets")}
-            source = str(data["source"]) if "source" in data.files else str(path)
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, PairsError):
-            raise
-        raise PairsError(f"{path}: not a readable npz ({exc})") from exc
+    with open_npz(path, PairsError) as data:
+        a = {k: checked_array(path, data, k, PAIR_KEYS[k]) for k in ("fps", "human_quats", "human_root_pos",
+                                                              "human_offsets")}
+        source = str(data["source"]) if "source" in data else str(path)
     return HumanMotion(fps=float(a["fps"]), root_pos=a["human_root_pos"], quats=a["human_quats"],
                        offsets=a["human_offsets"], source=source)
 
@@ -215,7 +216,7 @@ def finetune(checkpoint: Path | str, pairs_dir: Path | str, out_dir: Path | str,
     training = set(ids)
     curation.kept = [r for r in curation.kept if str(r["id"]) in training]
     if not curation.kept:
-        raise FinetuneError(f"{out_dir / SIM_DIR / CURATED}: no clip passed curation ({curation.summary()}); "
+        raise NothingCurated(f"{out_dir / SIM_DIR / CURATED}: no clip passed curation ({curation.summary()}); "
                             "loosen the thresholds")
     kinds = {str(e["id"]): str(e.get("kind", "")) for e in index}
     clips = curated_clips(pairs_dir, out_dir / SIM_DIR, curation, kinds, kin)

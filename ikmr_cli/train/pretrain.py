@@ -18,13 +18,15 @@ from matplotlib.figure import Figure
 from safetensors.torch import load_file
 from tqdm import tqdm
 
-from ikmr_cli.io.atomic import save_figure
+from ikmr_cli.errors import UsageError
+from ikmr_cli.files import save_figure
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import load_checkpoint, save_checkpoint, save_tensors, write_json
+from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.ikmr import IKMR, IKMRConfig
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.g1 import load_spec
-from ikmr_cli.train.dataset import Augment, PairClip, PairsError, WindowSampler, load_pairs, read_index
+from ikmr_cli.train.dataset import Augment, PairsError, WindowSampler, load_pairs, read_index
 from ikmr_cli.train.losses import Batch, EndEffectorFK, LossWeights, pretrain_losses
 
 RESUME_NAME = "resume"
@@ -73,7 +75,7 @@ def resolve_device(device: str) -> torch.device:
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r} requested but CUDA is not available")
+        raise UsageError(f"device {device!r} requested but CUDA is not available")
     return torch.device(device)
 
 

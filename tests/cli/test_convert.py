@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -15,10 +16,12 @@ import pytest
 from typer.testing import CliRunner
 
 from ikmr_cli.cli import app
+from ikmr_cli.files import atomic
 from ikmr_cli.model.checkpoint import save_checkpoint
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.manifest import MANIFEST_NAME
+from ikmr_cli.pipeline.outputs import ClipWriter
 
 CLIPS = ("amp_humanoid_run_poses.npz", "cmu_09_06_poses.npz", "amp_humanoid_walk_poses.npz",
          "cmu_02_02_poses.npz", "cmu_02_01_walk_poses.npz")
@@ -166,3 +169,62 @@ def test_asf_option_reaches_the_reader(motions_dir: Path, tmp_path: Path) -> Non
     ok = CliRunner().invoke(app, [*base[:2], str(tmp_path / "out2"), *base[2:], "--asf", asf])
     assert ok.exit_code == 0, ok.output
     assert (tmp_path / "out2" / "02_02.npz").is_file()
+
+
+@pytest.mark.parametrize("method", ["direct", "ikmr"])
+def test_a_full_disk_ends_with_one_line_and_a_rerun_resumes(motions_dir: Path, checkpoint: Path, tmp_path: Path,
+                                                             monkeypatch: pytest.MonkeyPatch, method: str) -> None:
+    """The writer hits ENOSPC from the second file on: no new clip starts, one line says what failed, how
+    many files are done and what to do, exit 1, every manifest line whole; the rerun converts the rest."""
+    src, out = _src(motions_dir, tmp_path / "src", CLIPS[:3]), tmp_path / "out"
+    args = ["convert", str(src), str(out), "--method", method, "--checkpoint", str(checkpoint), "--workers", "1",
+            "--no-progress"]
+    real_write, calls = ClipWriter.write, []
+
+    def write(self: ClipWriter, fmt: str, path: Path) -> None:
+        calls.append(path)  # forked workers inherit the patch (ikmr); the teacher writes here (direct)
+        if len(calls) > 1:
+            with atomic(path):
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        real_write(self, fmt, path)
+
+    monkeypatch.setattr(ClipWriter, "write", write)
+    full = CliRunner().invoke(app, args)
+    assert full.exit_code == 1, full.output
+    assert "Traceback" not in full.output and full.output.count("error:") == 1
+    line = next(line for line in full.output.splitlines() if line.startswith("error:"))
+    assert os.strerror(errno.ENOSPC) in line and "free space and rerun to resume" in line
+    assert "1 of 3 files are done" in line  # the first file's record is kept, also from a worker's group
+    text = (out / MANIFEST_NAME).read_text()
+    assert [json.loads(x)["status"] for x in text.splitlines()] == ["ok"] and text.endswith("\n")
+    assert not [p for p in out.rglob("*") if p.name.startswith(".")]
+    monkeypatch.undo()
+    rerun = CliRunner().invoke(app, args)
+    assert rerun.exit_code == 0, rerun.output
+    assert sorted(r["source"] for r in _records(out) if r["status"] == "ok") == sorted(
+        f"S{i % 2}/{n}" for i, n in enumerate(CLIPS[:3]))
+
+
+def test_repeated_and_comma_separated_formats_mean_the_same_without_a_bar(motions_dir: Path, tmp_path: Path) -> None:
+    src = _src(motions_dir, tmp_path / "src", CLIPS[:1])
+    base = ["convert", str(src), "--method", "direct", "--workers", "1", "--no-progress"]
+    for name, fmts in (("repeated", ["--format", "npz", "--format", "csv"]), ("comma", ["--format", "npz,csv"])):
+        res = CliRunner().invoke(app, [*base[:2], str(tmp_path / name), *base[2:], *fmts])
+        assert res.exit_code == 0, res.output
+        assert "direct:" not in res.output and "clip/s" not in res.output  # --no-progress: no per-clip bar either
+        assert sorted(p.name for p in (tmp_path / name / "S0").iterdir()) == [
+            "amp_humanoid_run_poses.csv", "amp_humanoid_run_poses.npz"]
+
+
+def test_links_that_lead_nowhere_are_reported_and_the_rest_convert(motions_dir: Path, tmp_path: Path) -> None:
+    src, out = _src(motions_dir, tmp_path / "src", CLIPS[:1]), tmp_path / "out"
+    (src / "S0" / "gone_poses.npz").symlink_to(tmp_path / "nowhere.npz")
+    (src / "S0" / "loop_poses.npz").symlink_to(src / "S0" / "loop_poses.npz")
+    res = CliRunner().invoke(app, ["convert", str(src), str(out), "--method", "direct", "--workers", "1",
+                                   "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert "gone_poses.npz: dangling link" in res.output and "loop_poses.npz: link loop" in res.output
+    skipped = {r["source"]: r["error"] for r in _records(out) if r["status"] == "skipped"}
+    assert set(skipped) == {"S0/gone_poses.npz", "S0/loop_poses.npz"}
+    assert "dangling link" in skipped["S0/gone_poses.npz"] and "link loop" in skipped["S0/loop_poses.npz"]
+    assert [r["source"] for r in _records(out) if r["status"] == "ok"] == [f"S0/{CLIPS[0]}"]

@@ -34,7 +34,7 @@ def evaluated(motions_dir, tmp_path_factory):
         (src / f"{cid}.npz").symlink_to(motions_dir / "amass_like" / f"{cid}.npz")
     with pytest.MonkeyPatch.context() as mp:
         mp.chdir(root)
-        build_pairs(src, root / "pairs")
+        build_pairs(src, root / "pairs", fps=30.0)
         cfg = PretrainConfig(name="tiny", steps=3, batch=8, val_every=100, save_every=1000, device="cpu")
         ckpt = pretrain(root / "pairs", root / "model", cfg, progress=False)
         args = ["eval", str(ckpt), "--data", str(src), "--out", str(root / "out"), "--noise", "0,0.05",
@@ -95,8 +95,8 @@ def test_rerun_reads_the_cache_and_agrees(evaluated):
 def test_bad_inputs_get_one_line(tmp_path, evaluated):
     root, ckpt, _, _ = evaluated
     res = CliRunner().invoke(app, ["eval", str(tmp_path / "no.safetensors"), "--data", str(root / "src")])
-    assert res.exit_code == 1 and "no.safetensors: checkpoint not found" in res.output
+    assert res.exit_code == 2 and "no.safetensors: checkpoint not found" in res.output
     res = CliRunner().invoke(app, ["eval", str(ckpt), "--data", str(tmp_path), "--out", str(tmp_path / "o")])
-    assert res.exit_code == 1 and f"{tmp_path}: no motion clips" in res.output
+    assert res.exit_code == 2 and f"{tmp_path}: no motion clips" in res.output
     res = CliRunner().invoke(app, ["eval", str(ckpt), "--data", str(root / "src"), "--noise", "a,b"])
     assert res.exit_code == 2

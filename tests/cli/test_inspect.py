@@ -101,4 +101,4 @@ def test_inspect_missing_path_and_notice(tmp_path, motions_dir):
 def test_inspect_with_a_bad_body_model(tmp_path, motions_dir):
     (tmp_path / "model.npz").write_text("not a model")
     result = _inspect(motions_dir / "amass_like" / "amp_humanoid_hop_poses.npz", "--body-model", tmp_path / "model.npz")
-    assert result.exit_code == 2 and "model.npz: body model is not an .npz archive" in result.stderr
+    assert result.exit_code == 2 and "model.npz: not an .npz archive" in result.stderr

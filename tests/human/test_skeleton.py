@@ -136,5 +136,5 @@ def test_body_model_not_npz(tmp_path):
     path.write_bytes(b"\x80\x04not a zip")
     with pytest.raises(BodyModelError, match="not an .npz"):
         rest_offsets(body_model=path)
-    with pytest.raises(BodyModelError, match="not found"):
+    with pytest.raises(BodyModelError, match="no such file"):
         rest_offsets(body_model=tmp_path / "missing.npz")

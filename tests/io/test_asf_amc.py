@@ -14,7 +14,7 @@ from ikmr_cli.human.motion import SMPL_JOINTS
 from ikmr_cli.io.amass import read_amass
 from ikmr_cli.io.asf_amc import parse_amc, parse_asf, read_amc, source_motion
 from ikmr_cli.io.readers import MotionReadError, read_motion
-from ikmr_cli.io.rigs import CMU_UNIT_M
+from ikmr_cli.io.rig_units import CMU_UNIT_M
 
 ASF = """# tiny skeleton
 :version 1.10

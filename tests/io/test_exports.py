@@ -5,13 +5,14 @@ from __future__ import annotations
 import pickle
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.io import exports
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.g1 import DOF_ORDER
+from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import trajectory_arrays
 
@@ -44,8 +45,44 @@ def test_resample_robot_keeps_the_path(kin: G1Kinematics) -> None:
     np.testing.assert_allclose(yaw, 0.8 * np.arange(r.num_frames) / 50.0, atol=1e-9)  # slerp of a constant turn
 
 
-def test_beyondmimic_has_exactly_mjlabs_keys_and_shapes(tmp_path: Path, kin: G1Kinematics) -> None:
-    a50 = trajectory_arrays(exports.resample_robot(_motion(), 50.0), kin)
+def _mujoco_bodies(m: RobotMotion) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """By MuJoCo, for a clip: every body's world position (T,B,3) and wxyz orientation (T,B,4)
+    (``mj_kinematics``), its world angular velocity at the inner frames (T-2,B,3) from the central
+    difference of qpos (``mj_differentiatePos``, ``mj_objectVelocity``), and the body names (world excluded)."""
+    model = load_mj_model(scene=False)
+    data = mujoco.MjData(model)
+    assert model.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE and model.jnt_qposadr[0] == 0
+    qpos = np.zeros((m.num_frames, model.nq))
+    qpos[:, :3], qpos[:, 3:7] = m.root_pos, m.root_quat
+    for i, name in enumerate(DOF_ORDER):
+        qpos[:, model.jnt_qposadr[model.joint(name).id]] = m.dof_pos[:, i]
+    pos, quat, ang = [], [], []
+    for q in qpos:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        pos.append(data.xpos[1:].copy())
+        quat.append(data.xquat[1:].copy())
+    qvel, res = np.zeros(model.nv), np.zeros(6)
+    for t in range(1, len(qpos) - 1):
+        mujoco.mj_differentiatePos(model, qvel, 2.0 / m.fps, qpos[t - 1], qpos[t + 1])
+        data.qpos[:], data.qvel[:] = qpos[t], qvel
+        mujoco.mj_forward(model, data)
+        frame = []
+        for b in range(1, model.nbody):
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_BODY, b, res, 0)  # world frame: ang, lin
+            frame.append(res[:3].copy())
+        ang.append(frame)
+    names = [model.body(b).name for b in range(1, model.nbody)]
+    return np.array(pos), np.array(quat), np.array(ang), names
+
+
+def test_beyondmimic_is_mjlabs_layout_of_mujocos_bodies(tmp_path: Path, kin: G1Kinematics) -> None:
+    """mjlab's keys, shapes and dtypes; the body arrays against MuJoCo's own kinematics of the same qpos:
+    positions and orientations (MJCF body order), linear velocities as differences of those positions
+    (central inside, one-sided at the ends), angular velocities in the world frame, joint velocities as
+    differences of the joints."""
+    m50 = exports.resample_robot(_motion(), 50.0)
+    a50 = trajectory_arrays(m50, kin)
     path = tmp_path / "m.npz"
     exports.write_beyondmimic(path, a50)
     with np.load(path, allow_pickle=False) as z:
@@ -58,6 +95,15 @@ def test_beyondmimic_has_exactly_mjlabs_keys_and_shapes(tmp_path: Path, kin: G1K
     assert all(v.dtype == np.float32 for k, v in data.items() if k != "fps")
     np.testing.assert_allclose(data["body_quat_w"][:, 0], a50["root_quat"], atol=1e-6)  # wxyz, pelvis first
     np.testing.assert_allclose(data["joint_pos"], a50["dof_pos"])
+    dt = 1.0 / 50.0
+    pos, quat, ang, names = _mujoco_bodies(m50)
+    assert names == list(kin.body_names)
+    np.testing.assert_allclose(data["body_pos_w"], pos, atol=1e-5)
+    np.testing.assert_allclose(np.abs(np.sum(data["body_quat_w"] * quat, axis=-1)), 1.0, atol=1e-5)  # q ~ -q
+    np.testing.assert_allclose(data["body_lin_vel_w"], np.gradient(pos, dt, axis=0), atol=1e-4)
+    np.testing.assert_allclose(data["body_ang_vel_w"][1:-1], ang, atol=5e-3)
+    np.testing.assert_allclose(data["joint_vel"], np.gradient(m50.dof_pos, dt, axis=0), atol=1e-4)
+    assert np.abs(ang).max() > 0.5 and np.abs(data["body_lin_vel_w"]).max() > 0.3  # a motion that tells them apart
 
 
 def test_csv_is_lafan1_layout(tmp_path: Path, arrays: dict) -> None:

@@ -136,12 +136,12 @@ def _bad_files(src: Path, tmp: Path) -> dict[str, tuple[Path, str]]:
         ),
         "object": (
             _rewrite(src, tmp / "object.npz", source=np.array([{"a": 1}], dtype=object)),
-            "without pickle",
+            "would need pickle",
         ),
-        "truncated": (truncated, "not a readable npz"),
-        "text": (text, "not an npz archive"),
-        "single": (single, "not an npz archive"),
-        "directory": (tmp, "not a readable npz"),
+        "truncated": (truncated, "unreadable .npz"),
+        "text": (text, r"not an \.npz archive"),
+        "single": (single, r"not an \.npz archive"),
+        "directory": (tmp, "unreadable .npz"),
         "absent": (tmp / "absent.npz", "no such file"),
     }
 

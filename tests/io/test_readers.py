@@ -20,6 +20,7 @@ from ikmr_cli.io.readers import (
     inspect_paths,
     read_motion,
     root_travel,
+    scan_motion_files,
 )
 
 # The shared set, per folder and suffix (README.md there): the AMASS layout, CMU BVH, CMU ASF/AMC,
@@ -118,6 +119,19 @@ def test_find_motion_files_follows_linked_folders_once(tmp_path):
     (data / "loop").symlink_to(tmp_path / "set", target_is_directory=True)  # a link back up the tree
     names = [p.relative_to(tmp_path / "set").as_posix() for p in find_motion_files(tmp_path / "set")]
     assert names == ["CMU/01/a_poses.npz"]
+
+
+def test_links_that_lead_nowhere_are_named_with_the_reason(tmp_path):
+    (tmp_path / "set" / "S1").mkdir(parents=True)
+    (tmp_path / "set" / "S1" / "a.bvh").write_text("")
+    (tmp_path / "set" / "gone.bvh").symlink_to(tmp_path / "nowhere.bvh")
+    (tmp_path / "set" / "self.bvh").symlink_to(tmp_path / "set" / "self.bvh")
+    (tmp_path / "set" / "S1" / "up").symlink_to(tmp_path / "set", target_is_directory=True)
+    tree = scan_motion_files(tmp_path / "set")
+    assert tree.files == [tmp_path / "set" / "S1" / "a.bvh"]
+    reasons = {p.relative_to(tmp_path / "set").as_posix(): why for p, why in tree.broken}
+    assert reasons["gone.bvh"].startswith("dangling link") and reasons["self.bvh"] == "link loop"
+    assert reasons["S1/up"].startswith("link loop") and len(reasons) == 3
 
 
 def test_a_leading_reference_pose_is_dropped(motions_dir: Path, capsys: pytest.CaptureFixture) -> None:

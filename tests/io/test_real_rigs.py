@@ -16,7 +16,7 @@ from ikmr_cli.human.skeleton import leg_length
 from ikmr_cli.io.bvh import parse_bvh, read_bvh
 from ikmr_cli.io.naming import is_end_site
 from ikmr_cli.io.readers import read_motion, root_travel
-from ikmr_cli.io.rigs import SourceMotion, source_positions
+from ikmr_cli.io.source_motion import SourceMotion, source_positions
 
 FEET = [SMPL_JOINTS.index(n) for n in ("left_ankle", "right_ankle", "left_foot", "right_foot")]
 HEAD = SMPL_JOINTS.index("head")

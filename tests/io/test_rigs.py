@@ -16,7 +16,10 @@ from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_PARENTS
 from ikmr_cli.io.bvh import parse_bvh, read_bvh
 from ikmr_cli.io.naming import UnknownRigError, load_joint_map
 from ikmr_cli.io.readers import MotionReadError
-from ikmr_cli.io.rigs import CHAIN_CHILD, UNITS_M, SourceMotion, source_positions, to_human_motion
+from ikmr_cli.io.rest_alignment import CHAIN_CHILD
+from ikmr_cli.io.rig_units import UNITS_M
+from ikmr_cli.io.rigs import to_human_motion
+from ikmr_cli.io.source_motion import SourceMotion, source_positions
 
 # A small human in metres, y-up, facing +z, +x on its left: (SMPL joint, parent, offset).
 _LEFT = [("left_hip", "pelvis", (0.09, -0.05, 0.0)), ("left_knee", "left_hip", (0.01, -0.42, 0.01)),

@@ -13,11 +13,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human import canonical
-from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS, HumanMotion
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.model import features as ft
-from ikmr_cli.teacher.scaling import SMPL_REST_TO_WORLD
 
 T = 90
 EXACT = 1e-5  # exact re-encodings: float32 round-off only

@@ -5,12 +5,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human import canonical
-from ikmr_cli.human.motion import HumanMotion
+from ikmr_cli.human.motion import SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.human.skeleton import rest_joints, rest_offsets
 from ikmr_cli.model import features as ft
 from ikmr_cli.robot.g1 import load_spec
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.teacher.scaling import SMPL_REST_TO_WORLD
 
 T = 90
 

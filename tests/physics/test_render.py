@@ -49,9 +49,8 @@ def test_gif_has_one_frame_per_output_time(tmp_path):
 
 
 def test_human_overlay_is_drawn(tmp_path):
-    from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+    from ikmr_cli.human.motion import NUM_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
     from ikmr_cli.human.skeleton import rest_offsets
-    from ikmr_cli.teacher.scaling import SMPL_REST_TO_WORLD
 
     motion = arm_raise(4)
     quats = np.zeros((4, NUM_JOINTS, 4))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 
 from ikmr_cli.model.checkpoint import save_checkpoint
 from ikmr_cli.model.ikmr import IKMR
@@ -15,6 +16,7 @@ KEYS = ("model_fps", "end_to_end_fps", "ik_fps", "ratio_end_to_end", "peak_rss_m
 
 
 def test_bench_reports_every_figure(tmp_path: Path) -> None:
+    torch.manual_seed(0)
     ckpt = save_checkpoint(tmp_path / "rand.safetensors", IKMR(), window=64, overlap=16)
     opts = BenchOptions(clips=2, batch=32, checkpoint=ckpt, repeats=1, e2e_repeats=2, ik_clips=1, seam_clips=2)
     r = run_bench(opts, work_dir=tmp_path)
@@ -26,6 +28,10 @@ def test_bench_reports_every_figure(tmp_path: Path) -> None:
     assert len(r["end_to_end_fps_runs"]) == 2 and min(r["end_to_end_fps_runs"]) <= r["end_to_end_fps"]
     assert min(r["model_fps"], r["end_to_end_fps"], r["ik_fps"], r["peak_rss_mb"]) > 0
     assert 0 < r["seam_jerk_ratio"] < 10 and 0 < r["seam_jerk_ratio_no_blend"] < 10
+    # An untrained network's windows disagree, so a hard cut shows at the seams and the cross-fade hides
+    # it (seeds 0-13: 0.975-0.984 blended, 0.994-1.008 hard-cut); a trained one's windows agree so well
+    # that on real clips the two differ by noise either way.
+    assert r["seam_jerk_ratio"] < r["seam_jerk_ratio_no_blend"]
     assert r["refine"] and r["refine_frames"] > 2 * 64
     assert r["refine_us_per_frame"] == pytest.approx(1e6 / r["refine_fps"])
     assert not list(tmp_path.glob("ikmr-bench-*"))  # the generated dataset is removed

@@ -11,7 +11,7 @@ import torch
 from mcap.reader import make_reader
 
 from ikmr_cli.io.native import read_native
-from ikmr_cli.model.checkpoint import save_checkpoint
+from ikmr_cli.model.checkpoint import CheckpointError, save_checkpoint
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
 from ikmr_cli.pipeline.manifest import MANIFEST_NAME
@@ -118,7 +118,7 @@ def test_teacher_methods_write_the_same_tree(motions_dir: Path, tmp_path: Path, 
 
 def test_missing_checkpoint_is_one_clear_error(motions_dir: Path, tmp_path: Path) -> None:
     src = _tree(motions_dir, tmp_path / "src", CLIPS[:1])
-    with pytest.raises(FileNotFoundError, match="nope.safetensors: checkpoint not found"):
+    with pytest.raises(CheckpointError, match="nope.safetensors: checkpoint not found"):
         convert_dataset(src, tmp_path / "out", ConvertOptions(checkpoint=tmp_path / "nope.safetensors"))
 
 

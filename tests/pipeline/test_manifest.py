@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import errno
+import io
 import json
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import pytest
+
+from ikmr_cli import files
+from ikmr_cli.errors import OutputError
 from ikmr_cli.pipeline.manifest import MANIFEST_NAME, Manifest, Record, options_hash
 
 
@@ -44,3 +50,23 @@ def test_appends_from_many_threads_keep_every_line_whole(tmp_path: Path) -> None
     again = Manifest(tmp_path)
     assert sorted(again.records) == sorted(r.source for r in records)
     assert all(again.records[r.source] == r for r in records)
+
+
+def test_a_record_the_disk_cannot_take_leaves_no_torn_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """ENOSPC in the middle of a line (the first half written): the line is cut off again, the error is
+    an OutputError naming the manifest, and the records are as before."""
+    m = Manifest(tmp_path)
+    m.append(Record("a.npz", "ok", frames=1, checkpoint="c", options="o"))
+    before = (tmp_path / MANIFEST_NAME).read_bytes()
+
+    class HalfFull(io.FileIO):
+        def write(self, data) -> int:
+            if getattr(self, "wrote", False):
+                raise OSError(errno.ENOSPC, "No space left on device")
+            self.wrote = True
+            return super().write(bytes(data)[: len(data) // 2])
+
+    monkeypatch.setattr(files, "open", lambda path, mode, buffering: HalfFull(path, "a"), raising=False)
+    with pytest.raises(OutputError, match=f"{MANIFEST_NAME}: cannot append a record"):
+        m.append(Record("b.npz", "ok", frames=2, checkpoint="c", options="o"))
+    assert (tmp_path / MANIFEST_NAME).read_bytes() == before and sorted(m.records) == ["a.npz"]

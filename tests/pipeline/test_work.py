@@ -9,14 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ikmr_cli.io.readers import NotAMotion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import save_checkpoint
 from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.parallel import ClipFailure
 from ikmr_cli.pipeline import work
 from ikmr_cli.pipeline.infer import ClipInput
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.teacher.parallel import ClipError
 from ikmr_cli.teacher.scaling import KEY_LINKS
 
 
@@ -45,9 +44,9 @@ def test_prepare_reports_instead_of_raising(tmp_path: Path, monkeypatch: pytest.
     broken.write_bytes(b"not a zip")
     shape = tmp_path / "shape.npz"
     shape.write_bytes(b"")
-    bad = work.prepare(broken)
-    assert isinstance(bad, ClipError) and str(broken) in bad.message
-    assert isinstance(work.prepare(shape), NotAMotion)
+    bad, skipped = work.prepare(broken), work.prepare(shape)
+    assert isinstance(bad, ClipFailure) and str(broken) in bad.message and not bad.skipped
+    assert isinstance(skipped, ClipFailure) and skipped.skipped and skipped.message.startswith("NotAMotion:")
 
 
 def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions_dir: Path,
@@ -102,4 +101,4 @@ def test_the_skeleton_notice_is_said_once_per_run(tmp_path: Path, capfd: pytest.
     summary = convert_dataset(tmp_path / "src", tmp_path / "out",
                               ConvertOptions(checkpoint=ckpt, progress=False, workers=2), echo=lambda _: None)
     assert summary.ok == 6
-    assert capfd.readouterr().err.count("notice: no --body-model given") == 1
+    assert capfd.readouterr().err.count(skeleton.APPROXIMATION) == 1

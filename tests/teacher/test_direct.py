@@ -9,14 +9,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
-from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.human.resample import resample
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.robot.g1 import DOF_ORDER
 from ikmr_cli.teacher.direct import retarget_direct
 from ikmr_cli.teacher.ik import ik_solver
-from ikmr_cli.teacher.scaling import SMPL_REST_TO_WORLD
 
 
 def _standing(frames: int) -> HumanMotion:

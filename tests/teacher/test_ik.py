@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
-from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.human.resample import resample
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
@@ -24,7 +24,7 @@ from ikmr_cli.teacher.ik import (
     ik_targets,
     retarget_ik,
 )
-from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES, SMPL_REST_TO_WORLD
+from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
 
 FRAMES = 40
 

@@ -56,7 +56,7 @@ def test_pairs_layout_kinds_failures_and_resume(dataset, tmp_path):
 
 
 def test_limit_and_ids(dataset, tmp_path):
-    summary = build_pairs(dataset, tmp_path / "p", limit=1)
+    summary = build_pairs(dataset, tmp_path / "p", fps=30.0, limit=1)
     assert summary.clips + len(summary.failed) == 1
     assert clip_id(dataset / "real" / "walk_poses.npz", dataset) == "real__walk_poses"
     assert is_synth(dataset / "synth" / "s1_poses.npz") and not is_synth(dataset / "real" / "walk_poses.npz")
@@ -64,4 +64,12 @@ def test_limit_and_ids(dataset, tmp_path):
 
 def test_missing_source_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such file"):
-        build_pairs(tmp_path / "absent", tmp_path / "out")
+        build_pairs(tmp_path / "absent", tmp_path / "out", fps=30.0)
+
+
+def test_links_that_lead_nowhere_are_named_not_labelled(tmp_path):
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "gone_poses.npz").symlink_to(tmp_path / "nowhere.npz")
+    summary = build_pairs(tmp_path / "src", tmp_path / "out", fps=30.0)
+    assert summary.clips == 0 and not summary.failed
+    assert [(p.name, why.split(" (")[0]) for p, why in summary.broken] == [("gone_poses.npz", "dangling link")]

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.human.motion import SMPL_REST_TO_WORLD
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.model.features import MODEL_FPS, root_scale
 from ikmr_cli.robot.g1 import load_spec
-from ikmr_cli.teacher.scaling import SMPL_REST_TO_WORLD
 
 
 def smooth(rng: np.random.Generator, frames: int, dims: int, knots: int = 6) -> np.ndarray:

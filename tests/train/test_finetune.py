@@ -87,7 +87,7 @@ def test_pair_human_side(tiny_pairs):
 
 def test_cli_errors_name_the_file(tmp_path, tiny_pairs):
     res = CliRunner().invoke(app, ["finetune", str(tmp_path / "none.safetensors"), str(tiny_pairs), str(tmp_path / "o")])
-    assert res.exit_code == 1 and "none.safetensors: checkpoint not found" in res.output
+    assert res.exit_code == 2 and "none.safetensors: checkpoint not found" in res.output
 
 
 def test_cli_reports_the_curation_and_writes_the_checkpoint(parent, tiny_pairs, run):

@@ -2,17 +2,19 @@ from __future__ import annotations
 
 import json
 
+import mujoco
 import numpy as np
 import pytest
 import torch
 from typer.testing import CliRunner
 
 from ikmr_cli.cli import app
+from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.model.ikmr import IKMR
-from ikmr_cli.robot.g1 import load_spec
+from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model, load_spec
 from ikmr_cli.train.dataset import Augment, PairsError, WindowSampler, load_pairs, read_holdout
-from ikmr_cli.train.losses import LossWeights
+from ikmr_cli.train.losses import EE_STRIDE, Batch, EndEffectorFK, LossWeights, pretrain_losses
 from ikmr_cli.train.pretrain import PretrainConfig, RunState, load_resume, pretrain, save_resume
 
 # the tiny set's robot is an arbitrary function of the human: its mirror image is not a retarget
@@ -100,21 +102,76 @@ def test_cli_train_and_latent(tiny_pairs, tmp_path):
     assert res.exit_code == 0, res.output
     assert "mean diagonal" in res.output and png.is_file()
     res = runner.invoke(app, ["train", str(tmp_path / "nowhere"), str(out)])
-    assert res.exit_code == 1 and "index.jsonl" in res.output
+    assert res.exit_code == 2 and "index.jsonl" in res.output  # an unusable input (errors.EXIT_USAGE)
 
 
 def test_end_effector_term_runs(tiny_pairs, tmp_path):
     w = LossWeights(ee=1.0)
     ckpt = pretrain(tiny_pairs, tmp_path / "ee", PretrainConfig(steps=3, weights=w, **FAST), progress=False)
     last = json.loads(ckpt.with_suffix(".json").read_text())["curve"][-1]
-    assert last["ee"] > 0
+    assert np.isfinite(last["ee"]) and last["ee"] > 0
+
+
+HANDS_AND_FEET = ("left_wrist_yaw_link", "right_wrist_yaw_link", "left_ankle_roll_link", "right_ankle_roll_link")
+
+
+def _mujoco_end_effectors(dof: np.ndarray) -> np.ndarray:
+    """Hand and foot positions (N, 4, 3) of joint angles (N, 29) with the pelvis at the origin, by MuJoCo."""
+    model = load_mj_model(scene=False)
+    data = mujoco.MjData(model)
+    adr = [model.jnt_qposadr[model.joint(name).id] for name in DOF_ORDER]
+    bodies = [model.body(name).id for name in HANDS_AND_FEET]
+    out = []
+    for q in dof:
+        data.qpos[:] = 0.0
+        data.qpos[3], data.qpos[adr] = 1.0, q
+        mujoco.mj_kinematics(model, data)
+        out.append(data.xpos[bodies].copy())
+    return np.array(out)
+
+
+def test_end_effector_loss_is_the_hand_and_foot_distance():
+    """The ee term is zero for a prediction equal to the target, and for an elbow and a knee turned by
+    known angles it is the mean squared distance of MuJoCo's hands and feet, on every EE_STRIDE-th frame;
+    a change of a non-joint channel does not enter it."""
+    torch.manual_seed(0)
+    spec, rng = load_spec(), np.random.default_rng(0)
+    b, t = 2, 16
+    dof = rng.uniform(spec.lower + 0.2 * (spec.upper - spec.lower), spec.upper - 0.2 * (spec.upper - spec.lower),
+                      (b, t, ft.NUM_DOF))
+    yb = rng.normal(size=(b, t, ft.ROBOT_DIM))
+    yb[..., ft.R_DOF] = 2.0 * (dof - spec.lower) / (spec.upper - spec.lower) - 1.0
+    batch = Batch(torch.randn(b, t, ft.HUMAN_DIM), torch.as_tensor(yb, dtype=torch.float32), 0.1 * torch.randn(b, 22, 3))
+    model = IKMR()
+    target = model.norm_b(batch.yb)
+    w = LossWeights(recon_a=0, recon_b=0, align=0, cycle=0, cross=0, ee=1.0)
+    ee = EndEffectorFK()
+
+    def ee_loss(pred: torch.Tensor) -> float:
+        model.decode_b = lambda z, frames: pred  # the decoder's output, as given
+        with torch.no_grad():
+            return float(pretrain_losses(model, batch, w, ee)["ee"])
+
+    assert ee_loss(target) < 1e-12
+    other = target.clone()
+    other[:, ft.R_HEIGHT] += 0.5
+    assert ee_loss(other) < 1e-12
+    turned, moved = target.clone(), dof.copy()
+    for joint, angle in (("left_elbow_joint", 0.3), ("right_knee_joint", -0.2)):
+        j = DOF_ORDER.index(joint)
+        moved[..., j] += angle
+        turned[:, j] += 2.0 * angle / (spec.upper[j] - spec.lower[j])
+    frames = slice(None, None, EE_STRIDE)
+    before = _mujoco_end_effectors(dof[:, frames].reshape(-1, ft.NUM_DOF))
+    after = _mujoco_end_effectors(moved[:, frames].reshape(-1, ft.NUM_DOF))
+    expected = float(np.mean((after - before) ** 2))
+    assert expected > 1e-4
+    assert ee_loss(turned) == pytest.approx(expected, rel=1e-3)
 
 
 def test_root_noise_augmentation(tiny_pairs):
     """Noisy copies differ from the clean features only in the root channels, by the noise's size, and the
     sampler mixes them in at the requested rate."""
-    from ikmr_cli.model import features as ft
-
     spec = load_spec()
     clean = load_pairs(tiny_pairs, spec)
     noisy = load_pairs(tiny_pairs, spec, noise_stds=(0.05,), seed=3)

@@ -1,0 +1,165 @@
+"""The package's file primitives, below every subpackage: atomic writes, strict npz reads and
+torn-line-tolerant JSONL reads.
+
+Every output is written under a temporary name beside its target and renamed into place when
+complete, so a reader (or a rerun after a crash) sees the old file, no file, or the whole new one,
+never a partial file. Every npz is read without unpickling, and every failure to read one is the
+caller's exception class with a one-line message naming the file. An append-only JSONL log gets
+whole lines; one whose writer was killed can end in a cut line, which readers skip.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+import zlib
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from ikmr_cli.errors import IkmrError, InputError, OutputError
+
+TEMP_SUFFIX = ".tmp"  # temporary files are ``.<name>.<random>.tmp``: a rerun removes stale ones
+ZIP_MAGIC = b"PK\x03\x04"
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type name when it has none)."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+@contextmanager
+def atomic(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
+    """A temporary path beside ``path``, renamed onto ``path`` when the block succeeds and removed
+    when it fails; ``keep_suffix``: the temporary name ends in ``path``'s suffix too (for writers that
+    pick the format by it). An ``OSError`` on the way (a full disk, a read-only folder) is raised as
+    :class:`OutputError` naming ``path``."""
+    path = Path(path)
+    suffix = TEMP_SUFFIX + (path.suffix if keep_suffix else "")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+        os.close(fd)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write ({exc.strerror or first_line(exc)})") from exc
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError) and not isinstance(exc, IkmrError):
+            raise OutputError(f"{path}: cannot write ({exc.strerror or first_line(exc)})") from exc
+        raise
+
+
+def write_text(path: str | Path, text: str) -> None:
+    with atomic(path) as tmp:
+        tmp.write_text(text)
+
+
+def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """``np.savez`` (uncompressed) to ``path`` atomically."""
+    with atomic(path) as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
+
+
+def save_figure(path: str | Path, fig, dpi: int = 110) -> None:
+    """A matplotlib figure at ``path``, atomically, in the format its suffix names (PNG without one)."""
+    with atomic(path) as tmp:
+        fig.savefig(tmp, format=Path(path).suffix.lstrip(".").lower() or "png", dpi=dpi)
+
+
+class NpzReadError(InputError):
+    """An npz that cannot be read (the default class of :func:`open_npz`'s errors)."""
+
+
+class NpzArrays:
+    """The entries of an open npz; reading one never unpickles and fails as the reader's error."""
+
+    def __init__(self, path: Path, npz: np.lib.npyio.NpzFile, error: type[IkmrError]) -> None:
+        self.path, self._npz, self.error = path, npz, error
+
+    @property
+    def files(self) -> list[str]:
+        return self._npz.files
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._npz.files
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._npz.files:
+            raise self.error(f"{self.path}: missing key '{key}'")
+        try:
+            return self._npz[key]
+        except ValueError as exc:
+            if "allow_pickle" in str(exc):  # numpy refuses object arrays without pickle
+                raise self.error(f"{self.path}: '{key}' is an object array that would need pickle (refused)") from None
+            raise self.error(f"{self.path}: unreadable .npz entry '{key}' ({first_line(exc)})") from None
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise self.error(f"{self.path}: unreadable .npz entry '{key}' (truncated or corrupt: "
+                             f"{first_line(exc)})") from None
+
+    def all(self) -> dict[str, np.ndarray]:
+        """Every entry, read now."""
+        return {key: self[key] for key in self.files}
+
+
+@contextmanager
+def open_npz(path: str | Path, error: type[IkmrError] = NpzReadError) -> Iterator[NpzArrays]:
+    """An npz opened without pickle; a missing, non-zip, truncated or corrupt file raises ``error``
+    with one line naming the file."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            magic = f.read(len(ZIP_MAGIC))
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except OSError as exc:
+        raise error(f"{path}: unreadable .npz ({exc.strerror or first_line(exc)})") from None
+    if magic != ZIP_MAGIC:
+        raise error(f"{path}: not an .npz archive (no zip header)")
+    try:
+        npz = np.load(path, allow_pickle=False)
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+        raise error(f"{path}: unreadable .npz (truncated or corrupt: {first_line(exc)})") from None
+    with npz:
+        yield NpzArrays(path, npz, error)
+
+
+def append_jsonl(path: str | Path, value: object, fsync: bool = False) -> None:
+    """Append ``value`` as one JSON line, whole or not at all: a line the disk cannot take is cut off
+    again and raised as :class:`OutputError` (readers skip a line cut by a kill, see ``read_jsonl``);
+    ``fsync``: on disk before returning."""
+    line = (json.dumps(value) + "\n").encode("utf-8")
+    try:
+        with open(path, "ab", buffering=0) as fh:
+            end = fh.tell()
+            try:
+                rest = memoryview(line)
+                while rest:
+                    rest = rest[fh.write(rest):]
+                if fsync:
+                    os.fsync(fh.fileno())
+            except OSError:
+                fh.truncate(end)
+                raise
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot append a record ({exc.strerror or first_line(exc)})") from exc
+
+
+def read_jsonl(path: str | Path) -> Iterator[tuple[int, object]]:
+    """``(line number, value)`` of each JSON line of ``path``; a line that is not JSON (the cut last
+    line of a killed writer) and blank lines are skipped."""
+    with open(path, encoding="utf-8", errors="replace") as fh:  # a cut multi-byte character: not JSON
+        for n, line in enumerate(fh, 1):
+            if not line.strip():
+                continue
+            try:
+                yield n, json.loads(line)
+            except json.JSONDecodeError:
+                continue
