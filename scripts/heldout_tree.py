@@ -13,7 +13,7 @@ import fnmatch
 import sys
 from pathlib import Path
 
-from ikmr_cli.io.readers import find_motion_files
+from ikmr_cli.io.readers import scan_motion_files
 from ikmr_cli.teacher.pairs import clip_id
 from ikmr_cli.train.dataset import read_holdout
 
@@ -23,7 +23,7 @@ HOLDOUT = Path(__file__).resolve().parent / "holdout.txt"
 def main(shared: Path, out: Path) -> int:
     patterns = read_holdout(str(HOLDOUT))
     linked = 0
-    for path in find_motion_files(shared):
+    for path in scan_motion_files(shared).files:
         if not any(fnmatch.fnmatchcase(clip_id(path, shared), p) for p in patterns):
             continue
         extra = sorted(path.parent.glob("*.asf")) if path.suffix.lower() == ".amc" else []

@@ -20,10 +20,11 @@ import mujoco
 import numpy as np
 
 from ikmr_cli import metrics
-from ikmr_cli.io.readers import find_motion_files, read_motion
+from ikmr_cli.io.readers import read_motion, scan_motion_files
+from ikmr_cli.parallel import ClipFailure, map_clips
+from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS
 from ikmr_cli.robot.post import body_poses, sole_heights
-from ikmr_cli.teacher.ik import ARM_GEOMS, BODY_GEOMS, ik_kinematics, ik_solver, ik_targets, retarget_ik
-from ikmr_cli.teacher.parallel import ClipError, map_clips
+from ikmr_cli.teacher.ik import ik_kinematics, ik_solver, ik_targets, retarget_ik
 from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
 
 matplotlib.use("Agg")
@@ -126,7 +127,7 @@ def main() -> None:
     ap.add_argument("--plot", type=Path, default=None)
     ap.add_argument("--plot-clip", default="cmu_02_01_walk")
     args = ap.parse_args()
-    files = find_motion_files(args.src)
+    files = scan_motion_files(args.src).files
     rows, frames, seconds = [], 0, 0.0
     print("| clip | frames | frames outside limits | peak speed / limit | key-body err mean cm | p95 cm "
           "| foot pen. cm | skating cm/s | source skating cm/s | arm-in-body frames |")
@@ -151,7 +152,7 @@ def main() -> None:
     for workers in (1, args.workers):
         start = time.perf_counter()
         done = sum(r for _, r in map_clips(convert, files, workers, desc=f"{workers} workers")
-                   if not isinstance(r, ClipError))
+                   if not isinstance(r, ClipFailure))
         wall = time.perf_counter() - start
         print(f"end to end (read, resample, IK), {workers} worker(s): {metrics.throughput(done, wall):.0f} frames/s "
               f"({done} frames, {wall:.1f} s)")

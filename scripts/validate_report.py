@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ikmr_cli import __version__, metrics
 from ikmr_cli.io.native import write_native
-from ikmr_cli.io.readers import find_motion_files, read_motion
+from ikmr_cli.io.readers import read_motion, scan_motion_files
 from ikmr_cli.physics.checks import FAIL, CheckReport, check_trajectory
 from ikmr_cli.teacher import retarget_ik
 
@@ -59,7 +59,7 @@ def main() -> None:
     frames, check_s, fails = 0, 0.0, Counter()
     args.out.mkdir(parents=True, exist_ok=True)
     jsonl = (args.out / "reports.jsonl").open("w")
-    for path in find_motion_files(args.src):
+    for path in scan_motion_files(args.src).files:
         human = read_motion(path, fps=args.fps)
         robot = retarget_ik(human)
         provenance = {

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from ikmr_cli import __version__
 from ikmr_cli.errors import InputError
 from ikmr_cli.files import NpzReadError, open_npz, save_npz
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.io.readers import NotAMotion, find_motion_files, read_motion
+from ikmr_cli.io.readers import NotAMotion, read_motion, scan_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
 from ikmr_cli.model.ikmr import IKMR
@@ -51,11 +52,15 @@ class Clip:
 
 
 def load_clips(data: Path, ids: tuple[str, ...] = ()) -> list[Clip]:
-    """Every motion file under ``data`` (or those whose clip id is in ``ids``), resampled to the model rate."""
+    """Every motion file under ``data`` (or those whose clip id is in ``ids``), resampled to the model rate;
+    a dangling link or a link loop in the tree is named on stderr and left out."""
     data = Path(data)
     root = data if data.is_dir() else data.parent
     clips = []
-    for path in find_motion_files(data):
+    tree = scan_motion_files(data)
+    for link, reason in tree.broken:
+        print(f"notice: {link}: {reason}; skipped", file=sys.stderr)
+    for path in tree.files:
         cid = clip_id(path, root)
         if ids and cid not in ids:
             continue

@@ -161,11 +161,6 @@ def scan_motion_files(root: str | Path) -> MotionTree:
     return MotionTree(sorted(found), sorted(broken))
 
 
-def find_motion_files(root: str | Path) -> list[Path]:
-    """The motion files of :func:`scan_motion_files` (for callers that report no broken links)."""
-    return scan_motion_files(root).files
-
-
 @dataclass
 class FileReport:
     """What ``ikmr inspect`` says about one file; ``error`` is None when the file read fine."""
@@ -203,10 +198,13 @@ def inspect_file(path: str | Path, *, body_model: str | Path | None = None, join
 
 def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = None,
                   joint_map: str | Path | None = None, asf: str | Path | None = None) -> list[FileReport]:
-    """Reports for files and for every motion file under directories (an empty directory is an error)."""
+    """Reports for files and for every motion file under directories (an empty directory is an error; a
+    dangling link or a link loop is named in a notice)."""
     reports = []
     for path in map(Path, paths):
-        files = find_motion_files(path)
+        tree = scan_motion_files(path)
+        files = tree.files
+        reports.extend(FileReport(path=str(link), notice=f"{link}: {reason}; skipped") for link, reason in tree.broken)
         if not files:
             reports.append(FileReport(path=str(path), error=f"{path}: no motion files "
                                       f"({', '.join(SUPPORTED_SUFFIXES)}) in this directory"))

@@ -37,7 +37,7 @@ from ikmr_cli import metrics, paths
 from ikmr_cli.errors import Failed, InputError
 from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.human.synth import synthesize_dataset
-from ikmr_cli.io.readers import find_motion_files, read_motion
+from ikmr_cli.io.readers import read_motion, scan_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import check_device, load_checkpoint
 from ikmr_cli.pipeline.convert import DTYPES, ConvertOptions, convert_dataset
@@ -196,7 +196,7 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="ikmr-bench-", dir=work_dir) as tmp:
         tmp = Path(tmp)
         seconds = _synthesize(tmp / "src", opts.clips, opts.seed)
-        files = find_motion_files(tmp / "src")
+        files = scan_motion_files(tmp / "src").files
         _, card = load_checkpoint(opts.checkpoint)
         spec = WindowSpec(opts.window, int(card["window"]["overlap"]))
         conv = ConvertOptions(checkpoint=opts.checkpoint, batch=opts.batch, device=opts.device, dtype=opts.dtype,

@@ -15,7 +15,6 @@ from ikmr_cli.io.readers import (
     SUPPORTED_SUFFIXES,
     MotionReadError,
     NotAMotion,
-    find_motion_files,
     inspect_file,
     inspect_paths,
     read_motion,
@@ -34,21 +33,21 @@ def _by_folder(motions_dir, files) -> Counter:
     return Counter((f.relative_to(motions_dir).parts[0], f.suffix) for f in files)
 
 
-def test_find_motion_files_in_the_shared_motions(motions_dir):
-    files = find_motion_files(motions_dir)
+def test_scan_motion_files_in_the_shared_motions(motions_dir):
+    files = scan_motion_files(motions_dir).files
     assert files == sorted(files)
     listing = [p for p in motions_dir.rglob("*") if p.suffix in SUPPORTED_SUFFIXES and p.is_file()]
     assert _by_folder(motions_dir, files) == _by_folder(motions_dir, listing) == SHARED_COUNTS
 
 
-def test_find_motion_files_skips_shape_files(tmp_path):
+def test_scan_motion_files_skips_shape_files(tmp_path):
     (tmp_path / "sub" / "deeper").mkdir(parents=True)
     for name in ("a_poses.npz", "sub/shape.npz", "sub/b_stagei.npz", "sub/c_stageii.npz", "sub/deeper/d.BVH",
                  "e.amc", "e.asf", "notes.txt"):
         (tmp_path / name).write_bytes(b"")
-    names = [p.relative_to(tmp_path).as_posix() for p in find_motion_files(tmp_path)]
+    names = [p.relative_to(tmp_path).as_posix() for p in scan_motion_files(tmp_path).files]
     assert names == ["a_poses.npz", "e.amc", "sub/c_stageii.npz", "sub/deeper/d.BVH"]
-    assert find_motion_files(tmp_path / "e.asf") == [tmp_path / "e.asf"]  # a file is kept as given
+    assert scan_motion_files(tmp_path / "e.asf").files == [tmp_path / "e.asf"]  # a file is kept as given
 
 
 def test_read_motion_dispatches_npz(motions_dir):
@@ -110,14 +109,14 @@ def test_inspect_paths_reports_errors_and_notices(tmp_path, motions_dir):
     assert "no motion files" in reports[3].error
 
 
-def test_find_motion_files_follows_linked_folders_once(tmp_path):
+def test_scan_motion_files_follows_linked_folders_once(tmp_path):
     data = tmp_path / "data" / "CMU" / "01"
     data.mkdir(parents=True)
     (data / "a_poses.npz").write_bytes(b"")
     (tmp_path / "set").mkdir()
     (tmp_path / "set" / "CMU").symlink_to(tmp_path / "data" / "CMU", target_is_directory=True)
     (data / "loop").symlink_to(tmp_path / "set", target_is_directory=True)  # a link back up the tree
-    names = [p.relative_to(tmp_path / "set").as_posix() for p in find_motion_files(tmp_path / "set")]
+    names = [p.relative_to(tmp_path / "set").as_posix() for p in scan_motion_files(tmp_path / "set").files]
     assert names == ["CMU/01/a_poses.npz"]
 
 
@@ -147,3 +146,15 @@ def test_a_leading_reference_pose_is_dropped(motions_dir: Path, capsys: pytest.C
     assert steps.max() < 0.1
     clean = motions_dir / "cmu_cc3_bvh" / "007_01.bvh"
     assert read_motion(clean).num_frames == len(parse_bvh(clean).root_pos)
+
+
+def test_inspect_names_a_dangling_link_and_reads_the_rest(tmp_path, motions_dir) -> None:
+    from ikmr_cli.io.readers import inspect_paths
+
+    (tmp_path / "walk.bvh").symlink_to(motions_dir / "cmu_bvh" / "cmu_02_01_walk.bvh")
+    (tmp_path / "gone.bvh").symlink_to(tmp_path / "nowhere.bvh")
+    reports = inspect_paths([tmp_path])
+    assert [r.error for r in reports] == [None, None]
+    notice = next(r.notice for r in reports if r.path.endswith("gone.bvh"))
+    assert "dangling" in notice and "skipped" in notice
+    assert any(r.frames for r in reports)
