@@ -61,6 +61,7 @@ class RefineConfig:
     contact_ramp_frames: float = 2.0  # Gaussian std (frames) of the stance weights' rise and fall
     sharp_iterations: int = 1  # the last steps are not smoothed (so that short collisions are resolved)
     damping: float = 1e-4
+    max_change_step: float = 0.1  # rad the joint correction may change by from one frame to the next
     max_arm_step: float = 0.1  # rad an arm joint may move in one step (0.3 measured: 9 frames on ten
     # held-out clips with a wrist or shoulder jump over 0.5 rad, the checker's discontinuity; 0.1: none)
 
@@ -188,6 +189,23 @@ def _smooth(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndarray:
     return out
 
 
+def _steady(change: np.ndarray, lengths: Sequence[int], limit: float) -> np.ndarray:
+    """The joint correction (N, J) low-passed where it changes by more than ``limit`` rad from one frame
+    to the next (and on the two frames around): the network's own joint steps come through, but a
+    correction that turns on in one frame (a pair going live, a stance starting) cannot add a jump."""
+    smooth = _smooth(change, lengths, 2.0)
+    jump = np.zeros_like(change)
+    start = 0
+    for n in lengths:
+        step = np.abs(np.diff(change[start:start + n], axis=0))
+        jump[start:start + n - 1] = np.maximum(jump[start:start + n - 1], step)
+        jump[start + 1:start + n] = np.maximum(jump[start + 1:start + n], step)
+        start += n
+    weight = np.clip(jump / limit - 1.0, 0.0, 1.0)
+    weight = np.maximum(weight, _smooth(weight, lengths, 1.0) * 2.0).clip(0.0, 1.0)
+    return weight * smooth + (1.0 - weight) * change
+
+
 def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contacts: Sequence[np.ndarray],
            key_names: Sequence[str], kin: G1Kinematics, cfg: RefineConfig = RefineConfig()) -> list[RobotMotion]:
     """Refined copies of ``motions`` (one rate): ``targets`` (T, K, 3) per clip for the key bodies
@@ -229,6 +247,9 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             root = root + step[:, :3]
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
             dof = torch.minimum(torch.maximum(dof + step[:, 6:], lower), upper)
+    change = _steady(dof.cpu().double().numpy() - np.concatenate([m.dof_pos for m in motions]), lengths,
+                     cfg.max_change_step)
+    dof = torch.minimum(torch.maximum(t(np.concatenate([m.dof_pos for m in motions]) + change), lower), upper)
     out = []
     bounds = np.cumsum(lengths)[:-1]
     quat = quat * torch.where(quat[:, :1] < 0, -1.0, 1.0)

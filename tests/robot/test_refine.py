@@ -64,7 +64,7 @@ def test_key_bodies_move_onto_reachable_targets_within_the_limits() -> None:
     motion = _home()
     rng = np.random.default_rng(1)
     other = replace(motion, root_pos=motion.root_pos + [0.03, -0.02, 0.0],
-                    dof_pos=np.clip(motion.dof_pos + rng.normal(0, 0.15, motion.dof_pos.shape),
+                    dof_pos=np.clip(motion.dof_pos + rng.normal(0, 0.15, motion.dof_pos.shape[1]),
                                     KIN.spec.lower, KIN.spec.upper))
     goal = _key_positions(other)
     weights = {k: 1.0 for k in NAMES}
@@ -132,3 +132,18 @@ def test_no_iterations_is_the_identity(iterations: int) -> None:
     motion = _home()
     cfg = refine.RefineConfig(iterations=iterations)
     assert refine.refine([motion], [_key_positions(motion)], [np.ones((T, 2), bool)], NAMES, KIN, cfg) == [motion]
+
+
+def test_a_correction_that_jumps_between_frames_is_steadied() -> None:
+    """Unsmoothed steps toward a wrist target that jumps in one frame (the elbow 0.6 rad): the correction
+    is low-passed around the jump, so the refined arm steps less than 0.1 rad a frame (without that, 0.14)."""
+    motion = _home()
+    other = replace(motion, dof_pos=motion.dof_pos.copy())
+    other.dof_pos[T // 2:, J["left_elbow_joint"]] += 0.6
+    steps = {}
+    for limit in (0.1, 10.0):
+        cfg = refine.RefineConfig(key_weights={"left_wrist": 1.0}, collision=0.0, sole=0.0, max_arm_step=1.0,
+                                  sharp_iterations=3, max_change_step=limit)
+        out = refine.refine([motion], [_key_positions(other)], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
+        steps[limit] = np.abs(np.diff(out.dof_pos, axis=0)).max()
+    assert steps[0.1] < 0.1 < steps[10.0]
