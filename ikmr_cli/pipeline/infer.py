@@ -38,7 +38,7 @@ from ikmr_cli.robot.post import (
 )
 from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.teacher import contact
-from ikmr_cli.teacher.contact import plant_feet, source_contacts
+from ikmr_cli.teacher.contact import plant_feet, stance_and_heel
 from ikmr_cli.teacher.scaling import KEY_NAMES, keypoint_targets
 
 # The refinement's targets follow the scaled root low-passed by a Gaussian of this std (s): the
@@ -102,7 +102,7 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     steady = pos + (smooth_root - root_pos)[:, None]
     goals = keypoint_targets(steady, smooth_root, root.offsets, motion.fps, model)
     leg = canonical.leg_length(motion.offsets)
-    contacts, planted = source_contacts(steady, motion.fps, leg), source_contacts(steady, motion.fps, leg, ("ankle",))
+    contacts, planted = stance_and_heel(steady, motion.fps, leg)
     goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)[0]
     return ClipInput(root, xa, targets, contacts, planted, goals)
 

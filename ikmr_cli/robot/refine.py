@@ -137,24 +137,22 @@ def _structure(kin: G1Kinematics) -> _Structure:
 
 
 def _point_jacobian(p: torch.Tensor, body: torch.Tensor, root: torch.Tensor, axes: torch.Tensor,
-                    moment: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
-    """dp/dx (N, P, 3, NUM_VARS) of world points p (N, P, 3) fixed on ``body`` (P,)."""
+                    moment: torch.Tensor, moves: torch.Tensor, rows: tuple[int, ...] = (0, 1, 2)) -> torch.Tensor:
+    """d p_i / dx (N, P, len(rows), NUM_VARS) of world points p (N, P, 3) fixed on ``body`` (P,), for the
+    coordinates i in ``rows`` (the soles need only their height)."""
     n, m = p.shape[:2]
-    jac = p.new_zeros(n, m, 3, NUM_VARS)
+    jac = p.new_zeros(n, m, len(rows), NUM_VARS)
     v = p - root[:, None]
-    for i in range(3):
-        jac[:, :, i, i] = 1.0
-    # Rotation columns: e_i x v.
-    jac[:, :, 0, 4], jac[:, :, 0, 5] = v[..., 2], -v[..., 1]
-    jac[:, :, 1, 3], jac[:, :, 1, 5] = -v[..., 2], v[..., 0]
-    jac[:, :, 2, 3], jac[:, :, 2, 4] = v[..., 1], -v[..., 0]
-    # Joint columns: a x p - a x o, zero where the joint does not move the point's body.
     a = [axes[:, None, :, i] for i in range(3)]  # (N, 1, J)
     q = [p[:, :, None, i] for i in range(3)]  # (N, P, 1)
     mask = moves[body]  # (P, J)
-    for i in range(3):
+    for r, i in enumerate(rows):
         j, k = (i + 1) % 3, (i + 2) % 3
-        jac[:, :, i, 6:] = (a[j] * q[k] - a[k] * q[j] - moment[:, None, :, i]) * mask
+        jac[:, :, r, i] = 1.0
+        # Rotation columns: (e_c x v)_i, i.e. v_k for c = j and -v_j for c = k.
+        jac[:, :, r, 3 + j], jac[:, :, r, 3 + k] = v[..., k], -v[..., j]
+        # Joint columns: a x p - a x o, zero where the joint does not move the point's body.
+        jac[:, :, r, 6:] = (a[j] * q[k] - a[k] * q[j] - moment[:, None, :, i]) * mask
     return jac
 
 
@@ -217,7 +215,8 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     t = kin.tensor
     root = t(np.concatenate([m.root_pos for m in motions]))
     quat = t(np.concatenate([m.root_quat for m in motions]))
-    dof = t(np.concatenate([m.dof_pos for m in motions]))
+    net_dof = np.concatenate([m.dof_pos for m in motions])
+    dof = t(net_dof)
     goal = t(np.concatenate(targets))
     # Stance weights ramp in and out over a few frames, so a foot is not pulled flat in one frame.
     stance = t(_smooth(np.concatenate(contacts).astype(np.float64), lengths, cfg.contact_ramp_frames))
@@ -247,9 +246,8 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             root = root + step[:, :3]
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
             dof = torch.minimum(torch.maximum(dof + step[:, 6:], lower), upper)
-    change = _steady(dof.cpu().double().numpy() - np.concatenate([m.dof_pos for m in motions]), lengths,
-                     cfg.max_change_step)
-    dof = torch.minimum(torch.maximum(t(np.concatenate([m.dof_pos for m in motions]) + change), lower), upper)
+    change = _steady(dof.cpu().double().numpy() - net_dof, lengths, cfg.max_change_step)
+    dof = torch.minimum(torch.maximum(t(net_dof + change), lower), upper)
     out = []
     bounds = np.cumsum(lengths)[:-1]
     quat = quat * torch.where(quat[:, :1] < 0, -1.0, 1.0)
@@ -279,11 +277,7 @@ def _normal_equations(root, quat, dof, goal, planted, weight, key_body, s: _Stru
     b = s.sole_body
     point = pos[:, b] + (rot[:, b] @ s.sole_local[..., None])[..., 0]  # (N, S, 3)
     w = torch.sqrt(cfg.sole * planted[:, s.sole_side])  # (N, S)
-    v = point - root[:, None]
-    dof = (axes[:, None, :, 0] * point[:, :, None, 1] - axes[:, None, :, 1] * point[:, :, None, 0]
-           - moment[:, None, :, 2])  # (a x p - a x o)_z
-    jac = w[..., None] * torch.cat([torch.zeros_like(v[..., :2]), torch.ones_like(v[..., :1]), v[..., 1:2],
-                                     -v[..., :1], torch.zeros_like(v[..., :1]), dof * s.moves[b]], dim=-1)
+    jac = w[..., None] * _point_jacobian(point, b, root, axes, moment, s.moves, rows=(2,))[:, :, 0]
     hess = hess + jac.transpose(1, 2) @ jac
     grad = grad + (jac.transpose(1, 2) @ (w * (point[..., 2] - s.sole_radius))[..., None])[..., 0]
     # Capsule pairs apart: overlap beyond the clearance along the line between the closest points.

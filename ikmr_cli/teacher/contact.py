@@ -51,19 +51,27 @@ def source_contacts(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
     unit of ``leg`` (its leg length, ``canonical.leg_length``): a foot is down when any of its ``parts``
     (``FOOT_JOINTS`` keys) is; ``("ankle",)`` gives heel contact, the flat-foot phase of a stance (the
     toe-off that follows is the toe's alone)."""
+    conditions = [_part_conditions(joint_pos, fps, leg, part) for part in parts]
+    return hysteresis(np.logical_or.reduce([c[0] for c in conditions]), np.logical_or.reduce([c[1] for c in conditions]))
+
+
+def stance_and_heel(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M) -> tuple[np.ndarray, np.ndarray]:
+    """``source_contacts`` of both feet with every part and with the heel alone, each part's floor and
+    speed computed once."""
+    (heel_in, heel_stay), (toe_in, toe_stay) = (_part_conditions(joint_pos, fps, leg, p) for p in ("ankle", "toe"))
+    return hysteresis(heel_in | toe_in, heel_stay | toe_stay), hysteresis(heel_in, heel_stay)
+
+
+def _part_conditions(joint_pos: np.ndarray, fps: float, leg: float, part: str) -> tuple[np.ndarray, np.ndarray]:
+    """Where one part of each foot may enter stance and where it may stay in it (T, 2) bool each."""
     scale = leg / canonical.MEAN_LEG_M
-    enter = np.zeros((len(joint_pos), 2), dtype=bool)
-    stay = enter.copy()
-    for part in parts:
-        joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
-        if part == "ankle":
-            floor = source_floor(joint_pos[:, KEY_JOINTS], fps, band=FLOOR_BAND * scale)
-        else:
-            floor = floor_line(joints[..., 2].min(axis=1), fps, band=FLOOR_BAND * scale)
-        h, v = (joints[..., 2] - floor[:, None]) / scale, _speed(joints, fps) / scale
-        enter |= (h <= ENTER[0]) & (v <= ENTER[1])
-        stay |= (h <= EXIT[0]) & (v <= EXIT[1])
-    return hysteresis(enter, stay)
+    joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
+    if part == "ankle":
+        floor = source_floor(joint_pos[:, KEY_JOINTS], fps, band=FLOOR_BAND * scale)
+    else:
+        floor = floor_line(joints[..., 2].min(axis=1), fps, band=FLOOR_BAND * scale)
+    h, v = (joints[..., 2] - floor[:, None]) / scale, _speed(joints, fps) / scale
+    return (h <= ENTER[0]) & (v <= ENTER[1]), (h <= EXIT[0]) & (v <= EXIT[1])
 
 
 def motion_contacts(motion: HumanMotion) -> np.ndarray:
