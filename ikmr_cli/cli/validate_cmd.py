@@ -37,6 +37,13 @@ def validate(
     jump_rad: float = typer.Option(D.jump_rad, help="rad per frame: a larger joint step is a discontinuity."),
     jump_m: float = typer.Option(D.jump_m, help="m per frame: a larger root step is a discontinuity."),
     quat_tol: float = typer.Option(D.quat_tol, help="Allowed | |q| - 1 | of the root quaternion."),
+    friction: float = typer.Option(D.friction, help="Sole/floor friction coefficient of the floor forces."),
+    residual_bw: float = typer.Option(
+        D.residual_bw, help="Body weights of base wrench the floor cannot supply above which a frame is infeasible."
+    ),
+    infeasible_frac: float = typer.Option(
+        D.infeasible_frac, help="Fraction of infeasible frames above which dynamic_feasibility fails."
+    ),
 ) -> None:
     """Check trajectories for joint limits, speed, torque, collisions, ground contact and glitches.
 
@@ -49,7 +56,8 @@ def validate(
     thresholds = CheckThresholds(
         limit_tol=limit_tol, vel_scale=vel_scale, torque_scale=torque_scale, self_depth=self_depth,
         ground_depth=ground_depth, contact_band=contact_band, contact_vz=contact_vz, max_flight_s=max_flight_s,
-        skate_cm_s=skate_cm_s, jump_rad=jump_rad, jump_m=jump_m, quat_tol=quat_tol,
+        skate_cm_s=skate_cm_s, jump_rad=jump_rad, jump_m=jump_m, quat_tol=quat_tol, friction=friction,
+        residual_bw=residual_bw, infeasible_frac=infeasible_frac,
     )  # fmt: skip
     with reported():
         result = validate_paths(list(paths), thresholds, xml=robot_xml)

@@ -19,6 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
+from ikmr_cli.physics.dynamics import FloorModel
 from ikmr_cli.physics.sweep import Sweep, sweep
 from ikmr_cli.robot.g1 import NUM_DOF, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -44,6 +45,9 @@ class CheckThresholds:
     jump_rad: float = 0.5  # rad: a joint step between consecutive frames above this is a discontinuity
     jump_m: float = 0.2  # m: a root step between consecutive frames above this is a discontinuity
     quat_tol: float = 1e-3  # allowed | |q| - 1 | of the root quaternion
+    friction: float = 0.8  # sole/floor friction coefficient of the floor forces
+    residual_bw: float = 0.05  # body weights of base wrench no floor force supplies: above it a frame is infeasible
+    infeasible_frac: float = 0.05  # dynamic_feasibility fails when more frames than this fraction are infeasible
 
 
 @dataclass
@@ -216,6 +220,17 @@ def _skating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
     )
 
 
+def _dynamic_feasibility(sw: Sweep, th: CheckThresholds) -> CheckResult:
+    bad = sw.residual_bw > th.residual_bw
+    frac = float(bad.mean()) if bad.size else 0.0
+    return CheckResult(
+        "dynamic_feasibility", FAIL if frac > th.infeasible_frac else PASS, float(sw.residual_bw.mean()),
+        "BW (mean)", th.residual_bw, frame_ranges(bad),
+        note=f"{100 * frac:.1f} % of frames need more than {th.residual_bw:g} BW the floor cannot give "
+             f"(fails above {100 * th.infeasible_frac:g} %); worst {sw.residual_bw.max(initial=0.0):.3g} BW",
+    )  # fmt: skip
+
+
 def _quaternion(motion: RobotMotion, th: CheckThresholds) -> CheckResult:
     err = np.abs(np.linalg.norm(motion.root_quat, axis=1) - 1.0)
     return _result("root_quaternion", err > th.quat_tol, err.max(initial=0.0), "|norm-1|", th.quat_tol)
@@ -250,7 +265,8 @@ def check_trajectory(
     finite = _finite(motion)
     results = [_result("finite", ~finite, float((~finite).sum()), "frames", 0.0)]
     names = ("root_quaternion", "discontinuity", "joint_limits", "joint_velocity", "joint_torque",
-             "self_collision", "ground_penetration", "floating", "foot_skating")  # fmt: skip
+             "self_collision", "ground_penetration", "floating", "foot_skating",
+             "dynamic_feasibility")  # fmt: skip
     series: dict[str, np.ndarray] = {}
     if not finite.all():
         results += [CheckResult(n, SKIP, None, "", 0.0, note="not run: non-finite values") for n in names]
@@ -262,6 +278,7 @@ def check_trajectory(
             dynamics_model,
             contact_band=th.contact_band,
             contact_vz=th.contact_vz,
+            floor=FloorModel(friction=th.friction),
         )
         results += [
             _quaternion(motion, th),
@@ -273,6 +290,7 @@ def check_trajectory(
             _ground(sw, th),
             _floating(sw, motion.fps, th),
             _skating(sw, motion.fps, th),
+            _dynamic_feasibility(sw, th),
         ]
         series = {
             "torque": sw.torque,
@@ -280,6 +298,7 @@ def check_trajectory(
             "floor_dist": sw.floor_dist,
             "feet_down": sw.feet_down,
             "sole_height": sw.sole_height,
+            "residual_bw": sw.residual_bw,
         }
     return CheckReport(
         motion.source, float(motion.fps), motion.num_frames, results, time.perf_counter() - start, series

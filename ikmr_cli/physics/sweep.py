@@ -1,20 +1,15 @@
-"""One MuJoCo pass over a G1 trajectory: contacts, foot soles and joint torques for every frame.
+"""The MuJoCo passes over a G1 trajectory: contacts, foot soles, joint torques and floor residual per frame.
 
 The per-frame work (kinematics, collision, inverse dynamics, foot Jacobians) runs in MuJoCo's C code on
 one ``MjData`` per model; everything else is vectorised numpy over frames.
 
 Torques. Velocities are the central differences of ``robot.post`` (one-sided at the ends; the free
 joint's angular rate from the relative rotation of neighbouring frames), accelerations the same
-difference of the velocities.
-``mj_inverse`` (constraints off) gives the generalised force the motion needs, including the free joint's
-six "residual" components, which no motor can supply. That residual wrench is assigned to the feet that
-touch the ground: the minimum-norm pair of foot wrenches (force and moment at each foot's sole site)
-whose effect on the free joint equals the residual, and their effect on the actuated joints is
-subtracted. So a standing robot's legs carry its weight, as they do, and a pose is infeasible only when
-the motors themselves cannot produce it. Frames with no foot on the ground keep the full inverse-dynamics
-torques (the base is then assumed to be unsupported or held by another contact, e.g. the hands in a
-cartwheel: an approximation documented in docs/validate.md). Friction cones and the support polygon are
-not checked.
+difference of the velocities. ``physics.dynamics`` turns them into actuated torques with the floor's
+best forces at the touching sole points (friction pyramids, so the centre of pressure stays inside the
+sole) and into the residual base wrench that no floor force could supply. Frames with no sole touching
+keep the full inverse-dynamics torques and their whole base wrench is residual (a hand support, as in a
+cartwheel, is not given forces: an approximation documented in docs/validate.md).
 
 Self-collision. MuJoCo already skips parent/child pairs and the MJCF's ``<exclude>`` pairs. Bodies that
 are adjacent once geom-less links are collapsed (pelvis and torso through the waist yaw/roll links,
@@ -31,11 +26,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
+from ikmr_cli.physics.dynamics import FloorModel, floor_dynamics
 from ikmr_cli.robot.g1 import FOOT_BODIES, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import angular_velocity, linear_velocity
 
-FOOT_SITES: dict[str, str] = {"left": "left_foot", "right": "right_foot"}
 CONTACT_SET_TOL = 0.005  # m: the sole points this close to a foot's lowest one carry its contact
 
 
@@ -54,7 +49,8 @@ class Sweep:
     """Per-frame quantities of one trajectory (T frames)."""
 
     dof_vel: np.ndarray  # (T, 29) rad/s, finite differences
-    torque: np.ndarray  # (T, 29) N m, actuated joints, with the base wrench carried by the feet
+    torque: np.ndarray  # (T, 29) N m, actuated joints, with the floor's best forces at the touching soles
+    residual_bw: np.ndarray  # (T,) body weights of base wrench no floor force could supply
     floor_dist: np.ndarray  # (T,) m, signed distance of the lowest robot geom to the floor (< 0 inside)
     floor_body: list[str]  # (T,) body of that lowest geom
     support: np.ndarray  # (T,) bool, some robot geom within the contact band of the floor
@@ -77,7 +73,7 @@ def _hinge_qpos(model: mujoco.MjModel, spec: G1Spec) -> np.ndarray:
     return np.array([model.jnt_qposadr[model.joint(n).id] for n in spec.joint_names])
 
 
-def _hinge_dofs(model: mujoco.MjModel, spec: G1Spec) -> np.ndarray:
+def hinge_dofs(model: mujoco.MjModel, spec: G1Spec) -> np.ndarray:
     return np.array([model.jnt_dofadr[model.joint(n).id] for n in spec.joint_names])
 
 
@@ -181,31 +177,6 @@ def _contacts_pass(spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, band: 
     return floor_dist, floor_body, _sole_points(spec, body_pos, body_mat), self_contacts
 
 
-def _torques(
-    motion: RobotMotion, spec: G1Spec, model: mujoco.MjModel, qpos: np.ndarray, feet_down: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(T, 29) joint velocities and actuated torques with the base wrench carried by the feet in contact."""
-    qvel, qacc = finite_difference_qvel_qacc(motion)
-    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-    data = mujoco.MjData(model)
-    sites = [model.site(s).id for s in FOOT_SITES.values()]
-    T, nv = qpos.shape[0], model.nv
-    qfrc, jac = np.zeros((T, nv)), np.zeros((T, 12, nv))
-    for t in range(T):
-        data.qpos[:], data.qvel[:], data.qacc[:] = qpos[t], qvel[t], qacc[t]
-        mujoco.mj_inverse(model, data)
-        qfrc[t] = data.qfrc_inverse
-        for k, s in enumerate(sites):
-            if feet_down[t, k]:
-                mujoco.mj_jacSite(model, data, jac[t, 6 * k : 6 * k + 3], jac[t, 6 * k + 3 : 6 * k + 6], s)
-    # Minimum-norm foot wrenches w with J_base^T w = residual; then tau = qfrc_act - J_act^T w.
-    jt = jac.transpose(0, 2, 1)  # (T, nv, 12)
-    wrench = np.einsum("tij,tj->ti", np.linalg.pinv(jt[:, :6, :]), qfrc[:, :6])
-    dofs = _hinge_dofs(model, spec)
-    torque = qfrc[:, dofs] - np.einsum("tij,tj->ti", jt[:, dofs, :], wrench)
-    return qvel[:, dofs], torque
-
-
 def sweep(
     motion: RobotMotion,
     spec: G1Spec,
@@ -214,17 +185,24 @@ def sweep(
     *,
     contact_band: float,
     contact_vz: float,
+    floor: FloorModel = FloorModel(),
 ) -> Sweep:
     """Run both MuJoCo passes (``dynamics_model`` gets its constraints switched off, in place). A foot is down
-    when its lowest sole point is within ``contact_band`` of the floor, moving slower than ``contact_vz``."""
+    when its lowest sole point is within ``contact_band`` of the floor, moving slower than ``contact_vz``;
+    its sole points within the band then carry floor forces (``physics.dynamics``)."""
     qpos = motion_qpos(collision_model, spec, motion)
     floor_dist, floor_body, soles, self_contacts = _contacts_pass(spec, collision_model, qpos, contact_band)
     sole_h = np.stack([p[..., 2].min(axis=1) for p in soles], axis=1)
     feet_down = metrics.foot_contact(sole_h, motion.fps, contact_band, contact_vz)
-    dof_vel, torque = _torques(motion, spec, dynamics_model, qpos, feet_down)
+    touching = [(p[..., 2] <= contact_band) & feet_down[:, k, None] for k, p in enumerate(soles)]
+    qvel, qacc = finite_difference_qvel_qacc(motion)
+    dynamics_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    dofs = hinge_dofs(dynamics_model, spec)
+    dyn = floor_dynamics(dynamics_model, spec, qpos, qvel, qacc, soles, touching, dofs, floor)
     return Sweep(
-        dof_vel=dof_vel,
-        torque=torque,
+        dof_vel=qvel[:, dofs],
+        torque=dyn.torque,
+        residual_bw=dyn.residual_bw,
         floor_dist=floor_dist,
         floor_body=floor_body,
         support=floor_dist <= contact_band,
