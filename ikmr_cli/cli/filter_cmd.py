@@ -37,7 +37,7 @@ def filter_(
         summary = filter_paths(src, out, workers=workers, cfg=cfg, progress=progress)
     for rec in summary.records:
         typer.echo(
-            f"{rec['file']}: residual {rec['residual_bw_mean']:.4f} BW mean, deviation "
+            f"{rec['source']}: residual {rec['residual_bw_mean']:.4f} BW mean, deviation "
             f"{rec['deviation_cm_mean']:.1f} cm mean ({rec['deviation_cm_max']:.1f} max), "
             f"{rec['frames_per_s']:.0f} frames/s"
         )

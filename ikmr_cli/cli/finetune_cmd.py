@@ -10,17 +10,18 @@ import typer
 
 from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app, reported
-from ikmr_cli.train.finetune import FINETUNE_THRESHOLDS, FinetuneConfig
+from ikmr_cli.physics.curate import FilterCuration
+from ikmr_cli.train.finetune import FinetuneConfig
 
-C, F = FINETUNE_THRESHOLDS, FinetuneConfig()
+C, F = FilterCuration(), FinetuneConfig()
 
 
 @app.command()
 def finetune(
     checkpoint: Path = typer.Argument(..., help="Pretrained checkpoint (.safetensors with its .json card)."),
     pairs_dir: Path = typer.Argument(..., help="The pairs it was trained on (output of `ikmr pairs`)."),
-    out_dir: Path = typer.Argument(..., help="References, simulated targets, curation and the new checkpoint."),
-    workers: int = typer.Option(F.workers, "--workers", min=1, help="Tracker processes."),
+    out_dir: Path = typer.Argument(..., help="References, filtered targets, curation and the new checkpoint."),
+    workers: int = typer.Option(F.workers, "--workers", min=1, help="Dynamics filter processes."),
     minutes: float = typer.Option(None, "--minutes", help="Wall-clock budget of the optimisation."),
     steps: int = typer.Option(F.steps, "--steps", min=1, help="Step budget of the optimisation."),
     batch: int = typer.Option(F.batch, "--batch", min=1, help="Windows per step."),
@@ -31,26 +32,24 @@ def finetune(
     name: str = typer.Option(F.name, "--name", help="Checkpoint name (<name>.safetensors/.json)."),
     seed: int = typer.Option(F.seed, "--seed"),
     resume: bool = typer.Option(True, "--resume/--no-resume", help="Continue from OUT_DIR's last save."),
-    mean_force_bw: float = typer.Option(C.mean_force_bw, help="Drop: mean assist force / body weight above."),
-    peak_force_bw: float = typer.Option(C.peak_force_bw, help="Drop: peak assist force / body weight above."),
-    mean_torque: float = typer.Option(C.mean_torque, help="Drop: mean assist torque (N m) above."),
-    mean_joint_err: float = typer.Option(C.mean_joint_err, help="Drop: mean joint tracking error (rad) above."),
-    mean_body_err: float = typer.Option(C.mean_body_err, help="Drop: mean key-body error (m) above."),
+    residual_bw_mean: float = typer.Option(
+        C.residual_bw_mean, help="Drop: mean base residual the floor could not supply (body weights) above."
+    ),
+    deviation_cm_mean: float = typer.Option(
+        C.deviation_cm_mean, help="Drop: mean key-body distance of the filtered from the unfiltered clip (cm) above."
+    ),
 ) -> None:
-    """Retarget the training clips with CHECKPOINT, track them in MuJoCo, curate, and finetune D_B
-    (E_A frozen) on the simulated targets with reconstruction + FK end-effector loss. Resumable."""
-    from ikmr_cli.physics.curate import CurationThresholds
+    """Retarget the training clips with CHECKPOINT, run them through the dynamics filter, curate, and
+    finetune D_B (E_A frozen) on the filtered targets with reconstruction + FK end-effector loss. Resumable."""
     from ikmr_cli.train.finetune import finetune as run
 
-    thresholds = CurationThresholds(mean_force_bw=mean_force_bw, peak_force_bw=peak_force_bw,
-                                    mean_torque=mean_torque, mean_joint_err=mean_joint_err,
-                                    mean_body_err=mean_body_err)
+    thresholds = FilterCuration(residual_bw_mean=residual_bw_mean, deviation_cm_mean=deviation_cm_mean)
     cfg = FinetuneConfig(name=name, steps=steps, minutes=minutes, batch=batch, lr=lr, ee=ee, seed=seed,
                          workers=workers, holdout=options.clip_ids(holdout), device=device, thresholds=thresholds)
     with reported():
         result = run(checkpoint, pairs_dir, out_dir, cfg, resume=resume, command="ikmr " + shlex.join(sys.argv[1:]))
-    for path, reason in result.tracking.failed:
-        typer.echo(f"tracking failed: {path}: {reason}", err=True)
+    for path, reason in result.filtering.failed:
+        typer.echo(f"not filtered: {path}: {reason}", err=True)
     for record, why in result.curation.dropped:
         typer.echo(f"dropped {record['id']}: {'; '.join(why)}")
     typer.echo(result.curation.summary())

@@ -24,12 +24,24 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.latent import LatentReport, latent_correlation
 from ikmr_cli.physics.curate import CurationThresholds
+from ikmr_cli.physics.tracker import TrackerConfig
 from ikmr_cli.pipeline.windows import WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.train.finetune import FINETUNE_THRESHOLDS
 
 DEFAULT_NOISES = (0.0, 0.01, 0.02, 0.05, 0.1)
+
+# The clips the PD tracker still follows (Quality.curated_fraction). This tracker has no balance controller,
+# so every real clip needs the pelvis assist (measured: 0.74-1.22 body weights on average for a pretrained
+# model's outputs of the 35 training clips, 0.17-1.0 for the IK teacher's), and most saturate its bound
+# (1.5 BW) at some frame; the tracker's own defaults (0.25 BW mean, 1.0 peak) keep none of them. These
+# keep the clips the simulated robot still followed (joint and key-body error) without carrying more than
+# its own weight on average or large assist torques, and drop the ones it could not (cartwheels, jumps
+# down, fast runs).
+TRACKER_CURATION = CurationThresholds(
+    mean_force_bw=1.1, peak_force_bw=TrackerConfig().max_force_bw, mean_torque=60.0,
+    mean_joint_err=0.1, mean_body_err=0.1,
+)  # fmt: skip
 
 
 def default_cache() -> Path:
@@ -42,7 +54,7 @@ class EvalConfig:
     seed: int = 0
     ids: tuple[str, ...] = ()  # only these clip ids of the data folder (empty: all)
     cache: Path | None = field(default_factory=default_cache)
-    curation: CurationThresholds = FINETUNE_THRESHOLDS
+    curation: CurationThresholds = TRACKER_CURATION
     progress: bool = True
     unrefined: bool = False  # also each checkpoint without the refinement (robot.refine)
 

@@ -1,7 +1,8 @@
-"""Curation: keep the tracked clips the robot could follow with little help, drop the rest with reasons.
+"""Curation: keep the clips the robot can do with little help, drop the rest with reasons.
 
 Reads the per-clip stats that ``track_dataset`` appends to ``OUT_DIR/index.jsonl`` and applies
-``CurationThresholds`` (defaults and their reasoning in docs/tracker.md). The curated set is
+``CurationThresholds`` (defaults and their reasoning in docs/tracker.md), or those that ``filter_paths``
+appends to ``filter.jsonl`` and applies ``FilterCuration`` (what finetuning uses). The curated set is
 ``OUT_DIR/curated.jsonl``: one index record per kept clip, what finetuning reads.
 """
 
@@ -30,6 +31,15 @@ class CurationThresholds:
     mean_body_err: float = 0.08  # m, mean key-body position error
 
 
+@dataclass(frozen=True)
+class FilterCuration:
+    """A dynamics-filtered clip (``physics.filter_dataset`` record) is dropped when the floor still could not
+    supply much of what it needs, or when the filter had to move it far from the network's output."""
+
+    residual_bw_mean: float = 0.02  # body weights of base wrench left unsupplied, mean over frames
+    deviation_cm_mean: float = 8.0  # cm, mean key-body distance from the unfiltered trajectory
+
+
 @dataclass
 class Curation:
     """Kept index records, dropped ones with their reasons, and how often each reason occurred."""
@@ -46,7 +56,7 @@ class Curation:
         return f"curated: {len(self.kept)} kept, {len(self.dropped)} dropped" + (f" ({why})" if why else "")
 
 
-def reasons(record: dict, thresholds: CurationThresholds) -> list[str]:
+def reasons(record: dict, thresholds: CurationThresholds | FilterCuration) -> list[str]:
     """Why a clip is dropped: one ``"<stat> <value> > <threshold>"`` per exceeded threshold."""
     out = []
     for f in fields(thresholds):
@@ -58,7 +68,7 @@ def reasons(record: dict, thresholds: CurationThresholds) -> list[str]:
     return out
 
 
-def curate(records: list[dict], thresholds: CurationThresholds = CurationThresholds()) -> Curation:
+def curate(records: list[dict], thresholds: CurationThresholds | FilterCuration = CurationThresholds()) -> Curation:
     """Split index records into kept and dropped (with reasons)."""
     result = Curation()
     for record in records:
@@ -70,23 +80,26 @@ def curate(records: list[dict], thresholds: CurationThresholds = CurationThresho
     return result
 
 
-def read_index(out_dir: str | Path) -> list[dict]:
-    """The index records of ``out_dir`` whose output file exists, the last one per clip id."""
-    path = Path(out_dir) / INDEX
+def read_index(out_dir: str | Path, index: str = INDEX) -> list[dict]:
+    """The index records of ``out_dir`` (``index``: the tracker's or the filter's) whose output file
+    exists, the last one per clip id."""
+    path = Path(out_dir) / index
     if not path.is_file():
-        raise InputNotFound(f"{path}: no tracking index")
+        raise InputNotFound(f"{path}: no index of tracked or filtered clips")
     records: dict[str, dict] = {}
     for n, record in read_jsonl(path):
         if not isinstance(record, dict) or "id" not in record or "file" not in record:
-            raise InputError(f"{path}:{n}: not a tracking record")
+            raise InputError(f"{path}:{n}: not a tracking or filter record")
         if (path.parent / record["file"]).is_file():
             records[record["id"]] = record
     return list(records.values())
 
 
-def curate_dir(out_dir: str | Path, thresholds: CurationThresholds = CurationThresholds()) -> Curation:
-    """Curate a ``track_dataset`` output folder and write its ``curated.jsonl`` atomically."""
+def curate_dir(out_dir: str | Path, thresholds: CurationThresholds | FilterCuration = CurationThresholds(),
+               index: str = INDEX) -> Curation:
+    """Curate a ``track_dataset`` (or, with its ``index``, ``filter_paths``) output folder and write its
+    ``curated.jsonl`` atomically."""
     out_dir = Path(out_dir)
-    result = curate(read_index(out_dir), thresholds)
+    result = curate(read_index(out_dir, index), thresholds)
     write_text(out_dir / CURATED, "".join(json.dumps(r) + "\n" for r in result.kept))
     return result

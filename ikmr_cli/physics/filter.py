@@ -26,6 +26,7 @@ import numpy as np
 import qpsolvers
 
 from ikmr_cli.errors import Failed
+from ikmr_cli.physics.balance import balance_shift
 from ikmr_cli.physics.dynamics import (
     FloorModel,
     body_weight,
@@ -37,6 +38,7 @@ from ikmr_cli.physics.dynamics import (
 from ikmr_cli.physics.sweep import finite_difference_qvel_qacc, hinge_dofs, motion_qpos
 from ikmr_cli.robot.g1 import FOOT_BODIES, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import linear_velocity
 
 
 class FilterError(Failed, RuntimeError):
@@ -49,15 +51,17 @@ class FilterConfig:
 
     kp: float = 100.0  # 1/s^2: tracking stiffness (10 rad/s natural frequency)
     kd: float = 20.0  # 1/s: tracking damping (critical)
+    kp_xy: float = 16.0  # 1/s^2: the base's horizontal stiffness, low: it catches up slowly rather than falls
     base_weight: float = 10.0  # tracking weight of the six base accelerations (joints: 1)
     residual_weight: float = 1e6  # per (residual / body weight)^2, against 1 per (rad/s^2)^2 of tracking
-    contact_weight: float = 10.0  # per (m/s^2)^2 of touching-point vertical acceleration off its target
-    slip_weight: float = 0.0  # per (m/s^2)^2 of touching-point horizontal acceleration off stopping
+    contact_weight: float = 10.0  # per (m/s^2)^2 of a touching point's vertical acceleration off its target
     contact_height: float = 0.005  # m: sole points this low (or below the floor) push on it
     settle: float = 0.5  # fraction of a touching point's height removed per step
     penetration_tol: float = 0.002  # m: how far a sole corner may go below the floor
     force_weight: float = 1e-4  # per (edge force / body weight)^2: spreads the load
     torque_scale: float = 1.0  # fraction of each motor's effort limit allowed
+    balance: bool = True  # shift the reference's base so its centre of pressure stays over the feet first
+    support_band: float = 0.03  # m: reference sole corners this low on a stance foot support it
     max_base_offset: float = 0.3  # m: the base further than this from the reference's is a lost clip
     max_base_turn: float = 0.6  # rad: the same for its orientation
     floor: FloorModel = FloorModel()
@@ -103,22 +107,19 @@ class DynamicsFilter:
         ]
         self.effort = self.spec.effort_limit * cfg.torque_scale
 
-    def _soles(self, stance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """World corner sole points of both feet, their bodies, which may push on the floor (at most
-        ``contact_height`` up) and which are held on it: the pushing ones, and every corner of a stance foot
-        (``stance``: the reference's left/right flags) that touches, so that it is held flat."""
-        points, owners, push, held = [], [], [], []
-        for k, (b, (local, radius)) in enumerate(zip(self.feet, self.sole, strict=True)):
+    def _soles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World corner sole points of both feet, their bodies, and which are low enough (at most
+        ``contact_height`` up, or below the floor) to push on it."""
+        points, owners = [], []
+        for b, (local, radius) in zip(self.feet, self.sole, strict=True):
             world = self.data.xpos[b] + local @ self.data.xmat[b].reshape(3, 3).T
             world[:, 2] -= radius
-            low = world[:, 2] <= self.cfg.contact_height
             points.append(world)
             owners += [b] * len(world)
-            push.append(low)
-            held.append(np.full_like(low, low.any()) if stance[k] else low)
-        return np.concatenate(points), np.array(owners, int), np.concatenate(push), np.concatenate(held)
+        points = np.concatenate(points)
+        return points, np.array(owners, int), points[:, 2] <= self.cfg.contact_height
 
-    def _step(self, q: np.ndarray, v: np.ndarray, a_des: np.ndarray, stance: np.ndarray, dt: float):
+    def _step(self, q: np.ndarray, v: np.ndarray, a_des: np.ndarray, dt: float):
         """One QP over x = [a (nv), lam / W, residual / W (6)] (W: body weight, for conditioning); returns
         (a, residual wrench, torques, whether the torque limits had to be dropped)."""
         cfg, m, d, nv, W = self.cfg, self.model, self.data, self.model.nv, self.weight
@@ -127,14 +128,14 @@ class DynamicsFilter:
         M = np.zeros((nv, nv))
         mujoco.mj_fullM(m, d, M)
         h = d.qfrc_bias.copy()
-        points, owners, push, held = self._soles(stance)
+        points, owners, push = self._soles()
         jac = point_jacobians(m, d, points, owners)  # (K, 3, nv)
         B = force_basis(jac[push], cfg.floor.friction) * W  # (nv, nl): generalised force per unit lam / W
         nl = B.shape[1]
         n = nv + nl + 6
         A_eq = np.hstack([M[:6] / W, -B[:6] / W, -np.eye(6)])  # base equations of motion, residual as slack
         b_eq = -h[:6] / W
-        # Least-squares rows: tracking, residual, held points, force spread.
+        # Least-squares rows: tracking, residual, touching points, force spread.
         w_track = np.ones(nv)
         w_track[:6] = np.sqrt(cfg.base_weight)
         rows = [np.hstack([np.diag(w_track), np.zeros((nv, n - nv))])]
@@ -142,13 +143,11 @@ class DynamicsFilter:
         s = np.sqrt(cfg.residual_weight) * np.array([1, 1, 1, *(3 * [1 / cfg.floor.lever])])
         rows.append(np.hstack([np.zeros((6, nv + nl)), np.diag(s)]))
         rhs.append(np.zeros(6))
-        if held.any():
-            jc = jac[held].reshape(-1, nv)
-            target = np.zeros((int(held.sum()), 3))
-            target[:, 2] = -cfg.settle * points[held, 2] / dt
-            acc = (target.reshape(-1) - jc @ v) / dt
-            wc = np.tile(np.sqrt([cfg.slip_weight, cfg.slip_weight, cfg.contact_weight]), int(held.sum()))
-            rows.append(wc[:, None] * np.hstack([jc, np.zeros((len(jc), n - nv))]))
+        if push.any():  # vertical only: sliding is friction's business (the pyramids bound it)
+            jz = jac[push, 2, :]
+            acc = (-cfg.settle * points[push, 2] / dt - jz @ v) / dt
+            wc = np.sqrt(cfg.contact_weight)
+            rows.append(wc * np.hstack([jz, np.zeros((len(jz), n - nv))]))
             rhs.append(wc * acc)
         rows.append(np.hstack([np.zeros((nl, nv)), np.sqrt(cfg.force_weight) * np.eye(nl), np.zeros((nl, 6))]))
         rhs.append(np.zeros(nl))
@@ -179,6 +178,22 @@ class DynamicsFilter:
         qfrc = M @ a + h - B @ lam
         return a, qfrc[:6], qfrc[self.dofs], dropped
 
+    def _support(self, qpos: np.ndarray, stance: np.ndarray) -> list[np.ndarray]:
+        """Per frame of a reference, the floor points (x, y) of the sole corners that support it: those
+        within ``support_band`` of the floor on feet in stance (any foot when the clip has no contacts)."""
+        d, support = mujoco.MjData(self.model), []
+        any_foot = not stance.any()
+        for t, q in enumerate(qpos):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(self.model, d)
+            pts = []
+            for k, (b, (local, radius)) in enumerate(zip(self.feet, self.sole, strict=True)):
+                world = d.xpos[b] + local @ d.xmat[b].reshape(3, 3).T
+                if any_foot or stance[t, k]:
+                    pts.append(world[world[:, 2] - radius <= self.cfg.support_band, :2])
+            support.append(np.concatenate(pts) if pts else np.zeros((0, 2)))
+        return support
+
     def filter(self, reference: RobotMotion) -> FilterResult:
         """Filter a whole trajectory from its first frame's pose and velocity; raises FilterError when the
         filtered base strays too far from the reference's (the robot fell: what follows would be garbage)."""
@@ -188,11 +203,18 @@ class DynamicsFilter:
         q_ref = motion_qpos(m, self.spec, reference)
         v_ref, a_ref = finite_difference_qvel_qacc(reference)
         T, nv = q_ref.shape[0], m.nv
+        stance = np.zeros((T, 2), bool) if reference.contacts is None else reference.contacts
+        if cfg.balance:
+            shift = balance_shift(m, q_ref, v_ref, a_ref, self._support(q_ref, stance), reference.fps)
+            q_ref[:, :2] += shift
+            v_ref[:, :2] += linear_velocity(shift, reference.fps)
+            a_ref[:, :2] += linear_velocity(linear_velocity(shift, reference.fps), reference.fps)
         out = np.zeros_like(q_ref)
         residual, torque, dropped = np.zeros((T, 6)), np.zeros((T, len(self.dofs))), np.zeros(T, bool)
-        stance = np.zeros((T, 2), bool) if reference.contacts is None else reference.contacts
         q, v = q_ref[0].copy(), v_ref[0].copy()
         err = np.zeros(nv)
+        kp = np.full(nv, cfg.kp)
+        kp[:2] = cfg.kp_xy
         for t in range(T):
             out[t] = q
             mujoco.mj_differentiatePos(m, err, 1.0, q, q_ref[t])
@@ -202,8 +224,8 @@ class DynamicsFilter:
                     f"the dynamics filter lost the reference at frame {t} (base {off:.2f} m, {turn:.2f} rad "
                     "away): the G1 cannot follow this motion closely"
                 )
-            a_des = a_ref[t] + cfg.kp * err + cfg.kd * (v_ref[t] - v)
-            a, residual[t], torque[t], dropped[t] = self._step(q, v, a_des, stance[t], dt)
+            a_des = a_ref[t] + kp * err + cfg.kd * (v_ref[t] - v)
+            a, residual[t], torque[t], dropped[t] = self._step(q, v, a_des, dt)
             v = v + dt * a
             q = q.copy()
             mujoco.mj_integratePos(m, q, v, dt)

@@ -34,6 +34,8 @@ class FilterJob:
     path: Path
     out: Path
     cfg: FilterConfig
+    clip_id: str  # the path under the input folder, without .npz (the file name for one file)
+    root: Path  # the output folder (filter.jsonl's); records name files relative to it
 
 
 @dataclass
@@ -76,17 +78,18 @@ def filter_clip(job: FilterJob) -> dict:
     result, figures = filter_motion(reference, job.cfg)
     provenance = {**provenance, "filtered_from": str(job.path), "dynamics_filter": "qp-v1"}
     write_native(job.out, result.motion, provenance=provenance, kin=_workspace(job.cfg)[1])
-    return {"source": str(job.path), "file": str(job.out), **figures}
+    return {"id": job.clip_id, "source": str(job.path), "file": job.out.relative_to(job.root).as_posix(), **figures}
 
 
 def _jobs(src: Path, out: Path, cfg: FilterConfig) -> list[FilterJob]:
     if src.is_file():
         target = out if out.suffix == ".npz" else out / src.name
-        return [FilterJob(src, target, cfg)]
+        return [FilterJob(src, target, cfg, src.stem, target.parent)]
     if not src.is_dir():
         raise InputNotFound(f"{src}: no such file or directory")
     files = [p for p in sorted(src.rglob("*.npz")) if out.resolve() not in p.resolve().parents]
-    return [FilterJob(p, out / p.relative_to(src), cfg) for p in files]
+    return [FilterJob(p, out / p.relative_to(src), cfg, p.relative_to(src).with_suffix("").as_posix(), out)
+            for p in files]
 
 
 def filter_paths(src: str | Path, out: str | Path, workers: int = 1, cfg: FilterConfig = FilterConfig(),

@@ -2,11 +2,15 @@
 
 1. The pretrained model retargets the human side of every training pair (``pipeline.infer.retarget_clips``:
    windows, overlap blend, decode, limits, ground, as ``convert``) -> ``OUT_DIR/reference/<id>.npz``.
-2. The MuJoCo tracker plays each reference (``physics.track_dataset``, parallel, resumable)
-   -> ``OUT_DIR/sim/<id>.npz``: the physically filtered joint trajectories, with the assist they needed.
-3. Curation (``physics.curate``) drops the clips the robot could not follow without much help.
-4. E_A (and everything but D_B) is frozen; D_B is finetuned on the curated simulated targets with the
-   reconstruction of the simulated robot features from z_A plus the hand/foot forward-kinematics term
+2. The dynamics filter makes each reference physically consistent (``physics.filter_dataset``, parallel,
+   resumable) -> ``OUT_DIR/filtered/<id>.npz``: the trajectory the floor and the motors can produce,
+   closest to the reference, with the residual it still needed and how far it moved. (The PD tracker of
+   ``ikmr track`` has no balance control, so its outputs differ from the references by its assist's
+   pelvis correction and by PD lag rather than by physics: finetuning on them made every figure worse.)
+3. Curation (``physics.curate.FilterCuration``) drops the clips the filter lost (they fell) or that still
+   needed support from nowhere, or that it moved far.
+4. E_A (and everything but D_B) is frozen; D_B is finetuned on the curated filtered targets with the
+   reconstruction of the filtered robot features from z_A plus the hand/foot forward-kinematics term
    (``train.losses``: ``cross`` + ``ee``), L = L_recon + lambda_ee L_ee.
 
 Every stage skips what an earlier run finished; the optimisation resumes from ``OUT_DIR``'s last save.
@@ -40,9 +44,10 @@ from ikmr_cli.model.checkpoint import (
 )
 from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.ikmr import IKMR
-from ikmr_cli.physics.curate import CURATED, Curation, CurationThresholds, curate_dir
-from ikmr_cli.physics.track_dataset import TrackSummary, track_dataset
-from ikmr_cli.physics.tracker import TrackerConfig
+from ikmr_cli.physics.curate import CURATED, Curation, FilterCuration, curate_dir
+from ikmr_cli.physics.filter import FilterConfig
+from ikmr_cli.physics.filter_dataset import INDEX as FILTER_INDEX
+from ikmr_cli.physics.filter_dataset import FilterSummary, filter_paths
 from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.train.dataset import (
@@ -66,18 +71,7 @@ from ikmr_cli.train.pretrain import (
     to_device,
 )
 
-REFERENCE_DIR, SIM_DIR = "reference", "sim"
-
-# Curation for finetuning. This tracker has no balance controller, so every real clip
-# needs the pelvis assist (measured: 0.74-1.22 body weights on average for a pretrained model's outputs of
-# the 35 training clips, 0.17-1.0 for the IK teacher's), and most saturate its bound (1.5 BW) at some
-# frame; the tracker's own defaults (0.25 BW mean, 1.0 peak) keep none of them. These keep the clips the
-# simulated robot still followed (joint and key-body error) without carrying more than its own weight on
-# average or large assist torques, and drop the ones it could not (cartwheels, jumps down, fast runs).
-FINETUNE_THRESHOLDS = CurationThresholds(
-    mean_force_bw=1.1, peak_force_bw=TrackerConfig().max_force_bw, mean_torque=60.0,
-    mean_joint_err=0.1, mean_body_err=0.1,
-)  # fmt: skip
+REFERENCE_DIR, FILTERED_DIR = "reference", "filtered"
 
 
 class FinetuneError(InputError):
@@ -101,11 +95,11 @@ class FinetuneConfig:
     ee: float = 10.0  # lambda_ee: weight of the hand/foot FK term (m^2) against the normalised recon MSE
     seed: int = 0
     save_every: int = 250
-    workers: int = 1  # tracker processes
+    workers: int = 1  # filter processes
     holdout: tuple[str, ...] = ()  # never used (added to the parent's held-out clips)
     device: str = "auto"
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-    thresholds: CurationThresholds = FINETUNE_THRESHOLDS
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    thresholds: FilterCuration = field(default_factory=FilterCuration)
 
     def weights(self) -> LossWeights:
         return LossWeights(recon_a=0.0, recon_b=0.0, align=0.0, cycle=0.0, cross=1.0, ee=self.ee)
@@ -119,7 +113,7 @@ class FinetuneConfig:
 @dataclass
 class FinetuneResult:
     checkpoint: Path
-    tracking: TrackSummary
+    filtering: FilterSummary
     curation: Curation
     references_written: int
 
@@ -152,7 +146,7 @@ def write_references(model: IKMR, card: dict, pairs_dir: Path, ids: list[str], r
 
 def curated_clips(pairs_dir: Path, sim_dir: Path, curation: Curation, kinds: dict[str, str],
                   kin: G1Kinematics) -> list[PairClip]:
-    """Human features of each kept pair beside the features of its simulated trajectory (the target)."""
+    """Human features of each kept pair beside the features of its filtered trajectory (the target)."""
     clips = []
     for record in curation.kept:
         cid = str(record["id"])
@@ -211,24 +205,25 @@ def finetune(checkpoint: Path | str, pairs_dir: Path | str, out_dir: Path | str,
     kin = G1Kinematics()
     written = write_references(model, card, pairs_dir, ids, out_dir / REFERENCE_DIR, parent_sha, kin,
                                progress=progress)
-    tracking = track_dataset(out_dir / REFERENCE_DIR, out_dir / SIM_DIR, workers=cfg.workers, cfg=cfg.tracker)
-    curation = curate_dir(out_dir / SIM_DIR, cfg.thresholds)
+    filtering = filter_paths(out_dir / REFERENCE_DIR, out_dir / FILTERED_DIR, workers=cfg.workers, cfg=cfg.filter,
+                             progress=progress)
+    curation = curate_dir(out_dir / FILTERED_DIR, cfg.thresholds, index=FILTER_INDEX)
     training = set(ids)
     curation.kept = [r for r in curation.kept if str(r["id"]) in training]
     if not curation.kept:
-        raise NothingCurated(f"{out_dir / SIM_DIR / CURATED}: no clip passed curation ({curation.summary()}); "
+        raise NothingCurated(f"{out_dir / FILTERED_DIR / CURATED}: no clip passed curation ({curation.summary()}); "
                             "loosen the thresholds")
     kinds = {str(e["id"]): str(e.get("kind", "")) for e in index}
-    clips = curated_clips(pairs_dir, out_dir / SIM_DIR, curation, kinds, kin)
+    clips = curated_clips(pairs_dir, out_dir / FILTERED_DIR, curation, kinds, kin)
     ckpt = _train(model, card, clips, out_dir, cfg, resume=resume, progress=progress, extra={
         "parent": str(parent), "parent_sha256": parent_sha, "command": command,
         "curation": _curation_dict(curation, cfg),
-        "tracking": {"clips": len(curation.kept) + len(curation.dropped),
-                     "failed": [f"{p}: {why}" for p, why in tracking.failed]},
+        "filtering": {"clips": len(curation.kept) + len(curation.dropped) + len(filtering.failed),
+                      "lost": [f"{p}: {why}" for p, why in filtering.failed]},
         "data": {"pairs_dir": str(pairs_dir), "clips": len(clips), "frames": int(sum(c.frames for c in clips)),
                  "heldout_clips": sorted(heldout)},
     })
-    return FinetuneResult(ckpt, tracking, curation, written)
+    return FinetuneResult(ckpt, filtering, curation, written)
 
 
 def _train(model: IKMR, card: dict, clips: list[PairClip], out_dir: Path, cfg: FinetuneConfig, *, resume: bool,

@@ -69,7 +69,7 @@ def test_read_index_refuses_foreign_lines_and_missing_index(tmp_path: Path) -> N
     with pytest.raises(FileNotFoundError, match="index.jsonl"):
         read_index(tmp_path)
     (tmp_path / "index.jsonl").write_text('{"x": 1}\n')
-    with pytest.raises(ValueError, match=r"index.jsonl:1: not a tracking record"):
+    with pytest.raises(ValueError, match=r"index.jsonl:1: not a tracking or filter record"):
         read_index(tmp_path)
 
 
@@ -82,3 +82,19 @@ def test_curate_dir_writes_the_kept_records(tmp_path: Path) -> None:
     assert len(result.dropped) == 1
     assert [json.loads(x)["id"] for x in (tmp_path / "curated.jsonl").read_text().splitlines()] == ["ok"]
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_filter_records_are_curated_by_residual_and_deviation(tmp_path: Path) -> None:
+    from ikmr_cli.physics.curate import FilterCuration
+    from ikmr_cli.physics.filter_dataset import INDEX as FILTER_INDEX
+
+    lines = [{"id": "ok", "file": "ok.npz", "residual_bw_mean": 0.001, "deviation_cm_mean": 2.0},
+             {"id": "far", "file": "far.npz", "residual_bw_mean": 0.001, "deviation_cm_mean": 12.0},
+             {"id": "unsupported", "file": "unsupported.npz", "residual_bw_mean": 0.05, "deviation_cm_mean": 1.0}]
+    for rec in lines:
+        (tmp_path / rec["file"]).write_bytes(b"")
+    (tmp_path / FILTER_INDEX).write_text("".join(json.dumps(r) + "\n" for r in lines))
+    result = curate_dir(tmp_path, FilterCuration(), index=FILTER_INDEX)
+    assert [r["id"] for r in result.kept] == ["ok"]
+    assert {r["id"]: why[0].split(" ")[0] for r, why in result.dropped} == {
+        "far": "deviation_cm_mean", "unsupported": "residual_bw_mean"}

@@ -86,7 +86,7 @@ def test_filter_paths_writes_good_clips_names_lost_ones_and_resumes(tmp_path):
     write_native(src / "sub" / "lost.npz", lost, provenance=PROVENANCE)
     out = tmp_path / "out"
     summary = filter_paths(src, out, progress=False)
-    assert [r["file"] for r in summary.records] == [str(out / "stand.npz")]
+    assert [(r["id"], r["file"]) for r in summary.records] == [("stand", "stand.npz")]
     assert len(summary.failed) == 1 and "lost.npz" in str(summary.failed[0][0])
     assert "frame 20" in summary.failed[0][1]
     assert not (out / "sub" / "lost.npz").exists()

@@ -8,12 +8,15 @@ from typer.testing import CliRunner
 
 from ikmr_cli.cli import app
 from ikmr_cli.model.checkpoint import checkpoint_sha256, load_checkpoint
-from ikmr_cli.physics.curate import CurationThresholds
+from ikmr_cli.physics.curate import FilterCuration
+from ikmr_cli.physics.filter import FilterConfig
 from ikmr_cli.train.finetune import FinetuneConfig, FinetuneError, finetune, read_pair_human
 from ikmr_cli.train.pretrain import PretrainConfig, pretrain
 
-KEEP_ALL = CurationThresholds(*(1e9,) * 5)
-FAST = dict(batch=8, save_every=1000, device="cpu", thresholds=KEEP_ALL)
+KEEP_ALL = FilterCuration(residual_bw_mean=1e9, deviation_cm_mean=1e9)
+# A 3-step model's references are far from anything a robot does: let the filter follow them however far.
+FOLLOW_ANY = FilterConfig(max_base_offset=1e9, max_base_turn=1e9)
+FAST = dict(batch=8, save_every=1000, device="cpu", thresholds=KEEP_ALL, filter=FOLLOW_ANY)
 
 
 @pytest.fixture(scope="module")
@@ -51,25 +54,25 @@ def test_card_names_its_parent_and_the_curation(parent, run):
     fine = card["finetune"]
     assert fine["parent_sha256"] == checkpoint_sha256(parent)
     assert fine["steps"] == 6 and fine["command"] == "test"
-    # the parent's held-out clip is never retargeted, tracked or trained on
+    # the parent's held-out clip is never retargeted, filtered or trained on
     assert fine["data"]["heldout_clips"] == ["clip09"] and not (out / "reference" / "clip09.npz").exists()
     assert fine["curation"]["kept"] == [r["id"] for r in result.curation.kept] and len(fine["curation"]["kept"]) == 9
     assert card["training"]["steps"] == 3  # the pretraining provenance is kept
     assert {"cross", "ee", "total"} <= set(card["metrics"])
-    assert len(list((out / "sim").glob("clip*.npz"))) == 9 and (out / "sim" / "curated.jsonl").is_file()
+    assert len(list((out / "filtered").glob("clip*.npz"))) == 9 and (out / "filtered" / "curated.jsonl").is_file()
 
 
 def test_resume_continues_and_skips_finished_stages(parent, tiny_pairs, run):
     out, _ = run
     again = finetune(parent, tiny_pairs, out, FinetuneConfig(steps=8, **FAST), progress=False)
-    assert again.references_written == 0 and again.tracking.skipped == 9 and not again.tracking.records
+    assert again.references_written == 0 and again.filtering.skipped == 9 and not again.filtering.records
     card = json.loads(again.checkpoint.with_suffix(".json").read_text())
     assert card["finetune"]["steps"] == 8 and card["curve"][-1]["step"] == 8
 
 
 def test_curation_that_keeps_nothing_is_reported(parent, tiny_pairs, run):
     out, _ = run
-    strict = FinetuneConfig(steps=1, **{**FAST, "thresholds": CurationThresholds(*(0.0,) * 5)})
+    strict = FinetuneConfig(steps=1, **{**FAST, "thresholds": FilterCuration(0.0, 0.0)})
     with pytest.raises(FinetuneError, match=r"curated.jsonl: no clip passed curation \(curated: 0 kept, 9 dropped"):
         finetune(parent, tiny_pairs, out, strict, progress=False)
 
@@ -92,11 +95,11 @@ def test_cli_errors_name_the_file(tmp_path, tiny_pairs):
 
 def test_cli_reports_the_curation_and_writes_the_checkpoint(parent, tiny_pairs, run):
     out, _ = run
-    loose = [f"--{k}" for k in ("mean-force-bw", "peak-force-bw", "mean-torque", "mean-joint-err", "mean-body-err")]
+    loose = [f"--{k}" for k in ("residual-bw-mean", "deviation-cm-mean")]
     args = ["finetune", str(parent), str(tiny_pairs), str(out), "--steps", "9", "--batch", "8", "--device", "cpu"]
     res = CliRunner().invoke(app, args + [x for flag in loose for x in (flag, "1e9")])
     assert res.exit_code == 0, res.output
     assert "curated: 9 kept, 0 dropped" in res.output and "ikmr_g1_finetune.safetensors" in res.output
-    res = CliRunner().invoke(app, args + ["--mean-joint-err", "0"])
-    assert res.exit_code == 1 and "dropped clip00: mean_joint_err" not in res.output
-    assert "error:" in res.output and "mean_joint_err 9" in res.output
+    res = CliRunner().invoke(app, args + ["--deviation-cm-mean", "0"])
+    assert res.exit_code == 1 and "dropped clip00: deviation_cm_mean" not in res.output
+    assert "error:" in res.output and "deviation_cm_mean 9" in res.output
