@@ -44,7 +44,8 @@ def _init_worker() -> None:
         sys.modules["torch"].set_num_threads(1)
 
 
-def _call(fn: Callable[[T], R], item: T) -> R | ClipFailure:
+def call_clip(fn: Callable[[T], R], item: T) -> R | ClipFailure:
+    """``fn(item)``, or why it failed (an ``OutputError`` is raised: it is no one clip's fault)."""
     try:
         return fn(item)
     except OutputError:
@@ -64,12 +65,12 @@ def map_clips(
     with tqdm(total=len(items), desc=desc, unit="clip", dynamic_ncols=True, disable=not progress) as bar:
         if workers <= 1 or len(items) <= 1:
             for item in items:
-                yield item, _call(fn, item)
+                yield item, call_clip(fn, item)
                 bar.update()
             return
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-            futures = {pool.submit(_call, fn, item): item for item in items}
+            futures = {pool.submit(call_clip, fn, item): item for item in items}
             try:
                 for fut in as_completed(futures):
                     try:

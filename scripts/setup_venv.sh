@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create (or reuse) .venv beside the checkout and install ikmr into it, editable, with its dev tools.
+# Create (or reuse) .venv beside the checkout and install ikmr into it, editable, with its dev tools and
+# the ray extra (--engine ray, docs/cluster.md).
 # torch is pinned to the 2.13.0 CPU wheel first, so that nothing pulls a multi-GB CUDA build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,7 +9,7 @@ PY=${PYTHON:-python3}
 . .venv/bin/activate
 python -m pip install -q --upgrade pip
 python -m pip install -q torch==2.13.0
-python -m pip install -q -e ".[dev]"
+python -m pip install -q -e ".[dev,ray]"  # ray: the --engine ray tests run in CI too
 # Offscreen rendering (ikmr render) needs an OpenGL library: software Mesa through OSMesa or EGL.
 if ! ldconfig -p 2>/dev/null | grep -q -E 'libOSMesa|libEGL_mesa'; then
   if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then

@@ -9,6 +9,7 @@ import typer
 from ikmr_cli import paths
 from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app, reported
+from ikmr_cli.cluster import Engine
 from ikmr_cli.errors import EXIT_FAILED
 from ikmr_cli.io.exports import BEYONDMIMIC_FPS
 from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
@@ -44,6 +45,8 @@ def convert(
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
+    engine: str = options.ENGINE,
+    ray_address: str | None = options.RAY_ADDRESS,
 ) -> None:
     """Convert motion files to G1 trajectories; exit 0 only if every file converted."""
     with reported(f"interrupted: the files finished so far are in {out_dir} (manifest.jsonl); "
@@ -51,7 +54,8 @@ def convert(
         opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method,
                               formats=parse_formats(options.comma_list(fmt)), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
-                              workers=workers, progress=progress, fallback=fallback, refine=refine)
+                              workers=workers, progress=progress, fallback=fallback, refine=refine,
+                              engine=Engine(engine, ray_address))
         summary = convert_dataset(src, out_dir, opts, echo=typer.echo)
     for rec in summary.records:
         if rec.status == "skipped":

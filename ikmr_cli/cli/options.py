@@ -13,6 +13,10 @@ BODY_MODEL = typer.Option(None, "--body-model", help="Your SMPL-H/SMPL-X model .
 JOINT_MAP = typer.Option(
     None, "--joint-map", help="JSON/YAML map of source joint -> SMPL joint for a BVH/ASF rig ikmr does not know.")
 ASF = typer.Option(None, "--asf", help="ASF skeleton for .amc files (default: the subject's .asf beside them).")
+ENGINE = typer.Option("local", "--engine", help="local (this machine's processes) or ray (Ray tasks on a cluster; "
+                      "needs the ray extra, docs/cluster.md).")
+RAY_ADDRESS = typer.Option(None, "--ray-address", metavar="ADDR", help="--engine ray: join the Ray cluster at ADDR "
+                           "(host:port, auto, ray://host:port); default: start a local Ray with --workers CPUs.")
 
 
 def read_options(body_model: Path | None, joint_map: Path | None, asf: Path | None) -> ReadOptions:

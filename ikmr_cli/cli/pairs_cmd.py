@@ -8,6 +8,7 @@ import typer
 
 from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app, reported
+from ikmr_cli.cluster import Engine
 from ikmr_cli.errors import EXIT_FAILED
 from ikmr_cli.model.features import MODEL_FPS
 from ikmr_cli.teacher.pairs import build_pairs
@@ -23,11 +24,13 @@ def pairs(
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
+    engine: str = options.ENGINE,
+    ray_address: str | None = options.RAY_ADDRESS,
 ) -> None:
     """Run the IK teacher over a dataset; reruns skip clips already in OUT_DIR/index.jsonl."""
     with reported():
         summary = build_pairs(src_dir, out_dir, workers=workers, fps=fps, limit=limit,
-                              read=options.read_options(body_model, joint_map, asf))
+                              read=options.read_options(body_model, joint_map, asf), engine=Engine(engine, ray_address))
     for path, reason in summary.broken:
         typer.echo(f"skipped: {path}: {reason}", err=True)
     for path, reason in summary.failed:

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import typer
 
+from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app, reported
+from ikmr_cli.cluster import Engine
 from ikmr_cli.errors import EXIT_FAILED
 from ikmr_cli.physics.curate import CurationThresholds
 from ikmr_cli.physics.tracker import TrackerConfig
@@ -31,6 +33,8 @@ def track(
         C.mean_joint_err, help="Drop: mean joint tracking error (rad) above."
     ),
     mean_body_err: float = typer.Option(C.mean_body_err, help="Drop: mean key-body error (m) above."),
+    engine: str = options.ENGINE,
+    ray_address: str | None = options.RAY_ADDRESS,
 ) -> None:
     """Track every trajectory; reruns skip clips already in OUT_DIR/index.jsonl.
 
@@ -41,7 +45,7 @@ def track(
 
     cfg = TrackerConfig(max_dt=max_dt, max_force_bw=max_force_bw, max_torque=max_torque)
     with reported():
-        summary = track_dataset(in_dir, out_dir, workers=workers, cfg=cfg)
+        summary = track_dataset(in_dir, out_dir, workers=workers, cfg=cfg, engine=Engine(engine, ray_address))
     for path, reason in summary.failed:
         typer.echo(f"failed: {path}: {reason}", err=True)
     sim_s = sum(r["frames"] / r["fps"] for r in summary.records)

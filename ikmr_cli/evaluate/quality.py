@@ -43,6 +43,9 @@ class Quality:
     limit_worst_rad: float
     checks_passed: float  # fraction of clips passing every check
     check_pass: dict[str, float]  # per check: fraction of clips passing it
+    residual_bw_mean: float  # base wrench no floor force could supply (physics.dynamics), mean over frames
+    infeasible_frame_fraction: float  # frames whose residual exceeds the dynamic_feasibility threshold
+    torque_ok_frame_fraction: float  # frames with every torque (floor forces applied) within its limit
     assist_mean_force_bw: float | None  # tracker figures over the clips whose simulation did not diverge
     assist_peak_force_bw: float | None
     assist_mean_torque_nm: float | None
@@ -126,6 +129,7 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
     limits = metrics.joint_limit_violations(np.concatenate([o.dof_pos for o in outputs]), spec.lower, spec.upper,
                                             tol=CheckThresholds().limit_tol)
     names = [r.name for r in reports[0].results]
+    residual = np.concatenate([r.series["residual_bw"] for r in reports])
     records = [{"id": c.id, **s.to_dict()} for c, s in stats]
     tracked = [s for _, s in stats]
     tracked_frames = [c.frames for c, _ in stats]
@@ -144,6 +148,10 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
         limit_worst_rad=limits.worst_excess_rad,
         checks_passed=float(np.mean([r.passed for r in reports])),
         check_pass={n: float(np.mean([r.result(n).status == PASS for r in reports])) for n in names},
+        residual_bw_mean=float(residual.mean()),
+        infeasible_frame_fraction=float((residual > CheckThresholds().residual_bw).mean()),
+        torque_ok_frame_fraction=float(np.concatenate(
+            [(np.abs(r.series["torque"]) <= spec.effort_limit).all(axis=1) for r in reports]).mean()),
         assist_mean_force_bw=pooled([s.mean_force_bw for s in tracked], tracked_frames) if tracked else None,
         assist_peak_force_bw=max((s.peak_force_bw for s in tracked), default=None),
         assist_mean_torque_nm=pooled([s.mean_torque for s in tracked], tracked_frames) if tracked else None,

@@ -64,10 +64,13 @@ def finetune_rows(ev: Evaluation) -> list[str]:
         a, b = q[parent], q[m["name"]]
         rows = [["mean jerk (rad/s³)", a.mean_jerk_rad_s3, b.mean_jerk_rad_s3],
                 ["mean acc (rad/s²)", a.mean_acc_rad_s2, b.mean_acc_rad_s2],
+                ["mean residual (BW)", a.residual_bw_mean, b.residual_bw_mean],
+                ["infeasible frames", a.infeasible_frame_fraction, b.infeasible_frame_fraction],
                 ["mean assist (BW)", a.assist_mean_force_bw, b.assist_mean_force_bw],
                 ["key-body error vs teacher (cm)", a.key_body_mean_cm, b.key_body_mean_cm]]
         verdict = {
-            "jerk lower": b.mean_jerk_rad_s3 < a.mean_jerk_rad_s3,
+            "residual lower": b.residual_bw_mean < a.residual_bw_mean,
+            "jerk not higher": b.mean_jerk_rad_s3 <= a.mean_jerk_rad_s3,
             "assist lower": None if None in (a.assist_mean_force_bw, b.assist_mean_force_bw)
             else b.assist_mean_force_bw < a.assist_mean_force_bw,
             "key-body error not worse by more than 1 cm": b.key_body_mean_cm <= a.key_body_mean_cm + 1.0,
@@ -227,6 +230,17 @@ def markdown(ev: Evaluation) -> str:
     rows.append(["**all checks**", *(_num(100 * q[n].checks_passed, ".0f") + " %" for n in names)])
     out += [_table(["check", *names], rows), ""]
     out += [
+        "## Dynamic feasibility (physics.dynamics)",
+        "",
+        "The base wrench each frame needs (inverse dynamics) against what the floor can give through the "
+        "touching sole corners (friction pyramids, centre of pressure inside the sole): the residual no floor "
+        "could supply (mean, in body weights), the frames where it exceeds the `dynamic_feasibility` "
+        "threshold, and the frames with every torque within its limit once the floor's forces are applied.",
+        "",
+        _table(["method", "mean residual (BW)", "infeasible frames", "torques within limits"],
+               [[r.method, _num(r.residual_bw_mean, ".4f"), _num(100 * r.infeasible_frame_fraction, ".1f") + " %",
+                 _num(100 * r.torque_ok_frame_fraction, ".1f") + " %"] for r in ev.quality]),
+        "",
         "## Assistance needed in the tracker",
         "",
         "Each clean output played in the MuJoCo tracker (PD at the G1 gains and torque limits, contacts on, a "

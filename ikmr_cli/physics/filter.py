@@ -1,19 +1,23 @@
 """Dynamics filter: the trajectory closest to a reference that the floor and the G1's motors can produce.
 
 The approach of Yamane & Nakamura's dynamics filter. Frame by frame, from the filtered state (q, v), one
-quadratic programme chooses the generalised acceleration ``a`` and the contact forces ``lam`` (non-negative
-weights on friction-pyramid edges at the sole points touching the floor, ``physics.dynamics``):
+quadratic programme (daqp) chooses the generalised acceleration ``a``, the contact forces ``lam``
+(non-negative weights on friction-pyramid edges at the sole corners touching the floor,
+``physics.dynamics``) and a residual base wrench ``r``:
 
-- track the reference: ``a`` toward ``a_ref + kp (q_ref - q) + kd (v_ref - v)`` (all 35 velocities);
-- the equations of motion of the floating base, ``M_b a + h_b = B_b lam``, as a heavily weighted cost
-  (its misfit is the residual wrench, reported per frame, that the floor could not supply);
-- the touching points stop sliding and rest on the floor (a velocity-level target: the next step removes
-  half their height and all their velocity);
-- the actuated torques ``tau = M_j a + h_j - B_j lam`` within the effort limits, and the next step's joint
-  angles within their ranges (hard constraints).
+- track the reference: ``a`` toward ``a_ref + kp (q_ref - q) + kd (v_ref - v)`` (all 35 velocities; the
+  base's horizontal position with a low stiffness, so that a base that lags catches up rather than falls);
+- the floating base's equations of motion, ``M_b a + h_b = B_b lam + r``, with ``r`` heavily priced: the
+  floor should supply everything. Its price falls as the base strays beyond ``yield_offset`` from the
+  reference, so a motion the G1 cannot do is pulled back with a reported residual instead of falling;
+- the touching corners rest on the floor (a velocity-level target: the next step removes half their height
+  and all their vertical speed); sliding is bounded by the friction pyramids only;
+- hard constraints: the actuated torques ``tau = M_j a + h_j - B_j lam`` within the effort limits, no sole
+  corner below the floor after the step, the joints inside their ranges after the step.
 
 Then ``v += dt a`` and ``q`` is integrated (semi-implicit Euler, exactly what a 3-point second difference
-of the output gives back). Velocities of the reference come from ``robot.post``'s differences.
+of the output gives back). Velocities of the reference come from ``robot.post``'s differences. The base
+still further than ``max_base_offset`` from the reference is a lost clip (``FilterError``).
 """
 
 from __future__ import annotations
@@ -26,7 +30,6 @@ import numpy as np
 import qpsolvers
 
 from ikmr_cli.errors import Failed
-from ikmr_cli.physics.balance import balance_shift
 from ikmr_cli.physics.dynamics import (
     FloorModel,
     body_weight,
@@ -38,7 +41,6 @@ from ikmr_cli.physics.dynamics import (
 from ikmr_cli.physics.sweep import finite_difference_qvel_qacc, hinge_dofs, motion_qpos
 from ikmr_cli.robot.g1 import FOOT_BODIES, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import linear_velocity
 
 
 class FilterError(Failed, RuntimeError):
@@ -54,14 +56,14 @@ class FilterConfig:
     kp_xy: float = 16.0  # 1/s^2: the base's horizontal stiffness, low: it catches up slowly rather than falls
     base_weight: float = 10.0  # tracking weight of the six base accelerations (joints: 1)
     residual_weight: float = 1e6  # per (residual / body weight)^2, against 1 per (rad/s^2)^2 of tracking
+    yield_offset: float = 0.05  # m: beyond this base offset from the reference the residual gets cheaper...
+    yield_power: float = 4.0  # ...as (yield_offset / offset)^power: pulled back with a reported residual, not lost
     contact_weight: float = 10.0  # per (m/s^2)^2 of a touching point's vertical acceleration off its target
     contact_height: float = 0.005  # m: sole points this low (or below the floor) push on it
     settle: float = 0.5  # fraction of a touching point's height removed per step
     penetration_tol: float = 0.002  # m: how far a sole corner may go below the floor
     force_weight: float = 1e-4  # per (edge force / body weight)^2: spreads the load
     torque_scale: float = 1.0  # fraction of each motor's effort limit allowed
-    balance: bool = True  # shift the reference's base so its centre of pressure stays over the feet first
-    support_band: float = 0.03  # m: reference sole corners this low on a stance foot support it
     max_base_offset: float = 0.3  # m: the base further than this from the reference's is a lost clip
     max_base_turn: float = 0.6  # rad: the same for its orientation
     floor: FloorModel = FloorModel()
@@ -119,7 +121,7 @@ class DynamicsFilter:
         points = np.concatenate(points)
         return points, np.array(owners, int), points[:, 2] <= self.cfg.contact_height
 
-    def _step(self, q: np.ndarray, v: np.ndarray, a_des: np.ndarray, dt: float):
+    def _step(self, q: np.ndarray, v: np.ndarray, a_des: np.ndarray, dt: float, w_res: float):
         """One QP over x = [a (nv), lam / W, residual / W (6)] (W: body weight, for conditioning); returns
         (a, residual wrench, torques, whether the torque limits had to be dropped)."""
         cfg, m, d, nv, W = self.cfg, self.model, self.data, self.model.nv, self.weight
@@ -140,7 +142,7 @@ class DynamicsFilter:
         w_track[:6] = np.sqrt(cfg.base_weight)
         rows = [np.hstack([np.diag(w_track), np.zeros((nv, n - nv))])]
         rhs = [w_track * a_des]
-        s = np.sqrt(cfg.residual_weight) * np.array([1, 1, 1, *(3 * [1 / cfg.floor.lever])])
+        s = np.sqrt(w_res) * np.array([1, 1, 1, *(3 * [1 / cfg.floor.lever])])
         rows.append(np.hstack([np.zeros((6, nv + nl)), np.diag(s)]))
         rhs.append(np.zeros(6))
         if push.any():  # vertical only: sliding is friction's business (the pyramids bound it)
@@ -178,22 +180,6 @@ class DynamicsFilter:
         qfrc = M @ a + h - B @ lam
         return a, qfrc[:6], qfrc[self.dofs], dropped
 
-    def _support(self, qpos: np.ndarray, stance: np.ndarray) -> list[np.ndarray]:
-        """Per frame of a reference, the floor points (x, y) of the sole corners that support it: those
-        within ``support_band`` of the floor on feet in stance (any foot when the clip has no contacts)."""
-        d, support = mujoco.MjData(self.model), []
-        any_foot = not stance.any()
-        for t, q in enumerate(qpos):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(self.model, d)
-            pts = []
-            for k, (b, (local, radius)) in enumerate(zip(self.feet, self.sole, strict=True)):
-                world = d.xpos[b] + local @ d.xmat[b].reshape(3, 3).T
-                if any_foot or stance[t, k]:
-                    pts.append(world[world[:, 2] - radius <= self.cfg.support_band, :2])
-            support.append(np.concatenate(pts) if pts else np.zeros((0, 2)))
-        return support
-
     def filter(self, reference: RobotMotion) -> FilterResult:
         """Filter a whole trajectory from its first frame's pose and velocity; raises FilterError when the
         filtered base strays too far from the reference's (the robot fell: what follows would be garbage)."""
@@ -203,12 +189,6 @@ class DynamicsFilter:
         q_ref = motion_qpos(m, self.spec, reference)
         v_ref, a_ref = finite_difference_qvel_qacc(reference)
         T, nv = q_ref.shape[0], m.nv
-        stance = np.zeros((T, 2), bool) if reference.contacts is None else reference.contacts
-        if cfg.balance:
-            shift = balance_shift(m, q_ref, v_ref, a_ref, self._support(q_ref, stance), reference.fps)
-            q_ref[:, :2] += shift
-            v_ref[:, :2] += linear_velocity(shift, reference.fps)
-            a_ref[:, :2] += linear_velocity(linear_velocity(shift, reference.fps), reference.fps)
         out = np.zeros_like(q_ref)
         residual, torque, dropped = np.zeros((T, 6)), np.zeros((T, len(self.dofs))), np.zeros(T, bool)
         q, v = q_ref[0].copy(), v_ref[0].copy()
@@ -225,7 +205,8 @@ class DynamicsFilter:
                     "away): the G1 cannot follow this motion closely"
                 )
             a_des = a_ref[t] + kp * err + cfg.kd * (v_ref[t] - v)
-            a, residual[t], torque[t], dropped[t] = self._step(q, v, a_des, dt)
+            give = min(1.0, cfg.yield_offset / max(off, 1e-9)) ** cfg.yield_power
+            a, residual[t], torque[t], dropped[t] = self._step(q, v, a_des, dt, cfg.residual_weight * give)
             v = v + dt * a
             q = q.copy()
             mujoco.mj_integratePos(m, q, v, dt)

@@ -11,10 +11,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ikmr_cli.cluster import Engine, import_ray, map_clips_on
 from ikmr_cli.errors import InputNotFound
 from ikmr_cli.files import append_jsonl
 from ikmr_cli.io.native import read_native, write_native
-from ikmr_cli.parallel import ClipFailure, map_clips
+from ikmr_cli.parallel import ClipFailure
 from ikmr_cli.physics.tracker import TrackerConfig, track, tracker_for
 from ikmr_cli.teacher.pairs import INDEX, clip_id, finished_ids
 
@@ -54,11 +55,15 @@ def track_clip(job: TrackJob) -> dict:
 
 
 def track_dataset(
-    in_dir: str | Path, out_dir: str | Path, workers: int = 1, cfg: TrackerConfig = TrackerConfig()
+    in_dir: str | Path, out_dir: str | Path, workers: int = 1, cfg: TrackerConfig = TrackerConfig(),
+    engine: Engine = Engine(),
 ) -> TrackSummary:
     """Track every native NPZ under ``in_dir`` into ``out_dir`` (``<clip_id>.npz`` plus one
-    ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped."""
+    ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped. On
+    ``engine`` ray, each clip is a Ray task (docs/cluster.md); the index is written here only."""
     in_dir, out_dir = Path(in_dir), Path(out_dir)
+    if engine.ray:
+        import_ray()  # without the extra: one line at once
     if not in_dir.is_dir():
         raise InputNotFound(f"{in_dir}: no such directory")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -72,7 +77,7 @@ def track_dataset(
         else:
             jobs.append(TrackJob(path, cid, out_dir, cfg))
     start = time.perf_counter()
-    for job, result in map_clips(track_clip, jobs, workers, desc="track"):
+    for job, result in map_clips_on(engine, track_clip, jobs, workers, desc="track"):
         if isinstance(result, ClipFailure):
             summary.failed.append((job.path, result.message))
             continue

@@ -10,25 +10,28 @@ writing are the same.
 
 Every output is renamed into place when complete and the file's manifest record is written after its
 outputs, so a rerun after any interruption redoes exactly the files that have no record.
+``--engine ray`` runs the same stages as Ray tasks and actors (``pipeline.ray_engine``, docs/cluster.md);
+planning, the manifest and the summary stay here.
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import ExitStack
 from dataclasses import asdict, dataclass, replace
 from functools import partial
-from itertools import groupby
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
 from ikmr_cli import paths
+from ikmr_cli.cluster import Engine, import_ray, session
 from ikmr_cli.errors import InputNotFound, OutputError, UsageError
 from ikmr_cli.files import TEMP_SUFFIX
 from ikmr_cli.io.exports import BEYONDMIMIC_FPS
@@ -73,6 +76,7 @@ READ_AHEAD = 4  # files being read per worker process, ahead of the model
 # (per-call overhead dominates those at a few hundred frames per clip).
 FINISH_FRAMES = 2048
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,7 @@ class ConvertOptions:
     read: ReadOptions = ReadOptions()  # --body-model, --joint-map, --asf
     fallback: str = "ik"  # ikmr: what a clip the guard rejects becomes (pipeline.guard)
     refine: bool = True  # ikmr: the batched refinement of the network's output (robot.refine)
+    engine: Engine = Engine()  # where it runs: these processes, or Ray tasks (pipeline.ray_engine)
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -104,7 +109,7 @@ class ConvertOptions:
             raise UsageError(f"unknown fallback {self.fallback!r} (choose from {', '.join(FALLBACKS)})")
         if self.batch < 1 or self.workers < 1:
             raise UsageError("batch and workers must be at least 1")
-        if self.method == "ikmr":
+        if self.method == "ikmr" and not self.engine.ray:  # on Ray: the cluster's GPUs (pipeline.ray_engine)
             check_device(self.device)
 
     def hashed(self) -> dict:
@@ -142,6 +147,11 @@ def plan(src: Path, out_dir: Path, opts: ConvertOptions, manifest: Manifest, che
     return jobs, skipped, broken
 
 
+def window_spec(card: dict, opts: ConvertOptions) -> WindowSpec:
+    """The run's windows: ``--window`` or the checkpoint's length, the checkpoint's overlap."""
+    return WindowSpec(opts.window or int(card["window"]["length"]), int(card["window"]["overlap"]))
+
+
 @dataclass
 class _Clip:
     """A clip in flight: its root track and the model's output windows as they come back."""
@@ -176,7 +186,7 @@ def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: Worker
     with ThreadPoolExecutor(1, thread_name_prefix="ikmr-model", **model_threads) as net:
         # Loaded after the workers are forked (before CUDA is initialised with --device cuda).
         model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
-        spec = WindowSpec(opts.window or int(card["window"]["length"]), int(card["window"]["overlap"]))
+        spec = window_spec(card, opts)
         packer = WindowPacker(batch=opts.batch, spec=spec)
         clips: dict[Path, _Clip] = {}
         backlog = _Bounded(2 * opts.workers)  # clips being written (touched by the model thread only)
@@ -193,16 +203,15 @@ def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: Worker
         def run_batch(batch: Batch) -> None:
             """Model thread: one batch through the model; the clips it completes go to the workers in groups."""
             yb = transfer_batch(model, batch)
-            start, done = 0, []
-            for key, group in groupby(batch.keys):  # a clip's windows are contiguous in a batch
-                sel = slice(start, start + len(list(group)))
-                start = sel.stop
+            done = []
+            for key, sel in batch.parts():
                 clip = clips[key]  # the main thread only adds clips, this thread alone removes them
                 clip.windows[batch.index[sel]] = yb[sel]
                 clip.remaining -= sel.stop - sel.start
                 if clip.remaining == 0:
                     done.append(clips.pop(key))
-            for group in _groups(done, opts.workers) if run.stopped is None else ():
+            groups = finish_groups(done, [c.input.num_frames for c in done], opts.workers)
+            for group in groups if run.stopped is None else ():
                 fut = pool.submit(finish_windows, [(c.job, c.input, c.windows) for c in group], spec)
                 fut.add_done_callback(run.recorder([c.job for c in group]))
                 backlog.push(fut)
@@ -224,11 +233,7 @@ def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: Worker
             except Exception as exc:  # noqa: BLE001 - a dead worker fails its file only
                 prepared = ClipFailure(f"worker process died: {ClipFailure.from_exception(exc).message}")
             if isinstance(prepared, ClipFailure):
-                if prepared.skipped:
-                    with run.lock:
-                        run.summary.skipped += 1
-                else:
-                    run.fail(job, prepared.message)
+                run.unprepared(job, prepared)
                 continue
             n = packer.add(job.rel, prepared.xa, prepared.root.static)
             clips[job.rel] = _Clip(job, prepared, np.empty((n, spec.length, ft.ROBOT_DIM), np.float32), n)
@@ -242,16 +247,16 @@ def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: Worker
         backlog.drain()
 
 
-def _groups(done: list[_Clip], workers: int) -> Iterator[list[_Clip]]:
-    """The clips one batch finished, in groups for the workers: each group is closed once it holds the
-    workers' even share of the frames, or ``FINISH_FRAMES`` if that is less (no worker is left idle at
-    the end of a run)."""
-    frames = min(FINISH_FRAMES, -(-sum(c.input.num_frames for c in done) // workers))
+def finish_groups(items: Sequence[T], frames: Sequence[int], workers: int) -> Iterator[list[T]]:
+    """The clips one batch finished (``frames`` each), in groups for the workers: each group is closed
+    once it holds the workers' even share of the frames, or ``FINISH_FRAMES`` if that is less (no
+    worker is left idle at the end of a run)."""
+    share = min(FINISH_FRAMES, -(-sum(frames) // workers))
     group, n = [], 0
-    for clip in done:
-        group.append(clip)
-        n += clip.input.num_frames
-        if n >= frames:
+    for item, f in zip(items, frames, strict=True):
+        group.append(item)
+        n += f
+        if n >= share:
             yield group
             group, n = [], 0
     if group:
@@ -288,6 +293,8 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
                     echo: Callable[[str], None] = print) -> ConvertSummary:
     """Convert every motion file under ``src`` into ``out_dir``; see the module docstring."""
     src, out_dir = Path(src), Path(out_dir)
+    if opts.engine.ray:
+        import_ray()  # without the extra: one line at once
     if not src.exists():
         raise InputNotFound(f"{src}: no such file or directory")
     if opts.method == "ikmr" and not Path(opts.checkpoint).with_suffix(".safetensors").is_file():
@@ -304,6 +311,7 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     summary = ConvertSummary(skipped=skipped)
     settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read,
                             fallback=opts.fallback, refine=RefineConfig() if opts.refine else None)
+    card = None
     if opts.method == "ikmr":  # the workers need the card's feature kind and normalisation (the guard's)
         card = read_card(Path(opts.checkpoint).with_suffix(".safetensors"))
         check_card(card, Path(opts.checkpoint))
@@ -311,15 +319,25 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     kin = G1Kinematics()
     start = time.perf_counter()
     with ExitStack() as stack:
+        if jobs and opts.engine.ray:
+            stack.enter_context(session(opts.engine, opts.workers))
         # ikmr: the workers are forked first, while this process runs no other thread (tqdm's monitor
         # and the model thread come after).
-        pool = stack.enter_context(WorkerPool(opts.workers, settings, kin)) if jobs and opts.method == "ikmr" else None
+        local = bool(jobs) and opts.method == "ikmr" and not opts.engine.ray
+        pool = stack.enter_context(WorkerPool(opts.workers, settings, kin)) if local else None
         bar = stack.enter_context(tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress,
                                        desc="convert", dynamic_ncols=True))
         run = RunState(settings, kin, manifest, summary, bar)
         for path, rel, why in broken:
             run.record(settings.skipped(path, rel, why))
-        if pool is not None:
+        if jobs and opts.engine.ray:
+            from ikmr_cli.pipeline import ray_engine  # imports ray: only with --engine ray
+
+            if card is not None:
+                ray_engine.run_ikmr(run, opts, jobs, window_spec(card, opts))
+            else:
+                ray_engine.run_teacher(run, opts, jobs)
+        elif pool is not None:
             _run_ikmr(run, opts, jobs, pool)
         elif jobs:
             _run_teacher(run, opts, jobs)

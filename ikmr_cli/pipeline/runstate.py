@@ -1,6 +1,7 @@
 """What one ``ikmr convert`` run keeps while it goes: the counts, the records, the progress bar and the
 first output-side failure (after which no new clip starts). Shared by the converter's threads and the
-done-callbacks of its worker processes' results, under one lock."""
+done-callbacks of its worker processes' results (or, with ``--engine ray``, the driver's loop), under one
+lock."""
 
 from __future__ import annotations
 
@@ -79,22 +80,35 @@ class RunState:
     def fail(self, job: Job, error: str) -> None:
         self.record(self.settings.failed(job, error))
 
+    def unprepared(self, job: Job, failure: ClipFailure) -> None:
+        """A file ``prepare`` could not use: counted as skipped when it holds no motion, else failed."""
+        if failure.skipped:
+            with self.lock:
+                self.summary.skipped += 1
+        else:
+            self.fail(job, failure.message)
+
     def recorder(self, jobs: list[Job]) -> Callable[[Future], None]:
         """A done-callback that records a worker's Records (or the reason its worker died)."""
         def done(fut: Future) -> None:
-            if fut.cancelled():  # stopped before it began (Ctrl-C): no record, a rerun converts it
-                return
-            try:
-                records = fut.result()
-            except OutputError as exc:  # the clips written before it keep their records; a rerun does the rest
-                for rec in exc.finished:
-                    self.record(rec)
-                self.stop(exc)
-                return
-            except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clips only
-                for job in jobs:
-                    self.fail(job, f"worker process died: {ClipFailure.from_exception(exc).message}")
-                return
-            for rec in records:
-                self.record(rec)
+            if not fut.cancelled():  # stopped before it began (Ctrl-C): no record, a rerun converts it
+                self.collect(jobs, fut.result)
         return done
+
+    def collect(self, jobs: list[Job], result: Callable[[], list[Record]]) -> None:
+        """Record what a worker's call over ``jobs`` returned (``result()``: its Records), or what it
+        raised: an ``OutputError`` keeps the records of the clips written before it and stops the run;
+        anything else means the worker died, which fails its clips only."""
+        try:
+            records = result()
+        except OutputError as exc:  # the clips written before it keep their records; a rerun does the rest
+            for rec in exc.finished:
+                self.record(rec)
+            self.stop(exc)
+            return
+        except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clips only
+            for job in jobs:
+                self.fail(job, f"worker process died: {ClipFailure.from_exception(exc).message}")
+            return
+        for rec in records:
+            self.record(rec)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Iterator
 from dataclasses import dataclass, field
+from itertools import groupby
 
 import numpy as np
 
@@ -59,6 +60,14 @@ class Batch:
     keys: list[Hashable]
     index: np.ndarray  # (B,) window index within its clip
 
+    def parts(self) -> Iterator[tuple[Hashable, slice]]:
+        """``(clip key, rows of this batch)`` per clip: a clip's windows are contiguous in a batch."""
+        start = 0
+        for key, group in groupby(self.keys):
+            stop = start + sum(1 for _ in group)
+            yield key, slice(start, stop)
+            start = stop
+
 
 @dataclass
 class WindowPacker:
@@ -81,7 +90,10 @@ class WindowPacker:
 
     def add(self, key: Hashable, xa: np.ndarray, sa: np.ndarray) -> int:
         """Queue the windows of one clip (features (T, Ca), skeleton (22, 3)); returns its window count."""
-        wins = cut_windows(xa, self.spec)
+        return self.add_windows(key, cut_windows(xa, self.spec), sa)
+
+    def add_windows(self, key: Hashable, wins: np.ndarray, sa: np.ndarray) -> int:
+        """Queue one clip's windows cut already (``cut_windows``: (W, length, Ca)); returns W."""
         n = wins.shape[0]
         self._xa.append(wins)
         self._sa.append(np.broadcast_to(sa, (n, *sa.shape)))

@@ -151,15 +151,21 @@ def _write_guarded(job: Job, out: Retargeted, settings: ClipSettings, kin: G1Kin
 
 
 PARENT_POLL_S = 0.5  # how often a worker checks that the converter is still there
-# Set once per worker process by ``_start_worker``.
+# Set by ``configure``: once per forked worker process, by each Ray task (pipeline.ray_engine).
 _settings: ClipSettings | None = None
 _kin: G1Kinematics | None = None
 
 
-def _start_worker(settings: ClipSettings, kin: G1Kinematics, notice: _FirstCall | None = None) -> None:
+def configure(settings: ClipSettings, kin: G1Kinematics) -> None:
+    """Give this process the run's settings for ``prepare`` / ``finish_windows``, with one torch thread
+    (the processes are the parallelism): a forked worker at its start, a Ray task before its work."""
     global _settings, _kin
     _settings, _kin = settings, kin
     torch.set_num_threads(1)
+
+
+def _start_worker(settings: ClipSettings, kin: G1Kinematics, notice: _FirstCall | None = None) -> None:
+    configure(settings, kin)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the converter's to handle: it stops the pool
     threading.Thread(target=_exit_with_converter, args=(multiprocessing.parent_process().pid,), daemon=True,
                      name="ikmr-watch-parent").start()

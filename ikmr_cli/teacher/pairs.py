@@ -9,10 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ikmr_cli.cluster import Engine, import_ray, map_clips_on
 from ikmr_cli.errors import InputNotFound
 from ikmr_cli.files import append_jsonl, open_npz, read_jsonl, save_npz
 from ikmr_cli.io.readers import ReadOptions, scan_motion_files
-from ikmr_cli.parallel import ClipFailure, map_clips
+from ikmr_cli.parallel import ClipFailure
 from ikmr_cli.teacher.ik import retarget_ik
 
 INDEX = "index.jsonl"
@@ -98,10 +99,13 @@ def label_clip(job: PairJob) -> dict:
 
 
 def build_pairs(src: Path, out_dir: Path, *, fps: float, workers: int = 1, limit: int | None = None,
-                read: ReadOptions = ReadOptions()) -> PairsSummary:
+                read: ReadOptions = ReadOptions(), engine: Engine = Engine()) -> PairsSummary:
     """Label every motion file under ``src`` into ``out_dir`` at ``fps`` (the model rate, which the
-    caller knows); clips already in the index are skipped."""
+    caller knows); clips already in the index are skipped. On ``engine`` ray each clip is a Ray task
+    that writes its pair onto the shared filesystem (docs/cluster.md); the index is written here only."""
     src, out_dir = Path(src), Path(out_dir)
+    if engine.ray:
+        import_ray()  # without the extra: one line at once
     if not src.exists():
         raise InputNotFound(f"{src}: no such file or directory")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -117,7 +121,7 @@ def build_pairs(src: Path, out_dir: Path, *, fps: float, workers: int = 1, limit
             jobs.append(PairJob(path, cid, out_dir, fps, read))
     jobs = jobs[:limit] if limit is not None else jobs
     start = time.perf_counter()
-    for job, result in map_clips(label_clip, jobs, workers, desc="pairs"):
+    for job, result in map_clips_on(engine, label_clip, jobs, workers, desc="pairs"):
         if isinstance(result, ClipFailure):
             if result.skipped:
                 summary.skipped += 1
