@@ -42,6 +42,11 @@ def convert(
         True, "--refine/--no-refine",
         help="ikmr: a few batched Gauss-Newton steps on the network's output: key bodies toward the scaled human "
              "keypoints, planted soles flat on the floor, arm/body and leg/leg capsules apart (docs/model.md)."),
+    dynamics_filter: bool = typer.Option(
+        False, "--filter/--no-filter",
+        help="Every clip through the dynamics filter before writing: floor forces inside friction pyramids, "
+             "torque limits, no support from nowhere (docs/validate.md; ~300 frames/s per worker). A clip it "
+             "cannot follow is written unfiltered and named."),
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
@@ -55,14 +60,16 @@ def convert(
                               formats=parse_formats(options.comma_list(fmt)), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
                               workers=workers, progress=progress, fallback=fallback, refine=refine,
+                              filter=dynamics_filter,
                               engine=Engine(engine, ray_address))
         summary = convert_dataset(src, out_dir, opts, echo=typer.echo)
     for rec in summary.records:
-        if rec.status == "skipped":
-            typer.echo(f"skipped: {rec.error}", err=True)
-        elif rec.status != "ok":
-            typer.echo(f"failed: {rec.error}", err=True)
-        elif rec.guard and rec.guard.get("reason"):
+        if rec.status != "ok":
+            typer.echo(f"{'skipped' if rec.status == 'skipped' else 'failed'}: {rec.error}", err=True)
+            continue
+        if rec.filter and "lost" in rec.filter:
+            typer.echo(f"filter: {rec.filter['lost']}; written unfiltered", err=True)
+        if rec.guard and rec.guard.get("reason"):
             done = "redone by IK" if rec.fallback == "ik" else "written as the network made it (--fallback none)"
             typer.echo(f"guard: {rec.source}: {rec.guard['reason']}; {done}", err=True)
     if summary.failed:

@@ -47,6 +47,7 @@ from ikmr_cli.model.checkpoint import (
     read_card,
 )
 from ikmr_cli.parallel import ClipFailure, map_clips
+from ikmr_cli.physics.filter import FilterConfig
 from ikmr_cli.pipeline.infer import ClipInput, transfer_batch
 from ikmr_cli.pipeline.manifest import Manifest, options_hash
 from ikmr_cli.pipeline.outputs import output_paths
@@ -98,6 +99,7 @@ class ConvertOptions:
     read: ReadOptions = ReadOptions()  # --body-model, --joint-map, --asf
     fallback: str = "ik"  # ikmr: what a clip the guard rejects becomes (pipeline.guard)
     refine: bool = True  # ikmr: the batched refinement of the network's output (robot.refine)
+    filter: bool = False  # every method: the dynamics filter on each clip before writing (physics.filter)
     engine: Engine = Engine()  # where it runs: these processes, or Ray tasks (pipeline.ray_engine)
 
     def __post_init__(self) -> None:
@@ -113,7 +115,7 @@ class ConvertOptions:
             check_device(self.device)
 
     def hashed(self) -> dict:
-        keep = ("method", "formats", "dtype", "fps", "check", "window") + (
+        keep = ("method", "formats", "dtype", "fps", "check", "window", "filter") + (
             ("fallback", "refine") if self.method == "ikmr" else ())
         return {k: v for k, v in asdict(self).items() if k in keep} | {"read": self.read.describe()}
 
@@ -310,7 +312,8 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
     jobs, skipped, broken = plan(src, out_dir, opts, manifest, checkpoint, options)
     summary = ConvertSummary(skipped=skipped)
     settings = ClipSettings(out_dir, checkpoint, options, export_fps=opts.fps, check=opts.check, read=opts.read,
-                            fallback=opts.fallback, refine=RefineConfig() if opts.refine else None)
+                            fallback=opts.fallback, refine=RefineConfig() if opts.refine else None,
+                            filter=FilterConfig() if opts.filter else None)
     card = None
     if opts.method == "ikmr":  # the workers need the card's feature kind and normalisation (the guard's)
         card = read_card(Path(opts.checkpoint).with_suffix(".safetensors"))

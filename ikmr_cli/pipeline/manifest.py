@@ -35,6 +35,7 @@ class Record:
     checks: dict | None = None  # physics.checks report, with --check
     guard: dict | None = None  # ikmr: the guard's measures (pipeline.guard.GuardReport)
     fallback: str | None = None  # "ik" when the guard rejected the network's output and IK redid the clip
+    filter: dict | None = None  # --filter: the dynamics filter's figures, or {"lost": why} (written unfiltered)
 
 
 def options_hash(options: dict) -> str:

@@ -4,7 +4,8 @@ Two jobs per clip: ``prepare`` (read, resample to the model rate, human features
 and ``finish_windows`` (stitch, decode, limits, ground, body poses, the guard, checks, every format)
 after it, which takes a few clips per call (their FK and velocities run as one pass). Both run the
 stages of the one inference path, ``pipeline.infer``. A clip the guard rejects is redone by the IK
-teacher (``fallback`` "ik") and its record says so.
+teacher (``fallback`` "ik") and its record says so. With ``filter``, every clip (any method) goes through
+the dynamics filter last; one it loses is written unfiltered and its record says why.
 Both are many small numpy/torch calls whose Python glue holds the GIL, so threads kept only ~1.35 of
 2 cores busy; worker processes keep ~1.75 busy. Workers are forked from the converter (a spawned
 process would re-import torch, mujoco and scipy, ~2.5 s each), each with one torch thread, and get the
@@ -36,6 +37,8 @@ from ikmr_cli.io.readers import ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.parallel import ClipFailure
 from ikmr_cli.physics.checks import check_trajectory
+from ikmr_cli.physics.filter import FilterConfig, FilterError
+from ikmr_cli.physics.filter_dataset import filter_motion
 from ikmr_cli.pipeline.guard import GuardConfig
 from ikmr_cli.pipeline.infer import ClipInput, Retargeted, decode_clip, finish_clips, prepare_clip
 from ikmr_cli.pipeline.manifest import Record
@@ -76,6 +79,7 @@ class ClipSettings:
     guard: GuardConfig = GuardConfig()
     fallback: str = "ik"  # what a clip the guard rejects becomes: redone by IK, or "none" (kept, named)
     refine: RefineConfig | None = RefineConfig()  # the network output's refinement (None: off)
+    filter: FilterConfig | None = None  # the dynamics filter on every clip before writing (None: off)
 
     def failed(self, job: Job, error: str) -> Record:
         """The record of a file that failed; the error names the file."""
@@ -115,9 +119,23 @@ def _within_limits(robot: RobotMotion | ClipFailure, kin: G1Kinematics) -> Robot
     return robot
 
 
-def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray], settings: ClipSettings,
+def _filtered(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray] | None,
+              cfg: FilterConfig) -> tuple[RobotMotion, dict[str, np.ndarray] | None, dict]:
+    """The clip through the dynamics filter, with its figures; a clip the filter loses keeps its unfiltered
+    trajectory, and the figures name why (the record carries them, the command reports them)."""
+    try:
+        result, figures = filter_motion(robot, cfg)
+    except FilterError as exc:
+        return robot, arrays, {"lost": f"{job.path}: {exc}"}
+    return result.motion, None, figures
+
+
+def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray] | None, settings: ClipSettings,
            kin: G1Kinematics, guard: dict | None = None, fallback: str | None = None) -> Record:
     try:
+        filtered = None
+        if settings.filter is not None:
+            robot, arrays, filtered = _filtered(job, robot, arrays, settings.filter)
         checks = check_trajectory(robot).to_dict() if settings.check else None
         prov = {"source": str(job.path), "ikmr_version": __version__, "checkpoint_sha256": settings.checkpoint}
         if fallback:
@@ -131,7 +149,7 @@ def _write(job: Job, robot: RobotMotion, arrays: dict[str, np.ndarray], settings
         return settings.failed(job, ClipFailure.from_exception(exc).message)
     return Record(source=str(job.rel), status="ok", frames=robot.num_frames, seconds=robot.num_frames / robot.fps,
                   outputs=[str(p) for p in job.outputs.values()], checkpoint=settings.checkpoint,
-                  options=settings.options, checks=checks, guard=guard, fallback=fallback)
+                  options=settings.options, checks=checks, guard=guard, fallback=fallback, filter=filtered)
 
 
 def _write_guarded(job: Job, out: Retargeted, settings: ClipSettings, kin: G1Kinematics) -> Record:

@@ -136,3 +136,36 @@ def test_an_unusable_device_is_refused_up_front() -> None:
         with pytest.raises(ValueError, match="no CUDA GPU"):
             ConvertOptions(device="cuda")
     ConvertOptions(method="ik", device="cuda")  # the teacher does not use the device
+
+
+def test_filter_option_writes_filtered_clips_with_their_figures(motions_dir: Path, tmp_path: Path) -> None:
+    from ikmr_cli.physics.checks import check_trajectory
+
+    src = _tree(motions_dir, tmp_path / "src", ("amass_like/cmu_07_03_poses.npz",))
+    plain = convert_dataset(src, tmp_path / "plain", ConvertOptions(method="direct", progress=False), echo=lambda _: None)
+    opts = ConvertOptions(method="direct", progress=False, filter=True)
+    summary = convert_dataset(src, tmp_path / "filtered", opts, echo=lambda _: None)
+    assert summary.ok == 1 and plain.ok == 1
+    rec = summary.records[0]
+    assert rec.filter["residual_bw_mean"] >= 0 and rec.filter["deviation_cm_mean"] < 25
+    name = output_paths(Path("amass_like/cmu_07_03_poses.npz"), ("npz",))["npz"]
+    before = check_trajectory(read_native(tmp_path / "plain" / name)[0]).series["residual_bw"]
+    after = check_trajectory(read_native(tmp_path / "filtered" / name)[0]).series["residual_bw"]
+    assert after.mean() < 0.5 * before.mean()
+    # --filter changes what is written: a rerun of the other setting is not taken for done
+    assert plain.records[0].options != rec.options
+
+
+def test_a_clip_the_filter_loses_is_written_unfiltered_and_named(tmp_path: Path) -> None:
+    from ikmr_cli.physics.filter import FilterConfig
+    from ikmr_cli.pipeline.work import Job, _filtered
+    from ikmr_cli.robot.g1 import load_mj_model
+    from ikmr_cli.robot.motion import RobotMotion
+
+    q = load_mj_model().key("home").qpos
+    motion = RobotMotion(30.0, np.tile(q[:3], (30, 1)), np.tile(q[3:7], (30, 1)), np.tile(q[7:], (30, 1)), "x")
+    motion.root_pos[10:, 0] += 2.0
+    job = Job(tmp_path / "jump.npz", Path("jump.npz"), {})
+    out, arrays, figures = _filtered(job, motion, {"a": np.zeros(1)}, FilterConfig())
+    assert out is motion and arrays == {"a": np.zeros(1)}
+    assert "jump.npz" in figures["lost"] and "frame 10" in figures["lost"]
