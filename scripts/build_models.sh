@@ -22,7 +22,18 @@ OMP_NUM_THREADS=1 ikmr train "$WORK/pairs_v2" "$WORK/run_v2" --minutes "${TRAIN_
 cp "$WORK/run_v2/ikmr_g1_v2".{safetensors,json} models/
 ln -sfn ikmr_g1_v2.safetensors models/ikmr_g1.safetensors
 ln -sfn ikmr_g1_v2.json models/ikmr_g1.json
+# Physics-informed finetuning of D_B on the dynamics filter's outputs of v2's retargets of the training
+# clips (curated by residual and deviation): models/ikmr_g1_v3, compared with its parent below.
+ikmr finetune models/ikmr_g1_v2.safetensors "$WORK/pairs_v2" "$WORK/ft_filter" --workers 2 --steps 1500 \
+    --name ikmr_g1_v3
+cp "$WORK/ft_filter/ikmr_g1_v3".{safetensors,json} models/
 # The held-out clips of every source kind, as links, for ikmr eval (the same patterns as the hold-out).
 python scripts/heldout_tree.py "$SHARED" "$WORK/heldout"
-ikmr eval models/ikmr_g1_v1.safetensors models/ikmr_g1_v2.safetensors --data "$WORK/heldout" \
-    --out docs/evaluation --cache "$WORK/eval_cache"
+ikmr eval models/ikmr_g1_v1.safetensors models/ikmr_g1_v2.safetensors models/ikmr_g1_v3.safetensors \
+    --data "$WORK/heldout" --out docs/evaluation --noise 0,0.01,0.02,0.05,0.1 --seed 0 --unrefined \
+    --cache "$WORK/eval_cache"
+# Dynamic feasibility of the default output and of the IK teacher, before and after ikmr filter.
+ikmr convert "$WORK/heldout" "$WORK/ho/ikmr" && ikmr convert "$WORK/heldout" "$WORK/ho/ik" --method ik
+ikmr filter "$WORK/ho/ikmr" "$WORK/ho/ikmr_f" --workers 2 && ikmr filter "$WORK/ho/ik" "$WORK/ho/ik_f" --workers 2
+python scripts/dynamics_report.py ikmr="$WORK/ho/ikmr" ik="$WORK/ho/ik" \
+    ikmr_f="$WORK/ho/ikmr_f:ikmr" ik_f="$WORK/ho/ik_f:ik"

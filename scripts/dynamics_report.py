@@ -47,25 +47,24 @@ def measure(folder: Path, only: set[str] | None = None) -> dict:
 
 
 def main(args: list[str]) -> int:
-    plain = [a for a in args if ":" not in a]
-    filtered = [a for a in args if ":" in a]
-    out = {}
-    for a in plain:
-        name, folder = a.split("=", 1)
-        out[name] = measure(Path(folder))
-    for a in filtered:
+    folders = dict(a.split("=", 1) for a in args if ":" not in a.split("=", 1)[1])
+    out = {name: measure(Path(folder)) for name, folder in folders.items()}
+    for a in args:
         name, rest = a.split("=", 1)
-        folder, parent = rest.rsplit(":", 1)
-        folder = Path(folder)
+        if ":" not in rest:
+            continue
+        folder, parent = (Path(p) for p in rest.rsplit(":", 1))
         recs = [rec for _, rec in read_jsonl(folder / "filter.jsonl")]
-        kept = {str(Path(r["file"]).relative_to(folder)) for r in recs}
+        kept = {rec["file"] for rec in recs}
+        frames = [rec["frames"] for rec in recs]
         m = measure(folder)
-        base = measure(Path(out[parent]["root"]) if "root" in out[parent] else Path(dict(p.split("=", 1) for p in plain)[parent]), kept)
+        base = measure(Path(folders[str(parent)]), kept)
         m.update({
-            "lost_clips": out[parent]["clips"] - len(kept),
-            "deviation_cm_mean": float(np.average([r["deviation_cm_mean"] for r in recs], weights=[r["frames"] for r in recs])),
-            "input_on_kept": {k: base[k] for k in ("infeasible_frames_pct", "residual_bw_mean", "torque_within_limits_pct", "mean_jerk")},
-            "filter_frames_per_s": float(sum(r["frames"] for r in recs) / sum(r["frames"] / r["frames_per_s"] for r in recs)),
+            "lost_clips": out[str(parent)]["clips"] - len(kept),
+            "deviation_cm_mean": float(np.average([rec["deviation_cm_mean"] for rec in recs], weights=frames)),
+            "input_on_kept": {k: base[k] for k in ("infeasible_frames_pct", "residual_bw_mean",
+                                                   "torque_within_limits_pct", "mean_jerk")},
+            "filter_frames_per_s": float(sum(frames) / sum(f / rec["frames_per_s"] for f, rec in zip(frames, recs, strict=True))),
         })
         out[name] = m
     for name, m in out.items():

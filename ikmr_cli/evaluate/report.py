@@ -55,10 +55,11 @@ def latent_png(name: str) -> str:
 def finetune_rows(ev: Evaluation) -> list[str]:
     """For each finetuned checkpoint evaluated beside its parent: the issue's criteria, measured."""
     q = {r.method: r for r in ev.quality}
-    by_sha = {m["sha256"]: m["name"] for m in ev.methods if m["sha256"]}
+    # a finetuned checkpoint beside its parent run the same way (both refined, or both not)
+    by_sha = {(m["sha256"], m.get("refine", True)): m["name"] for m in ev.methods if m["sha256"]}
     out = []
     for m in ev.methods:
-        parent = by_sha.get(m["parent_sha256"])
+        parent = by_sha.get((m["parent_sha256"], m.get("refine", True)))
         if parent is None:
             continue
         a, b = q[parent], q[m["name"]]

@@ -88,7 +88,7 @@ class Evaluation:
 def describe(method: Method) -> dict:
     """What the methods table says about a method (from its card)."""
     out = {"name": method.name, "kind": method.kind, "path": str(method.path) if method.path else None,
-           "sha256": method.key if method.path else None, "parent_sha256": method.parent}
+           "sha256": method.key if method.path else None, "parent_sha256": method.parent, "refine": method.refine}
     if method.path:
         fine, train = method.card.get("finetune", {}), method.card.get("training", {})
         out["stage"] = "finetuned" if fine else "pretrained"
