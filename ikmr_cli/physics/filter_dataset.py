@@ -20,6 +20,7 @@ from ikmr_cli.files import append_jsonl, read_jsonl
 from ikmr_cli.io.native import read_native, write_native
 from ikmr_cli.parallel import ClipFailure, map_clips
 from ikmr_cli.physics.filter import DynamicsFilter, FilterConfig, FilterResult
+from ikmr_cli.physics.validate import is_native_npz
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
@@ -87,7 +88,7 @@ def _jobs(src: Path, out: Path, cfg: FilterConfig) -> list[FilterJob]:
         return [FilterJob(src, target, cfg, src.stem, target.parent)]
     if not src.is_dir():
         raise InputNotFound(f"{src}: no such file or directory")
-    files = [p for p in sorted(src.rglob("*.npz")) if out.resolve() not in p.resolve().parents]
+    files = [p for p in sorted(src.rglob("*.npz")) if out.resolve() not in p.resolve().parents and is_native_npz(p)]
     return [FilterJob(p, out / p.relative_to(src), cfg, p.relative_to(src).with_suffix("").as_posix(), out)
             for p in files]
 
@@ -95,8 +96,8 @@ def _jobs(src: Path, out: Path, cfg: FilterConfig) -> list[FilterJob]:
 def filter_paths(src: str | Path, out: str | Path, workers: int = 1, cfg: FilterConfig = FilterConfig(),
                  progress: bool = True) -> FilterSummary:
     """Filter a native NPZ file (to ``out``, a file or a folder) or every one under a folder (into the
-    folder ``out``, same relative paths); ``out/filter.jsonl`` gets one record per clip, and a rerun skips
-    the clips recorded there."""
+    folder ``out``, same relative paths; NPZ files of other formats there, such as exports, are left
+    alone); ``out/filter.jsonl`` gets one record per clip, and a rerun skips the clips recorded there."""
     src, out = Path(src), Path(out)
     jobs = _jobs(src, out, cfg)
     index = (out.parent if out.suffix == ".npz" else out) / INDEX

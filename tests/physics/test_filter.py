@@ -84,6 +84,7 @@ def test_filter_paths_writes_good_clips_names_lost_ones_and_resumes(tmp_path):
     lost.root_pos[20:, 0] += 1.0
     (src / "sub").mkdir()
     write_native(src / "sub" / "lost.npz", lost, provenance=PROVENANCE)
+    np.savez(src / "sub" / "export.npz", joint_pos=np.zeros((3, 29)))  # another format: left alone
     out = tmp_path / "out"
     summary = filter_paths(src, out, progress=False)
     assert [(r["id"], r["file"]) for r in summary.records] == [("stand", "stand.npz")]
