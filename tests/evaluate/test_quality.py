@@ -43,3 +43,7 @@ def test_figures_are_the_metrics_on_the_outputs(clips, seeded_method):
     assert q.limit_frame_fraction == 0.0  # outputs are clamped into the limits, as convert writes them
     assert 0.0 <= q.checks_passed <= 1.0 and set(q.check_pass) >= {"joint_limits", "foot_skating"}
     assert q.curated_fraction == 1.0 and q.assist_peak_force_bw <= 1.5 + 1e-9
+    # dynamic feasibility: the residual series of the same checks, pooled over every frame
+    residual = np.concatenate([check_trajectory(o).series["residual_bw"] for o in outputs])
+    assert np.isclose(q.residual_bw_mean, residual.mean())
+    assert q.infeasible_frame_fraction == (residual > 0.05).mean() and 0.0 <= q.torque_ok_frame_fraction <= 1.0
