@@ -76,7 +76,7 @@ class FilterResult:
     motion: RobotMotion
     residual_bw: np.ndarray  # (T,) body weights of base wrench the floor could not supply
     torque: np.ndarray  # (T, 29) N m
-    fallback: np.ndarray  # (T,) bool: the QP with hard torque limits had no solution (limits dropped)
+    limits_dropped: np.ndarray  # (T,) bool: the QP with hard torque limits had no solution (limits dropped)
     seconds: float
 
     def stats(self) -> dict:
@@ -85,7 +85,7 @@ class FilterResult:
             "frames": n,
             "residual_bw_mean": float(self.residual_bw.mean()),
             "residual_bw_p95": float(np.percentile(self.residual_bw, 95)),
-            "torque_limit_dropped_frames": int(self.fallback.sum()),
+            "torque_limit_dropped_frames": int(self.limits_dropped.sum()),
             "frames_per_s": n / self.seconds if self.seconds > 0 else float("inf"),
         }
 
@@ -103,10 +103,8 @@ class DynamicsFilter:
         self.qadr = self.model.jnt_qposadr[[self.model.joint(n).id for n in self.spec.joint_names]]
         self.weight = body_weight(self.model)
         self.feet = [self.model.body(b).id for b in FOOT_BODIES.values()]
-        self.sole = [
-            (self.spec.soles[s].points[support_points(self.spec, s)], self.spec.soles[s].radius[support_points(self.spec, s)])
-            for s in FOOT_BODIES
-        ]
+        corners = {side: support_points(self.spec, side) for side in FOOT_BODIES}
+        self.sole = [(self.spec.soles[s].points[i], self.spec.soles[s].radius[i]) for s, i in corners.items()]
         self.effort = self.spec.effort_limit * cfg.torque_scale
 
     def _soles(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
