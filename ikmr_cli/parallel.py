@@ -12,7 +12,8 @@ import os
 import sys
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TypeVar
 
 from tqdm import tqdm
@@ -21,6 +22,26 @@ from ikmr_cli.errors import OutputError, Skipped
 
 T = TypeVar("T")
 R = TypeVar("R")
+
+
+@dataclass
+class IndexedRun:
+    """What a run over clip files that indexes each clip did (``ikmr track``, ``ikmr filter``): the index
+    record of each clip done (with its ``frames``), the clips skipped as already indexed, the ones that
+    failed with why, and the wall time."""
+
+    records: list[dict] = field(default_factory=list)
+    skipped: int = 0
+    failed: list[tuple[Path, str]] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def frames(self) -> int:
+        return sum(r["frames"] for r in self.records)
+
+    @property
+    def frames_per_s(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
 
 
 @dataclass(frozen=True)

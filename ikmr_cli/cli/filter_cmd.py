@@ -43,10 +43,9 @@ def filter_(
         )
     for path, reason in summary.failed:
         typer.echo(f"failed: {path}: {reason}", err=True)
-    fps = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
     typer.echo(
         f"filter: {len(summary.records)} clips, {summary.frames} frames in {summary.seconds:.1f} s "
-        f"({fps:.0f} frames/s), {summary.skipped} skipped, {len(summary.failed)} failed"
+        f"({summary.frames_per_s:.0f} frames/s), {summary.skipped} skipped, {len(summary.failed)} failed"
     )
     if summary.failed:
         raise typer.Exit(EXIT_FAILED)

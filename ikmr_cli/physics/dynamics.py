@@ -82,13 +82,14 @@ def force_basis(jac: np.ndarray, friction: float) -> np.ndarray:
     return np.einsum("kdv,de->vke", jac, pyramid(friction)).reshape(jac.shape[2], -1)
 
 
-def _scale(lever: float) -> np.ndarray:
+def wrench_scale(lever: float) -> np.ndarray:
+    """Per-row weights of a base wrench (force N, moment N m) that count moments as forces at ``lever``."""
     return np.array([1.0, 1.0, 1.0, 1.0 / lever, 1.0 / lever, 1.0 / lever])
 
 
 def residual_bw(residual: np.ndarray, weight: float, lever: float) -> np.ndarray:
     """Size of base residual wrenches (..., 6) in body weights (moments as forces at ``lever``)."""
-    return np.linalg.norm(residual * _scale(lever), axis=-1) / weight
+    return np.linalg.norm(residual * wrench_scale(lever), axis=-1) / weight
 
 
 RESIDUAL_PRIORITY = 1e6  # per (residual / body weight)^2, against 1 per (torque / effort limit)^2
@@ -101,7 +102,7 @@ def best_forces(basis: np.ndarray, qfrc: np.ndarray, dofs: np.ndarray, effort: n
     relative to their limits (the motors need not carry what the floor can). ``basis`` is (nv, n)."""
     if basis.shape[1] == 0:
         return np.zeros(0)
-    s = _scale(lever) * np.sqrt(RESIDUAL_PRIORITY) / weight
+    s = wrench_scale(lever) * np.sqrt(RESIDUAL_PRIORITY) / weight
     A = np.vstack([basis[:6] * s[:, None], basis[dofs] / effort[:, None]])
     b = np.concatenate([qfrc[:6] * s, qfrc[dofs] / effort])
     return nnls(A, b, maxiter=50 * A.shape[1])[0]

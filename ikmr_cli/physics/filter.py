@@ -37,6 +37,7 @@ from ikmr_cli.physics.dynamics import (
     point_jacobians,
     residual_bw,
     support_points,
+    wrench_scale,
 )
 from ikmr_cli.physics.sweep import finite_difference_qvel_qacc, hinge_dofs, motion_qpos
 from ikmr_cli.robot.g1 import FOOT_BODIES, G1Spec, load_mj_model, load_spec
@@ -140,7 +141,7 @@ class DynamicsFilter:
         w_track[:6] = np.sqrt(cfg.base_weight)
         rows = [np.hstack([np.diag(w_track), np.zeros((nv, n - nv))])]
         rhs = [w_track * a_des]
-        s = np.sqrt(w_res) * np.array([1, 1, 1, *(3 * [1 / cfg.floor.lever])])
+        s = np.sqrt(w_res) * wrench_scale(cfg.floor.lever)
         rows.append(np.hstack([np.zeros((6, nv + nl)), np.diag(s)]))
         rhs.append(np.zeros(6))
         if push.any():  # vertical only: sliding is friction's business (the pyramids bound it)

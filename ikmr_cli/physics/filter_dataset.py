@@ -9,7 +9,7 @@ written nowhere: the caller keeps the unfiltered trajectory.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -18,7 +18,7 @@ import numpy as np
 from ikmr_cli.errors import InputNotFound
 from ikmr_cli.files import append_jsonl, read_jsonl
 from ikmr_cli.io.native import read_native, write_native
-from ikmr_cli.parallel import ClipFailure, map_clips
+from ikmr_cli.parallel import ClipFailure, IndexedRun, map_clips
 from ikmr_cli.physics.filter import DynamicsFilter, FilterConfig, FilterResult
 from ikmr_cli.physics.validate import is_native_npz
 from ikmr_cli.robot.fk import G1Kinematics
@@ -37,20 +37,6 @@ class FilterJob:
     cfg: FilterConfig
     clip_id: str  # the path under the input folder, without .npz (the file name for one file)
     root: Path  # the output folder (filter.jsonl's); records name files relative to it
-
-
-@dataclass
-class FilterSummary:
-    """What a ``filter_paths`` run did: per-clip records, clips skipped as done, clips it could not filter."""
-
-    records: list[dict] = field(default_factory=list)
-    skipped: int = 0
-    failed: list[tuple[Path, str]] = field(default_factory=list)
-    seconds: float = 0.0
-
-    @property
-    def frames(self) -> int:
-        return sum(r["frames"] for r in self.records)
 
 
 @lru_cache(maxsize=2)
@@ -94,7 +80,7 @@ def _jobs(src: Path, out: Path, cfg: FilterConfig) -> list[FilterJob]:
 
 
 def filter_paths(src: str | Path, out: str | Path, workers: int = 1, cfg: FilterConfig = FilterConfig(),
-                 progress: bool = True) -> FilterSummary:
+                 progress: bool = True) -> IndexedRun:
     """Filter a native NPZ file (to ``out``, a file or a folder) or every one under a folder (into the
     folder ``out``, same relative paths; NPZ files of other formats there, such as exports, are left
     alone); ``out/filter.jsonl`` gets one record per clip, and a rerun skips the clips recorded there."""
@@ -103,7 +89,7 @@ def filter_paths(src: str | Path, out: str | Path, workers: int = 1, cfg: Filter
     index = (out.parent if out.suffix == ".npz" else out) / INDEX
     index.parent.mkdir(parents=True, exist_ok=True)
     done = {rec["source"] for _, rec in read_jsonl(index)} if index.exists() else set()
-    summary = FilterSummary(skipped=sum(str(j.path) in done for j in jobs))
+    summary = IndexedRun(skipped=sum(str(j.path) in done for j in jobs))
     todo = [j for j in jobs if str(j.path) not in done]
     for j in todo:
         j.out.parent.mkdir(parents=True, exist_ok=True)

@@ -8,14 +8,14 @@ the clips already indexed.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from ikmr_cli.cluster import Engine, import_ray, map_clips_on
 from ikmr_cli.errors import InputNotFound
 from ikmr_cli.files import append_jsonl
 from ikmr_cli.io.native import read_native, write_native
-from ikmr_cli.parallel import ClipFailure
+from ikmr_cli.parallel import ClipFailure, IndexedRun
 from ikmr_cli.physics.tracker import TrackerConfig, track, tracker_for
 from ikmr_cli.teacher.pairs import INDEX, clip_id, finished_ids
 
@@ -28,20 +28,6 @@ class TrackJob:
     clip_id: str
     out_dir: Path
     cfg: TrackerConfig
-
-
-@dataclass
-class TrackSummary:
-    """What a ``track_dataset`` run did: clips tracked (their index records), skipped, failed."""
-
-    records: list[dict] = field(default_factory=list)
-    skipped: int = 0
-    failed: list[tuple[Path, str]] = field(default_factory=list)
-    seconds: float = 0.0
-
-    @property
-    def frames(self) -> int:
-        return sum(r["frames"] for r in self.records)
 
 
 def track_clip(job: TrackJob) -> dict:
@@ -57,7 +43,7 @@ def track_clip(job: TrackJob) -> dict:
 def track_dataset(
     in_dir: str | Path, out_dir: str | Path, workers: int = 1, cfg: TrackerConfig = TrackerConfig(),
     engine: Engine = Engine(),
-) -> TrackSummary:
+) -> IndexedRun:
     """Track every native NPZ under ``in_dir`` into ``out_dir`` (``<clip_id>.npz`` plus one
     ``index.jsonl`` line of stats per clip, docs/tracker.md); clips already indexed are skipped. On
     ``engine`` ray, each clip is a Ray task (docs/cluster.md); the index is written here only."""
@@ -67,7 +53,7 @@ def track_dataset(
     if not in_dir.is_dir():
         raise InputNotFound(f"{in_dir}: no such directory")
     out_dir.mkdir(parents=True, exist_ok=True)
-    done, summary, jobs = finished_ids(out_dir), TrackSummary(), []
+    done, summary, jobs = finished_ids(out_dir), IndexedRun(), []
     for path in sorted(in_dir.rglob("*.npz")):
         if out_dir.resolve() in path.resolve().parents:
             continue

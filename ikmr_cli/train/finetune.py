@@ -44,10 +44,11 @@ from ikmr_cli.model.checkpoint import (
 )
 from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.ikmr import IKMR
+from ikmr_cli.parallel import IndexedRun
 from ikmr_cli.physics.curate import CURATED, Curation, FilterCuration, curate_dir
 from ikmr_cli.physics.filter import FilterConfig
 from ikmr_cli.physics.filter_dataset import INDEX as FILTER_INDEX
-from ikmr_cli.physics.filter_dataset import FilterSummary, filter_paths
+from ikmr_cli.physics.filter_dataset import filter_paths
 from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.train.dataset import (
@@ -113,7 +114,7 @@ class FinetuneConfig:
 @dataclass
 class FinetuneResult:
     checkpoint: Path
-    filtering: FilterSummary
+    filtering: IndexedRun
     curation: Curation
     references_written: int
 
