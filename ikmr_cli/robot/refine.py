@@ -7,12 +7,19 @@ equations of the root (translation, rotation) and the 29 joints, for all frames 
 
 - key bodies toward their targets (the scaled human keypoints with planted ankles);
 - in stance (the human's foot contacts), every sole point of that foot at floor height: flat on z = 0;
+- in swing, where the human's ankle is clearly up, no sole point below ``clearance_swing`` (a foot
+  skimming the floor drags: the validator counts it as a sliding contact);
 - listed capsule pairs (``g1.ARM_GEOMS`` against ``g1.BODY_GEOMS``, arm against arm, leg against leg)
   kept ``clearance`` apart;
 - a prior that keeps the result near the network's output (so its smoothness and its robustness to
   source noise stay: the prior's pull is what the targets must overcome).
 
-Temporal smoothness: each step's update is low-passed over neighbouring frames (a Gaussian of
+Balance: after each of the first ``balance_passes`` steps the body (root and the targets above the feet)
+is shifted over the stance foot so that the floor can carry the motion (``robot.balance``: the ZMP into
+the sole); the feet's rows then bend the legs to keep the feet where they were.
+
+Temporal smoothness: the key targets are low-passed over ``goal_smooth`` frames (mocap jitter becomes
+acceleration the floor cannot supply), and each step's update is low-passed over neighbouring frames (a Gaussian of
 ``smooth_frames``) before it is applied, so a correction is never a per-frame jitter. Joint limits:
 every step is clipped into them (projected Gauss-Newton). Jacobians are geometric: the point p on a
 body moved by hinge j with world axis a through o changes by a x (p - o) per radian, so a directional
@@ -31,6 +38,7 @@ from pytorch_kinematics import transforms as tf
 from scipy.ndimage import gaussian_filter1d
 
 from ikmr_cli.robot import g1
+from ikmr_cli.robot.balance import BalanceConfig, root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -54,13 +62,19 @@ class RefineConfig:
     root_prior: float = 1.0  # per m^2 of root translation change
     tilt_prior: float = 0.1  # per rad^2 of root rotation change
     sole: float = 4.0  # per m^2 of a stance sole point's height, each point
+    swing: float = 2.0  # per m^2 of a swing sole point's height below ``clearance_swing``, each point
+    clearance_swing: float = 0.04  # m
+    swing_lift: tuple[float, float] = (0.06, 0.09)  # m, ankle target height: the swing row's weight ramps 0 -> 1
     collision: float = 100.0  # per m^2 of a capsule pair's overlap (beyond the clearance)
     clearance: float = 0.01  # m
     activation: float = 0.03  # m: a pair's row is live from this far outside the clearance (see _linearise)
-    smooth_frames: float = 1.0  # Gaussian std (frames) of each step's update over time; 0: off
+    smooth_frames: float = 2.0  # Gaussian std (frames) of each step's update over time; 0: off
+    goal_smooth: float = 2.0  # Gaussian std (frames) of the key targets over time (mocap jitter); 0: off
     contact_ramp_frames: float = 2.0  # Gaussian std (frames) of the stance weights' rise and fall
     sharp_iterations: int = 1  # the last steps are not smoothed (so that short collisions are resolved)
     damping: float = 1e-4
+    balance: BalanceConfig | None = field(default_factory=BalanceConfig)  # ``robot.balance``; None: off
+    balance_passes: int = 2  # the body is shifted over the stance foot after each of the first steps
     max_change_step: float = 0.1  # rad the joint correction may change by from one frame to the next
     max_arm_step: float = 0.1  # rad an arm joint may move in one step (0.3 measured: 9 frames on ten
     # held-out clips with a wrist or shoulder jump over 0.5 rad, the checker's discontinuity; 0.1: none)
@@ -217,11 +231,17 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     quat = t(np.concatenate([m.root_quat for m in motions]))
     net_dof = np.concatenate([m.dof_pos for m in motions])
     dof = t(net_dof)
-    goal = t(np.concatenate(targets))
+    goals = _smooth(np.concatenate(targets), lengths, cfg.goal_smooth)
+    goal = t(goals)
+    # A swing sole is kept above the floor where the human's own foot is clearly up (its ankle target).
+    ankles = [list(key_names).index(k) for k in ("left_ankle", "right_ankle")]
+    lo, hi = cfg.swing_lift
+    lifted = t(np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0))  # (N, 2)
     # Stance weights ramp in and out over a few frames, so a foot is not pulled flat in one frame.
     stance = t(_smooth(np.concatenate(contacts).astype(np.float64), lengths, cfg.contact_ramp_frames))
     live = [i for i, k in enumerate(key_names) if cfg.key_weights.get(k, 0.0) > 0]
     goal = goal[:, live]
+    share = t([0.0 if "ankle" in key_names[i] else 0.5 if "knee" in key_names[i] else 1.0 for i in live])
     weight = torch.sqrt(t([cfg.key_weights[key_names[i]] for i in live]))
     key_body = torch.as_tensor([kin.body_index(g1.KEY_BODIES[key_names[i]]) for i in live], dtype=torch.long,
                                device=kin.device)
@@ -233,7 +253,7 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     reach[arm] = cfg.max_arm_step
     with torch.no_grad():
         for it in range(cfg.iterations):
-            hess, grad = _normal_equations(root, quat, dof, goal, stance, weight, key_body, s, kin, cfg)
+            hess, grad = _normal_equations(root, quat, dof, goal, stance, lifted, weight, key_body, s, kin, cfg)
             hess = hess + torch.diag_embed(prior + cfg.damping)
             grad = grad + prior * total
             step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky(hess))[..., 0]
@@ -246,6 +266,9 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             root = root + step[:, :3]
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
             dof = torch.minimum(torch.maximum(dof + step[:, 6:], lower), upper)
+            if it < cfg.balance_passes and cfg.balance is not None:
+                root, goal = _balanced(root, quat, dof, goal, np.concatenate(contacts), share, lengths,
+                                       motions[0].fps, kin, cfg.balance)
     change = _steady(dof.cpu().double().numpy() - net_dof, lengths, cfg.max_change_step)
     dof = torch.minimum(torch.maximum(t(net_dof + change), lower), upper)
     out = []
@@ -257,7 +280,18 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     return out
 
 
-def _normal_equations(root, quat, dof, goal, planted, weight, key_body, s: _Structure, kin: G1Kinematics,
+def _balanced(root, quat, dof, goal, stance, share, lengths, fps, kin, cfg: BalanceConfig):
+    """Root and key targets moved by the balance shift (``robot.balance``): the feet stay, the knees go half
+    way, the rest of the body all the way; the prior's anchor moves with them."""
+    pos, bq = kin.forward(root, quat, dof)
+    shift = kin.tensor(root_shifts(pos, bq, stance.astype(bool), lengths, fps, kin, cfg))
+    root, goal = root.clone(), goal.clone()
+    root[:, :2] += shift
+    goal[..., :2] += share[None, :, None] * shift[:, None]
+    return root, goal
+
+
+def _normal_equations(root, quat, dof, goal, planted, lifted, weight, key_body, s: _Structure, kin: G1Kinematics,
                       cfg: RefineConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """J^T J (N, V, V) and J^T r (N, V) of the weighted residuals at the current pose (V = NUM_VARS).
     Sole and capsule rows exist only where they are live (a planted foot, a pair within reach), so
@@ -276,10 +310,16 @@ def _normal_equations(root, quat, dof, goal, planted, weight, key_body, s: _Stru
     # Planted soles on the floor: every sole point's lowest height to 0 (the foot flat on z = 0).
     b = s.sole_body
     point = pos[:, b] + (rot[:, b] @ s.sole_local[..., None])[..., 0]  # (N, S, 3)
-    w = torch.sqrt(cfg.sole * planted[:, s.sole_side])  # (N, S)
-    jac = w[..., None] * _point_jacobian(point, b, root, axes, moment, s.moves, rows=(2,))[:, :, 0]
-    hess = hess + jac.transpose(1, 2) @ jac
-    grad = grad + (jac.transpose(1, 2) @ (w * (point[..., 2] - s.sole_radius))[..., None])[..., 0]
+    # Swing soles above the clearance (a foot skimming the floor would drag: a one-sided row).
+    height = point[..., 2] - s.sole_radius
+    stance = planted[:, s.sole_side]
+    low = height < cfg.clearance_swing
+    swing = cfg.swing * (1.0 - stance) * lifted[:, s.sole_side] * low
+    w = cfg.sole * stance + swing  # (N, S)
+    r = cfg.sole * stance * height + swing * (height - cfg.clearance_swing)
+    jac = _point_jacobian(point, b, root, axes, moment, s.moves, rows=(2,))[:, :, 0]
+    hess = hess + jac.transpose(1, 2) @ (w[..., None] * jac)
+    grad = grad + (jac.transpose(1, 2) @ r[..., None])[..., 0]
     # Capsule pairs apart: overlap beyond the clearance along the line between the closest points.
     body = s.geom_body
     ends = pos[:, body, None] + (rot[:, body, None] @ s.geom_ends[..., None])[..., 0]  # (N, G, 2, 3)

@@ -75,8 +75,8 @@ def test_numbers_are_the_metrics_on_the_same_arrays(evaluated, motions_dir):
     noisy = retarget(method, [noisy_root(walk.motion, 0.05, 0, walk.id)], kin)[0]
     point = next(p for p in ev["robustness"] if p["method"] == "tiny" and p["noise"] == 0.05)
     clean_pos, pos = key_joint_positions(ours[1], kin), key_joint_positions(noisy, kin)
-    assert np.isclose(point["per_clip"][walk.id]["akte_m"], metrics.akte(clean_pos, pos))
-    assert np.isclose(point["per_clip"][walk.id]["mkja"], metrics.mkja(pos, 30.0))
+    assert np.isclose(point["per_clip"][walk.id]["akte_m"], metrics.akte(clean_pos, pos), rtol=1e-4)  # float32 batches
+    assert np.isclose(point["per_clip"][walk.id]["mkja"], metrics.mkja(pos, 30.0), rtol=1e-4)
     report = latent_correlation(method.model, latent_pairs(clips, ik, kin))
     assert np.isclose(ev["latent"]["tiny"]["mean_diagonal"], report.mean_diagonal)
     md = (root / "out" / "evaluation.md").read_text()

@@ -143,7 +143,27 @@ def test_a_correction_that_jumps_between_frames_is_steadied() -> None:
     steps = {}
     for limit in (0.1, 10.0):
         cfg = refine.RefineConfig(key_weights={"left_wrist": 1.0}, collision=0.0, sole=0.0, max_arm_step=1.0,
-                                  sharp_iterations=3, max_change_step=limit)
+                                  sharp_iterations=3, max_change_step=limit, goal_smooth=0.0)
         out = refine.refine([motion], [_key_positions(other)], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
         steps[limit] = np.abs(np.diff(out.dof_pos, axis=0)).max()
     assert steps[0.1] < 0.1 < steps[10.0]
+
+
+def test_a_swing_foot_is_kept_off_the_floor_where_the_human_foot_is_up() -> None:
+    """Both feet flat on the floor, neither in stance, the right ankle's target 15 cm up: the swing row
+    lifts the right sole to the clearance (only that row acts: no key-body rows)."""
+    motion = _home()
+    keys = _key_positions(motion)
+    keys[:, NAMES.index("right_ankle"), 2] = 0.15
+    free = np.zeros((T, 2), bool)
+    lifted = {}
+    for swing in (0.0, 4.0):
+        cfg = refine.RefineConfig(key_weights={}, swing=swing, balance=None, iterations=4)
+        out = refine.refine([motion], [keys], [free], NAMES, KIN64, cfg)[0]
+        pos, quat = body_poses(out, KIN64)
+        sole = KIN64.spec.soles["right"]
+        b = KIN64.body_index(sole.body)
+        points = pos[:, b, None] + tf.quaternion_apply(torch.tensor(quat[:, b, None]), torch.tensor(sole.points)).numpy()
+        lifted[swing] = (points[..., 2] - sole.radius).min()
+    assert abs(lifted[0.0]) < 0.005
+    assert lifted[4.0] > 0.8 * refine.RefineConfig().clearance_swing

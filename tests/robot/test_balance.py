@@ -1,0 +1,104 @@
+"""Balance: the ZMP of point masses, the way into the stance sole, and the shift that closes it."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from pytorch_kinematics import transforms as tf
+
+from ikmr_cli.robot import balance, g1, refine
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import body_poses
+
+KIN = G1Kinematics(dtype=torch.float64)
+NAMES = tuple(g1.KEY_BODIES)
+CFG = balance.BalanceConfig()
+
+
+def _home(frames: int = 30) -> RobotMotion:
+    q = g1.load_mj_model().key("home").qpos
+    return RobotMotion(30.0, np.tile(q[:3], (frames, 1)), np.tile(q[3:7], (frames, 1)), np.tile(q[7:], (frames, 1)))
+
+
+def _pose(motion: RobotMotion):
+    return KIN.forward(*(KIN.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos)))
+
+
+def _zmp(motion: RobotMotion) -> np.ndarray:
+    pos, quat = _pose(motion)
+    return balance.zmp(balance.body_centres(pos, quat, KIN), balance._mass_model(KIN)[0].numpy(), motion.fps)
+
+
+def test_the_zmp_of_a_still_pose_is_under_its_centre_of_mass() -> None:
+    motion = _home()
+    pos, quat = _pose(motion)
+    centres = balance.body_centres(pos, quat, KIN)
+    mass = balance._mass_model(KIN)[0].numpy()
+    com = (centres * mass[:, None]).sum(1) / mass.sum()
+    np.testing.assert_allclose(_zmp(motion), com[:, :2], atol=1e-9)
+
+
+def test_accelerating_forward_moves_the_zmp_back_by_height_over_g() -> None:
+    """A rigid body accelerating at a: the ZMP trails the CoM by h a / g (the cart-table model, exactly)."""
+    still = _home()
+    t = np.arange(still.num_frames) / still.fps
+    moving = RobotMotion(still.fps, still.root_pos + np.c_[0.5 * 2.0 * t**2, 0 * t, 0 * t], still.root_quat,
+                         still.dof_pos)
+    pos, quat = _pose(moving)
+    centres = balance.body_centres(pos, quat, KIN)
+    mass = balance._mass_model(KIN)[0].numpy()
+    com = (centres * mass[:, None]).sum(1) / mass.sum()
+    np.testing.assert_allclose(_zmp(moving)[:, 0], com[:, 0] - com[:, 2] * 2.0 / balance.GRAVITY, atol=1e-6)
+
+
+def test_the_way_into_the_sole_is_zero_inside_and_points_in_from_outside() -> None:
+    foot = np.zeros((2, 2, 2))
+    foot[:, 1] = [0.0, -0.2]
+    yaw = np.zeros((2, 2))
+    stance = np.array([[True, False], [True, True]])
+    p = np.array([[0.05, 0.06], [0.05, 0.06]])  # 6 cm beside the left sole's centre line
+    way, single = balance.zmp_error(p, foot, yaw, stance, CFG)
+    assert single.tolist() == [True, False]
+    np.testing.assert_allclose(way[0], [0.0, CFG.box_y[1] - 0.06])
+    np.testing.assert_allclose(way[1], [0.0, 0.0])  # double support: left alone
+    rotated, _ = balance.zmp_error(np.array([[-0.06, 0.05]]), foot[:1], np.full((1, 2), np.pi / 2), stance[:1], CFG)
+    np.testing.assert_allclose(rotated[0], [0.06 - CFG.box_y[1], 0.0], atol=1e-12)
+
+
+def test_the_shift_moves_the_zmp_by_what_was_asked_and_is_smooth() -> None:
+    n, fps = 90, 30.0
+    error = np.zeros((n, 2))
+    error[30:60, 1] = 0.05
+    single = np.zeros(n, bool)
+    single[30:60] = True
+    shift = balance.balance_shift(error, single, 0.7, fps, CFG)
+    d2 = balance._second_difference(n, 1.0 / fps)
+    moved = shift[:, 1] - 0.7 / balance.GRAVITY * (d2 @ shift[:, 1])
+    assert abs(moved[30:60].mean() - 0.05) < 0.01
+    assert np.abs(np.diff(shift[:, 1])).max() < 0.01  # under 1 cm a frame
+    assert not balance.balance_shift(error, np.zeros(n, bool), 0.7, fps, CFG).any()
+
+
+def test_refine_on_one_foot_brings_the_zmp_over_that_foot() -> None:
+    """Home pose, left foot planted, right foot in swing: its ZMP lies between the feet (about 12 cm
+    beside the left sole's box); after the refinement with balance it is within 2 cm of it."""
+    motion = _home()
+    keys = body_poses(motion, KIN)[0][:, [KIN.body_index(g1.KEY_BODIES[k]) for k in NAMES]]
+    stance = np.zeros((motion.num_frames, 2), bool)
+    stance[:, 0] = True
+
+    def outside(m: RobotMotion) -> float:
+        pos, quat = _pose(m)
+        feet = [KIN.body_index(b) for b in g1.FOOT_BODIES.values()]
+        mat = tf.quaternion_to_matrix(quat[:, feet]).numpy()
+        yaw = np.arctan2(mat[..., 1, 0], mat[..., 0, 0])
+        way, _ = balance.zmp_error(_zmp(m), pos[:, feet, :2].numpy(), yaw, stance, CFG)
+        return float(np.linalg.norm(way, axis=1)[5:-5].mean())
+
+    assert outside(motion) > 0.08
+    cfg = refine.RefineConfig(swing=0.0)
+    out = refine.refine([motion], [keys], [stance], NAMES, KIN, cfg)[0]
+    assert outside(out) < 0.02
+    off = refine.refine([motion], [keys], [stance], NAMES, KIN, refine.RefineConfig(swing=0.0, balance=None))[0]
+    assert outside(off) > 0.08
