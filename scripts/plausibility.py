@@ -8,25 +8,46 @@ MuJoCo's own contacts: tests/physics/test_checks.py):
 - frames with a geom more than 1 cm in the floor, and clips passing ``ground_penetration``;
 - stance-foot sliding: ``foot_skating`` pooled over the clips' contact steps (cm/s).
 
-    python scripts/plausibility.py /work/data/heldout models/ikmr_g1.safetensors [--cache DIR]
+- the dynamic-feasibility measure: mean residual (body weights) and frames above ``residual_bw``.
+
+    python scripts/plausibility.py /work/data/heldout models/ikmr_g1.safetensors [--cache DIR] [--ablation]
+
+``--ablation`` adds the checkpoint under the refinement's settings one change at a time, from the
+session-6 refinement (no target smoothing, steps low-passed over 1 frame, no swing row, no balance) to
+the default, each with its key-body distance to the teacher.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from ikmr_cli.evaluate.runner import MotionCache, checkpoint_method, ik_method, load_clips, retarget
 from ikmr_cli.physics.checks import CheckThresholds, check_trajectory
+from ikmr_cli.pipeline.infer import retarget_clips
+from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.post import body_poses
+from ikmr_cli.robot.refine import RefineConfig
+
+OLD = RefineConfig(goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None)
+ABLATION = {
+    "session-6 refinement": OLD,
+    "+ targets and steps low-passed (2 frames)": replace(OLD, goal_smooth=2.0, smooth_frames=2.0),
+    "+ swing soles off the floor": replace(OLD, goal_smooth=2.0, smooth_frames=2.0, swing=2.0),
+    "+ balance, one pass": replace(RefineConfig(), balance_passes=1),
+    "+ balance, two passes (the default)": RefineConfig(),
+}
 
 
 def counts(outputs, th: CheckThresholds) -> dict:
     frames = selfs = air = sunk = floats = grounds = 0
-    slide, steps = 0.0, 0
+    slide, steps, residual, infeasible = 0.0, 0, 0.0, 0
     for motion in outputs:
         report = check_trajectory(motion, th)
         res = {r.name: r for r in report.results}
@@ -39,10 +60,21 @@ def counts(outputs, th: CheckThresholds) -> dict:
         down = report.series["feet_down"]
         n = int((down[1:] & down[:-1]).sum())
         slide, steps = slide + res["foot_skating"].value * n, steps + n
+        residual += float(report.series["residual_bw"].sum())
+        infeasible += int((report.series["residual_bw"] > th.residual_bw).sum())
     clips = len(outputs)
     return {"frames": frames, "self_collision_frames": selfs / frames, "no_floor_contact_frames": air / frames,
             "penetration_frames": sunk / frames, "floating_pass": floats / clips,
-            "ground_penetration_pass": grounds / clips, "stance_sliding_cm_s": slide / max(steps, 1)}
+            "ground_penetration_pass": grounds / clips, "stance_sliding_cm_s": slide / max(steps, 1),
+            "residual_bw_mean": residual / frames, "infeasible_frames": infeasible / frames}
+
+
+def key_body_cm(outputs, teacher, kin: G1Kinematics) -> float:
+    """Mean distance (cm) of the key bodies from the teacher's, over all frames."""
+    idx = [kin.body_index(b) for b in g1.KEY_BODIES.values()]
+    dist = [np.linalg.norm(body_poses(a, kin)[0][:, idx] - body_poses(b, kin)[0][:, idx], axis=-1).ravel()
+            for a, b in zip(outputs, teacher, strict=True)]
+    return float(100 * np.concatenate(dist).mean())
 
 
 def main() -> None:
@@ -51,11 +83,12 @@ def main() -> None:
     ap.add_argument("checkpoint", type=Path)
     ap.add_argument("--cache", type=Path, default=None, help="cache of the teacher's outputs (MotionCache)")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
+    ap.add_argument("--ablation", action="store_true", help="also the refinement's changes one at a time")
     args = ap.parse_args()
     clips, kin, th = load_clips(args.data), G1Kinematics(), CheckThresholds()
     cache = MotionCache(args.cache)
     methods = [ik_method(), checkpoint_method(args.checkpoint), checkpoint_method(args.checkpoint, refine=False)]
-    table = {}
+    table, teacher = {}, None
     for method in tqdm(methods, desc="methods"):
         if method.kind == "ik":
             outputs = [cache.get(method, c.sha256, 0.0, 0) for c in clips]
@@ -65,15 +98,23 @@ def main() -> None:
                 outputs[i] = motion
         else:
             outputs = retarget(method, [c.motion for c in clips], kin)
-        table[method.name] = counts(outputs, th)
+        teacher = outputs if teacher is None else teacher
+        table[method.name] = counts(outputs, th) | {"key_body_cm": key_body_cm(outputs, teacher, kin)}
+    if args.ablation:
+        net = methods[1]
+        for name, cfg in tqdm(ABLATION.items(), desc="ablation"):
+            outputs = [r.motion for r in retarget_clips(net.model, net.card, [c.motion for c in clips], kin,
+                                                        refinement=cfg)]
+            table[name] = counts(outputs, th) | {"key_body_cm": key_body_cm(outputs, teacher, kin)}
     print("| method | self-collision > 1 cm (frames) | no geom within 3 cm of the floor (frames) | "
           "in the floor > 1 cm (frames) | floating pass (clips) | ground_penetration pass (clips) | "
-          "stance sliding (cm/s) |")
-    print("|---|---|---|---|---|---|---|")
+          "stance sliding (cm/s) | mean residual (BW) | infeasible frames | key-body to teacher (cm) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, c in table.items():
         print(f"| {name} | {100 * c['self_collision_frames']:.1f} % | {100 * c['no_floor_contact_frames']:.1f} % | "
               f"{100 * c['penetration_frames']:.1f} % | {100 * c['floating_pass']:.0f} % | "
-              f"{100 * c['ground_penetration_pass']:.0f} % | {c['stance_sliding_cm_s']:.1f} |")
+              f"{100 * c['ground_penetration_pass']:.0f} % | {c['stance_sliding_cm_s']:.1f} | "
+              f"{c['residual_bw_mean']:.4f} | {100 * c['infeasible_frames']:.1f} % | {c['key_body_cm']:.2f} |")
     if args.out:
         args.out.write_text(json.dumps(table, indent=1))
 

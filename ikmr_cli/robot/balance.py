@@ -42,7 +42,7 @@ class BalanceConfig:
     box_y: tuple[float, float] = (-0.018, 0.018)
     hold: float = 0.05  # weight of "leave the ZMP" on frames that are not single support
     smooth: float = 0.01  # per (m/s)^2 of shift velocity
-    size: float = 0.02  # per m^2 of shift
+    size: float = 0.1  # per m^2 of shift (0.02: key-body p95 to the teacher 10.3 cm, 0.1: 9.7)
     max_shift: float = 0.1  # m, per axis
     com_gain: float = 0.85  # CoM shift per unit root shift with the feet held
 
