@@ -251,9 +251,11 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     arm = [6 + j for j, n in enumerate(kin.spec.joint_names) if any(p in n for p in ("shoulder", "elbow", "wrist"))]
     reach = torch.full((NUM_VARS,), float("inf"), dtype=kin.dtype, device=kin.device)
     reach[arm] = cfg.max_arm_step
+    fk = None  # FK of the current pose, when already known
     with torch.no_grad():
         for it in range(cfg.iterations):
-            hess, grad = _normal_equations(root, quat, dof, goal, stance, lifted, weight, key_body, s, kin, cfg)
+            fk = kin.forward(root, quat, dof) if fk is None else fk
+            hess, grad = _normal_equations(root, fk, goal, stance, lifted, weight, key_body, s, cfg)
             hess = hess + torch.diag_embed(prior + cfg.damping)
             grad = grad + prior * total
             step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky(hess))[..., 0]
@@ -267,8 +269,10 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
             dof = torch.minimum(torch.maximum(dof + step[:, 6:], lower), upper)
             if it < cfg.balance_passes and cfg.balance is not None:
-                root, goal = _balanced(root, quat, dof, goal, np.concatenate(contacts), share, lengths,
-                                       motions[0].fps, kin, cfg.balance)
+                root, goal, fk = _balanced(root, quat, dof, goal, np.concatenate(contacts), share, lengths,
+                                           motions[0].fps, kin, cfg.balance)
+            else:
+                fk = None
     change = _steady(dof.cpu().double().numpy() - net_dof, lengths, cfg.max_change_step)
     dof = torch.minimum(torch.maximum(t(net_dof + change), lower), upper)
     out = []
@@ -282,21 +286,22 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
 
 def _balanced(root, quat, dof, goal, stance, share, lengths, fps, kin, cfg: BalanceConfig):
     """Root and key targets moved by the balance shift (``robot.balance``): the feet stay, the knees go half
-    way, the rest of the body all the way; the prior's anchor moves with them."""
+    way, the rest of the body all the way; the prior's anchor moves with them. Also the shifted pose's FK
+    (a root translation moves every body by it)."""
     pos, bq = kin.forward(root, quat, dof)
     shift = kin.tensor(root_shifts(pos, bq, stance.astype(bool), lengths, fps, kin, cfg))
-    root, goal = root.clone(), goal.clone()
-    root[:, :2] += shift
+    move = torch.nn.functional.pad(shift, (0, 1))  # (N, 3)
+    goal = goal.clone()
     goal[..., :2] += share[None, :, None] * shift[:, None]
-    return root, goal
+    return root + move, goal, (pos + move[:, None], bq)
 
 
-def _normal_equations(root, quat, dof, goal, planted, lifted, weight, key_body, s: _Structure, kin: G1Kinematics,
+def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, s: _Structure,
                       cfg: RefineConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """J^T J (N, V, V) and J^T r (N, V) of the weighted residuals at the current pose (V = NUM_VARS).
     Sole and capsule rows exist only where they are live (a planted foot, a pair within reach), so
     they are formed for those (frame, row) entries alone and added into their frames."""
-    pos, bq = kin.forward(root, quat, dof)
+    pos, bq = fk  # FK of the pose (positions (N, B, 3), wxyz quaternions)
     rot = tf.quaternion_to_matrix(bq)  # (N, B, 3, 3)
     axes = (rot[:, s.joint_body] @ s.axis[..., None])[..., 0]  # (N, J, 3) world joint axes
     moment = torch.linalg.cross(axes, pos[:, s.joint_body])  # a x o
