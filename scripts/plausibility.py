@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from ikmr_cli import metrics
+from ikmr_cli.evaluate.quality import key_bodies
 from ikmr_cli.evaluate.runner import MotionCache, checkpoint_method, ik_method, load_clips, retarget
 from ikmr_cli.physics.checks import CheckThresholds, check_trajectory
 from ikmr_cli.pipeline.infer import retarget_clips
-from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.post import body_poses
 from ikmr_cli.robot.refine import RefineConfig
 
 OLD = RefineConfig(goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None)
@@ -69,12 +69,10 @@ def counts(outputs, th: CheckThresholds) -> dict:
             "residual_bw_mean": residual / frames, "infeasible_frames": infeasible / frames}
 
 
-def key_body_cm(outputs, teacher, kin: G1Kinematics) -> float:
-    """Mean distance (cm) of the key bodies from the teacher's, over all frames."""
-    idx = [kin.body_index(b) for b in g1.KEY_BODIES.values()]
-    dist = [np.linalg.norm(body_poses(a, kin)[0][:, idx] - body_poses(b, kin)[0][:, idx], axis=-1).ravel()
-            for a, b in zip(outputs, teacher, strict=True)]
-    return float(100 * np.concatenate(dist).mean())
+def key_body_cm(outputs, teacher: np.ndarray, kin: G1Kinematics) -> float:
+    """Mean distance (cm) of the key bodies from the teacher's (``teacher``: its key bodies, all clips'
+    frames concatenated), the evaluation's measure."""
+    return metrics.key_body_error(np.concatenate([key_bodies(o, kin) for o in outputs]), teacher).mean_cm
 
 
 def main() -> None:
@@ -98,7 +96,8 @@ def main() -> None:
                 outputs[i] = motion
         else:
             outputs = retarget(method, [c.motion for c in clips], kin)
-        teacher = outputs if teacher is None else teacher
+        if teacher is None:  # the first method is the teacher
+            teacher = np.concatenate([key_bodies(o, kin) for o in outputs])
         table[method.name] = counts(outputs, th) | {"key_body_cm": key_body_cm(outputs, teacher, kin)}
     if args.ablation:
         net = methods[1]

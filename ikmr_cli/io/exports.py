@@ -23,14 +23,13 @@ MJCF joint and body order) at the rate that format wants and writes atomically (
 from __future__ import annotations
 
 import pickle
-from functools import cache
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from ikmr_cli.files import atomic
-from ikmr_cli.robot.g1 import load_mj_model
+from ikmr_cli.robot.g1 import mass_properties
 from ikmr_cli.robot.motion import RobotMotion
 
 CSV_FPS = 30.0
@@ -112,19 +111,13 @@ def write_gmr(path: Path, arrays: dict) -> None:
         pickle.dump(data, fh, protocol=pickle.HIGHEST_PROTOCOL)
 
 
-@cache
-def _com_offsets() -> np.ndarray:
-    """Each body's centre of mass in its own frame (B,3), MJCF order without the world body."""
-    return np.array(load_mj_model(scene=False).body_ipos[1:])
-
-
 def write_holosoma(path: Path, arrays: dict) -> None:
     """holosoma NPZ: MuJoCo qpos/qvel layout and every MuJoCo body, world included."""
     t = np.asarray(arrays["dof_pos"]).shape[0]
     quat = np.asarray(arrays["body_quat_w"])
     ang = np.asarray(arrays["body_ang_vel_w"])
     com_w = Rotation.from_quat(quat.reshape(-1, 4), scalar_first=True).apply(
-        np.broadcast_to(_com_offsets(), quat.shape[:2] + (3,)).reshape(-1, 3)).reshape(quat.shape[:2] + (3,))
+        np.broadcast_to(mass_properties()[1], quat.shape[:2] + (3,)).reshape(-1, 3)).reshape(quat.shape[:2] + (3,))
     com_vel = np.asarray(arrays["body_lin_vel_w"]) + np.cross(ang, com_w)
 
     def with_world(x: np.ndarray, world: list[float]) -> np.ndarray:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import torch
@@ -47,12 +46,10 @@ class BalanceConfig:
     com_gain: float = 0.85  # CoM shift per unit root shift with the feet held
 
 
-@lru_cache(maxsize=8)
-def _mass_model(kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
-    """Body masses (B,) and centres of mass in the body frames (B, 3), in the kinematics' body order."""
-    model = g1.load_mj_model(kin.spec.xml, scene=False)
-    ids = [model.body(n).id for n in kin.body_names]
-    return kin.tensor(model.body_mass[ids]), kin.tensor(model.body_ipos[ids])
+def _mass_model(kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """Body masses (B,) and centres of mass in the body frames (B, 3), in the kinematics' body order (its
+    body index is the MuJoCo body id - 1, as ``g1.mass_properties`` lists them)."""
+    return g1.mass_properties(kin.spec.xml)
 
 
 def _second_difference(n: int, dt: float) -> sparse.csr_matrix:
@@ -66,7 +63,7 @@ def _second_difference(n: int, dt: float) -> sparse.csr_matrix:
 
 def body_centres(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> np.ndarray:
     """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and wxyz quaternions."""
-    _, ipos = _mass_model(kin)
+    ipos = kin.tensor(_mass_model(kin)[1])
     return (pos + tf.quaternion_apply(quat, ipos.expand_as(pos))).cpu().double().numpy()
 
 
@@ -111,7 +108,7 @@ def balance_shift(error: np.ndarray, single: np.ndarray, height: float, fps: flo
 def root_shifts(pos: torch.Tensor, quat: torch.Tensor, stance: np.ndarray, lengths: Sequence[int], fps: float,
                 kin: G1Kinematics, cfg: BalanceConfig) -> np.ndarray:
     """Horizontal root shifts (N, 2) that balance clips (``lengths``) posed by FK (N, B, ...), stance (N, 2)."""
-    mass = _mass_model(kin)[0].cpu().double().numpy()
+    mass = _mass_model(kin)[0]
     centres = body_centres(pos, quat, kin)
     feet = [kin.body_index(b) for b in g1.FOOT_BODIES.values()]
     foot_xy = pos[:, feet, :2].cpu().double().numpy()

@@ -23,6 +23,7 @@ key-body positions can be compared with (scaled) SMPL joint positions:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import mujoco
@@ -146,6 +147,13 @@ class G1Spec:
         if missing:
             raise InputError(f"{self.xml}: G1 MJCF has no site {', '.join(missing)}")
         return {side: self.sites[name] for side, name in PALM_SITES.items()}
+
+
+@lru_cache(maxsize=8)
+def mass_properties(xml: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each body's mass (B,) and centre of mass in its own frame (B, 3), MJCF order without the world body."""
+    model = load_mj_model(xml, scene=False)
+    return np.array(model.body_mass[1:]), np.array(model.body_ipos[1:])
 
 
 def load_mj_model(xml: str | Path | None = None, scene: bool = True) -> mujoco.MjModel:

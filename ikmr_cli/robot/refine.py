@@ -238,7 +238,9 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     lo, hi = cfg.swing_lift
     lifted = t(np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0))  # (N, 2)
     # Stance weights ramp in and out over a few frames, so a foot is not pulled flat in one frame.
-    stance = t(_smooth(np.concatenate(contacts).astype(np.float64), lengths, cfg.contact_ramp_frames))
+    contact = np.concatenate(contacts)
+    planted = contact.astype(bool)  # what balance judges single support by
+    stance = t(_smooth(contact.astype(np.float64), lengths, cfg.contact_ramp_frames))
     live = [i for i, k in enumerate(key_names) if cfg.key_weights.get(k, 0.0) > 0]
     goal = goal[:, live]
     share = t([0.0 if "ankle" in key_names[i] else 0.5 if "knee" in key_names[i] else 1.0 for i in live])
@@ -268,9 +270,10 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             root = root + step[:, :3]
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
             dof = torch.minimum(torch.maximum(dof + step[:, 6:], lower), upper)
-            if it < cfg.balance_passes and cfg.balance is not None:
-                root, goal, fk = _balanced(root, quat, dof, goal, np.concatenate(contacts), share, lengths,
-                                           motions[0].fps, kin, cfg.balance)
+            # Balance only where a step follows: its leg rows are what bring the feet back.
+            if cfg.balance is not None and it < min(cfg.balance_passes, cfg.iterations - 1):
+                root, goal, fk = _balanced(root, quat, dof, goal, planted, share, lengths, motions[0].fps, kin,
+                                           cfg.balance)
             else:
                 fk = None
     change = _steady(dof.cpu().double().numpy() - net_dof, lengths, cfg.max_change_step)
@@ -284,12 +287,12 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     return out
 
 
-def _balanced(root, quat, dof, goal, stance, share, lengths, fps, kin, cfg: BalanceConfig):
+def _balanced(root, quat, dof, goal, stance: np.ndarray, share, lengths, fps, kin, cfg: BalanceConfig):
     """Root and key targets moved by the balance shift (``robot.balance``): the feet stay, the knees go half
     way, the rest of the body all the way; the prior's anchor moves with them. Also the shifted pose's FK
     (a root translation moves every body by it)."""
     pos, bq = kin.forward(root, quat, dof)
-    shift = kin.tensor(root_shifts(pos, bq, stance.astype(bool), lengths, fps, kin, cfg))
+    shift = kin.tensor(root_shifts(pos, bq, stance, lengths, fps, kin, cfg))
     move = torch.nn.functional.pad(shift, (0, 1))  # (N, 3)
     goal = goal.clone()
     goal[..., :2] += share[None, :, None] * shift[:, None]

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli.io import exports
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
+from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model, mass_properties
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import trajectory_arrays
 
@@ -145,7 +145,7 @@ def test_holosoma_npz_is_mujoco_state(tmp_path: Path, arrays: dict) -> None:
     np.testing.assert_allclose(data["body_quat_w"][:, 0], [[1, 0, 0, 0]] * t)
     # body velocities are at the centres of mass: they match differences of the COM positions
     com = data["body_pos_w"][:, 1:] + Rotation.from_quat(data["body_quat_w"][:, 1:].reshape(-1, 4), scalar_first=True
-                                                          ).apply(np.tile(exports._com_offsets(), (t, 1))).reshape(t, 30, 3)
+                                                          ).apply(np.tile(mass_properties()[1], (t, 1))).reshape(t, 30, 3)
     fd = (com[2:] - com[:-2]) * 30.0 / 2
     np.testing.assert_allclose(data["body_lin_vel_w"][1:-1, 1:], fd, atol=0.02)
 

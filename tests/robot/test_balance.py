@@ -27,14 +27,14 @@ def _pose(motion: RobotMotion):
 
 def _zmp(motion: RobotMotion) -> np.ndarray:
     pos, quat = _pose(motion)
-    return balance.zmp(balance.body_centres(pos, quat, KIN), balance._mass_model(KIN)[0].numpy(), motion.fps)
+    return balance.zmp(balance.body_centres(pos, quat, KIN), balance._mass_model(KIN)[0], motion.fps)
 
 
 def test_the_zmp_of_a_still_pose_is_under_its_centre_of_mass() -> None:
     motion = _home()
     pos, quat = _pose(motion)
     centres = balance.body_centres(pos, quat, KIN)
-    mass = balance._mass_model(KIN)[0].numpy()
+    mass = balance._mass_model(KIN)[0]
     com = (centres * mass[:, None]).sum(1) / mass.sum()
     np.testing.assert_allclose(_zmp(motion), com[:, :2], atol=1e-9)
 
@@ -47,7 +47,7 @@ def test_accelerating_forward_moves_the_zmp_back_by_height_over_g() -> None:
                          still.dof_pos)
     pos, quat = _pose(moving)
     centres = balance.body_centres(pos, quat, KIN)
-    mass = balance._mass_model(KIN)[0].numpy()
+    mass = balance._mass_model(KIN)[0]
     com = (centres * mass[:, None]).sum(1) / mass.sum()
     np.testing.assert_allclose(_zmp(moving)[:, 0], com[:, 0] - com[:, 2] * 2.0 / balance.GRAVITY, atol=1e-6)
 
