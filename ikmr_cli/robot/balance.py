@@ -56,9 +56,23 @@ def _second_difference(n: int, dt: float) -> sparse.csr_matrix:
     """(n, n) second difference; the end rows copy their neighbours' (no acceleration invented at the ends)."""
     if n < 3:
         return sparse.csr_matrix((n, n))
-    d2 = sparse.diags([1.0, -2.0, 1.0], [-1, 0, 1], shape=(n, n)).tolil()
-    d2[0], d2[n - 1] = d2[1], d2[n - 2]
-    return d2.tocsr() / dt**2
+    ones = np.ones(n)
+    main, upper, lower = -2.0 * ones, ones[:-1].copy(), ones[:-1].copy()
+    main[[0, -1]], upper[0], lower[-1] = 1.0, -2.0, -2.0
+    far_up, far_down = np.zeros(n - 2), np.zeros(n - 2)
+    far_up[0], far_down[-1] = 1.0, 1.0  # the end rows reach two columns in
+    d2 = sparse.diags([far_down, lower, main, upper, far_up], [-2, -1, 0, 1, 2], shape=(n, n), format="csr")
+    return d2 / dt**2
+
+
+def _second_difference_of(x: np.ndarray, dt: float) -> np.ndarray:
+    """``_second_difference(len(x), dt) @ x`` along the first axis, without the matrix."""
+    if len(x) < 3:
+        return np.zeros_like(x)
+    acc = np.empty_like(x)
+    acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / dt**2
+    acc[0], acc[-1] = acc[1], acc[-2]
+    return acc
 
 
 def body_centres(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> np.ndarray:
@@ -69,8 +83,7 @@ def body_centres(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> np
 
 def zmp(centres: np.ndarray, mass: np.ndarray, fps: float) -> np.ndarray:
     """ZMP (T, 2) of one clip's body centres (T, B, 3) as point masses ``mass`` (B,)."""
-    n = len(centres)
-    acc = (_second_difference(n, 1.0 / fps) @ centres.reshape(n, -1)).reshape(centres.shape)
+    acc = _second_difference_of(centres, 1.0 / fps)
     lift = mass * (GRAVITY + acc[..., 2])  # (T, B)
     num = (lift[..., None] * centres[..., :2] - (mass * centres[..., 2])[..., None] * acc[..., :2]).sum(1)
     return num / lift.sum(1, keepdims=True)

@@ -72,6 +72,7 @@ class RefineConfig:
     goal_smooth: float = 2.0  # Gaussian std (frames) of the key targets over time (mocap jitter); 0: off
     contact_ramp_frames: float = 2.0  # Gaussian std (frames) of the stance weights' rise and fall
     sharp_iterations: int = 1  # the last steps are not smoothed (so that short collisions are resolved)
+    coarse_stride: int = 2  # the smoothed steps are solved on every n-th frame and interpolated; 1: all
     damping: float = 1e-4
     balance: BalanceConfig | None = field(default_factory=BalanceConfig)  # ``robot.balance``; None: off
     balance_passes: int = 2  # the body is shifted over the stance foot after each of the first steps
@@ -150,33 +151,76 @@ def _structure(kin: G1Kinematics) -> _Structure:
     )
 
 
+def _apply(rot: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (..., 3, 3) applied to vectors (..., 3), element-wise (tiny batched matmuls are slow)."""
+    return (rot * v[..., None, :]).sum(-1)
+
+
 def _point_jacobian(p: torch.Tensor, body: torch.Tensor, root: torch.Tensor, axes: torch.Tensor,
-                    moment: torch.Tensor, moves: torch.Tensor, rows: tuple[int, ...] = (0, 1, 2)) -> torch.Tensor:
-    """d p_i / dx (N, P, len(rows), NUM_VARS) of world points p (N, P, 3) fixed on ``body`` (P,), for the
-    coordinates i in ``rows`` (the soles need only their height)."""
+                    moment: torch.Tensor, moves: torch.Tensor, scale: torch.Tensor | None = None,
+                    rows: tuple[int, ...] = (0, 1, 2)) -> torch.Tensor:
+    """d p_i / dx (N, P, len(rows), 6 + J) of world points p (N, P, 3) fixed on ``body`` (P,), for the
+    coordinates i in ``rows`` (the soles need only their height), times ``scale`` ((N, P) or (P,)) if
+    given. The joint columns are those of ``axes`` and ``moment`` (N, J, 3) and ``moves`` (B, J): all
+    joints, or the few that can move these points (``_Group``)."""
     n, m = p.shape[:2]
-    jac = p.new_zeros(n, m, len(rows), NUM_VARS)
+    jac = p.new_empty(n, m, len(rows), 6 + axes.shape[1])
     v = p - root[:, None]
-    a = [axes[:, None, :, i] for i in range(3)]  # (N, 1, J)
-    q = [p[:, :, None, i] for i in range(3)]  # (N, P, 1)
-    mask = moves[body]  # (P, J)
+    each = p.new_ones(n, m) if scale is None else scale.expand(n, m)
+    mask = moves[body] * each[..., None]  # (N, P, J)
     for r, i in enumerate(rows):
         j, k = (i + 1) % 3, (i + 2) % 3
-        jac[:, :, r, i] = 1.0
+        jac[:, :, r, :3] = 0.0
+        jac[:, :, r, i] = each
         # Rotation columns: (e_c x v)_i, i.e. v_k for c = j and -v_j for c = k.
-        jac[:, :, r, 3 + j], jac[:, :, r, 3 + k] = v[..., k], -v[..., j]
-        # Joint columns: a x p - a x o, zero where the joint does not move the point's body.
-        jac[:, :, r, 6:] = (a[j] * q[k] - a[k] * q[j] - moment[:, None, :, i]) * mask
+        jac[:, :, r, 3 + i], jac[:, :, r, 3 + j], jac[:, :, r, 3 + k] = 0.0, v[..., k] * each, -v[..., j] * each
+        # Joint columns: (a x p - a x o)_i, zero where the joint does not move the point's body.
+        jac[:, :, r, 6:] = (axes[:, None, :, j] * p[..., k, None] - axes[:, None, :, k] * p[..., j, None]
+                            - moment[:, None, :, i]) * mask
     return jac
 
 
-def _directional(p: torch.Tensor, body: torch.Tensor, n: torch.Tensor, root: torch.Tensor, axes: torch.Tensor,
-                 moment: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
-    """d(n . p)/dx (L, NUM_VARS) of L world points p (L, 3) on ``body`` (L,) along n (L, 3); ``root``,
-    ``axes`` and ``moment`` are those of each point's frame (L, ...)."""
-    rot = torch.linalg.cross(p - root, n)  # n . (w x v) = w . (v x n)
-    dof = (axes * torch.linalg.cross(p, n)[:, None]).sum(-1) - (n[:, None] * moment).sum(-1)
-    return torch.cat([n, rot, dof * moves[body]], dim=-1)
+@dataclass(frozen=True)
+class _Group:
+    """Key bodies and sole points moved by one chain's joints (a leg, an arm with the waist): their rows
+    touch only the root's six columns and ``joints``, so their J^T J is formed on those alone."""
+
+    keys: torch.Tensor  # (K,) rows of the live key bodies
+    soles: torch.Tensor  # (S,) rows of the sole points
+    joints: torch.Tensor  # (J,) joint indices
+    columns: torch.Tensor  # (6 + J,) variables
+    entries: torch.Tensor  # ((6 + J)^2,) flat indices of their block in the (V, V) normal matrix
+
+
+def _groups(s: _Structure, key_body: torch.Tensor) -> list[_Group]:
+    """Every key body and sole point in the group of the first chain (largest first) whose joints include
+    all that move it (the pelvis, moved by none, joins the first)."""
+    points = [("key", i, int(b)) for i, b in enumerate(key_body)] + [("sole", i, int(b))
+                                                                      for i, b in enumerate(s.sole_body)]
+    support = {b: frozenset(np.flatnonzero(s.moves[b].cpu().numpy())) for _, _, b in points}
+    members: dict[frozenset, dict[str, list[int]]] = {}
+    for kind, i, b in sorted(points, key=lambda x: -len(support[x[2]])):
+        home = next((g for g in members if support[b] <= g), support[b])
+        members.setdefault(home, {"key": [], "sole": []})[kind].append(i)
+    device = key_body.device
+    groups = []
+    for joints, rows in members.items():
+        cols = np.r_[np.arange(6), 6 + np.array(sorted(joints), dtype=int)]
+        groups.append(_Group(*(torch.as_tensor(np.array(x, dtype=int), device=device) for x in (
+            rows["key"], rows["sole"], sorted(joints), cols, (cols[:, None] * NUM_VARS + cols[None, :]).ravel()))))
+    return groups
+
+
+def _separation(p1: torch.Tensor, p2: torch.Tensor, body1: torch.Tensor, body2: torch.Tensor, n: torch.Tensor,
+                root: torch.Tensor, axes: torch.Tensor, moment: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
+    """d(n . (p1 - p2))/dx (L, NUM_VARS) of L pairs of world points p1, p2 (L, 3) on bodies ``body1``,
+    ``body2`` (L,) along n (L, 3); ``root``, ``axes`` and ``moment`` are those of each pair's frame (L, ...).
+    A hinge moves p by a x (p - o), and n . (a x (p - o)) = a . (p x n) - n . (a x o)."""
+    one, two = moves[body1], moves[body2]  # (L, J)
+    rot = torch.linalg.cross(p1 - p2, n)  # n . (w x (p1 - p2)) = w . ((p1 - p2) x n)
+    arm = torch.linalg.cross(p1, n)[:, None] * one[..., None] - torch.linalg.cross(p2, n)[:, None] * two[..., None]
+    dof = (axes * arm).sum(-1) - (n[:, None] * moment).sum(-1) * (one - two)
+    return torch.cat([torch.zeros_like(n), rot, dof], dim=-1)
 
 
 def _closest(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -188,6 +232,42 @@ def _closest(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Ten
     t = ((b * s + f) / e).clamp(0, 1)
     s = ((b * t - c) / a).clamp(0, 1)
     return p1 + s[..., None] * d1, p2 + t[..., None] * d2
+
+
+@dataclass(frozen=True)
+class _Coarse:
+    """Every ``stride``-th frame of each clip (and its last): where the smoothed steps are solved. A step
+    low-passed over ``smooth_frames`` has nothing finer than that grid, so the frames between take the
+    linear interpolation of their neighbours' steps."""
+
+    frames: torch.Tensor  # (M,) the frames solved
+    left: torch.Tensor  # (N,) each frame's solved neighbour at or before it (a row of ``frames``)
+    right: torch.Tensor  # (N,) and at or after it
+    frac: torch.Tensor  # (N, 1) the way from left to right
+
+    @staticmethod
+    def of(lengths: Sequence[int], stride: int, device: torch.device) -> _Coarse:
+        frames, left, right, frac = [], [], [], []
+        for n in lengths:
+            grid = np.unique(np.r_[np.arange(0, n, stride), n - 1])
+            at = np.arange(n)
+            hi = np.searchsorted(grid, at)  # the first grid frame >= t
+            lo = np.where(grid[hi] == at, hi, hi - 1)
+            base = sum(len(f) for f in frames)
+            frames.append(grid + sum(lengths[: len(frames)]))
+            left.append(lo + base)
+            right.append(hi + base)
+            span = np.maximum(grid[hi] - grid[lo], 1)
+            frac.append((at - grid[lo]) / span)
+        cat = lambda x: torch.as_tensor(np.concatenate(x), device=device)  # noqa: E731
+        return _Coarse(cat(frames), cat(left), cat(right), cat(frac)[:, None])
+
+    def pick(self, x: torch.Tensor) -> torch.Tensor:
+        return x.index_select(0, self.frames)
+
+    def spread(self, x: torch.Tensor) -> torch.Tensor:
+        """Values (M, ...) on the solved frames -> (N, ...) on every frame."""
+        return torch.lerp(x.index_select(0, self.left), x.index_select(0, self.right), self.frac.to(x.dtype))
 
 
 def _smooth(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndarray:
@@ -247,6 +327,8 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     weight = torch.sqrt(t([cfg.key_weights[key_names[i]] for i in live]))
     key_body = torch.as_tensor([kin.body_index(g1.KEY_BODIES[key_names[i]]) for i in live], dtype=torch.long,
                                device=kin.device)
+    groups = _groups(s, key_body)
+    coarse = _Coarse.of(lengths, cfg.coarse_stride, kin.device) if cfg.coarse_stride > 1 else None
     lower, upper = t(kin.spec.lower), t(kin.spec.upper)
     prior = t(np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(lower), cfg.dof_prior)])
     total = torch.zeros(len(dof), NUM_VARS, dtype=kin.dtype, device=kin.device)  # change from the network
@@ -257,14 +339,19 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     with torch.no_grad():
         for it in range(cfg.iterations):
             fk = kin.forward(root, quat, dof) if fk is None else fk
-            hess, grad = _normal_equations(root, fk, goal, stance, lifted, weight, key_body, s, cfg)
+            smoothed = it < cfg.iterations - cfg.sharp_iterations
+            sub = coarse if smoothed else None
+            pick = sub.pick if sub is not None else (lambda x: x)
+            hess, grad = _normal_equations(pick(root), (pick(fk[0]), pick(fk[1])), pick(goal), pick(stance),
+                                           pick(lifted), weight, key_body, groups, s, cfg)
             hess = hess + torch.diag_embed(prior + cfg.damping)
-            grad = grad + prior * total
-            step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky(hess))[..., 0]
+            grad = grad + prior * pick(total)
+            step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky_ex(hess)[0])[..., 0]
+            step = sub.spread(step) if sub is not None else step
             # A trust region on the arms: no arm joint moves more than max_arm_step (rad) in a step,
             # so that a capsule pair live in one frame and not in the next cannot make a jump there.
             step = torch.maximum(torch.minimum(step, reach), -reach)
-            if it < cfg.iterations - cfg.sharp_iterations:
+            if smoothed:
                 step = t(_smooth(step.cpu().numpy(), lengths, cfg.smooth_frames))
             total = total + step
             root = root + step[:, :3]
@@ -299,58 +386,65 @@ def _balanced(root, quat, dof, goal, stance: np.ndarray, share, lengths, fps, ki
     return root + move, goal, (pos + move[:, None], bq)
 
 
-def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, s: _Structure,
+def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups: list[_Group], s: _Structure,
                       cfg: RefineConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """J^T J (N, V, V) and J^T r (N, V) of the weighted residuals at the current pose (V = NUM_VARS).
-    Sole and capsule rows exist only where they are live (a planted foot, a pair within reach), so
-    they are formed for those (frame, row) entries alone and added into their frames."""
+    """J^T J (N, V, V) and J^T r (N, V) of the weighted residuals at the current pose (V = NUM_VARS). Key
+    and sole rows are formed per ``_Group`` on its own columns; the live capsule pairs (any columns) are
+    packed into as many dense rows per frame as the busiest frame has, the rest zero."""
     pos, bq = fk  # FK of the pose (positions (N, B, 3), wxyz quaternions)
     rot = tf.quaternion_to_matrix(bq)  # (N, B, 3, 3)
-    axes = (rot[:, s.joint_body] @ s.axis[..., None])[..., 0]  # (N, J, 3) world joint axes
-    moment = torch.linalg.cross(axes, pos[:, s.joint_body])  # a x o
+    axes = _apply(rot.index_select(1, s.joint_body), s.axis)  # (N, J, 3) world joint axes
+    moment = torch.linalg.cross(axes, pos.index_select(1, s.joint_body))  # a x o
     n = len(root)
-    # Key bodies toward their targets.
-    p = pos[:, key_body]
-    jac = (weight[:, None, None] * _point_jacobian(p, key_body, root, axes, moment, s.moves)).reshape(n, -1, NUM_VARS)
-    res = (weight[:, None] * (p - goal)).reshape(n, -1)
-    hess = jac.transpose(1, 2) @ jac
-    grad = (jac.transpose(1, 2) @ res[..., None])[..., 0]
-    # Planted soles on the floor: every sole point's lowest height to 0 (the foot flat on z = 0).
-    b = s.sole_body
-    point = pos[:, b] + (rot[:, b] @ s.sole_local[..., None])[..., 0]  # (N, S, 3)
-    # Swing soles above the clearance (a foot skimming the floor would drag: a one-sided row).
+    hess = root.new_zeros(n, NUM_VARS * NUM_VARS)
+    grad = root.new_zeros(n, NUM_VARS)
+    # Key bodies toward their targets; planted soles on the floor (every sole point's lowest height to 0:
+    # the foot flat on z = 0); swing soles above the clearance (a foot skimming the floor would drag: a
+    # one-sided row). Each sole row is scaled by the square root of its weight.
+    p = pos.index_select(1, key_body)
+    key_res = weight[:, None] * (p - goal)  # (N, K, 3)
+    point = pos.index_select(1, s.sole_body) + _apply(rot.index_select(1, s.sole_body), s.sole_local)  # (N, S, 3)
     height = point[..., 2] - s.sole_radius
-    stance = planted[:, s.sole_side]
-    low = height < cfg.clearance_swing
-    swing = cfg.swing * (1.0 - stance) * lifted[:, s.sole_side] * low
-    w = cfg.sole * stance + swing  # (N, S)
-    r = cfg.sole * stance * height + swing * (height - cfg.clearance_swing)
-    jac = _point_jacobian(point, b, root, axes, moment, s.moves, rows=(2,))[:, :, 0]
-    hess = hess + jac.transpose(1, 2) @ (w[..., None] * jac)
-    grad = grad + (jac.transpose(1, 2) @ r[..., None])[..., 0]
+    stance = planted.index_select(1, s.sole_side)
+    swing = cfg.swing * (1.0 - stance) * lifted.index_select(1, s.sole_side) * (height < cfg.clearance_swing)
+    w = torch.sqrt(cfg.sole * stance + swing)  # (N, S)
+    sole_res = (cfg.sole * stance * height + swing * (height - cfg.clearance_swing)) / w.clamp_min(1e-12)
+    for g in groups:
+        frame = (root, axes.index_select(1, g.joints), moment.index_select(1, g.joints), s.moves[:, g.joints])
+        jac = torch.cat([_point_jacobian(p.index_select(1, g.keys), key_body[g.keys], *frame,
+                                         weight[g.keys]).flatten(1, 2),
+                         _point_jacobian(point.index_select(1, g.soles), s.sole_body[g.soles], *frame,
+                                         w.index_select(1, g.soles), rows=(2,))[:, :, 0]], dim=1)
+        res = torch.cat([key_res.index_select(1, g.keys).flatten(1), sole_res.index_select(1, g.soles)], dim=1)
+        jac_t = jac.transpose(1, 2)
+        hess.index_add_(1, g.entries, (jac_t @ jac).flatten(1))
+        grad.index_add_(1, g.columns, (jac_t @ res[..., None])[..., 0])
+    hess = hess.view(n, NUM_VARS, NUM_VARS)
     # Capsule pairs apart: overlap beyond the clearance along the line between the closest points.
     body = s.geom_body
-    ends = pos[:, body, None] + (rot[:, body, None] @ s.geom_ends[..., None])[..., 0]  # (N, G, 2, 3)
-    a, b = s.pairs[:, 0], s.pairs[:, 1]
-    c1, c2 = _closest(ends[:, a, 0], ends[:, a, 1], ends[:, b, 0], ends[:, b, 1])
+    ends = pos.index_select(1, body)[:, :, None] + _apply(rot.index_select(1, body)[:, :, None], s.geom_ends)
+    a, b = s.pairs[:, 0], s.pairs[:, 1]  # ends: (N, G, 2, 3)
+    first, second = ends.index_select(1, a), ends.index_select(1, b)
+    c1, c2 = _closest(first[:, :, 0], first[:, :, 1], second[:, :, 0], second[:, :, 1])
     gap = c1 - c2
     dist = torch.linalg.vector_norm(gap, dim=-1).clamp_min(1e-9)
     overlap = s.geom_radius[a] + s.geom_radius[b] + cfg.clearance - dist  # (N, P)
     # A row is live slightly outside the clearance too, with a zero residual: there it only resists
     # motion along the normal, so the prior cannot pull a pair just pushed apart straight back in (a
     # hinge that switched off outside would make the steps oscillate).
-    f, k = torch.nonzero(overlap > -cfg.activation, as_tuple=True)
+    f, k = torch.nonzero(overlap > -cfg.activation, as_tuple=True)  # sorted by frame
     if len(f):
         normal = gap[f, k] / dist[f, k, None]
-        frame = (root[f], axes[f], moment[f], s.moves)
-        rows = (_directional(c1[f, k], body[a[k]], normal, *frame) - _directional(c2[f, k], body[b[k]], normal, *frame))
-        _add_rows(hess, grad, f, np.sqrt(cfg.collision), -rows, overlap[f, k].clamp_min(0.0))
+        rows = _separation(c1[f, k], c2[f, k], body[a[k]], body[b[k]], normal, root.index_select(0, f),
+                           axes.index_select(0, f), moment.index_select(0, f), s.moves)
+        count = torch.bincount(f, minlength=n)
+        slot = torch.arange(len(f), device=f.device) - (torch.cumsum(count, 0) - count)[f]
+        scale = np.sqrt(cfg.collision)
+        jac = rows.new_zeros(n, int(count.max()), NUM_VARS)
+        res = rows.new_zeros(n, jac.shape[1])
+        jac[f, slot] = -scale * rows
+        res[f, slot] = scale * overlap[f, k].clamp_min(0.0)
+        jac_t = jac.transpose(1, 2)
+        hess = hess + jac_t @ jac
+        grad = grad + (jac_t @ res[..., None])[..., 0]
     return hess, grad
-
-
-def _add_rows(hess: torch.Tensor, grad: torch.Tensor, frame: torch.Tensor, weight: float, rows: torch.Tensor,
-              res: torch.Tensor) -> None:
-    """Add weighted residual rows (L, V) with residuals (L,), each of its ``frame``, into J^T J and J^T r."""
-    rows = weight * rows
-    hess.index_add_(0, frame, rows[:, :, None] * rows[:, None, :])
-    grad.index_add_(0, frame, rows * (weight * res)[:, None])
