@@ -52,26 +52,44 @@ def _mass_model(kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
     return g1.mass_properties(kin.spec.xml)
 
 
-def _second_difference(n: int, dt: float) -> sparse.csr_matrix:
-    """(n, n) second difference; the end rows copy their neighbours' (no acceleration invented at the ends)."""
+def _clips(lengths: int | Sequence[int]) -> np.ndarray:
+    return np.atleast_1d(np.asarray(lengths, dtype=int))
+
+
+def _second_difference(lengths: int | Sequence[int], dt: float) -> sparse.csr_matrix:
+    """Block-diagonal (N, N) second difference of clips of ``lengths`` frames laid end to end; each clip's end
+    rows copy their neighbours' (no acceleration invented at the ends), a clip under 3 frames has none."""
+    lengths = _clips(lengths)
+    n = int(lengths.sum())
+    start = np.r_[0, np.cumsum(lengths)[:-1]]
+    ok = lengths >= 3
+    first, last = start[ok], (start + lengths - 1)[ok]
+    main, upper, lower = np.full(n, -2.0), np.ones(max(n - 1, 0)), np.ones(max(n - 1, 0))
+    far_up, far_down = np.zeros(max(n - 2, 0)), np.zeros(max(n - 2, 0))
+    short = np.repeat(~ok, lengths)
+    main[short] = 0.0
+    upper[short[:-1]], lower[short[1:]] = 0.0, 0.0
+    main[first], main[last] = 1.0, 1.0
+    upper[first], lower[last - 1] = -2.0, -2.0
+    far_up[first], far_down[last - 2] = 1.0, 1.0  # the end rows reach two columns in
+    boundary = np.cumsum(lengths)[:-1]  # no row reaches into the next clip
+    upper[boundary - 1], lower[boundary - 1] = 0.0, 0.0
     if n < 3:
         return sparse.csr_matrix((n, n))
-    ones = np.ones(n)
-    main, upper, lower = -2.0 * ones, ones[:-1].copy(), ones[:-1].copy()
-    main[[0, -1]], upper[0], lower[-1] = 1.0, -2.0, -2.0
-    far_up, far_down = np.zeros(n - 2), np.zeros(n - 2)
-    far_up[0], far_down[-1] = 1.0, 1.0  # the end rows reach two columns in
     d2 = sparse.diags([far_down, lower, main, upper, far_up], [-2, -1, 0, 1, 2], shape=(n, n), format="csr")
     return d2 / dt**2
 
 
-def _second_difference_of(x: np.ndarray, dt: float) -> np.ndarray:
-    """``_second_difference(len(x), dt) @ x`` along the first axis, without the matrix."""
-    if len(x) < 3:
-        return np.zeros_like(x)
-    acc = np.empty_like(x)
-    acc[1:-1] = (x[2:] - 2.0 * x[1:-1] + x[:-2]) / dt**2
-    acc[0], acc[-1] = acc[1], acc[-2]
+def _second_difference_of(x: np.ndarray, dt: float, lengths: int | Sequence[int] | None = None) -> np.ndarray:
+    """``_second_difference(lengths, dt) @ x`` along the first axis (one clip by default), without the matrix."""
+    acc = np.zeros_like(x)
+    start = 0
+    for n in _clips(len(x) if lengths is None else lengths):
+        if n >= 3:
+            c = x[start:start + n]
+            acc[start + 1:start + n - 1] = (c[2:] - 2.0 * c[1:-1] + c[:-2]) / dt**2
+            acc[start], acc[start + n - 1] = acc[start + 1], acc[start + n - 2]
+        start += n
     return acc
 
 
@@ -81,9 +99,9 @@ def body_centres(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> np
     return (pos + tf.quaternion_apply(quat, ipos.expand_as(pos))).cpu().double().numpy()
 
 
-def zmp(centres: np.ndarray, mass: np.ndarray, fps: float) -> np.ndarray:
-    """ZMP (T, 2) of one clip's body centres (T, B, 3) as point masses ``mass`` (B,)."""
-    acc = _second_difference_of(centres, 1.0 / fps)
+def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
+    """ZMP (T, 2) of body centres (T, B, 3) as point masses ``mass`` (B,): one clip, or clips of ``lengths``."""
+    acc = _second_difference_of(centres, 1.0 / fps, lengths)
     lift = mass * (GRAVITY + acc[..., 2])  # (T, B)
     num = (lift[..., None] * centres[..., :2] - (mass * centres[..., 2])[..., None] * acc[..., :2]).sum(1)
     return num / lift.sum(1, keepdims=True)
@@ -103,18 +121,23 @@ def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance:
     return np.where(single[:, None], world, 0.0), single
 
 
-def balance_shift(error: np.ndarray, single: np.ndarray, height: float, fps: float,
-                  cfg: BalanceConfig) -> np.ndarray:
-    """Smooth shift (T, 2) whose ZMP change meets ``error`` on the ``single`` frames (module doc)."""
+def balance_shift(error: np.ndarray, single: np.ndarray, height: float | np.ndarray, fps: float,
+                  cfg: BalanceConfig, lengths: Sequence[int] | None = None) -> np.ndarray:
+    """Smooth shift (T, 2) whose ZMP change meets ``error`` on the ``single`` frames (module doc): one clip,
+    or clips of ``lengths`` solved together (one sparse factorisation; ``height`` per frame or one)."""
+    lengths = _clips(len(error) if lengths is None else lengths)
     n = len(error)
-    if n < 3 or not single.any():
+    if not single.any():
         return np.zeros_like(error)
     dt = 1.0 / fps
-    a = sparse.identity(n, format="csr") - (height / GRAVITY) * _second_difference(n, dt)
+    k = sparse.diags(np.broadcast_to(np.asarray(height, dtype=float), (n,)) / GRAVITY)
+    a = sparse.identity(n, format="csr") - k @ _second_difference(lengths, dt)
     w = sparse.diags(np.where(single, 1.0, cfg.hold))
-    d1 = sparse.diags([-1.0, 1.0], [0, 1], shape=(n - 1, n)) / dt
+    step = np.ones(max(n - 1, 0))
+    step[np.cumsum(lengths)[:-1] - 1] = 0.0  # no velocity across a clip boundary
+    d1 = sparse.diags([-step, step], [0, 1], shape=(n - 1, n)) / dt
     lhs = (a.T @ w @ a + cfg.smooth * (d1.T @ d1) + cfg.size * sparse.identity(n)).tocsc()
-    shift = np.stack([spsolve(lhs, a.T @ (w @ error[:, i])) for i in range(2)], axis=1)
+    shift = spsolve(lhs, a.T @ (w @ error)).reshape(n, 2)
     return np.clip(shift, -cfg.max_shift, cfg.max_shift)
 
 
@@ -128,11 +151,7 @@ def root_shifts(pos: torch.Tensor, quat: torch.Tensor, stance: np.ndarray, lengt
     rot = tf.quaternion_to_matrix(quat[:, feet]).cpu().double().numpy()  # (N, 2, 3, 3)
     yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])
     com_z = (centres[..., 2] * mass).sum(1) / mass.sum()
-    out = np.zeros((len(centres), 2))
-    start = 0
-    for n in lengths:
-        sl = slice(start, start + n)
-        error, single = zmp_error(zmp(centres[sl], mass, fps), foot_xy[sl], yaw[sl], stance[sl], cfg)
-        out[sl] = balance_shift(error, single, float(com_z[sl].mean()), fps, cfg) / cfg.com_gain
-        start += n
-    return out
+    clip = np.repeat(np.arange(len(lengths)), lengths)
+    height = (np.bincount(clip, com_z) / np.asarray(lengths))[clip]  # each clip's mean CoM height
+    error, single = zmp_error(zmp(centres, mass, fps, lengths), foot_xy, yaw, stance, cfg)
+    return balance_shift(error, single, height, fps, cfg, lengths) / cfg.com_gain

@@ -102,3 +102,19 @@ def test_refine_on_one_foot_brings_the_zmp_over_that_foot() -> None:
     assert outside(out) < 0.02
     off = refine.refine([motion], [keys], [stance], NAMES, KIN, refine.RefineConfig(swing=0.0, balance=None))[0]
     assert outside(off) > 0.08
+
+
+def test_clips_solved_together_get_each_their_own_shift() -> None:
+    """Three clips (one too short to have accelerations) in one solve: the shifts of each on its own."""
+    rng = np.random.default_rng(0)
+    lengths, heights = [40, 2, 60], [0.6, 0.7, 0.65]
+    n = sum(lengths)
+    error, single = rng.normal(0.0, 0.02, (n, 2)), rng.random(n) > 0.5
+    joint = balance.balance_shift(error, single, np.repeat(heights, lengths), 30.0, CFG, lengths)
+    starts = np.r_[0, np.cumsum(lengths)[:-1]]
+    alone = [balance.balance_shift(error[a:a + m], single[a:a + m], h, 30.0, CFG)
+             for a, m, h in zip(starts, lengths, heights, strict=True)]
+    np.testing.assert_allclose(joint, np.concatenate(alone), atol=1e-12)
+    x = rng.normal(size=(n, 3))
+    np.testing.assert_allclose(balance._second_difference(lengths, 0.1) @ x,
+                               balance._second_difference_of(x, 0.1, lengths), atol=1e-9)

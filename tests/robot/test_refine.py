@@ -167,3 +167,27 @@ def test_a_swing_foot_is_kept_off_the_floor_where_the_human_foot_is_up() -> None
         lifted[swing] = (points[..., 2] - sole.radius).min()
     assert abs(lifted[0.0]) < 0.005
     assert lifted[4.0] > 0.8 * refine.RefineConfig().clearance_swing
+
+
+def test_the_coarse_grid_keeps_each_clips_ends_and_interpolates_between() -> None:
+    """Clips of 5, 1 and 4 frames at stride 2: their frames 0, 2, 4 / 0 / 0, 2, 3 are solved, and a step
+    linear in time within each clip comes back exactly on every frame."""
+    coarse = refine._Coarse.of([5, 1, 4], 2, torch.device("cpu"))
+    assert coarse.frames.tolist() == [0, 2, 4, 5, 6, 8, 9]
+    ramp = torch.tensor(np.r_[np.arange(5.0), 10.0, 20.0 + 3.0 * np.arange(4)])[:, None]
+    np.testing.assert_allclose(coarse.spread(coarse.pick(ramp)).numpy(), ramp.numpy())
+
+
+def test_solving_the_smoothed_steps_on_every_other_frame_changes_little() -> None:
+    """Reaching for a moving target: the default (smoothed steps on a 2-frame grid) ends within 2 mm of
+    solving every frame."""
+    motion = _home(60)
+    keys = _key_positions(motion)
+    keys[:, NAMES.index("left_wrist")] += np.c_[0.05 * np.sin(np.arange(60) / 6.0), np.zeros(60), np.full(60, 0.05)]
+    out = {stride: refine.refine([motion], [keys], [np.ones((60, 2), bool)], NAMES, KIN64,
+                                 refine.RefineConfig(coarse_stride=stride))[0] for stride in (1, 2)}
+    wrist = KIN64.body_index(g1.KEY_BODIES["left_wrist"])
+    reach = {k: body_poses(m, KIN64)[0][:, wrist] for k, m in out.items()}
+    assert np.linalg.norm(reach[1] - body_poses(motion, KIN64)[0][:, wrist], axis=-1).mean() > 0.02  # it moved
+    assert np.linalg.norm(reach[1] - reach[2], axis=-1).max() < 0.002
+
