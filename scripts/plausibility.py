@@ -14,7 +14,8 @@ MuJoCo's own contacts: tests/physics/test_checks.py):
 
 ``--ablation`` adds the checkpoint under the refinement's settings one change at a time, from the
 session-6 refinement (no target smoothing, steps low-passed over 1 frame, no swing row, no balance) to
-the default, each with its key-body distance to the teacher.
+the default, each with its key-body distance to the teacher. ``--strides`` adds the refinement with its
+smoothed steps solved on every frame, every 2nd (the default) and every 3rd, and a longer variant.
 """
 
 from __future__ import annotations
@@ -35,13 +36,19 @@ from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine import RefineConfig
 
-OLD = RefineConfig(goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None)
+OLD = RefineConfig(goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None, coarse_stride=1)
 ABLATION = {
     "session-6 refinement": OLD,
     "+ targets and steps low-passed (2 frames)": replace(OLD, goal_smooth=2.0, smooth_frames=2.0),
     "+ swing soles off the floor": replace(OLD, goal_smooth=2.0, smooth_frames=2.0, swing=2.0),
-    "+ balance, one pass": replace(RefineConfig(), balance_passes=1),
-    "+ balance, two passes (the default)": RefineConfig(),
+    "+ balance, one pass": replace(RefineConfig(), balance_passes=1, coarse_stride=1),
+    "+ balance, two passes (session 7's default)": RefineConfig(coarse_stride=1),
+}
+STRIDES = {
+    "smoothed steps on every frame": RefineConfig(coarse_stride=1),
+    "smoothed steps on every 2nd frame (the default)": RefineConfig(),
+    "smoothed steps on every 3rd frame": RefineConfig(coarse_stride=3),
+    "every 2nd frame, 4 steps, 3 balance passes": RefineConfig(iterations=4, balance_passes=3),
 }
 
 
@@ -82,6 +89,7 @@ def main() -> None:
     ap.add_argument("--cache", type=Path, default=None, help="cache of the teacher's outputs (MotionCache)")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     ap.add_argument("--ablation", action="store_true", help="also the refinement's changes one at a time")
+    ap.add_argument("--strides", action="store_true", help="also the refinement's coarse-grid settings")
     args = ap.parse_args()
     clips, kin, th = load_clips(args.data), G1Kinematics(), CheckThresholds()
     cache = MotionCache(args.cache)
@@ -99,9 +107,10 @@ def main() -> None:
         if teacher is None:  # the first method is the teacher
             teacher = np.concatenate([key_bodies(o, kin) for o in outputs])
         table[method.name] = counts(outputs, th) | {"key_body_cm": key_body_cm(outputs, teacher, kin)}
-    if args.ablation:
+    variants = (ABLATION if args.ablation else {}) | (STRIDES if args.strides else {})
+    if variants:
         net = methods[1]
-        for name, cfg in tqdm(ABLATION.items(), desc="ablation"):
+        for name, cfg in tqdm(variants.items(), desc="variants"):
             outputs = [r.motion for r in retarget_clips(net.model, net.card, [c.motion for c in clips], kin,
                                                         refinement=cfg)]
             table[name] = counts(outputs, th) | {"key_body_cm": key_body_cm(outputs, teacher, kin)}
