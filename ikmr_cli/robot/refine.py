@@ -20,10 +20,9 @@ the sole); the feet's rows then bend the legs to keep the feet where they were.
 
 Temporal smoothness: the key targets are low-passed over ``goal_smooth`` frames (mocap jitter becomes
 acceleration the floor cannot supply), and each step's update is low-passed over neighbouring frames (a Gaussian of
-``smooth_frames``) before it is applied, so a correction is never a per-frame jitter. Joint limits:
-every step is clipped into them (projected Gauss-Newton). Jacobians are geometric: the point p on a
-body moved by hinge j with world axis a through o changes by a x (p - o) per radian, so a directional
-derivative n . (a x (p - o)) is a . (p x n) - n . (a x o), two small contractions per frame.
+``smooth_frames``) before it is applied, so a correction is never a per-frame jitter; those smoothed
+steps are solved on every ``coarse_stride``-th frame only and interpolated between (``_Coarse``). Joint limits:
+every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
 """
 
 from __future__ import annotations
@@ -40,6 +39,7 @@ from scipy.ndimage import gaussian_filter1d
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.balance import BalanceConfig, root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.jacobians import closest_points, point_jacobian, rotate, separation_jacobian
 from ikmr_cli.robot.motion import RobotMotion
 
 NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-angle), joints
@@ -151,35 +151,6 @@ def _structure(kin: G1Kinematics) -> _Structure:
     )
 
 
-def _apply(rot: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices (..., 3, 3) applied to vectors (..., 3), element-wise (tiny batched matmuls are slow)."""
-    return (rot * v[..., None, :]).sum(-1)
-
-
-def _point_jacobian(p: torch.Tensor, body: torch.Tensor, root: torch.Tensor, axes: torch.Tensor,
-                    moment: torch.Tensor, moves: torch.Tensor, scale: torch.Tensor | None = None,
-                    rows: tuple[int, ...] = (0, 1, 2)) -> torch.Tensor:
-    """d p_i / dx (N, P, len(rows), 6 + J) of world points p (N, P, 3) fixed on ``body`` (P,), for the
-    coordinates i in ``rows`` (the soles need only their height), times ``scale`` ((N, P) or (P,)) if
-    given. The joint columns are those of ``axes`` and ``moment`` (N, J, 3) and ``moves`` (B, J): all
-    joints, or the few that can move these points (``_Group``)."""
-    n, m = p.shape[:2]
-    jac = p.new_empty(n, m, len(rows), 6 + axes.shape[1])
-    v = p - root[:, None]
-    each = p.new_ones(n, m) if scale is None else scale.expand(n, m)
-    mask = moves[body] * each[..., None]  # (N, P, J)
-    for r, i in enumerate(rows):
-        j, k = (i + 1) % 3, (i + 2) % 3
-        jac[:, :, r, :3] = 0.0
-        jac[:, :, r, i] = each
-        # Rotation columns: (e_c x v)_i, i.e. v_k for c = j and -v_j for c = k.
-        jac[:, :, r, 3 + i], jac[:, :, r, 3 + j], jac[:, :, r, 3 + k] = 0.0, v[..., k] * each, -v[..., j] * each
-        # Joint columns: (a x p - a x o)_i, zero where the joint does not move the point's body.
-        jac[:, :, r, 6:] = (axes[:, None, :, j] * p[..., k, None] - axes[:, None, :, k] * p[..., j, None]
-                            - moment[:, None, :, i]) * mask
-    return jac
-
-
 @dataclass(frozen=True)
 class _Group:
     """Key bodies and sole points moved by one chain's joints (a leg, an arm with the waist): their rows
@@ -211,29 +182,6 @@ def _groups(s: _Structure, key_body: torch.Tensor) -> list[_Group]:
     return groups
 
 
-def _separation(p1: torch.Tensor, p2: torch.Tensor, body1: torch.Tensor, body2: torch.Tensor, n: torch.Tensor,
-                root: torch.Tensor, axes: torch.Tensor, moment: torch.Tensor, moves: torch.Tensor) -> torch.Tensor:
-    """d(n . (p1 - p2))/dx (L, NUM_VARS) of L pairs of world points p1, p2 (L, 3) on bodies ``body1``,
-    ``body2`` (L,) along n (L, 3); ``root``, ``axes`` and ``moment`` are those of each pair's frame (L, ...).
-    A hinge moves p by a x (p - o), and n . (a x (p - o)) = a . (p x n) - n . (a x o)."""
-    one, two = moves[body1], moves[body2]  # (L, J)
-    rot = torch.linalg.cross(p1 - p2, n)  # n . (w x (p1 - p2)) = w . ((p1 - p2) x n)
-    arm = torch.linalg.cross(p1, n)[:, None] * one[..., None] - torch.linalg.cross(p2, n)[:, None] * two[..., None]
-    dof = (axes * arm).sum(-1) - (n[:, None] * moment).sum(-1) * (one - two)
-    return torch.cat([torch.zeros_like(n), rot, dof], dim=-1)
-
-
-def _closest(p1: torch.Tensor, q1: torch.Tensor, p2: torch.Tensor, q2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Closest points of segments p1-q1 and p2-q2 (…, 3) (a degenerate segment is its point)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a, e = (d1 * d1).sum(-1).clamp_min(1e-12), (d2 * d2).sum(-1).clamp_min(1e-12)
-    b, c, f = (d1 * d2).sum(-1), (d1 * r).sum(-1), (d2 * r).sum(-1)
-    s = ((b * f - c * e) / (a * e - b * b).clamp_min(1e-12)).clamp(0, 1)
-    t = ((b * s + f) / e).clamp(0, 1)
-    s = ((b * t - c) / a).clamp(0, 1)
-    return p1 + s[..., None] * d1, p2 + t[..., None] * d2
-
-
 @dataclass(frozen=True)
 class _Coarse:
     """Every ``stride``-th frame of each clip (and its last): where the smoothed steps are solved. A step
@@ -248,17 +196,17 @@ class _Coarse:
     @staticmethod
     def of(lengths: Sequence[int], stride: int, device: torch.device) -> _Coarse:
         frames, left, right, frac = [], [], [], []
+        start = solved = 0  # the clip's first frame, and its first row of ``frames``
         for n in lengths:
             grid = np.unique(np.r_[np.arange(0, n, stride), n - 1])
             at = np.arange(n)
-            hi = np.searchsorted(grid, at)  # the first grid frame >= t
+            hi = np.searchsorted(grid, at)  # the first grid frame at or after each frame
             lo = np.where(grid[hi] == at, hi, hi - 1)
-            base = sum(len(f) for f in frames)
-            frames.append(grid + sum(lengths[: len(frames)]))
-            left.append(lo + base)
-            right.append(hi + base)
-            span = np.maximum(grid[hi] - grid[lo], 1)
-            frac.append((at - grid[lo]) / span)
+            frames.append(start + grid)
+            left.append(solved + lo)
+            right.append(solved + hi)
+            frac.append((at - grid[lo]) / np.maximum(grid[hi] - grid[lo], 1))
+            start, solved = start + n, solved + len(grid)
         cat = lambda x: torch.as_tensor(np.concatenate(x), device=device)  # noqa: E731
         return _Coarse(cat(frames), cat(left), cat(right), cat(frac)[:, None])
 
@@ -393,7 +341,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     packed into as many dense rows per frame as the busiest frame has, the rest zero."""
     pos, bq = fk  # FK of the pose (positions (N, B, 3), wxyz quaternions)
     rot = tf.quaternion_to_matrix(bq)  # (N, B, 3, 3)
-    axes = _apply(rot.index_select(1, s.joint_body), s.axis)  # (N, J, 3) world joint axes
+    axes = rotate(rot.index_select(1, s.joint_body), s.axis)  # (N, J, 3) world joint axes
     moment = torch.linalg.cross(axes, pos.index_select(1, s.joint_body))  # a x o
     n = len(root)
     hess = root.new_zeros(n, NUM_VARS * NUM_VARS)
@@ -403,7 +351,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     # one-sided row). Each sole row is scaled by the square root of its weight.
     p = pos.index_select(1, key_body)
     key_res = weight[:, None] * (p - goal)  # (N, K, 3)
-    point = pos.index_select(1, s.sole_body) + _apply(rot.index_select(1, s.sole_body), s.sole_local)  # (N, S, 3)
+    point = pos.index_select(1, s.sole_body) + rotate(rot.index_select(1, s.sole_body), s.sole_local)  # (N, S, 3)
     height = point[..., 2] - s.sole_radius
     stance = planted.index_select(1, s.sole_side)
     swing = cfg.swing * (1.0 - stance) * lifted.index_select(1, s.sole_side) * (height < cfg.clearance_swing)
@@ -411,9 +359,9 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     sole_res = (cfg.sole * stance * height + swing * (height - cfg.clearance_swing)) / w.clamp_min(1e-12)
     for g in groups:
         frame = (root, axes.index_select(1, g.joints), moment.index_select(1, g.joints), s.moves[:, g.joints])
-        jac = torch.cat([_point_jacobian(p.index_select(1, g.keys), key_body[g.keys], *frame,
+        jac = torch.cat([point_jacobian(p.index_select(1, g.keys), key_body[g.keys], *frame,
                                          weight[g.keys]).flatten(1, 2),
-                         _point_jacobian(point.index_select(1, g.soles), s.sole_body[g.soles], *frame,
+                         point_jacobian(point.index_select(1, g.soles), s.sole_body[g.soles], *frame,
                                          w.index_select(1, g.soles), rows=(2,))[:, :, 0]], dim=1)
         res = torch.cat([key_res.index_select(1, g.keys).flatten(1), sole_res.index_select(1, g.soles)], dim=1)
         jac_t = jac.transpose(1, 2)
@@ -422,10 +370,10 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     hess = hess.view(n, NUM_VARS, NUM_VARS)
     # Capsule pairs apart: overlap beyond the clearance along the line between the closest points.
     body = s.geom_body
-    ends = pos.index_select(1, body)[:, :, None] + _apply(rot.index_select(1, body)[:, :, None], s.geom_ends)
+    ends = pos.index_select(1, body)[:, :, None] + rotate(rot.index_select(1, body)[:, :, None], s.geom_ends)
     a, b = s.pairs[:, 0], s.pairs[:, 1]  # ends: (N, G, 2, 3)
     first, second = ends.index_select(1, a), ends.index_select(1, b)
-    c1, c2 = _closest(first[:, :, 0], first[:, :, 1], second[:, :, 0], second[:, :, 1])
+    c1, c2 = closest_points(first[:, :, 0], first[:, :, 1], second[:, :, 0], second[:, :, 1])
     gap = c1 - c2
     dist = torch.linalg.vector_norm(gap, dim=-1).clamp_min(1e-9)
     overlap = s.geom_radius[a] + s.geom_radius[b] + cfg.clearance - dist  # (N, P)
@@ -435,7 +383,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     f, k = torch.nonzero(overlap > -cfg.activation, as_tuple=True)  # sorted by frame
     if len(f):
         normal = gap[f, k] / dist[f, k, None]
-        rows = _separation(c1[f, k], c2[f, k], body[a[k]], body[b[k]], normal, root.index_select(0, f),
+        rows = separation_jacobian(c1[f, k], c2[f, k], body[a[k]], body[b[k]], normal, root.index_select(0, f),
                            axes.index_select(0, f), moment.index_select(0, f), s.moves)
         count = torch.bincount(f, minlength=n)
         slot = torch.arange(len(f), device=f.device) - (torch.cumsum(count, 0) - count)[f]

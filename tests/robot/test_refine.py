@@ -9,7 +9,7 @@ import pytest
 import torch
 from pytorch_kinematics import transforms as tf
 
-from ikmr_cli.robot import g1, refine
+from ikmr_cli.robot import g1, jacobians, refine
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses, sole_heights
@@ -38,24 +38,6 @@ def _structure_terms(kin: G1Kinematics, motion: RobotMotion):
     axes = (rot[:, s.joint_body] @ s.axis[..., None])[..., 0]
     return s, root, pos, axes, torch.linalg.cross(axes, pos[:, s.joint_body])
 
-
-def test_point_jacobian_matches_finite_differences() -> None:
-    rng = np.random.default_rng(0)
-    spec = KIN64.spec
-    motion = RobotMotion(30.0, rng.normal(0, 0.3, (1, 3)), tf.random_quaternions(1, dtype=torch.float64).numpy(),
-                         rng.uniform(spec.lower, spec.upper, (1, 29)))
-    s, root, pos, axes, moment = _structure_terms(KIN64, motion)
-    bodies = torch.arange(len(KIN64.body_names))
-    jac = refine._point_jacobian(pos, bodies, root, axes, moment, s.moves)[0].numpy()  # (B, 3, V)
-    eps = 1e-6
-    for v in range(refine.NUM_VARS):
-        step = np.zeros(refine.NUM_VARS)
-        step[v] = eps
-        moved = replace(motion, root_pos=motion.root_pos + step[:3], dof_pos=motion.dof_pos + step[6:],
-                        root_quat=tf.quaternion_multiply(tf.axis_angle_to_quaternion(torch.tensor(step[3:6])),
-                                                         torch.tensor(motion.root_quat)).numpy())
-        numeric = (body_poses(moved, KIN64)[0][0] - pos[0].numpy()) / eps
-        np.testing.assert_allclose(jac[:, :, v], numeric, atol=1e-5, err_msg=f"variable {v}")
 
 
 def test_key_bodies_move_onto_reachable_targets_within_the_limits() -> None:
@@ -109,22 +91,13 @@ def test_a_hand_inside_the_hip_is_pushed_out() -> None:
         rot = tf.quaternion_to_matrix(KIN.forward(*(KIN.tensor(x) for x in (m.root_pos, m.root_quat, m.dof_pos)))[1])
         ends = pos[:, s.geom_body, None] + (rot[:, s.geom_body, None] @ s.geom_ends[..., None])[..., 0]
         a, b = s.pairs[:, 0], s.pairs[:, 1]
-        c1, c2 = refine._closest(ends[:, a, 0], ends[:, a, 1], ends[:, b, 0], ends[:, b, 1])
+        c1, c2 = jacobians.closest_points(ends[:, a, 0], ends[:, a, 1], ends[:, b, 0], ends[:, b, 1])
         return float((s.geom_radius[a] + s.geom_radius[b] - torch.linalg.vector_norm(c1 - c2, dim=-1)).max())
 
     assert worst_overlap(motion) > 0.02
     cfg = refine.RefineConfig(key_weights={}, sole=0.0, iterations=4)
     out = refine.refine([motion], [np.zeros((T, len(NAMES), 3))], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
     assert worst_overlap(out) < 0.005
-
-
-def test_closest_points_of_segments() -> None:
-    p1, q1 = torch.tensor([[0.0, 0, 0]]), torch.tensor([[1.0, 0, 0]])
-    p2, q2 = torch.tensor([[0.5, -1, 1]]), torch.tensor([[0.5, 1, 1]])
-    c1, c2 = refine._closest(p1, q1, p2, q2)
-    assert c1.tolist() == [[0.5, 0, 0]] and c2.tolist() == [[0.5, 0, 1]]
-    c1, c2 = refine._closest(p1, q1, torch.tensor([[2.0, 0, 1]]), torch.tensor([[2.0, 0, 1]]))  # a point
-    assert c1.tolist() == [[1.0, 0, 0]] and c2.tolist() == [[2.0, 0, 1]]
 
 
 @pytest.mark.parametrize("iterations", [0])
