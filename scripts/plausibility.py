@@ -13,8 +13,8 @@ MuJoCo's own contacts: tests/physics/test_checks.py):
     python scripts/plausibility.py /work/data/heldout models/ikmr_g1.safetensors [--cache DIR] [--ablation]
 
 ``--ablation`` adds the checkpoint under the refinement's settings one change at a time, from the
-session-6 refinement (no target smoothing, steps low-passed over 1 frame, no swing row, no balance) to
-the default, each with its key-body distance to the teacher. ``--strides`` adds the refinement with its
+session-6 refinement (no target smoothing, steps low-passed over 1 frame, no swing row, no balance)
+through session 7's default to today's, each with its key-body distance to the teacher. ``--strides`` adds the refinement with its
 smoothed steps solved on every frame, every 2nd (the default) and every 3rd, and a longer variant.
 """
 
@@ -33,16 +33,24 @@ from ikmr_cli.evaluate.quality import key_bodies
 from ikmr_cli.evaluate.runner import MotionCache, checkpoint_method, ik_method, load_clips, retarget
 from ikmr_cli.physics.checks import CheckThresholds, check_trajectory
 from ikmr_cli.pipeline.infer import retarget_clips
+from ikmr_cli.robot.balance import BalanceConfig
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine import RefineConfig
 
-OLD = RefineConfig(goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None, coarse_stride=1)
+# Session 7's default: every frame solved, the swing row from 6-9 cm of ankle lift with 4 cm clearance, balance
+# in single support only. The ablations below start from it (session 7) or end at today's default (session 8).
+SESSION7 = RefineConfig(coarse_stride=1, clearance_swing=0.04, swing_lift=(0.06, 0.09),
+                        balance=BalanceConfig(double=False))
+OLD = replace(SESSION7, goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None)
 ABLATION = {
     "session-6 refinement": OLD,
     "+ targets and steps low-passed (2 frames)": replace(OLD, goal_smooth=2.0, smooth_frames=2.0),
     "+ swing soles off the floor": replace(OLD, goal_smooth=2.0, smooth_frames=2.0, swing=2.0),
-    "+ balance, one pass": replace(RefineConfig(), balance_passes=1, coarse_stride=1),
-    "+ balance, two passes (session 7's default)": RefineConfig(coarse_stride=1),
+    "+ balance, one pass": replace(SESSION7, balance_passes=1),
+    "+ balance, two passes (session 7's default)": SESSION7,
+    "+ smoothed steps on every 2nd frame": replace(SESSION7, coarse_stride=2),
+    "+ balance in double support": replace(SESSION7, coarse_stride=2, balance=BalanceConfig()),
+    "+ swing row from the standing ankle height, 5 cm clearance (the default)": RefineConfig(),
 }
 STRIDES = {
     "smoothed steps on every frame": RefineConfig(coarse_stride=1),

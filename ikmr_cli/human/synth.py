@@ -27,6 +27,7 @@ from ikmr_cli.human.skeleton import GENDERS, normalize_gender, rest_offsets
 from ikmr_cli.human.synth_actions import ACTIONS, GRAVITY, action, jumps, random_poses
 from ikmr_cli.human.synth_gait import Leg, gait, locomotion_plan
 from ikmr_cli.human.synth_pose import (
+    ALIGN,
     RANGES,
     J,
     Track,
@@ -42,7 +43,6 @@ KINDS: tuple[str, ...] = (*LOCOMOTION, *ACTIONS, "jump", "jump_forward", "transi
 DATASET = "IKMRSynth"
 SOLE_POINTS = ("left_heel", "left_toe", "right_heel", "right_toe")
 _CONTACT_SIGMA_M = 0.01  # soles within about this height of the lowest one share the ground contact
-_ALIGN = Rotation.from_euler("x", 90, degrees=True)  # SMPL y-up body frame -> z-up world
 
 
 def _generate(kind: str, n: int, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
@@ -95,7 +95,7 @@ def global_rotations(yaw: np.ndarray, pelvis_quat: np.ndarray) -> np.ndarray:
     """World orientation (T, 4) wxyz of the pelvis: heading yaw, y-up to z-up, the pelvis posture."""
     pelvis = Rotation.from_quat(pelvis_quat, scalar_first=True)
     heading = Rotation.from_euler("z", yaw[:, None] + np.pi / 2)
-    return (heading * _ALIGN * pelvis).as_quat(scalar_first=True)
+    return (heading * ALIGN * pelvis).as_quat(scalar_first=True)
 
 
 def _heel(toe_offset: np.ndarray) -> np.ndarray:
@@ -108,7 +108,7 @@ def leg_geometry(offsets: np.ndarray) -> Leg:
     toe = offsets[J["left_foot"]]
     return Leg(thigh=float(np.linalg.norm(offsets[J["left_knee"]])),
                shank=float(np.linalg.norm(offsets[J["left_ankle"]])),
-               drop=float(-toe[1]), heel=float(-_heel(toe)[2]), toe=float(toe[2]))
+               drop=float(-toe[1]), heel=float(-_heel(toe)[2]), toe=float(toe[2]), offsets=offsets)
 
 
 def sole_points(joint_pos: np.ndarray, global_rot: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -134,7 +134,8 @@ def solve_root(track: Track, offsets: np.ndarray, fps: float) -> tuple[np.ndarra
     Contact soles (those within a centimetre or so of the lowest) are pinned: the pelvis moves by
     minus their weighted mean horizontal motion relative to it; the lowest sole sits on z = 0.
     Flights keep a constant horizontal velocity and follow a ballistic arc between take-off and
-    landing (never letting a sole below the ground).
+    landing (never letting a sole below the ground). A track with a planned ``root`` (the gaits,
+    whose legs are solved for it) keeps its horizontal path and its flight heights.
     """
     quats = to_quats(clip_to_ranges(track.angles))
     quats[:, 0] = global_rotations(track.yaw, quats[:, 0])
@@ -165,17 +166,22 @@ def solve_root(track: Track, offsets: np.ndarray, fps: float) -> tuple[np.ndarra
         arc = np.interp(t[a:b + 1], [t0, t1], [z[a], z[b]]) + 0.5 * GRAVITY * (t[a:b + 1] - t0) * (t1 - t[a:b + 1])
         z[a:b + 1] = np.maximum(arc, z[a:b + 1])
     xy = np.vstack([np.zeros((1, 2)), np.cumsum(step, axis=0)])
+    if track.root is not None:  # a planned path: its horizontal motion, its flights (soles kept up)
+        xy = track.root[:, :2] - track.root[0, :2]
+        z = np.where(track.airborne, np.maximum(track.root[:, 2], -height.min(axis=1)), -height.min(axis=1))
     return np.column_stack([xy, z]), quats
 
 
 _LEGS = [J[f"{s}_{j}"] for s in ("left", "right") for j in ("hip", "knee", "ankle", "foot")]
 
 
-def _living(rng: np.random.Generator, n: int, fps: float) -> np.ndarray:
-    """A slow wobble of about a degree on the free axes of the trunk, head and arms (people never
+def _living(rng: np.random.Generator, n: int, fps: float, pelvis: bool = True) -> np.ndarray:
+    """A slow wobble of about a degree on the free axes of the trunk, head and arms (and of the
+    pelvis unless ``pelvis`` is false: a gait's legs are solved for its pelvis posture; people never
     hold still); the legs are left as generated, so planted soles stay flat."""
     free = RANGES[..., 1] > RANGES[..., 0]
     free[_LEGS] = False
+    free[0] &= pelvis
     return smooth_noise(rng, n, fps, (NUM_JOINTS, 3), 0.8, np.radians(1.0)) * free
 
 
@@ -206,7 +212,7 @@ def synthesize_clip(kind: str, seed: int, duration_s: float, fps: float = 30.0,
     n = max(2, int(round(duration_s * fps)))
     offsets = rest_offsets(gender, body_betas)
     track = _generate(kind, n, fps, standing(rng), rng.uniform(0, 2 * np.pi), rng, leg_geometry(offsets))
-    track.angles = track.angles + _living(rng, n, fps)
+    track.angles = track.angles + _living(rng, n, fps, pelvis=track.root is None)
     root, quats = solve_root(track, offsets, fps)
     poses = np.zeros((n, 156))
     poses[:, : 3 * NUM_JOINTS] = Rotation.from_quat(quats.reshape(-1, 4), scalar_first=True).as_rotvec().reshape(n, -1)

@@ -1,13 +1,13 @@
 """Locomotion for the synthesiser: a phase-driven gait model (walk, jog, run, backwards, turns) and
 side-stepping.
 
-Joint curves are periodic splines over the stride phase (0 = left heel strike) through keypoints of
-clinical gait data (sagittal hip, knee, ankle and toe angles of normal walking and of running, e.g.
-Perry & Burnfield, Gait Analysis; Novacheck 1998), in the angle convention of synth_pose. The right
-leg runs half a stride later; the arms swing opposite the legs; the pelvis bobs (from the legs),
-sways (stance-hip adduction), rolls and turns, the trunk counter-rotates. Cadence and amplitude grow
-with speed; a walk-to-run blend lowers the stance fraction until flight phases appear. Root
-translation is not made here: the synthesiser solves it from the stance foot.
+The stride phase advances at a cadence that grows with speed; a walk-to-run blend lowers the stance
+fraction until flight phases appear. The legs come from synth_legs: every stance foot is planted
+flat on a footprint under its hip, swing feet lift clear and set down flat, the pelvis travels at
+the planned velocity with a dynamically consistent bob, and a leg IK on the person's skeleton puts
+the ankles on their targets. The arms swing opposite the legs and the pelvis sways, rolls and turns
+(sagittal and transverse keypoints of clinical gait data, e.g. Perry & Burnfield, Gait Analysis;
+Novacheck 1998, in the angle convention of synth_pose); the trunk counter-rotates.
 """
 
 from __future__ import annotations
@@ -16,28 +16,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ikmr_cli.human.fk import human_fk
+from ikmr_cli.human.synth_com import centre_of_mass
+from ikmr_cli.human.synth_legs import SIDES, Stride, heading_rotation, plan_legs
 from ikmr_cli.human.synth_pose import (
     MIRROR,
     J,
     Track,
+    clip_to_ranges,
     ease,
     periodic,
     smooth_noise,
+    to_quats,
 )
 
-# Left-leg / left-arm keypoints (phase, degrees) of a normal walk (about 1.2 m/s) ...
+# Left-arm keypoints (phase, degrees) of a normal walk (about 1.2 m/s) and of a run (about 3 m/s).
 _WALK_LEFT = {
-    ("knee", 0): [(0, 5), (.15, 18), (.35, 5), (.45, 6), (.6, 38), (.72, 62), (.85, 35), (.95, 6)],
-    ("foot", 0): [(0, 0), (.45, -5), (.55, -20), (.62, -30), (.7, -5), (.85, 0)],
-    ("hip", 2): [(0, -2), (.15, -6), (.4, -3), (.6, 3), (.8, 2)],
     ("shoulder", 0): [(0, 15), (.25, 0), (.5, -15), (.75, 0)],
     ("elbow", 1): [(0, 0), (.25, -6), (.5, -12), (.75, -6)],
 }
-# ... and of a run (about 3 m/s; stance 0 .. 0.38, flight after toe-off).
 _RUN_LEFT = {
-    ("knee", 0): [(0, 22), (.12, 42), (.38, 20), (.55, 80), (.68, 105), (.85, 55), (.95, 28)],
-    ("foot", 0): [(0, 0), (.3, -15), (.38, -25), (.48, -5), (.6, 0)],
-    ("hip", 2): [(0, -3), (.15, -7), (.38, -2), (.6, 4), (.85, 2)],
     ("shoulder", 0): [(0, 30), (.25, 0), (.5, -35), (.75, 0)],
     ("elbow", 1): [(0, -70), (.25, -80), (.5, -90), (.75, -80)],
 }
@@ -57,11 +55,9 @@ _RUN_BODY = {
     ("spine2", 1): [(0, 5), (.25, 0), (.5, -5), (.75, 0)],
     ("spine3", 1): [(0, 5), (.25, 0), (.5, -5), (.75, 0)],
 }
-_WALK_DUTY, _RUN_DUTY = 0.62, 0.38  # stance fraction of the stride
-# Foot pitch to the ground (degrees, > 0 heel up): heel strike toes-up, flat foot, heel rise, push-off.
-_WALK_PITCH = periodic([(0, -18), (.08, -2), (.12, 0), (.35, 1), (.5, 15), (.62, 45), (.7, 45), (.8, 15), (.9, -12)])
-_RUN_PITCH = periodic([(0, -5), (.1, 0), (.2, 2), (.38, 45), (.5, 60), (.7, 30), (.85, -5)])
-_FOOT_AHEAD_M = 0.02  # mean ankle position ahead of the hip during the stride
+_WALK_DUTY, _RUN_DUTY = 0.62, 0.34  # stance fraction of the stride
+_PAD_S = 1.5  # the plan is extended this long at both ends so that every footprint is defined
+
 
 def _table(left: dict, body: dict) -> list[tuple[int, int, float, object]]:
     """(joint index, axis, sign, curve) rows: left curves, their right twins half a stride later
@@ -88,22 +84,24 @@ def _evaluate(rows: list, phase: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class Leg:
     """Leg geometry (m): thigh and shank lengths; the sole points below the ankle (``drop``), the
-    heel behind it and the toe ahead of it, in the foot frame."""
+    heel behind it and the toe ahead of it, in the foot frame; ``offsets`` the skeleton's rest
+    offsets (22, 3) that the leg IK works on."""
 
     thigh: float
     shank: float
     drop: float
     heel: float
     toe: float
+    offsets: np.ndarray | None = None
 
 
 @dataclass
 class GaitPlan:
     """Time-varying gait parameters, one value per frame: ``speed`` 0 (slow) .. 1 (fast) within the
     gait, ``run`` 0 (walk) .. 1 (run), ``move`` 0 (standing) .. 1 (full stride), ``turn`` heading
-    rate (rad/s); ``backwards`` plays the stride in reverse; ``side`` +1 / -1 side-steps to the
-    left / right instead of walking forward; ``advance`` scales the distance made per stride (small
-    for turning on the spot)."""
+    rate (rad/s); ``backwards`` walks backwards; ``side`` +1 / -1 side-steps to the left / right
+    instead of walking forward; ``advance`` scales the distance made per stride (small for turning
+    on the spot)."""
 
     speed: np.ndarray
     run: np.ndarray
@@ -114,75 +112,59 @@ class GaitPlan:
     advance: float = 1.0
 
 
-def _foot_path(phase: np.ndarray, stride: np.ndarray, duty: np.ndarray) -> np.ndarray:
-    """Foot offset from its stride-mean over the stride (``stride`` per stride: metres ahead of the
-    hip, or radians of foot yaw): in stance it moves back at constant speed (the body moves over a
-    planted foot), in swing a cubic Hermite brings it forward, matching the stance speed at
-    lift-off and touch-down."""
-    p = np.mod(phase, 1.0)
-    stance = p < duty
-    u = np.clip((p - duty) / np.maximum(1 - duty, 1e-6), 0.0, 1.0)
-    back, ahead, slope = -stride * duty / 2, stride * duty / 2, -stride * (1 - duty)
-    swing = ((2 * u**3 - 3 * u**2 + 1) * back + (u**3 - 2 * u**2 + u) * slope
-             + (3 * u**2 - 2 * u**3) * ahead + (u**3 - u**2) * slope)
-    return np.where(stance, stride * (duty / 2 - p), swing)
-
-
-def _rocker(pitch: np.ndarray, leg: Leg) -> np.ndarray:
-    """How far the foot's ground point (heel while toes are up, toe while the heel is up) moves
-    ahead of the ankle as the foot pitches, relative to the flat foot: the ankle path is shifted
-    by it so that the ground point, not the ankle, keeps the stance speed (heel and toe rockers)."""
-    ahead = np.where(pitch < 0, -leg.heel, leg.toe)
-    return -leg.drop * np.sin(pitch) + ahead * (np.cos(pitch) - 1)
-
-
-def _thigh_angle(ahead: np.ndarray, knee: np.ndarray, leg: Leg) -> np.ndarray:
-    """Forward thigh angle (rad) that puts the ankle ``ahead`` of the hip for a knee flexion, from
-    the sagittal two-link chain: ahead = a sin(t) + b sin(t - knee) = r sin(t - e)."""
-    a, b = leg.thigh, leg.shank
-    r = np.hypot(a + b * np.cos(knee), b * np.sin(knee))
-    e = np.arctan2(b * np.sin(knee), a + b * np.cos(knee))
-    return e + np.arcsin(np.clip(ahead / r, -0.95, 0.95))
+def _pad(x: np.ndarray, k: int) -> np.ndarray:
+    return np.pad(x, (k, k), mode="edge")
 
 
 def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
          leg: Leg) -> Track:
-    """A gait track from a plan; ``base`` is the person's standing pose (22, 3). Hips are solved so that each ankle follows its foot path, and twist so
-    that a planted foot keeps its yaw while the body turns."""
-    n = plan.speed.size
-    g = plan.run
-    freq = (1 - g) * (0.78 + 0.25 * plan.speed) + g * (1.3 + 0.2 * plan.speed)  # strides per second
-    amp = plan.move * ((1 - g) * (0.55 + 0.55 * plan.speed) + g * (0.75 + 0.35 * plan.speed))
-    velocity = plan.move * ((1 - g) * (0.8 + 0.8 * plan.speed) + g * (2.2 + 1.8 * plan.speed))
-    velocity = velocity * plan.advance * (0.7 if plan.backwards else 0.45 if plan.side else 1.0)
+    """A gait track from a plan; ``base`` is the person's standing pose (22, 3). The legs are solved
+    (synth_legs) so that stance feet stay planted while the pelvis moves at the planned velocity."""
+    n, pad = plan.speed.size, int(round(_PAD_S * fps))
+    speed, g, move, turn = (_pad(x, pad) for x in (plan.speed, plan.run, plan.move, plan.turn))
+    freq = (1 - g) * (0.8 + 0.3 * speed) + g * (1.35 + 0.25 * speed)  # strides per second
+    amp = move * ((1 - g) * (0.55 + 0.55 * speed) + g * (0.75 + 0.35 * speed))
+    velocity = move * ((1 - g) * (0.55 + 0.45 * speed) + g * (1.8 + 1.0 * speed))
+    velocity = velocity * plan.advance * (0.7 if plan.backwards else 0.35 if plan.side else 1.0)
     duty = (1 - g) * _WALK_DUTY + g * _RUN_DUTY
-    step = np.cumsum(freq) / fps
-    phase = rng.uniform() + (-step if plan.backwards else step)
+    phase = rng.uniform() + np.cumsum(freq) / fps
     curves = (1 - g)[:, None, None] * _evaluate(_WALK_ROWS, phase) + g[:, None, None] * _evaluate(_RUN_ROWS, phase)
-    angles = base + (0.0 * amp if plan.side else amp)[:, None, None] * curves
-    # Swing clearance (knee flexion, foot pitch) shrinks less with speed than the stride does.
-    lift = plan.move**0.3 * (0.85 + 0.25 * plan.speed)
-    pelvis = angles[:, J["pelvis"], 0]
-    support = np.zeros((n, 2))
-    for i, (side, shift) in enumerate((("left", 0.0), ("right", 0.5))):
-        knee = base[J[f"{side}_knee"], 0] + lift * curves[:, J[f"{side}_knee"], 0]
-        path = _foot_path(phase + shift, velocity / freq, duty)
-        pitch = lift * ((1 - g) * _WALK_PITCH(phase + shift) + g * _RUN_PITCH(phase + shift))
-        ahead = 0.0 if plan.side else path - _rocker(pitch, leg)
-        thigh = _thigh_angle(_FOOT_AHEAD_M + ahead, knee, leg)
-        hip, ankle = angles[:, J[f"{side}_hip"]], angles[:, J[f"{side}_ankle"]]
-        angles[:, J[f"{side}_knee"], 0] = knee
-        hip[:, 0] = -thigh - pelvis
-        hip[:, 1] += _foot_path(phase + shift, plan.turn / freq, duty)
-        ankle[:, 0] = (0.0 if plan.side else pitch) + thigh - knee
-        if plan.side:
-            hip[:, 2] += np.arcsin(np.clip(plan.side * path / (leg.thigh + leg.shank), -0.5, 0.5))
-            ankle[:, 2] = -(angles[:, J["pelvis"], 2] + hip[:, 2])
-        p = np.mod(phase + shift, 1.0)
-        support[:, i] = (p < duty + 0.03) | (p > 0.97) | (plan.move < 0.05)
-    airborne = (np.mod(phase, 0.5) > duty) & (duty < 0.5) & (amp > 0.6)
-    yaw = yaw0 + np.cumsum(plan.turn) / fps
-    return Track(angles, yaw, airborne, np.full(n, np.nan), support)
+    angles = clip_to_ranges(base + (0.0 * amp if plan.side else amp)[:, None, None] * curves)
+    yaw = yaw0 + (np.cumsum(turn) - np.cumsum(turn)[pad - 1]) / fps
+    direction = yaw + (np.pi if plan.backwards else plan.side * np.pi / 2)
+    lift = ease(move / 0.1) * leg_length(leg) * ((1 - g) * 0.13 + g * 0.16)
+    stride = Stride(phase=phase, freq=freq, duty=duty,
+                    velocity=velocity[:, None] * np.column_stack([np.cos(direction), np.sin(direction)]),
+                    yaw=yaw, clearance=lift, widen=0.01 + (0.25 * velocity / freq if plan.side else 0.0 * freq),
+                    reach=(1 - g) * 0.99 + g * 0.96, fps=fps, run=g)
+    offset = None
+    for _ in range(2):  # the second pass balances the whole-body centre of mass of the first pass's pose
+        legs, stance, root = plan_legs(stride, angles[:, J["pelvis"]], leg.offsets, leg.drop, offset)
+        for side in SIDES:
+            hip, knee, ankle = legs[side]
+            angles[:, J[f"{side}_hip"]], angles[:, J[f"{side}_knee"]], angles[:, J[f"{side}_ankle"]] = hip, knee, ankle
+            angles[:, J[f"{side}_foot"]] = 0.0
+        offset = _com_offset(angles, yaw, leg.offsets)
+    keep = slice(pad, pad + n)
+    still = lift[keep] < 0.005
+    support = (stance[keep] | still[:, None]).astype(np.float64)
+    airborne = ~stance[keep].any(axis=1) & ~still & (duty[keep] < 0.5)
+    forward = velocity[keep] if not (plan.backwards or plan.side) else np.full(n, np.nan)
+    return Track(angles[keep], yaw[keep], airborne, np.where(airborne, forward, np.nan), support,
+                 root[keep] - np.r_[root[pad, :2], 0.0])
+
+
+def _com_offset(angles: np.ndarray, yaw: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(T, 2) horizontal offset of the whole-body centre of mass from the pelvis for a pose track."""
+    quats = to_quats(clip_to_ranges(angles))
+    quats[:, 0] = heading_rotation(yaw, clip_to_ranges(angles)[:, 0]).as_quat(scalar_first=True)
+    joints, _ = human_fk(quats, np.zeros(3), offsets)
+    return centre_of_mass(np.asarray(joints))[:, :2]
+
+
+def leg_length(leg: Leg) -> float:
+    """Hip-to-sole height of the straight leg (m)."""
+    return leg.thigh + leg.shank + leg.drop
 
 
 def locomotion_plan(kind: str, n: int, fps: float, rng: np.random.Generator) -> GaitPlan:

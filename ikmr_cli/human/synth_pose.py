@@ -29,6 +29,7 @@ from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS
 J = {name: i for i, name in enumerate(SMPL_JOINTS)}
 LEFT_RIGHT = [(J[n], J[n.replace("left_", "right_")]) for n in SMPL_JOINTS if n.startswith("left_")]
 MIRROR = np.array([1.0, -1.0, -1.0])
+ALIGN = Rotation.from_euler("x", 90, degrees=True)  # SMPL y-up body frame -> z-up world
 
 # Human joint ranges (degrees) of the left / central joints as (x, y, z) pairs (lo, hi); the right
 # side is mirrored. Sources: clinical range-of-motion tables (AAOS norms), kept slightly inside
@@ -73,7 +74,8 @@ class Track:
     frames with no foot on the ground; ``air_speed`` (T,) is the forward speed (m/s, along the
     heading) during a flight, NaN where the flight keeps the speed it had on the ground;
     ``support`` (T, 2) says which feet (left, right) may carry the body (a gait's swing foot may
-    not, however close to the ground it passes).
+    not, however close to the ground it passes); ``root`` (T, 3), when the generator planned it, is
+    the pelvis path (the synthesiser then takes its horizontal motion and flight heights from it).
     """
 
     angles: np.ndarray
@@ -81,6 +83,7 @@ class Track:
     airborne: np.ndarray
     air_speed: np.ndarray
     support: np.ndarray
+    root: np.ndarray | None = None
 
     @classmethod
     def grounded(cls, angles: np.ndarray, yaw: np.ndarray | float) -> Track:

@@ -12,7 +12,8 @@ change meets the way e(t) from the ZMP into the stance sole's safe box, by bande
 
     min sum_t w_t |(d - k d'')_t - e_t|^2 + smooth |d'|^2 + size |d|^2,
 
-w_t = 1 on single-support frames and ``hold`` elsewhere (there e = 0: leave the ZMP where it is).
+w_t = 1 on supported frames and ``hold`` elsewhere (there e = 0: leave the ZMP where it is). A frame is
+supported on one foot (the box is that sole's) or on both (the box spans both soles).
 ``(1 - k d^2/dt^2)`` amplifies the step rhythm, so centimetres of shift move the ZMP by several.
 """
 
@@ -39,10 +40,11 @@ class BalanceConfig:
 
     box_x: tuple[float, float] = (-0.035, 0.115)
     box_y: tuple[float, float] = (-0.018, 0.018)
-    hold: float = 0.05  # weight of "leave the ZMP" on frames that are not single support
+    hold: float = 0.05  # weight of "leave the ZMP" on frames without support (a flight)
     smooth: float = 0.01  # per (m/s)^2 of shift velocity
     size: float = 0.1  # per m^2 of shift (0.02: key-body p95 to the teacher 10.3 cm, 0.1: 9.7)
     max_shift: float = 0.1  # m, per axis
+    double: bool = True  # also keep the ZMP over both feet in double support (False: only single support)
     com_gain: float = 0.85  # CoM shift per unit root shift with the feet held
 
 
@@ -107,32 +109,47 @@ def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int
     return num / lift.sum(1, keepdims=True)
 
 
+def _local(v: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """World vectors (T, ..., 2) in frames of yaw cos ``c``, sin ``s`` (T,)."""
+    c, s = c.reshape(-1, *[1] * (v.ndim - 2)), s.reshape(-1, *[1] * (v.ndim - 2))
+    return np.stack([c * v[..., 0] + s * v[..., 1], c * v[..., 1] - s * v[..., 0]], axis=-1)
+
+
 def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance: np.ndarray,
               cfg: BalanceConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Way (T, 2) from the ZMP p (T, 2) into the stance foot's safe box on single-support frames (0 on the
-    others), and those frames (T,). ``foot_pos`` (T, 2, 2) and ``foot_yaw`` (T, 2): left/right foot frames."""
-    single = stance.sum(1) == 1
-    rows, side = np.arange(len(p)), np.argmax(stance, axis=1)
-    c, s = np.cos(foot_yaw[rows, side]), np.sin(foot_yaw[rows, side])
-    rel = p - foot_pos[rows, side]
-    local = np.stack([c * rel[:, 0] + s * rel[:, 1], c * rel[:, 1] - s * rel[:, 0]], axis=1)
-    way = np.stack([np.clip(local[:, 0], *cfg.box_x), np.clip(local[:, 1], *cfg.box_y)], axis=1) - local
+    """Way (T, 2) from the ZMP p (T, 2) into the support (0 where there is none), and the supported frames
+    (T,). On one foot the support is that foot's safe box; on both (``cfg.double``) the box spanning both
+    feet in their mean heading (the hull of two parallel soles; lenient for staggered ones). ``foot_pos``
+    (T, 2, 2) and ``foot_yaw`` (T, 2): left/right foot frames."""
+    count = stance.sum(1)
+    single, double = count == 1, (count == 2) & cfg.double
+    side = np.argmax(stance, axis=1)
+    yaw = np.where(single, foot_yaw[np.arange(len(p)), side],
+                   np.arctan2(np.sin(foot_yaw).sum(1), np.cos(foot_yaw).sum(1)))
+    c, s = np.cos(yaw), np.sin(yaw)
+    feet = _local(foot_pos, c, s)  # (T, 2, 2): both feet in the support's frame
+    use = np.where(single[:, None], np.eye(2, dtype=bool)[side], True)  # the feet the support spans
+    low = np.where(use[..., None], feet, np.inf).min(1) + np.array([cfg.box_x[0], cfg.box_y[0]])
+    high = np.where(use[..., None], feet, -np.inf).max(1) + np.array([cfg.box_x[1], cfg.box_y[1]])
+    local = _local(p, c, s)
+    way = np.clip(local, low, high) - local
     world = np.stack([c * way[:, 0] - s * way[:, 1], s * way[:, 0] + c * way[:, 1]], axis=1)
-    return np.where(single[:, None], world, 0.0), single
+    supported = single | double
+    return np.where(supported[:, None], world, 0.0), supported
 
 
-def balance_shift(error: np.ndarray, single: np.ndarray, height: float | np.ndarray, fps: float,
+def balance_shift(error: np.ndarray, supported: np.ndarray, height: float | np.ndarray, fps: float,
                   cfg: BalanceConfig, lengths: Sequence[int] | None = None) -> np.ndarray:
-    """Smooth shift (T, 2) whose ZMP change meets ``error`` on the ``single`` frames (module doc): one clip,
+    """Smooth shift (T, 2) whose ZMP change meets ``error`` on the ``supported`` frames (module doc): one clip,
     or clips of ``lengths`` solved together (one sparse factorisation; ``height`` per frame or one)."""
     lengths = _clips(len(error) if lengths is None else lengths)
     n = len(error)
-    if not single.any():
+    if not supported.any():
         return np.zeros_like(error)
     dt = 1.0 / fps
     k = sparse.diags(np.broadcast_to(np.asarray(height, dtype=float), (n,)) / GRAVITY)
     a = sparse.identity(n, format="csr") - k @ _second_difference(lengths, dt)
-    w = sparse.diags(np.where(single, 1.0, cfg.hold))
+    w = sparse.diags(np.where(supported, 1.0, cfg.hold))
     step = np.ones(max(n - 1, 0))
     step[np.cumsum(lengths)[:-1] - 1] = 0.0  # no velocity across a clip boundary
     d1 = sparse.diags([-step, step], [0, 1], shape=(n - 1, n)) / dt
@@ -153,5 +170,5 @@ def root_shifts(pos: torch.Tensor, quat: torch.Tensor, stance: np.ndarray, lengt
     com_z = (centres[..., 2] * mass).sum(1) / mass.sum()
     clip = np.repeat(np.arange(len(lengths)), lengths)
     height = (np.bincount(clip, com_z) / np.asarray(lengths))[clip]  # each clip's mean CoM height
-    error, single = zmp_error(zmp(centres, mass, fps, lengths), foot_xy, yaw, stance, cfg)
-    return balance_shift(error, single, height, fps, cfg, lengths) / cfg.com_gain
+    error, supported = zmp_error(zmp(centres, mass, fps, lengths), foot_xy, yaw, stance, cfg)
+    return balance_shift(error, supported, height, fps, cfg, lengths) / cfg.com_gain

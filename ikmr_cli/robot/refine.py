@@ -63,8 +63,9 @@ class RefineConfig:
     tilt_prior: float = 0.1  # per rad^2 of root rotation change
     sole: float = 4.0  # per m^2 of a stance sole point's height, each point
     swing: float = 2.0  # per m^2 of a swing sole point's height below ``clearance_swing``, each point
-    clearance_swing: float = 0.04  # m
-    swing_lift: tuple[float, float] = (0.06, 0.09)  # m, ankle target height: the swing row's weight ramps 0 -> 1
+    clearance_swing: float = 0.05  # m: 2 cm over the checker's 3 cm contact band
+    swing_lift: tuple[float, float] = (0.035, 0.065)  # m, ankle target height over which the swing row's weight
+    # ramps 0 -> 1: from the G1's standing ankle height (3.45 cm, a foot at rest is left alone) to 3 cm above
     collision: float = 100.0  # per m^2 of a capsule pair's overlap (beyond the clearance)
     clearance: float = 0.01  # m
     activation: float = 0.03  # m: a pair's row is live from this far outside the clearance (see _linearise)

@@ -97,6 +97,38 @@ def test_stance_feet_do_not_slide(kin):
             assert speed.mean() < 0.08 and np.percentile(speed, 90) < 0.15, (kind, speed.mean())
 
 
+def _contact_slip(soles: np.ndarray, fps: float = FPS) -> float:
+    """Mean horizontal speed (cm/s) of each foot's contact point while the foot is down, as
+    ``ikmr validate`` judges foot skating: a foot is down when its lowest sole point is within 3 cm of
+    the floor and moves vertically slower than 0.3 m/s; its contact moves with the sole points within
+    5 mm of its lowest one."""
+    slips, down = [], []
+    for foot in (soles[:, :2], soles[:, 2:]):
+        z = foot[..., 2]
+        low = z.min(axis=1)
+        vz = np.abs(np.gradient(low, 1.0 / fps))
+        down.append((low <= 0.03) & (vz <= 0.3))
+        touching = z <= low[:, None] + 0.005
+        step = (np.diff(foot[..., :2], axis=0) * touching[:-1, :, None]).sum(1) / touching[:-1].sum(1)[:, None]
+        slips.append(np.linalg.norm(step, axis=1) * fps)
+    down, slips = np.stack(down, 1), np.stack(slips, 1)
+    both = down[1:] & down[:-1]
+    return float(slips[both].mean() * 100.0)
+
+
+def test_locomotion_is_planted_and_smooth(kin):
+    """Gaits plant their feet the way a validator sees it (under 1.5 cm/s of contact slip for walks,
+    2 cm/s for jogs, 5 cm/s for runs, whose toe-off and touchdown frames are the briefest; the old
+    synthesiser's walks slid 8 cm/s and more), and the pelvis's vertical acceleration stays within
+    1.25 g for walks, 2.5 g for jogs and runs (no impulsive landings; run flights are ballistic)."""
+    limits = {kind: (1.5, 1.25) for kind in (*WALKS, "turn_in_place")} | {"jog": (2.0, 2.5), "run": (5.0, 2.5)}
+    for kind, (slip, accel) in limits.items():
+        for k in kin[kind]:
+            assert _contact_slip(k["soles"]) < slip, (kind, _contact_slip(k["soles"]))
+            az = np.diff(k["joints"][:, 0, 2], 2) * FPS**2
+            assert np.abs(az).max() < accel * 9.81, (kind, np.abs(az).max() / 9.81)
+
+
 def test_joint_ranges(kin):
     """Knees and elbows are hinges flexing one way only, 0 .. 150 degrees."""
     hinges = {"left_knee": (0, 1), "right_knee": (0, 1), "left_elbow": (1, -1), "right_elbow": (1, 1)}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
@@ -58,12 +60,27 @@ def test_the_way_into_the_sole_is_zero_inside_and_points_in_from_outside() -> No
     yaw = np.zeros((2, 2))
     stance = np.array([[True, False], [True, True]])
     p = np.array([[0.05, 0.06], [0.05, 0.06]])  # 6 cm beside the left sole's centre line
-    way, single = balance.zmp_error(p, foot, yaw, stance, CFG)
-    assert single.tolist() == [True, False]
+    way, supported = balance.zmp_error(p, foot, yaw, stance, CFG)
+    assert supported.tolist() == [True, True]
     np.testing.assert_allclose(way[0], [0.0, CFG.box_y[1] - 0.06])
-    np.testing.assert_allclose(way[1], [0.0, 0.0])  # double support: left alone
+    np.testing.assert_allclose(way[1], [0.0, CFG.box_y[1] - 0.06])  # outside both feet too
     rotated, _ = balance.zmp_error(np.array([[-0.06, 0.05]]), foot[:1], np.full((1, 2), np.pi / 2), stance[:1], CFG)
     np.testing.assert_allclose(rotated[0], [0.06 - CFG.box_y[1], 0.0], atol=1e-12)
+
+
+def test_in_double_support_the_zmp_may_lie_anywhere_between_the_feet() -> None:
+    """Feet 20 cm apart, turned 90 degrees: a ZMP between them needs nothing, one ahead of both toes is
+    brought back; with ``double=False`` double support is left alone."""
+    foot = np.array([[[0.1, 0.0], [-0.1, 0.0]]] * 2)  # side by side along x, facing +y
+    yaw = np.full((2, 2), np.pi / 2)
+    stance = np.ones((2, 2), bool)
+    p = np.array([[0.0, 0.05], [0.0, 0.2]])
+    way, supported = balance.zmp_error(p, foot, yaw, stance, CFG)
+    assert supported.all()
+    np.testing.assert_allclose(way[0], [0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(way[1], [0.0, CFG.box_x[1] - 0.2], atol=1e-12)
+    alone, supported = balance.zmp_error(p, foot, yaw, stance, replace(CFG, double=False))
+    assert not supported.any() and not alone.any()
 
 
 def test_the_shift_moves_the_zmp_by_what_was_asked_and_is_smooth() -> None:
