@@ -40,7 +40,8 @@ from ikmr_cli.robot.refine import RefineConfig
 # Session 7's default: every frame solved, the swing row from 6-9 cm of ankle lift with 4 cm clearance, balance
 # in single support only. The ablations below start from it (session 7) or end at today's default (session 8).
 SESSION7 = RefineConfig(coarse_stride=1, clearance_swing=0.04, swing_lift=(0.06, 0.09),
-                        balance=BalanceConfig(double=False))
+                        balance=BalanceConfig(double=0.0, size=0.1))
+PRICE7 = BalanceConfig(size=0.1)  # session 7's price of the balance shift
 OLD = replace(SESSION7, goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None)
 ABLATION = {
     "session-6 refinement": OLD,
@@ -49,14 +50,15 @@ ABLATION = {
     "+ balance, one pass": replace(SESSION7, balance_passes=1),
     "+ balance, two passes (session 7's default)": SESSION7,
     "+ smoothed steps on every 2nd frame": replace(SESSION7, coarse_stride=2),
-    "+ balance in double support": replace(SESSION7, coarse_stride=2, balance=BalanceConfig()),
-    "+ swing row from the standing ankle height, 5 cm clearance (the default)": RefineConfig(),
+    "+ balance in double support": replace(SESSION7, coarse_stride=2, balance=PRICE7),
+    "+ swing row from the standing ankle height, 5 cm clearance": RefineConfig(balance=PRICE7),
+    "+ the balance shift priced 0.2 per m^2 (the default)": RefineConfig(),
 }
-STRIDES = {
-    "smoothed steps on every frame": RefineConfig(coarse_stride=1),
-    "smoothed steps on every 2nd frame (the default)": RefineConfig(),
-    "smoothed steps on every 3rd frame": RefineConfig(coarse_stride=3),
-    "every 2nd frame, 4 steps, 3 balance passes": RefineConfig(iterations=4, balance_passes=3),
+STRIDES = {  # measured at session 7's price of the shift
+    "smoothed steps on every frame": RefineConfig(coarse_stride=1, balance=PRICE7),
+    "smoothed steps on every 2nd frame": RefineConfig(balance=PRICE7),
+    "smoothed steps on every 3rd frame": RefineConfig(coarse_stride=3, balance=PRICE7),
+    "every 2nd frame, 4 steps, 3 balance passes": RefineConfig(iterations=4, balance_passes=3, balance=PRICE7),
 }
 
 

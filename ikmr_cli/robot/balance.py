@@ -12,8 +12,8 @@ change meets the way e(t) from the ZMP into the stance sole's safe box, by bande
 
     min sum_t w_t |(d - k d'')_t - e_t|^2 + smooth |d'|^2 + size |d|^2,
 
-w_t = 1 on supported frames and ``hold`` elsewhere (there e = 0: leave the ZMP where it is). A frame is
-supported on one foot (the box is that sole's) or on both (the box spans both soles).
+w_t = 1 on single-support frames (the box is that sole's), ``double`` on double-support frames (the box
+spans both soles) and ``hold`` elsewhere (there e = 0: leave the ZMP where it is).
 ``(1 - k d^2/dt^2)`` amplifies the step rhythm, so centimetres of shift move the ZMP by several.
 """
 
@@ -42,9 +42,9 @@ class BalanceConfig:
     box_y: tuple[float, float] = (-0.018, 0.018)
     hold: float = 0.05  # weight of "leave the ZMP" on frames without support (a flight)
     smooth: float = 0.01  # per (m/s)^2 of shift velocity
-    size: float = 0.1  # per m^2 of shift (0.02: key-body p95 to the teacher 10.3 cm, 0.1: 9.7)
+    size: float = 0.2  # per m^2 of shift (held-out key-body p95 to the teacher: 0.1: 10.0 cm, 0.2: 9.8)
     max_shift: float = 0.1  # m, per axis
-    double: bool = True  # also keep the ZMP over both feet in double support (False: only single support)
+    double: float = 1.0  # weight of the double-support frames' ZMP error (the box over both feet); 0: left alone
     com_gain: float = 0.85  # CoM shift per unit root shift with the feet held
 
 
@@ -117,12 +117,12 @@ def _local(v: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance: np.ndarray,
               cfg: BalanceConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Way (T, 2) from the ZMP p (T, 2) into the support (0 where there is none), and the supported frames
-    (T,). On one foot the support is that foot's safe box; on both (``cfg.double``) the box spanning both
-    feet in their mean heading (the hull of two parallel soles; lenient for staggered ones). ``foot_pos``
-    (T, 2, 2) and ``foot_yaw`` (T, 2): left/right foot frames."""
+    """Way (T, 2) from the ZMP p (T, 2) into the support (0 where there is none), and each frame's weight
+    (T,): 1 on one foot, ``cfg.double`` on both, 0 without support. On one foot the support is that foot's
+    safe box; on both the box spanning both feet in their mean heading (the hull of two parallel soles;
+    lenient for staggered ones). ``foot_pos`` (T, 2, 2) and ``foot_yaw`` (T, 2): left/right foot frames."""
     count = stance.sum(1)
-    single, double = count == 1, (count == 2) & cfg.double
+    single, double = count == 1, (count == 2) & (cfg.double > 0)
     side = np.argmax(stance, axis=1)
     yaw = np.where(single, foot_yaw[np.arange(len(p)), side],
                    np.arctan2(np.sin(foot_yaw).sum(1), np.cos(foot_yaw).sum(1)))
@@ -134,22 +134,23 @@ def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance:
     local = _local(p, c, s)
     way = np.clip(local, low, high) - local
     world = np.stack([c * way[:, 0] - s * way[:, 1], s * way[:, 0] + c * way[:, 1]], axis=1)
-    supported = single | double
-    return np.where(supported[:, None], world, 0.0), supported
+    weight = np.where(single, 1.0, np.where(double, cfg.double, 0.0))
+    return np.where(weight[:, None] > 0, world, 0.0), weight
 
 
-def balance_shift(error: np.ndarray, supported: np.ndarray, height: float | np.ndarray, fps: float,
+def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndarray, fps: float,
                   cfg: BalanceConfig, lengths: Sequence[int] | None = None) -> np.ndarray:
-    """Smooth shift (T, 2) whose ZMP change meets ``error`` on the ``supported`` frames (module doc): one clip,
+    """Smooth shift (T, 2) whose ZMP change meets ``error`` where ``weight`` (T,) is positive, by that weight
+    (``hold`` elsewhere; module doc): one clip,
     or clips of ``lengths`` solved together (one sparse factorisation; ``height`` per frame or one)."""
     lengths = _clips(len(error) if lengths is None else lengths)
     n = len(error)
-    if not supported.any():
+    if not (weight > 0).any():
         return np.zeros_like(error)
     dt = 1.0 / fps
     k = sparse.diags(np.broadcast_to(np.asarray(height, dtype=float), (n,)) / GRAVITY)
     a = sparse.identity(n, format="csr") - k @ _second_difference(lengths, dt)
-    w = sparse.diags(np.where(supported, 1.0, cfg.hold))
+    w = sparse.diags(np.where(weight > 0, weight, cfg.hold).astype(float))
     step = np.ones(max(n - 1, 0))
     step[np.cumsum(lengths)[:-1] - 1] = 0.0  # no velocity across a clip boundary
     d1 = sparse.diags([-step, step], [0, 1], shape=(n - 1, n)) / dt
@@ -170,5 +171,5 @@ def root_shifts(pos: torch.Tensor, quat: torch.Tensor, stance: np.ndarray, lengt
     com_z = (centres[..., 2] * mass).sum(1) / mass.sum()
     clip = np.repeat(np.arange(len(lengths)), lengths)
     height = (np.bincount(clip, com_z) / np.asarray(lengths))[clip]  # each clip's mean CoM height
-    error, supported = zmp_error(zmp(centres, mass, fps, lengths), foot_xy, yaw, stance, cfg)
-    return balance_shift(error, supported, height, fps, cfg, lengths) / cfg.com_gain
+    error, weight = zmp_error(zmp(centres, mass, fps, lengths), foot_xy, yaw, stance, cfg)
+    return balance_shift(error, weight, height, fps, cfg, lengths) / cfg.com_gain

@@ -70,7 +70,7 @@ def test_the_way_into_the_sole_is_zero_inside_and_points_in_from_outside() -> No
 
 def test_in_double_support_the_zmp_may_lie_anywhere_between_the_feet() -> None:
     """Feet 20 cm apart, turned 90 degrees: a ZMP between them needs nothing, one ahead of both toes is
-    brought back; with ``double=False`` double support is left alone."""
+    brought back; with ``double=0`` double support is left alone."""
     foot = np.array([[[0.1, 0.0], [-0.1, 0.0]]] * 2)  # side by side along x, facing +y
     yaw = np.full((2, 2), np.pi / 2)
     stance = np.ones((2, 2), bool)
@@ -79,7 +79,7 @@ def test_in_double_support_the_zmp_may_lie_anywhere_between_the_feet() -> None:
     assert supported.all()
     np.testing.assert_allclose(way[0], [0.0, 0.0], atol=1e-12)
     np.testing.assert_allclose(way[1], [0.0, CFG.box_x[1] - 0.2], atol=1e-12)
-    alone, supported = balance.zmp_error(p, foot, yaw, stance, replace(CFG, double=False))
+    alone, supported = balance.zmp_error(p, foot, yaw, stance, replace(CFG, double=0.0))
     assert not supported.any() and not alone.any()
 
 
