@@ -24,10 +24,11 @@ from ikmr_cli.files import save_npz
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS
 from ikmr_cli.human.skeleton import GENDERS, normalize_gender, rest_offsets
-from ikmr_cli.human.synth_actions import ACTIONS, GRAVITY, action, jumps, random_poses
+from ikmr_cli.human.synth_actions import ACTIONS, action, jumps, random_poses
 from ikmr_cli.human.synth_gait import Leg, gait, locomotion_plan
 from ikmr_cli.human.synth_pose import (
     ALIGN,
+    GRAVITY,
     RANGES,
     J,
     Track,

@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ikmr_cli.human.synth_pose import (
+    GRAVITY,
     RANGES,
     J,
     Track,
@@ -23,7 +24,6 @@ from ikmr_cli.human.synth_pose import (
     set_side,
 )
 
-GRAVITY = 9.81
 Event = tuple[list[float], list[np.ndarray]]  # key times (s, from the event start) and poses (22, 3)
 R = np.radians
 

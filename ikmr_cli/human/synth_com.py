@@ -16,9 +16,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_banded
 
-from ikmr_cli.human.synth_pose import J, ease
+from ikmr_cli.human.synth_pose import GRAVITY, J, ease
 
-GRAVITY = 9.81
 # Body segments as (from joint, to joint, mass fraction), after anthropometric tables (de Leva 1996,
 # rounded): thighs, shanks, feet, the trunk (pelvis to neck), the head, upper arms, forearms, hands.
 _SEGMENTS = [(f"{s}_{a}", f"{s}_{b}", m) for s in ("left", "right")

@@ -24,9 +24,8 @@ from scipy.ndimage import minimum_filter1d
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.synth_com import balanced_path, centre_of_pressure, load_share
-from ikmr_cli.human.synth_pose import ALIGN, RANGES, J, ease
+from ikmr_cli.human.synth_pose import ALIGN, GRAVITY, RANGES, J, ease
 
-GRAVITY = 9.81
 SIDES = ("left", "right")
 _BOB_M = 0.012  # most rise (m) of the pelvis over a walking stance, for a 0.8 m leg
 

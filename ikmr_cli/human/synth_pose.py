@@ -30,6 +30,7 @@ J = {name: i for i, name in enumerate(SMPL_JOINTS)}
 LEFT_RIGHT = [(J[n], J[n.replace("left_", "right_")]) for n in SMPL_JOINTS if n.startswith("left_")]
 MIRROR = np.array([1.0, -1.0, -1.0])
 ALIGN = Rotation.from_euler("x", 90, degrees=True)  # SMPL y-up body frame -> z-up world
+GRAVITY = 9.81  # m/s^2
 
 # Human joint ranges (degrees) of the left / central joints as (x, y, z) pairs (lo, hi); the right
 # side is mirrored. Sources: clinical range-of-motion tables (AAOS norms), kept slightly inside

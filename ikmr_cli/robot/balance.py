@@ -48,12 +48,6 @@ class BalanceConfig:
     com_gain: float = 0.85  # CoM shift per unit root shift with the feet held
 
 
-def _mass_model(kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
-    """Body masses (B,) and centres of mass in the body frames (B, 3), in the kinematics' body order (its
-    body index is the MuJoCo body id - 1, as ``g1.mass_properties`` lists them)."""
-    return g1.mass_properties(kin.spec.xml)
-
-
 def _clips(lengths: int | Sequence[int]) -> np.ndarray:
     return np.atleast_1d(np.asarray(lengths, dtype=int))
 
@@ -82,28 +76,17 @@ def _second_difference(lengths: int | Sequence[int], dt: float) -> sparse.csr_ma
     return d2 / dt**2
 
 
-def _second_difference_of(x: np.ndarray, dt: float, lengths: int | Sequence[int] | None = None) -> np.ndarray:
-    """``_second_difference(lengths, dt) @ x`` along the first axis (one clip by default), without the matrix."""
-    acc = np.zeros_like(x)
-    start = 0
-    for n in _clips(len(x) if lengths is None else lengths):
-        if n >= 3:
-            c = x[start:start + n]
-            acc[start + 1:start + n - 1] = (c[2:] - 2.0 * c[1:-1] + c[:-2]) / dt**2
-            acc[start], acc[start + n - 1] = acc[start + 1], acc[start + n - 2]
-        start += n
-    return acc
-
-
 def body_centres(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> np.ndarray:
     """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and wxyz quaternions."""
-    ipos = kin.tensor(_mass_model(kin)[1])
+    ipos = kin.tensor(g1.mass_properties(kin.spec.xml)[1])  # body index = MuJoCo body id - 1
     return (pos + tf.quaternion_apply(quat, ipos.expand_as(pos))).cpu().double().numpy()
 
 
 def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
     """ZMP (T, 2) of body centres (T, B, 3) as point masses ``mass`` (B,): one clip, or clips of ``lengths``."""
-    acc = _second_difference_of(centres, 1.0 / fps, lengths)
+    n = len(centres)
+    acc = (_second_difference(n if lengths is None else lengths, 1.0 / fps) @ centres.reshape(n, -1)).reshape(
+        centres.shape)
     lift = mass * (GRAVITY + acc[..., 2])  # (T, B)
     num = (lift[..., None] * centres[..., :2] - (mass * centres[..., 2])[..., None] * acc[..., :2]).sum(1)
     return num / lift.sum(1, keepdims=True)
@@ -133,7 +116,7 @@ def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance:
     high = np.where(use[..., None], feet, -np.inf).max(1) + np.array([cfg.box_x[1], cfg.box_y[1]])
     local = _local(p, c, s)
     way = np.clip(local, low, high) - local
-    world = np.stack([c * way[:, 0] - s * way[:, 1], s * way[:, 0] + c * way[:, 1]], axis=1)
+    world = _local(way, c, -s)  # back to the world frame
     weight = np.where(single, 1.0, np.where(double, cfg.double, 0.0))
     return np.where(weight[:, None] > 0, world, 0.0), weight
 
@@ -141,8 +124,8 @@ def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance:
 def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndarray, fps: float,
                   cfg: BalanceConfig, lengths: Sequence[int] | None = None) -> np.ndarray:
     """Smooth shift (T, 2) whose ZMP change meets ``error`` where ``weight`` (T,) is positive, by that weight
-    (``hold`` elsewhere; module doc): one clip,
-    or clips of ``lengths`` solved together (one sparse factorisation; ``height`` per frame or one)."""
+    (``hold`` elsewhere; module doc): one clip, or clips of ``lengths`` solved together (one sparse
+    factorisation; ``height`` per frame or one)."""
     lengths = _clips(len(error) if lengths is None else lengths)
     n = len(error)
     if not (weight > 0).any():
@@ -162,7 +145,7 @@ def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndar
 def root_shifts(pos: torch.Tensor, quat: torch.Tensor, stance: np.ndarray, lengths: Sequence[int], fps: float,
                 kin: G1Kinematics, cfg: BalanceConfig) -> np.ndarray:
     """Horizontal root shifts (N, 2) that balance clips (``lengths``) posed by FK (N, B, ...), stance (N, 2)."""
-    mass = _mass_model(kin)[0]
+    mass = g1.mass_properties(kin.spec.xml)[0]
     centres = body_centres(pos, quat, kin)
     feet = [kin.body_index(b) for b in g1.FOOT_BODIES.values()]
     foot_xy = pos[:, feet, :2].cpu().double().numpy()

@@ -16,6 +16,14 @@ def rotate(rot: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return (rot * v[..., None, :]).sum(-1)
 
 
+def hinge_axes(pos: torch.Tensor, rot: torch.Tensor, joint_body: torch.Tensor,
+               axis: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """World axes a (N, J, 3) of the hinges on ``joint_body`` (J,) (local ``axis`` (J, 3)) and their moments
+    a x o (N, J, 3), from FK body positions (N, B, 3) and rotation matrices (N, B, 3, 3)."""
+    axes = rotate(rot.index_select(1, joint_body), axis)
+    return axes, torch.linalg.cross(axes, pos.index_select(1, joint_body))
+
+
 def point_jacobian(p: torch.Tensor, body: torch.Tensor, root: torch.Tensor, axes: torch.Tensor,
                     moment: torch.Tensor, moves: torch.Tensor, scale: torch.Tensor | None = None,
                     rows: tuple[int, ...] = (0, 1, 2)) -> torch.Tensor:

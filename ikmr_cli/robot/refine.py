@@ -39,7 +39,7 @@ from scipy.ndimage import gaussian_filter1d
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.balance import BalanceConfig, root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.jacobians import closest_points, point_jacobian, rotate, separation_jacobian
+from ikmr_cli.robot.jacobians import closest_points, hinge_axes, point_jacobian, rotate, separation_jacobian
 from ikmr_cli.robot.motion import RobotMotion
 
 NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-angle), joints
@@ -342,8 +342,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     packed into as many dense rows per frame as the busiest frame has, the rest zero."""
     pos, bq = fk  # FK of the pose (positions (N, B, 3), wxyz quaternions)
     rot = tf.quaternion_to_matrix(bq)  # (N, B, 3, 3)
-    axes = rotate(rot.index_select(1, s.joint_body), s.axis)  # (N, J, 3) world joint axes
-    moment = torch.linalg.cross(axes, pos.index_select(1, s.joint_body))  # a x o
+    axes, moment = hinge_axes(pos, rot, s.joint_body, s.axis)  # (N, J, 3) world joint axes, a x o
     n = len(root)
     hess = root.new_zeros(n, NUM_VARS * NUM_VARS)
     grad = root.new_zeros(n, NUM_VARS)
@@ -385,7 +384,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     if len(f):
         normal = gap[f, k] / dist[f, k, None]
         rows = separation_jacobian(c1[f, k], c2[f, k], body[a[k]], body[b[k]], normal, root.index_select(0, f),
-                           axes.index_select(0, f), moment.index_select(0, f), s.moves)
+                                   axes.index_select(0, f), moment.index_select(0, f), s.moves)
         count = torch.bincount(f, minlength=n)
         slot = torch.arange(len(f), device=f.device) - (torch.cumsum(count, 0) - count)[f]
         scale = np.sqrt(cfg.collision)

@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
+from scipy.linalg import block_diag
 
 from ikmr_cli.robot import balance, g1, refine
 from ikmr_cli.robot.fk import G1Kinematics
@@ -29,14 +30,14 @@ def _pose(motion: RobotMotion):
 
 def _zmp(motion: RobotMotion) -> np.ndarray:
     pos, quat = _pose(motion)
-    return balance.zmp(balance.body_centres(pos, quat, KIN), balance._mass_model(KIN)[0], motion.fps)
+    return balance.zmp(balance.body_centres(pos, quat, KIN), g1.mass_properties(KIN.spec.xml)[0], motion.fps)
 
 
 def test_the_zmp_of_a_still_pose_is_under_its_centre_of_mass() -> None:
     motion = _home()
     pos, quat = _pose(motion)
     centres = balance.body_centres(pos, quat, KIN)
-    mass = balance._mass_model(KIN)[0]
+    mass = g1.mass_properties(KIN.spec.xml)[0]
     com = (centres * mass[:, None]).sum(1) / mass.sum()
     np.testing.assert_allclose(_zmp(motion), com[:, :2], atol=1e-9)
 
@@ -49,7 +50,7 @@ def test_accelerating_forward_moves_the_zmp_back_by_height_over_g() -> None:
                          still.dof_pos)
     pos, quat = _pose(moving)
     centres = balance.body_centres(pos, quat, KIN)
-    mass = balance._mass_model(KIN)[0]
+    mass = g1.mass_properties(KIN.spec.xml)[0]
     com = (centres * mass[:, None]).sum(1) / mass.sum()
     np.testing.assert_allclose(_zmp(moving)[:, 0], com[:, 0] - com[:, 2] * 2.0 / balance.GRAVITY, atol=1e-6)
 
@@ -132,6 +133,5 @@ def test_clips_solved_together_get_each_their_own_shift() -> None:
     alone = [balance.balance_shift(error[a:a + m], single[a:a + m], h, 30.0, CFG)
              for a, m, h in zip(starts, lengths, heights, strict=True)]
     np.testing.assert_allclose(joint, np.concatenate(alone), atol=1e-12)
-    x = rng.normal(size=(n, 3))
-    np.testing.assert_allclose(balance._second_difference(lengths, 0.1) @ x,
-                               balance._second_difference_of(x, 0.1, lengths), atol=1e-9)
+    blocks = [balance._second_difference(m, 0.1).toarray() for m in lengths]
+    np.testing.assert_allclose(balance._second_difference(lengths, 0.1).toarray(), block_diag(*blocks), atol=1e-9)

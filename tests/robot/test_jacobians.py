@@ -20,8 +20,7 @@ def _frame(motion: RobotMotion):
     s = refine._structure(KIN64)
     root, quat, dof = (KIN64.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos))
     pos, bq = KIN64.forward(root, quat, dof)
-    axes = jacobians.rotate(tf.quaternion_to_matrix(bq)[:, s.joint_body], s.axis)
-    return s, root, pos, axes, torch.linalg.cross(axes, pos[:, s.joint_body])
+    return s, root, pos, *jacobians.hinge_axes(pos, tf.quaternion_to_matrix(bq), s.joint_body, s.axis)
 
 
 def _random_motion(seed: int) -> RobotMotion:

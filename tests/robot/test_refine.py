@@ -34,9 +34,7 @@ def _structure_terms(kin: G1Kinematics, motion: RobotMotion):
     s = refine._structure(kin)
     root, quat, dof = (kin.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos))
     pos, bq = kin.forward(root, quat, dof)
-    rot = tf.quaternion_to_matrix(bq)
-    axes = (rot[:, s.joint_body] @ s.axis[..., None])[..., 0]
-    return s, root, pos, axes, torch.linalg.cross(axes, pos[:, s.joint_body])
+    return s, root, pos, *jacobians.hinge_axes(pos, tf.quaternion_to_matrix(bq), s.joint_body, s.axis)
 
 
 
