@@ -14,7 +14,7 @@ MuJoCo's own contacts: tests/physics/test_checks.py):
 
 ``--ablation`` adds the checkpoint under the refinement's settings one change at a time, from the
 session-6 refinement (no target smoothing, steps low-passed over 1 frame, no swing row, no balance)
-through session 7's default to today's, each with its key-body distance to the teacher. ``--strides`` adds the refinement with its
+through sessions 7's and 8's defaults to today's, each with its key-body distance to the teacher. ``--strides`` adds the refinement with its
 smoothed steps solved on every frame, every 2nd (the default) and every 3rd, and a longer variant.
 """
 
@@ -37,10 +37,14 @@ from ikmr_cli.robot.balance import BalanceConfig
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine import RefineConfig
 
+# Session 8's default: arm steps of 0.1 rad, corrections low-passed where they change by 0.1 rad a frame, no cap
+# on the refined joints' steps, the swing row by ankle height alone, planted ankles low-passed with the swing.
+SESSION8 = RefineConfig(max_change_step=0.1, max_arm_step=0.1, max_joint_step=float("inf"), swing_speed=None,
+                        hold_stance=False)
 # Session 7's default: every frame solved, the swing row from 6-9 cm of ankle lift with 4 cm clearance, balance
-# in single support only. The ablations below start from it (session 7) or end at today's default (session 8).
-SESSION7 = RefineConfig(coarse_stride=1, clearance_swing=0.04, swing_lift=(0.06, 0.09),
-                        balance=BalanceConfig(double=0.0, size=0.1))
+# in single support only. The ablations below start from it (session 7) or end at today's default (session 9).
+SESSION7 = replace(SESSION8, coarse_stride=1, clearance_swing=0.04, swing_lift=(0.06, 0.09),
+                   balance=BalanceConfig(double=0.0, size=0.1))
 PRICE7 = BalanceConfig(size=0.1)  # session 7's price of the balance shift
 OLD = replace(SESSION7, goal_smooth=0.0, smooth_frames=1.0, swing=0.0, balance=None)
 ABLATION = {
@@ -51,20 +55,25 @@ ABLATION = {
     "+ balance, two passes (session 7's default)": SESSION7,
     "+ smoothed steps on every 2nd frame": replace(SESSION7, coarse_stride=2),
     "+ balance in double support": replace(SESSION7, coarse_stride=2, balance=PRICE7),
-    "+ swing row from the standing ankle height, 5 cm clearance": RefineConfig(balance=PRICE7),
-    "+ the balance shift priced 0.2 per m^2 (the default)": RefineConfig(),
+    "+ swing row from the standing ankle height, 5 cm clearance": replace(SESSION8, balance=PRICE7),
+    "+ the balance shift priced 0.2 per m^2 (session 8's default)": SESSION8,
+    "+ arm steps of 0.3 rad, joint and root steps capped at 0.4 rad a frame": replace(
+        SESSION8, max_change_step=0.3, max_arm_step=0.3, max_joint_step=0.4),
+    "+ the swing row where the ankle target moves faster than 0.3-0.6 m/s": replace(RefineConfig(), hold_stance=False),
+    "+ planted ankles held to their run's ends (the default)": RefineConfig(),
 }
-STRIDES = {  # measured at session 7's price of the shift
-    "smoothed steps on every frame": RefineConfig(coarse_stride=1, balance=PRICE7),
-    "smoothed steps on every 2nd frame": RefineConfig(balance=PRICE7),
-    "smoothed steps on every 3rd frame": RefineConfig(coarse_stride=3, balance=PRICE7),
-    "every 2nd frame, 4 steps, 3 balance passes": RefineConfig(iterations=4, balance_passes=3, balance=PRICE7),
+STRIDES = {  # measured with session 8's settings
+    "smoothed steps on every frame": replace(SESSION8, coarse_stride=1, balance=PRICE7),
+    "smoothed steps on every 2nd frame": replace(SESSION8, balance=PRICE7),
+    "smoothed steps on every 3rd frame": replace(SESSION8, coarse_stride=3, balance=PRICE7),
+    "every 2nd frame, 4 steps, 3 balance passes": replace(SESSION8, iterations=4, balance_passes=3, balance=PRICE7),
 }
 
 
 def counts(outputs, th: CheckThresholds) -> dict:
     frames = selfs = air = sunk = floats = grounds = 0
     slide, steps, residual, infeasible = 0.0, 0, 0.0, 0
+    passes = dict.fromkeys(("self_collision", "foot_skating", "discontinuity", "joint_torque", "all"), 0)
     for motion in outputs:
         report = check_trajectory(motion, th)
         res = {r.name: r for r in report.results}
@@ -72,6 +81,9 @@ def counts(outputs, th: CheckThresholds) -> dict:
         selfs += sum(b - a + 1 for a, b in res["self_collision"].frames)
         air += int((report.series["floor_dist"] > th.contact_band).sum())
         sunk += sum(b - a + 1 for a, b in res["ground_penetration"].frames)
+        for name in ("self_collision", "foot_skating", "discontinuity", "joint_torque"):
+            passes[name] += res[name].status == "pass"
+        passes["all"] += report.passed
         floats += res["floating"].status == "pass"
         grounds += res["ground_penetration"].status == "pass"
         down = report.series["feet_down"]
@@ -83,7 +95,8 @@ def counts(outputs, th: CheckThresholds) -> dict:
     return {"frames": frames, "self_collision_frames": selfs / frames, "no_floor_contact_frames": air / frames,
             "penetration_frames": sunk / frames, "floating_pass": floats / clips,
             "ground_penetration_pass": grounds / clips, "stance_sliding_cm_s": slide / max(steps, 1),
-            "residual_bw_mean": residual / frames, "infeasible_frames": infeasible / frames}
+            "residual_bw_mean": residual / frames, "infeasible_frames": infeasible / frames,
+            **{f"{name}_pass": n / clips for name, n in passes.items()}}
 
 
 def key_body_cm(outputs, teacher: np.ndarray, kin: G1Kinematics) -> float:
@@ -126,13 +139,16 @@ def main() -> None:
             table[name] = counts(outputs, th) | {"key_body_cm": key_body_cm(outputs, teacher, kin)}
     print("| method | self-collision > 1 cm (frames) | no geom within 3 cm of the floor (frames) | "
           "in the floor > 1 cm (frames) | floating pass (clips) | ground_penetration pass (clips) | "
-          "stance sliding (cm/s) | mean residual (BW) | infeasible frames | key-body to teacher (cm) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "stance sliding (cm/s) | mean residual (BW) | infeasible frames | key-body to teacher (cm) | "
+          "clips passing self_collision / foot_skating / discontinuity / joint_torque / all |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, c in table.items():
         print(f"| {name} | {100 * c['self_collision_frames']:.1f} % | {100 * c['no_floor_contact_frames']:.1f} % | "
               f"{100 * c['penetration_frames']:.1f} % | {100 * c['floating_pass']:.0f} % | "
               f"{100 * c['ground_penetration_pass']:.0f} % | {c['stance_sliding_cm_s']:.1f} | "
-              f"{c['residual_bw_mean']:.4f} | {100 * c['infeasible_frames']:.1f} % | {c['key_body_cm']:.2f} |")
+              f"{c['residual_bw_mean']:.4f} | {100 * c['infeasible_frames']:.1f} % | {c['key_body_cm']:.2f} | "
+              + " / ".join(f"{round(c[f'{n}_pass'] * len(clips))}" for n in
+                           ("self_collision", "foot_skating", "discontinuity", "joint_torque", "all")) + " |")
     if args.out:
         args.out.write_text(json.dumps(table, indent=1))
 

@@ -7,8 +7,8 @@ equations of the root (translation, rotation) and the 29 joints, for all frames 
 
 - key bodies toward their targets (the scaled human keypoints with planted ankles);
 - in stance (the human's foot contacts), every sole point of that foot at floor height: flat on z = 0;
-- in swing, where the human's ankle is clearly up, no sole point below ``clearance_swing`` (a foot
-  skimming the floor drags: the validator counts it as a sliding contact);
+- in swing, where the human's ankle is clearly up or moving fast, no sole point below ``clearance_swing``
+  (a foot skimming the floor drags: the validator counts it as a sliding contact);
 - listed capsule pairs (``g1.ARM_GEOMS`` against ``g1.BODY_GEOMS``, arm against arm, leg against leg)
   kept ``clearance`` apart;
 - a prior that keeps the result near the network's output (so its smoothness and its robustness to
@@ -19,10 +19,12 @@ is shifted over the stance foot so that the floor can carry the motion (``robot.
 the sole); the feet's rows then bend the legs to keep the feet where they were.
 
 Temporal smoothness: the key targets are low-passed over ``goal_smooth`` frames (mocap jitter becomes
-acceleration the floor cannot supply), and each step's update is low-passed over neighbouring frames (a Gaussian of
+acceleration the floor cannot supply; planted ankles keep their held targets), and each step's update is low-passed over neighbouring frames (a Gaussian of
 ``smooth_frames``) before it is applied, so a correction is never a per-frame jitter; those smoothed
 steps are solved on every ``coarse_stride``-th frame only and interpolated between (``_Coarse``). Joint limits:
 every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
+Last, where the correction would make a joint or the root's rotation step by more than ``max_joint_step``
+between frames (a hand pushed out of the hip in the one frame it passes it), it is low-passed there.
 """
 
 from __future__ import annotations
@@ -34,13 +36,13 @@ from functools import lru_cache
 import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
-from scipy.ndimage import gaussian_filter1d
 
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.balance import BalanceConfig, root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.jacobians import closest_points, hinge_axes, point_jacobian, rotate, separation_jacobian
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.temporal import horizontal_speed, smooth_clips, steady_joints, steady_turn
 
 NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-angle), joints
 
@@ -66,6 +68,10 @@ class RefineConfig:
     clearance_swing: float = 0.05  # m: 2 cm over the checker's 3 cm contact band
     swing_lift: tuple[float, float] = (0.035, 0.065)  # m, ankle target height over which the swing row's weight
     # ramps 0 -> 1: from the G1's standing ankle height (3.45 cm, a foot at rest is left alone) to 3 cm above
+    swing_speed: tuple[float, float] | None = (0.3, 0.6)  # m/s, ankle target horizontal speed over which
+    # the swing row's weight also ramps 0 -> 1: a foot moving that fast is not standing, however low
+    hold_stance: bool = True  # a planted ankle keeps its held target and the full stance weight up to the
+    # run's ends (False: both low-passed across them, so the ankle left before the human's heel lifted)
     collision: float = 100.0  # per m^2 of a capsule pair's overlap (beyond the clearance)
     clearance: float = 0.01  # m
     activation: float = 0.03  # m: a pair's row is live from this far outside the clearance (see _linearise)
@@ -77,9 +83,12 @@ class RefineConfig:
     damping: float = 1e-4
     balance: BalanceConfig | None = field(default_factory=BalanceConfig)  # ``robot.balance``; None: off
     balance_passes: int = 2  # the body is shifted over the stance foot after each of the first steps
-    max_change_step: float = 0.1  # rad the joint correction may change by from one frame to the next
-    max_arm_step: float = 0.1  # rad an arm joint may move in one step (0.3 measured: 9 frames on ten
-    # held-out clips with a wrist or shoulder jump over 0.5 rad, the checker's discontinuity; 0.1: none)
+    max_change_step: float = 0.3  # rad the joint correction may change by from one frame to the next
+    max_joint_step: float = 0.4  # rad a refined joint (or the root's rotation) may step by from one frame to
+    # the next where the correction adds to it: under the checker's 0.5 rad discontinuity
+    max_arm_step: float = 0.3  # rad an arm joint may move in one step. Held-out clips failing self_collision:
+    # 38 of 53 at 0.1 (with max_change_step 0.1, the hand's short passes through the hip were smoothed
+    # away), 29 at 0.3 with the caps above, and none newly failing discontinuity
 
 
 @dataclass(frozen=True)
@@ -219,34 +228,6 @@ class _Coarse:
         return torch.lerp(x.index_select(0, self.left), x.index_select(0, self.right), self.frac.to(x.dtype))
 
 
-def _smooth(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndarray:
-    if sigma <= 0:
-        return x
-    out = np.empty_like(x)
-    start = 0
-    for n in lengths:
-        out[start:start + n] = gaussian_filter1d(x[start:start + n], sigma, axis=0, mode="nearest")
-        start += n
-    return out
-
-
-def _steady(change: np.ndarray, lengths: Sequence[int], limit: float) -> np.ndarray:
-    """The joint correction (N, J) low-passed where it changes by more than ``limit`` rad from one frame
-    to the next (and on the two frames around): the network's own joint steps come through, but a
-    correction that turns on in one frame (a pair going live, a stance starting) cannot add a jump."""
-    smooth = _smooth(change, lengths, 2.0)
-    jump = np.zeros_like(change)
-    start = 0
-    for n in lengths:
-        step = np.abs(np.diff(change[start:start + n], axis=0))
-        jump[start:start + n - 1] = np.maximum(jump[start:start + n - 1], step)
-        jump[start + 1:start + n] = np.maximum(jump[start + 1:start + n], step)
-        start += n
-    weight = np.clip(jump / limit - 1.0, 0.0, 1.0)
-    weight = np.maximum(weight, _smooth(weight, lengths, 1.0) * 2.0).clip(0.0, 1.0)
-    return weight * smooth + (1.0 - weight) * change
-
-
 def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contacts: Sequence[np.ndarray],
            key_names: Sequence[str], kin: G1Kinematics, cfg: RefineConfig = RefineConfig()) -> list[RobotMotion]:
     """Refined copies of ``motions`` (one rate): ``targets`` (T, K, 3) per clip for the key bodies
@@ -260,16 +241,27 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     quat = t(np.concatenate([m.root_quat for m in motions]))
     net_dof = np.concatenate([m.dof_pos for m in motions])
     dof = t(net_dof)
-    goals = _smooth(np.concatenate(targets), lengths, cfg.goal_smooth)
-    goal = t(goals)
-    # A swing sole is kept above the floor where the human's own foot is clearly up (its ankle target).
+    raw = np.concatenate(targets)
+    planted = np.concatenate(contacts).astype(bool)  # (N, 2): what balance judges single support by
+    goals = smooth_clips(raw, lengths, cfg.goal_smooth)
+    # A planted ankle keeps its held target: smoothed, it would already lean toward the swing that follows
+    # (the ankle would leave before the human's heel lifts, sliding on the floor).
     ankles = [list(key_names).index(k) for k in ("left_ankle", "right_ankle")]
+    if cfg.hold_stance:
+        for f, k in enumerate(ankles):
+            goals[planted[:, f], k] = raw[planted[:, f], k]
+    goal = t(goals)
+    # A swing sole is kept above the floor where the human's own foot is clearly up or moving (its ankle target).
     lo, hi = cfg.swing_lift
-    lifted = t(np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0))  # (N, 2)
-    # Stance weights ramp in and out over a few frames, so a foot is not pulled flat in one frame.
-    contact = np.concatenate(contacts)
-    planted = contact.astype(bool)  # what balance judges single support by
-    stance = t(_smooth(contact.astype(np.float64), lengths, cfg.contact_ramp_frames))
+    lifted = np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0)  # (N, 2)
+    if cfg.swing_speed is not None:
+        slow, fast = cfg.swing_speed
+        speed = horizontal_speed(goals[:, ankles, :2], lengths, motions[0].fps)
+        lifted = np.maximum(lifted, np.clip((speed - slow) / (fast - slow), 0.0, 1.0))
+    lifted = t(lifted)
+    # Stance weights ramp in and out over a few frames outside the run, so a foot is not pulled flat in one frame.
+    ramp = smooth_clips(planted.astype(np.float64), lengths, cfg.contact_ramp_frames)
+    stance = t(np.maximum(ramp, planted) if cfg.hold_stance else ramp)
     live = [i for i, k in enumerate(key_names) if cfg.key_weights.get(k, 0.0) > 0]
     goal = goal[:, live]
     share = t([0.0 if "ankle" in key_names[i] else 0.5 if "knee" in key_names[i] else 1.0 for i in live])
@@ -301,7 +293,7 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             # so that a capsule pair live in one frame and not in the next cannot make a jump there.
             step = torch.maximum(torch.minimum(step, reach), -reach)
             if smoothed:
-                step = t(_smooth(step.cpu().numpy(), lengths, cfg.smooth_frames))
+                step = t(smooth_clips(step.cpu().numpy(), lengths, cfg.smooth_frames))
             total = total + step
             root = root + step[:, :3]
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
@@ -312,8 +304,11 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
                                            cfg.balance)
             else:
                 fk = None
-    change = _steady(dof.cpu().double().numpy() - net_dof, lengths, cfg.max_change_step)
+    change = steady_joints(dof.cpu().double().numpy() - net_dof, net_dof, lengths, cfg.max_change_step,
+                     cfg.max_joint_step)
     dof = torch.minimum(torch.maximum(t(net_dof + change), lower), upper)
+    net_quat = np.concatenate([m.root_quat for m in motions])
+    quat = t(steady_turn(quat.cpu().double().numpy(), net_quat, lengths, cfg.max_joint_step))
     out = []
     bounds = np.cumsum(lengths)[:-1]
     quat = quat * torch.where(quat[:, :1] < 0, -1.0, 1.0)

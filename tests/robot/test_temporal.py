@@ -1,0 +1,55 @@
+"""Filters over time of clips laid end to end: they keep to each clip, and steady what would jump."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.robot import temporal
+from ikmr_cli.robot.refine import RefineConfig
+
+
+def test_filters_never_mix_two_clips() -> None:
+    """Two clips end to end, one still at 0 and one still at 1 (and moving in x): each is its own after the
+    low-pass, the speeds and the neighbour steps (no step at the seam)."""
+    x = np.r_[np.zeros(10), np.ones(10)][:, None]
+    np.testing.assert_allclose(temporal.smooth_clips(x, [10, 10], 3.0), x)
+    assert not temporal.neighbour_steps(x, [10, 10]).any()
+    xy = np.zeros((20, 1, 2))
+    xy[10:, 0, 0] = np.arange(10) * 0.1  # 0.1 m a frame at 30 fps: 3 m/s
+    speed = temporal.horizontal_speed(xy, [10, 10], 30.0)
+    np.testing.assert_allclose(speed[:10], 0.0)
+    np.testing.assert_allclose(speed[10:], 3.0)
+
+
+def test_a_correction_that_would_make_a_joint_jump_is_steadied() -> None:
+    """The network's joint steps 0.35 rad in one frame and the correction adds 0.2 rad there (under
+    ``max_change_step``): the sum would step 0.55 rad, over the checker's 0.5. Low-passed around that frame,
+    it steps no more than ``max_joint_step`` + 0.05; 10 frames away the correction is untouched."""
+    net = np.zeros((40, 2))
+    net[20:, 0] = 0.35
+    change = np.zeros((40, 2))
+    change[20:, 0] = 0.2
+    change[:, 1] = 0.1  # a steady correction of a steady joint
+    cfg = RefineConfig()
+    out = temporal.steady_joints(change, net, [40], cfg.max_change_step, cfg.max_joint_step)
+    assert np.abs(np.diff((net + change)[:, 0])).max() > 0.5
+    assert np.abs(np.diff((net + out)[:, 0])).max() <= cfg.max_joint_step + 0.05
+    np.testing.assert_allclose(out[[0, 9, 31, 39]], change[[0, 9, 31, 39]])
+    np.testing.assert_allclose(out[:, 1], 0.1)
+
+
+def test_a_root_correction_that_would_make_the_root_jump_is_steadied() -> None:
+    """The network's root turns 0.45 rad about z in one frame and the correction adds 0.1 rad there: low-passed
+    around that frame, the root turns less than the checker's 0.5 rad; a root that never turns fast is left
+    exactly as refined."""
+    yaw = np.where(np.arange(40) >= 20, 0.45, 0.0)
+    net = Rotation.from_euler("z", yaw[:, None]).as_quat(scalar_first=True)
+    refined = Rotation.from_euler("z", (yaw + np.where(np.arange(40) >= 20, 0.1, 0.0))[:, None]).as_quat(scalar_first=True)
+    cap = RefineConfig().max_joint_step
+    out = temporal.steady_turn(refined, net, [40], cap)
+    turns = temporal.turns(out)
+    assert temporal.turns(refined).max() > 0.5 > turns.max()
+    np.testing.assert_allclose(out[[0, 39]], refined[[0, 39]], atol=1e-9)
+    calm = Rotation.from_euler("z", np.linspace(0.0, 0.3, 40)[:, None]).as_quat(scalar_first=True)
+    assert np.array_equal(temporal.steady_turn(calm, net, [40], cap), calm)
