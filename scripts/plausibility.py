@@ -38,9 +38,8 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine import RefineConfig
 
 # Session 8's default: arm steps of 0.1 rad, corrections low-passed where they change by 0.1 rad a frame, no cap
-# on the refined joints' steps, the swing row by ankle height alone, planted ankles low-passed with the swing.
-SESSION8 = RefineConfig(max_change_step=0.1, max_arm_step=0.1, max_joint_step=float("inf"), swing_speed=None,
-                        hold_stance=False)
+# on the refined joints' (and the root's) steps.
+SESSION8 = RefineConfig(max_change_step=0.1, max_arm_step=0.1, max_joint_step=float("inf"))
 # Session 7's default: every frame solved, the swing row from 6-9 cm of ankle lift with 4 cm clearance, balance
 # in single support only. The ablations below start from it (session 7) or end at today's default (session 9).
 SESSION7 = replace(SESSION8, coarse_stride=1, clearance_swing=0.04, swing_lift=(0.06, 0.09),
@@ -57,10 +56,7 @@ ABLATION = {
     "+ balance in double support": replace(SESSION7, coarse_stride=2, balance=PRICE7),
     "+ swing row from the standing ankle height, 5 cm clearance": replace(SESSION8, balance=PRICE7),
     "+ the balance shift priced 0.2 per m^2 (session 8's default)": SESSION8,
-    "+ arm steps of 0.3 rad, joint and root steps capped at 0.4 rad a frame": replace(
-        SESSION8, max_change_step=0.3, max_arm_step=0.3, max_joint_step=0.4),
-    "+ the swing row where the ankle target moves faster than 0.3-0.6 m/s": replace(RefineConfig(), hold_stance=False),
-    "+ planted ankles held to their run's ends (the default)": RefineConfig(),
+    "+ arm steps of 0.3 rad, joint and root steps capped at 0.4 rad a frame (the default)": RefineConfig(),
 }
 STRIDES = {  # measured with session 8's settings
     "smoothed steps on every frame": replace(SESSION8, coarse_stride=1, balance=PRICE7),

@@ -7,8 +7,8 @@ equations of the root (translation, rotation) and the 29 joints, for all frames 
 
 - key bodies toward their targets (the scaled human keypoints with planted ankles);
 - in stance (the human's foot contacts), every sole point of that foot at floor height: flat on z = 0;
-- in swing, where the human's ankle is clearly up or moving fast, no sole point below ``clearance_swing``
-  (a foot skimming the floor drags: the validator counts it as a sliding contact);
+- in swing, where the human's ankle is clearly up, no sole point below ``clearance_swing`` (a foot
+  skimming the floor drags: the validator counts it as a sliding contact);
 - listed capsule pairs (``g1.ARM_GEOMS`` against ``g1.BODY_GEOMS``, arm against arm, leg against leg)
   kept ``clearance`` apart;
 - a prior that keeps the result near the network's output (so its smoothness and its robustness to
@@ -19,7 +19,7 @@ is shifted over the stance foot so that the floor can carry the motion (``robot.
 the sole); the feet's rows then bend the legs to keep the feet where they were.
 
 Temporal smoothness: the key targets are low-passed over ``goal_smooth`` frames (mocap jitter becomes
-acceleration the floor cannot supply; planted ankles keep their held targets), and each step's update is low-passed over neighbouring frames (a Gaussian of
+acceleration the floor cannot supply), and each step's update is low-passed over neighbouring frames (a Gaussian of
 ``smooth_frames``) before it is applied, so a correction is never a per-frame jitter; those smoothed
 steps are solved on every ``coarse_stride``-th frame only and interpolated between (``_Coarse``). Joint limits:
 every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
@@ -42,7 +42,7 @@ from ikmr_cli.robot.balance import BalanceConfig, root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.jacobians import closest_points, hinge_axes, point_jacobian, rotate, separation_jacobian
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.temporal import horizontal_speed, smooth_clips, steady_joints, steady_turn
+from ikmr_cli.robot.temporal import smooth_clips, steady_joints, steady_turn
 
 NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-angle), joints
 
@@ -68,10 +68,6 @@ class RefineConfig:
     clearance_swing: float = 0.05  # m: 2 cm over the checker's 3 cm contact band
     swing_lift: tuple[float, float] = (0.035, 0.065)  # m, ankle target height over which the swing row's weight
     # ramps 0 -> 1: from the G1's standing ankle height (3.45 cm, a foot at rest is left alone) to 3 cm above
-    swing_speed: tuple[float, float] | None = (0.3, 0.6)  # m/s, ankle target horizontal speed over which
-    # the swing row's weight also ramps 0 -> 1: a foot moving that fast is not standing, however low
-    hold_stance: bool = True  # a planted ankle keeps its held target and the full stance weight up to the
-    # run's ends (False: both low-passed across them, so the ankle left before the human's heel lifted)
     collision: float = 100.0  # per m^2 of a capsule pair's overlap (beyond the clearance)
     clearance: float = 0.01  # m
     activation: float = 0.03  # m: a pair's row is live from this far outside the clearance (see _linearise)
@@ -241,27 +237,16 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     quat = t(np.concatenate([m.root_quat for m in motions]))
     net_dof = np.concatenate([m.dof_pos for m in motions])
     dof = t(net_dof)
-    raw = np.concatenate(targets)
-    planted = np.concatenate(contacts).astype(bool)  # (N, 2): what balance judges single support by
-    goals = smooth_clips(raw, lengths, cfg.goal_smooth)
-    # A planted ankle keeps its held target: smoothed, it would already lean toward the swing that follows
-    # (the ankle would leave before the human's heel lifts, sliding on the floor).
-    ankles = [list(key_names).index(k) for k in ("left_ankle", "right_ankle")]
-    if cfg.hold_stance:
-        for f, k in enumerate(ankles):
-            goals[planted[:, f], k] = raw[planted[:, f], k]
+    goals = smooth_clips(np.concatenate(targets), lengths, cfg.goal_smooth)
     goal = t(goals)
-    # A swing sole is kept above the floor where the human's own foot is clearly up or moving (its ankle target).
+    # A swing sole is kept above the floor where the human's own foot is clearly up (its ankle target).
+    ankles = [list(key_names).index(k) for k in ("left_ankle", "right_ankle")]
     lo, hi = cfg.swing_lift
-    lifted = np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0)  # (N, 2)
-    if cfg.swing_speed is not None:
-        slow, fast = cfg.swing_speed
-        speed = horizontal_speed(goals[:, ankles, :2], lengths, motions[0].fps)
-        lifted = np.maximum(lifted, np.clip((speed - slow) / (fast - slow), 0.0, 1.0))
-    lifted = t(lifted)
-    # Stance weights ramp in and out over a few frames outside the run, so a foot is not pulled flat in one frame.
-    ramp = smooth_clips(planted.astype(np.float64), lengths, cfg.contact_ramp_frames)
-    stance = t(np.maximum(ramp, planted) if cfg.hold_stance else ramp)
+    lifted = t(np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0))  # (N, 2)
+    # Stance weights ramp in and out over a few frames, so a foot is not pulled flat in one frame.
+    contact = np.concatenate(contacts)
+    planted = contact.astype(bool)  # what balance judges single support by
+    stance = t(smooth_clips(contact.astype(np.float64), lengths, cfg.contact_ramp_frames))
     live = [i for i, k in enumerate(key_names) if cfg.key_weights.get(k, 0.0) > 0]
     goal = goal[:, live]
     share = t([0.0 if "ankle" in key_names[i] else 0.5 if "knee" in key_names[i] else 1.0 for i in live])
@@ -305,7 +290,7 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
             else:
                 fk = None
     change = steady_joints(dof.cpu().double().numpy() - net_dof, net_dof, lengths, cfg.max_change_step,
-                     cfg.max_joint_step)
+                           cfg.max_joint_step)
     dof = torch.minimum(torch.maximum(t(net_dof + change), lower), upper)
     net_quat = np.concatenate([m.root_quat for m in motions])
     quat = t(steady_turn(quat.cpu().double().numpy(), net_quat, lengths, cfg.max_joint_step))

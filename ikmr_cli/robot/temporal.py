@@ -1,5 +1,5 @@
-"""Filters over time for clips laid end to end (the refinement's frames): low-passes, speeds, and the
-steadying of a correction where it would make a joint or the root jump between frames.
+"""Filters over time for clips laid end to end (the refinement's frames): a low-pass, per-frame steps, and
+the steadying of a correction where it would make a joint or the root jump between frames.
 
 Every function takes ``lengths``, the frame counts of the clips concatenated along axis 0, and never mixes
 frames of two clips.
@@ -22,17 +22,6 @@ def smooth_clips(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndar
     start = 0
     for n in lengths:
         out[start:start + n] = gaussian_filter1d(x[start:start + n], sigma, axis=0, mode="nearest")
-        start += n
-    return out
-
-
-def horizontal_speed(xy: np.ndarray, lengths: Sequence[int], fps: float) -> np.ndarray:
-    """Speed (N, F) of points (N, F, 2) by central differences within each clip (0 in a one-frame clip)."""
-    out = np.zeros(xy.shape[:2])
-    start = 0
-    for n in lengths:
-        if n > 1:
-            out[start:start + n] = np.linalg.norm(np.gradient(xy[start:start + n], 1.0 / fps, axis=0), axis=-1)
         start += n
     return out
 

@@ -140,46 +140,6 @@ def test_a_swing_foot_is_kept_off_the_floor_where_the_human_foot_is_up() -> None
     assert lifted[4.0] > 0.8 * refine.RefineConfig().clearance_swing
 
 
-def test_a_low_foot_moving_fast_is_kept_off_the_floor() -> None:
-    """Both feet flat, neither in stance, the right ankle's target at its standing height but moving 1 m/s:
-    with the swing row's speed ramp the right sole lifts toward the clearance; without it, it stays down."""
-    motion = _home()
-    keys = _key_positions(motion)
-    keys[:, NAMES.index("right_ankle"), 0] += np.arange(T) / 30.0
-    free = np.zeros((T, 2), bool)
-    sole = KIN64.spec.soles["right"]
-    b = KIN64.body_index(sole.body)
-    lifted = {}
-    for speed in (None, (0.3, 0.6)):
-        cfg = refine.RefineConfig(key_weights={}, swing_speed=speed, balance=None, iterations=4)
-        out = refine.refine([motion], [keys], [free], NAMES, KIN64, cfg)[0]
-        pos, quat = body_poses(out, KIN64)
-        points = pos[:, b, None] + tf.quaternion_apply(torch.tensor(quat[:, b, None]), torch.tensor(sole.points)).numpy()
-        lifted[speed] = (points[5:-5, :, 2] - sole.radius).min()
-    assert abs(lifted[None]) < 0.005
-    assert lifted[(0.3, 0.6)] > 0.8 * refine.RefineConfig().clearance_swing
-
-
-def test_a_planted_ankle_holds_its_target_up_to_the_end_of_its_stance() -> None:
-    """The left foot planted for 10 frames, its ankle target then moving away at 3 cm a frame: on the last
-    planted frame the ankle is still within 5 mm of where it was held; low-passing the held target with the
-    swing's (``hold_stance=False``) moves it further."""
-    motion = _home()
-    keys = _key_positions(motion)
-    k = NAMES.index("left_ankle")
-    held = keys[0, k].copy()
-    keys[10:, k, 0] += 0.03 * np.arange(1, T - 9)
-    planted = np.zeros((T, 2), bool)
-    planted[:10, 0] = True
-    ankle = KIN64.body_index(g1.KEY_BODIES["left_ankle"])
-    off = {}
-    for hold in (True, False):
-        cfg = refine.RefineConfig(key_weights={"left_ankle": 4.0}, balance=None, swing=0.0, hold_stance=hold)
-        out = refine.refine([motion], [keys], [planted], NAMES, KIN64, cfg)[0]
-        off[hold] = np.linalg.norm(body_poses(out, KIN64)[0][9, ankle, :2] - held[:2])
-    assert off[True] < 0.005 < off[False]
-
-
 def test_the_coarse_grid_keeps_each_clips_ends_and_interpolates_between() -> None:
     """Clips of 5, 1 and 4 frames at stride 2: their frames 0, 2, 4 / 0 / 0, 2, 3 are solved, and a step
     linear in time within each clip comes back exactly on every frame."""

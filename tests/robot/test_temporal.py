@@ -10,16 +10,12 @@ from ikmr_cli.robot.refine import RefineConfig
 
 
 def test_filters_never_mix_two_clips() -> None:
-    """Two clips end to end, one still at 0 and one still at 1 (and moving in x): each is its own after the
-    low-pass, the speeds and the neighbour steps (no step at the seam)."""
+    """Two clips end to end, one still at 0 and one still at 1: each is its own after the low-pass and the
+    neighbour steps (no step at the seam), and a correction jumping at the seam is not steadied."""
     x = np.r_[np.zeros(10), np.ones(10)][:, None]
     np.testing.assert_allclose(temporal.smooth_clips(x, [10, 10], 3.0), x)
     assert not temporal.neighbour_steps(x, [10, 10]).any()
-    xy = np.zeros((20, 1, 2))
-    xy[10:, 0, 0] = np.arange(10) * 0.1  # 0.1 m a frame at 30 fps: 3 m/s
-    speed = temporal.horizontal_speed(xy, [10, 10], 30.0)
-    np.testing.assert_allclose(speed[:10], 0.0)
-    np.testing.assert_allclose(speed[10:], 3.0)
+    np.testing.assert_allclose(temporal.steady_joints(x, np.zeros_like(x), [10, 10], 0.3, 0.4), x)
 
 
 def test_a_correction_that_would_make_a_joint_jump_is_steadied() -> None:
