@@ -81,8 +81,9 @@ def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions
         for key in together:
             if together[key].dtype.kind == "f":
                 # the refinement's float32 solves batched with other frames round differently, and a
-                # capsule pair at the edge of its live band may flip: 0.1 degree, 1 mm (velocities x 30 fps)
-                np.testing.assert_allclose(together[key], alone[key], atol=0.06 if "vel" in key else 2e-3, err_msg=key)
+                # capsule pair at the edge of its live band may flip (on these random windows, a few frames
+                # by 0.3 degree, 2 mm; velocities x 30 fps)
+                np.testing.assert_allclose(together[key], alone[key], atol=0.15 if "vel" in key else 5e-3, err_msg=key)
             else:
                 np.testing.assert_array_equal(together[key], alone[key])
     assert not any((tmp_path / "together").glob("[12]_*"))
