@@ -27,16 +27,14 @@ from ikmr_cli.human.skeleton import GENDERS, normalize_gender, rest_offsets
 from ikmr_cli.human.synth_actions import ACTIONS, action, jumps, random_poses
 from ikmr_cli.human.synth_gait import Leg, gait, locomotion_plan
 from ikmr_cli.human.synth_pose import (
-    ALIGN,
     GRAVITY,
     RANGES,
     J,
     Track,
-    clip_to_ranges,
     ease,
+    posed_quats,
     smooth_noise,
     standing,
-    to_quats,
 )
 
 LOCOMOTION = ("walk", "walk_slow", "walk_fast", "jog", "run", "backwards", "sidestep", "turn", "turn_in_place")
@@ -92,13 +90,6 @@ def _crossfade(a: Track, b: Track, k: int) -> Track:
     )
 
 
-def global_rotations(yaw: np.ndarray, pelvis_quat: np.ndarray) -> np.ndarray:
-    """World orientation (T, 4) wxyz of the pelvis: heading yaw, y-up to z-up, the pelvis posture."""
-    pelvis = Rotation.from_quat(pelvis_quat, scalar_first=True)
-    heading = Rotation.from_euler("z", yaw[:, None] + np.pi / 2)
-    return (heading * ALIGN * pelvis).as_quat(scalar_first=True)
-
-
 def _heel(toe_offset: np.ndarray) -> np.ndarray:
     """The heel point in the ankle frame: behind the ankle, at the toe joint's height."""
     return np.array([0.0, toe_offset[1], -0.4 * toe_offset[2]])
@@ -138,8 +129,7 @@ def solve_root(track: Track, offsets: np.ndarray, fps: float) -> tuple[np.ndarra
     landing (never letting a sole below the ground). A track with a planned ``root`` (the gaits,
     whose legs are solved for it) keeps its horizontal path and its flight heights.
     """
-    quats = to_quats(clip_to_ranges(track.angles))
-    quats[:, 0] = global_rotations(track.yaw, quats[:, 0])
+    quats = posed_quats(track.angles, track.yaw)
     joint_pos, global_rot = human_fk(quats, np.zeros(3), offsets)
     soles = sole_points(joint_pos, global_rot, offsets)
     height = soles[..., 2]

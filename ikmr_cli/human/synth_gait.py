@@ -18,7 +18,7 @@ import numpy as np
 
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.synth_com import centre_of_mass
-from ikmr_cli.human.synth_legs import SIDES, Stride, heading_rotation, plan_legs
+from ikmr_cli.human.synth_legs import SIDES, Stride, plan_legs
 from ikmr_cli.human.synth_pose import (
     MIRROR,
     J,
@@ -26,8 +26,8 @@ from ikmr_cli.human.synth_pose import (
     clip_to_ranges,
     ease,
     periodic,
+    posed_quats,
     smooth_noise,
-    to_quats,
 )
 
 # Left-arm keypoints (phase, degrees) of a normal walk (about 1.2 m/s) and of a run (about 3 m/s).
@@ -156,9 +156,7 @@ def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.rand
 
 def _com_offset(angles: np.ndarray, yaw: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(T, 2) horizontal offset of the whole-body centre of mass from the pelvis for a pose track."""
-    quats = to_quats(clip_to_ranges(angles))
-    quats[:, 0] = heading_rotation(yaw, clip_to_ranges(angles)[:, 0]).as_quat(scalar_first=True)
-    joints, _ = human_fk(quats, np.zeros(3), offsets)
+    joints, _ = human_fk(posed_quats(angles, yaw), np.zeros(3), offsets)
     return centre_of_mass(np.asarray(joints))[:, :2]
 
 

@@ -24,7 +24,7 @@ from scipy.ndimage import minimum_filter1d
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.synth_com import balanced_path, centre_of_pressure, load_share
-from ikmr_cli.human.synth_pose import ALIGN, GRAVITY, RANGES, J, ease
+from ikmr_cli.human.synth_pose import GRAVITY, RANGES, J, ease, heading_rotation
 
 SIDES = ("left", "right")
 _BOB_M = 0.012  # most rise (m) of the pelvis over a walking stance, for a 0.8 m leg
@@ -48,12 +48,6 @@ class Stride:
     reach: np.ndarray
     fps: float
     run: np.ndarray | float = 0.0
-
-
-def heading_rotation(yaw: np.ndarray, posture: np.ndarray) -> Rotation:
-    """World rotation of a body-frame segment with ``posture`` (T, 3) angles under heading ``yaw``."""
-    local = Rotation.from_euler("zxy", posture[:, [2, 0, 1]])
-    return Rotation.from_euler("z", (yaw + np.pi / 2)[:, None]) * ALIGN * local
 
 
 def _angles(rot: Rotation) -> np.ndarray:
@@ -187,7 +181,8 @@ def plan_legs(stride: Stride, posture: np.ndarray, offsets: np.ndarray, drop: fl
     c = 2 * stride.duty
     step_t = 1 / (2 * stride.freq)
     bob_run = GRAVITY * step_t**2 * run_bob(s, np.minimum(c, 0.999))
-    length = np.linalg.norm(_leg_chain(offsets, "left")[1] + _leg_chain(offsets, "left")[2])
+    _, thigh, shank = _leg_chain(offsets, "left")
+    length = np.linalg.norm(thigh + shank)
     reach = stride.reach * length
     touch = np.hypot(np.linalg.norm(stride.velocity, axis=1) * stride.duty / (2 * stride.freq), 0.02)
     amp = np.minimum(0.5 * (reach - np.sqrt(np.maximum(reach**2 - touch**2, 0.0))), _BOB_M * length / 0.8)

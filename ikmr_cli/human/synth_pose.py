@@ -128,6 +128,22 @@ def to_quats(angles: np.ndarray) -> np.ndarray:
     return quats.reshape(*angles.shape[:-1], 4)
 
 
+def heading_rotation(yaw: np.ndarray, posture: np.ndarray) -> Rotation:
+    """World rotation of a body-frame segment with ``posture`` (T, 3) angles under heading ``yaw`` (T,):
+    the heading, y-up to z-up, then the posture."""
+    local = Rotation.from_euler("zxy", posture[:, [2, 0, 1]])
+    return Rotation.from_euler("z", (yaw + np.pi / 2)[:, None]) * ALIGN * local
+
+
+def posed_quats(angles: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(T, 22, 4) wxyz rotations of a track clipped into the joint ranges: the pelvis's in the world
+    (``heading_rotation``), every other joint's local."""
+    angles = clip_to_ranges(angles)
+    quats = to_quats(angles)
+    quats[:, 0] = heading_rotation(yaw, angles[:, 0]).as_quat(scalar_first=True)
+    return quats
+
+
 def standing(rng: np.random.Generator) -> np.ndarray:
     """A relaxed standing pose (22, 3) with a little per-person variation: arms hanging, knees and
     elbows slightly bent, feet flat."""

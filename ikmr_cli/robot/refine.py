@@ -234,7 +234,8 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     s = _structure(kin)
     t = kin.tensor
     root = t(np.concatenate([m.root_pos for m in motions]))
-    quat = t(np.concatenate([m.root_quat for m in motions]))
+    net_quat = np.concatenate([m.root_quat for m in motions])
+    quat = t(net_quat)
     net_dof = np.concatenate([m.dof_pos for m in motions])
     dof = t(net_dof)
     goals = smooth_clips(np.concatenate(targets), lengths, cfg.goal_smooth)
@@ -292,7 +293,6 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     change = steady_joints(dof.cpu().double().numpy() - net_dof, net_dof, lengths, cfg.max_change_step,
                            cfg.max_joint_step)
     dof = torch.minimum(torch.maximum(t(net_dof + change), lower), upper)
-    net_quat = np.concatenate([m.root_quat for m in motions])
     quat = t(steady_turn(quat.cpu().double().numpy(), net_quat, lengths, cfg.max_joint_step))
     out = []
     bounds = np.cumsum(lengths)[:-1]
