@@ -1,4 +1,5 @@
-"""The package's layers: no import cycle between subpackages, and every import points down the order
+"""The package's layers: no import cycle between subpackages, none between the files of one subpackage
+(in-function imports count), and every import points down the order
 io/human/robot -> model/teacher -> pipeline/physics -> train/evaluate -> cli (docs/architecture.md),
 with the top-level modules (errors, files, parallel, paths, metrics) below all of them."""
 
@@ -28,18 +29,30 @@ def _unit(dotted: str) -> str:
     return parts[1] if len(parts) > 1 else ""
 
 
+def _module(path: Path, root: Path = ROOT) -> str:
+    """The dotted name of the module a file under ``root`` is (a package for ``__init__.py``)."""
+    parts = path.relative_to(root).with_suffix("").parts
+    return ".".join(("ikmr_cli", *(parts[:-1] if parts[-1] == "__init__" else parts)))
+
+
+def _absolute(node: ast.ImportFrom, path: Path, root: Path) -> str:
+    """The absolute module a ``from ... import`` names (relative imports resolved)."""
+    base, module = node.module or "", _module(path, root)
+    if not node.level:
+        return base
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    kept = package.split(".")[: len(package.split(".")) - node.level + 1]
+    return ".".join([*kept, *filter(None, [base])])
+
+
 def _imports(path: Path, root: Path = ROOT) -> list[tuple[str, int]]:
     """``(unit imported, line)`` for every ``ikmr_cli`` import of a module under ``root``, in functions too."""
-    module = ".".join(("ikmr_cli", *path.relative_to(root).with_suffix("").parts))
-    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
     out = []
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             out += [(_unit(a.name), node.lineno) for a in node.names if a.name.split(".")[0] == "ikmr_cli"]
         elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                base = ".".join([*package.split(".")[: len(package.split(".")) - node.level + 1], *filter(None, [base])])
+            base = _absolute(node, path, root)
             if base.split(".")[0] != "ikmr_cli":
                 continue
             if base == "ikmr_cli":  # ``from ikmr_cli import paths, __version__``
@@ -62,6 +75,44 @@ def _edges() -> dict[tuple[str, str], str]:
     return edges
 
 
+def _module_imports(path: Path, modules: set[str], root: Path = ROOT) -> set[str]:
+    """The modules of ``modules`` that a file imports, in functions too (``from pkg import mod`` names mod)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = _absolute(node, path, root)
+            out |= {f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names}
+    return (out & modules) - {_module(path, root)}
+
+
+def _cycle(graph: dict[str, set[str]], start: str) -> list[str] | None:
+    """A chain of edges from ``start`` that comes back to it, if there is one."""
+    stack, seen = [(start, [start])], set()
+    while stack:
+        node, chain = stack.pop()
+        for nxt in graph.get(node, ()):
+            if nxt == start:
+                return [*chain, start]
+            if nxt not in seen:
+                seen.add(nxt)
+                stack.append((nxt, [*chain, nxt]))
+    return None
+
+
+def _file_cycles(root: Path = ROOT) -> list[list[str]]:
+    """Import chains between the files of one subpackage that come back to where they start."""
+    files = {_module(p, root): p for p in sorted(root.rglob("*.py"))}
+    cycles = []
+    for package in sorted({p.relative_to(root).parts[0] for p in files.values() if len(p.relative_to(root).parts) > 1}):
+        inside = {m for m in files if m.startswith(f"ikmr_cli.{package}.")}
+        graph = {m: _module_imports(files[m], inside, root) for m in inside}
+        found = {frozenset(c): c for m in sorted(graph) if (c := _cycle(graph, m))}
+        cycles += found.values()
+    return cycles
+
+
 def _layer(unit: str) -> int:
     return LAYER[unit] if unit in SUBPACKAGES else 0
 
@@ -76,21 +127,26 @@ def test_no_import_cycle_between_subpackages() -> None:
     for src, dst in edges:
         graph.setdefault(src, set()).add(dst)
 
-    def path_back(start: str) -> list[str] | None:
-        """A chain of imports from ``start`` that comes back to it, if there is one."""
-        stack, seen = [(start, [start])], set()
-        while stack:
-            node, chain = stack.pop()
-            for nxt in graph.get(node, ()):
-                if nxt == start:
-                    return [*chain, start]
-                if nxt not in seen:
-                    seen.add(nxt)
-                    stack.append((nxt, [*chain, nxt]))
-        return None
-
-    cycles = {unit: chain for unit in graph if (chain := path_back(unit))}
+    cycles = {unit: chain for unit in graph if (chain := _cycle(graph, unit))}
     assert not cycles, "; ".join(" -> ".join(f"{a} ({edges[a, b]})" for a, b in pairwise(c)) for c in cycles.values())
+
+
+def test_no_import_cycle_between_the_files_of_a_subpackage() -> None:
+    cycles = _file_cycles()
+    assert not cycles, "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_a_lazy_import_back_is_a_file_cycle(tmp_path: Path) -> None:
+    """A cycle closed by an import inside a function, or by ``from pkg import mod``, is found."""
+    pkg = tmp_path / "pipeline"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from ikmr_cli.pipeline.b import f\n")
+    (pkg / "b.py").write_text("def f():\n    from ikmr_cli.pipeline import a\n")
+    (pkg / "c.py").write_text("from ikmr_cli.pipeline import b\n")
+    assert [set(c) for c in _file_cycles(tmp_path)] == [{"ikmr_cli.pipeline.a", "ikmr_cli.pipeline.b"}]
+    (pkg / "b.py").write_text("def f():\n    pass\n")
+    assert _file_cycles(tmp_path) == []
 
 
 def test_imports_point_down_the_layers() -> None:

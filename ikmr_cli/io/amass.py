@@ -17,7 +17,7 @@ from ikmr_cli.files import NpzArrays, open_npz
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.resample import exact_frames
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
-from ikmr_cli.io.readers import MotionReadError, NotAMotion, is_shape_file
+from ikmr_cli.io.read_errors import MotionReadError, NotAMotion, is_shape_file
 
 MAX_FPS = 1000.0
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate", "fps")

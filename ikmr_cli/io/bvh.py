@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.io.amass import MAX_FPS
 from ikmr_cli.io.naming import END_SITE, JointMap, as_joint_map
-from ikmr_cli.io.readers import MotionReadError
+from ikmr_cli.io.read_errors import MotionReadError
 from ikmr_cli.io.rigs import to_human_motion
 from ikmr_cli.io.source_motion import SourceMotion
 

@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS
-from ikmr_cli.io.readers import MotionReadError
+from ikmr_cli.io.read_errors import MotionReadError
 
 END_SITE = "/end"  # suffix of an End Site's name: "<parent>/end"
 AXES = {"x": 0, "y": 1, "z": 2}

@@ -15,25 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ikmr_cli.errors import InputError, Skipped
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.skeleton import body_height
+from ikmr_cli.io.read_errors import MotionReadError, NotAMotion, is_shape_file
 
 SUPPORTED_SUFFIXES: tuple[str, ...] = (".npz", ".bvh", ".amc")
-
-
-class MotionReadError(InputError):
-    """A motion file that cannot be read; the message is one line naming the file and the problem."""
-
-
-class NotAMotion(Skipped):
-    """A dataset file that holds no motion (``*_stagei.npz``, ``shape.npz``): skip it with a notice."""
-
-
-def is_shape_file(path: str | Path) -> bool:
-    """AMASS body-shape files that sit beside the motions: ``*_stagei.npz`` and ``shape.npz``."""
-    name = Path(path).name.lower()
-    return name == "shape.npz" or name.endswith("_stagei.npz")
 
 
 @dataclass(frozen=True)

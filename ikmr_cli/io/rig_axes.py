@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ikmr_cli.io.naming import JOINT_INDEX, JointMap, Rig, parse_axis
-from ikmr_cli.io.readers import MotionReadError
+from ikmr_cli.io.read_errors import MotionReadError
 from ikmr_cli.io.source_motion import SourceMotion, rest_positions
 
 _J = JOINT_INDEX

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ikmr_cli.io.naming import JOINT_INDEX
-from ikmr_cli.io.readers import MotionReadError
+from ikmr_cli.io.read_errors import MotionReadError
 from ikmr_cli.io.source_motion import SourceMotion
 
 CMU_UNIT_M = 0.0254 / 0.45  # CMU/Acclaim length unit: inches times 0.45 (0.056444 m)

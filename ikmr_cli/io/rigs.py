@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, HumanMotion
 from ikmr_cli.human.skeleton import BodyModelError, leg_length, rest_joints, rest_offsets
 from ikmr_cli.io.naming import JOINT_INDEX, JointMap, resolve_rig
-from ikmr_cli.io.readers import MotionReadError
+from ikmr_cli.io.read_errors import MotionReadError
 from ikmr_cli.io.rest_alignment import chains, global_rotations, rest_corrections, rest_stands
 from ikmr_cli.io.rig_axes import WORLD_UP, world_rotation
 from ikmr_cli.io.rig_units import source_unit

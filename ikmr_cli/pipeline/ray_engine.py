@@ -38,7 +38,7 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.parallel import ClipFailure
 from ikmr_cli.pipeline import work
-from ikmr_cli.pipeline.convert import (
+from ikmr_cli.pipeline.engine import (
     DTYPES,
     EARLY_WINDOWS,
     READ_AHEAD,
