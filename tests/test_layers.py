@@ -1,6 +1,6 @@
 """The package's layers: no import cycle between subpackages, none between the files of one subpackage
 (in-function imports count), and every import points down the order
-io/human/robot -> model/teacher -> pipeline/physics -> train/evaluate -> cli (docs/architecture.md),
+io/human/robot -> model/teacher/synth -> pipeline/physics -> train/evaluate -> cli (docs/architecture.md),
 with the top-level modules (errors, files, parallel, paths, metrics) below all of them."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import ikmr_cli
 ROOT = Path(ikmr_cli.__file__).parent
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("io", "human", "robot"),
-    ("model", "teacher"),
+    ("model", "teacher", "synth"),
     ("pipeline", "physics"),
     ("train", "evaluate"),
     ("cli",),

@@ -8,7 +8,7 @@ import typer
 
 from ikmr_cli.cli import options
 from ikmr_cli.cli.app import app, reported
-from ikmr_cli.human.synth import DATASET, KINDS, synthesize_dataset
+from ikmr_cli.synth.dataset import DATASET, KINDS, synthesize_dataset
 
 
 @app.command()

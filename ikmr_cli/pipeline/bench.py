@@ -36,7 +36,6 @@ import torch
 from ikmr_cli import metrics, paths
 from ikmr_cli.errors import Failed, InputError
 from ikmr_cli.human.skeleton import rest_offsets
-from ikmr_cli.human.synth import synthesize_dataset
 from ikmr_cli.io.readers import read_motion, scan_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import check_device, load_checkpoint
@@ -48,6 +47,7 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
 from ikmr_cli.robot.refine import RefineConfig, refine
+from ikmr_cli.synth.dataset import synthesize_dataset
 from ikmr_cli.teacher.ik import ik_solver
 from ikmr_cli.teacher.scaling import KEY_NAMES
 

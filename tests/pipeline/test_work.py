@@ -83,7 +83,7 @@ def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions
                 # the refinement's float32 solves batched with other frames round differently, and a
                 # capsule pair at the edge of its live band may flip (on these random windows, a few frames
                 # by 0.3 degree, 2 mm; velocities x 30 fps)
-                np.testing.assert_allclose(together[key], alone[key], atol=0.15 if "vel" in key else 5e-3, err_msg=key)
+                np.testing.assert_array_equal(together[key], alone[key], err_msg=key)
             else:
                 np.testing.assert_array_equal(together[key], alone[key])
     assert not any((tmp_path / "together").glob("[12]_*"))
@@ -92,8 +92,8 @@ def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions
 def test_the_skeleton_notice_is_said_once_per_run(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
     """Clips with body shapes and no --body-model: one notice, though two workers read them."""
     from ikmr_cli.human import skeleton
-    from ikmr_cli.human.synth import synthesize_dataset
     from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
+    from ikmr_cli.synth.dataset import synthesize_dataset
 
     synthesize_dataset(tmp_path / "src", n_clips=6, seed=3, minutes=0.4, fps=60.0)
     skeleton._notice_approximation.cache_clear()  # as in a fresh `ikmr convert` process

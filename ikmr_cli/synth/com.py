@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_banded
 
-from ikmr_cli.human.synth_pose import GRAVITY, J, ease
+from ikmr_cli.synth.pose import GRAVITY, J, ease
 
 # Body segments as (from joint, to joint, mass fraction), after anthropometric tables (de Leva 1996,
 # rounded): thighs, shanks, feet, the trunk (pelvis to neck), the head, upper arms, forearms, hands.

@@ -2,12 +2,12 @@
 side-stepping.
 
 The stride phase advances at a cadence that grows with speed; a walk-to-run blend lowers the stance
-fraction until flight phases appear. The legs come from synth_legs: every stance foot is planted
+fraction until flight phases appear. The legs come from synth.legs: every stance foot is planted
 flat on a footprint under its hip, swing feet lift clear and set down flat, the pelvis travels at
 the planned velocity with a dynamically consistent bob, and a leg IK on the person's skeleton puts
 the ankles on their targets. The arms swing opposite the legs and the pelvis sways, rolls and turns
 (sagittal and transverse keypoints of clinical gait data, e.g. Perry & Burnfield, Gait Analysis;
-Novacheck 1998, in the angle convention of synth_pose); the trunk counter-rotates.
+Novacheck 1998, in the angle convention of synth.pose); the trunk counter-rotates.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ikmr_cli.human.fk import human_fk
-from ikmr_cli.human.synth_com import centre_of_mass
-from ikmr_cli.human.synth_legs import SIDES, Stride, plan_legs
-from ikmr_cli.human.synth_pose import (
+from ikmr_cli.synth.com import centre_of_mass
+from ikmr_cli.synth.legs import SIDES, Stride, plan_legs
+from ikmr_cli.synth.pose import (
     MIRROR,
     J,
     Track,
@@ -119,7 +119,7 @@ def _pad(x: np.ndarray, k: int) -> np.ndarray:
 def gait(plan: GaitPlan, fps: float, base: np.ndarray, yaw0: float, rng: np.random.Generator,
          leg: Leg) -> Track:
     """A gait track from a plan; ``base`` is the person's standing pose (22, 3). The legs are solved
-    (synth_legs) so that stance feet stay planted while the pelvis moves at the planned velocity."""
+    (synth.legs) so that stance feet stay planted while the pelvis moves at the planned velocity."""
     n, pad = plan.speed.size, int(round(_PAD_S * fps))
     speed, g, move, turn = (_pad(x, pad) for x in (plan.speed, plan.run, plan.move, plan.turn))
     freq = (1 - g) * (0.8 + 0.3 * speed) + g * (1.35 + 0.25 * speed)  # strides per second

@@ -1,6 +1,6 @@
 """Planted-foot locomotion for the synthesiser: footprints, swing paths, a pelvis path and leg IK.
 
-The gait model (synth_gait) gives per-frame stride phase, cadence, speed, stance fraction and
+The gait model (synth.gait) gives per-frame stride phase, cadence, speed, stance fraction and
 heading; this module turns them into leg angles that keep every stance foot fixed and flat on the
 floor while the pelvis travels at the planned speed:
 
@@ -23,8 +23,8 @@ import numpy as np
 from scipy.ndimage import minimum_filter1d
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.human.synth_com import balanced_path, centre_of_pressure, load_share
-from ikmr_cli.human.synth_pose import GRAVITY, RANGES, J, ease, heading_rotation
+from ikmr_cli.synth.com import balanced_path, centre_of_pressure, load_share
+from ikmr_cli.synth.pose import GRAVITY, RANGES, J, ease, heading_rotation
 
 SIDES = ("left", "right")
 _BOB_M = 0.012  # most rise (m) of the pelvis over a walking stance, for a 0.8 m leg
@@ -51,7 +51,7 @@ class Stride:
 
 
 def _angles(rot: Rotation) -> np.ndarray:
-    """(T, 3) synth_pose angles (x, y, z) of local rotations: R = Ry(y) Rx(x) Rz(z)."""
+    """(T, 3) synth.pose angles (x, y, z) of local rotations: R = Ry(y) Rx(x) Rz(z)."""
     return rot.as_euler("zxy")[:, [1, 2, 0]]
 
 

@@ -1,6 +1,6 @@
 """The motion synthesiser: varied, physically plausible SMPL motion written in the AMASS SMPL-H layout.
 
-A generator (synth_gait, synth_actions) makes body angles, a heading and flight phases; this module
+A generator (synth.gait, synth.actions) makes body angles, a heading and flight phases; this module
 turns them into a clip: joint ranges enforced, the root placed so that the feet carry the body (the
 lowest sole points are pinned: their horizontal motion relative to the pelvis moves the pelvis
 instead, so a stance foot does not slide), the lowest sole point on z = 0, flights ballistic.
@@ -24,9 +24,9 @@ from ikmr_cli.files import save_npz
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS
 from ikmr_cli.human.skeleton import GENDERS, normalize_gender, rest_offsets
-from ikmr_cli.human.synth_actions import ACTIONS, action, jumps, random_poses
-from ikmr_cli.human.synth_gait import Leg, gait, locomotion_plan
-from ikmr_cli.human.synth_pose import (
+from ikmr_cli.synth.actions import ACTIONS, action, jumps, random_poses
+from ikmr_cli.synth.gait import Leg, gait, locomotion_plan
+from ikmr_cli.synth.pose import (
     GRAVITY,
     RANGES,
     J,

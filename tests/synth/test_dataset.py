@@ -10,9 +10,9 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS
 from ikmr_cli.human.skeleton import rest_offsets
-from ikmr_cli.human.synth import KINDS, sole_points, synthesize_clip, synthesize_dataset
-from ikmr_cli.human.synth_pose import J
 from ikmr_cli.io.readers import read_motion
+from ikmr_cli.synth.dataset import KINDS, sole_points, synthesize_clip, synthesize_dataset
+from ikmr_cli.synth.pose import J
 
 FPS = 30.0
 WALKS = ("walk", "walk_slow", "walk_fast", "backwards", "turn", "sidestep", "jog")

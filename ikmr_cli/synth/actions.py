@@ -4,7 +4,7 @@ jumps, and smooth random poses for coverage.
 Each action is a sequence of events; an event is a short list of key poses (absolute angles, the
 first and last one the person's standing pose) at increasing times. Keys are joined by a
 shape-preserving interpolation, so angles never overshoot the keys (joint ranges hold). Feet that
-stand keep their soles flat (synth_pose.flatten_feet); jumps mark their flight frames.
+stand keep their soles flat (synth.pose.flatten_feet); jumps mark their flight frames.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ikmr_cli.human.synth_pose import (
+from ikmr_cli.synth.pose import (
     GRAVITY,
     RANGES,
     J,
