@@ -32,8 +32,17 @@ def validate(
     contact_vz: float = typer.Option(
         D.contact_vz, help="m/s of vertical sole speed above which it is not contact."
     ),
+    stance_speed: float = typer.Option(
+        D.stance_speed, help="m/s of a touching foot's contact point below which it starts to stand."
+    ),
+    release_speed: float = typer.Option(
+        D.release_speed, help="m/s of a standing foot's contact point above which it swings."
+    ),
+    min_phase_s: float = typer.Option(
+        D.min_phase_s, help="s: shorter stances, and shorter touching swings between stances, do not count."
+    ),
     max_flight_s: float = typer.Option(D.max_flight_s, help="s without ground contact counted as floating."),
-    skate_cm_s: float = typer.Option(D.skate_cm_s, help="cm/s mean sliding speed of feet in contact."),
+    skate_cm_s: float = typer.Option(D.skate_cm_s, help="cm/s mean sliding speed of the standing feet."),
     jump_rad: float = typer.Option(D.jump_rad, help="rad per frame: a larger joint step is a discontinuity."),
     jump_m: float = typer.Option(D.jump_m, help="m per frame: a larger root step is a discontinuity."),
     quat_tol: float = typer.Option(D.quat_tol, help="Allowed | |q| - 1 | of the root quaternion."),
@@ -45,7 +54,7 @@ def validate(
         D.infeasible_frac, help="Fraction of infeasible frames above which dynamic_feasibility fails."
     ),
 ) -> None:
-    """Check trajectories for joint limits, speed, torque, collisions, ground contact and glitches.
+    """Check trajectories for joint limits, speed, torque, collisions, ground contact, foot stance and glitches.
 
     Exit status 0 when all pass, 1 when any check fails, 2 when an input cannot be read.
     """
@@ -55,7 +64,8 @@ def validate(
 
     thresholds = CheckThresholds(
         limit_tol=limit_tol, vel_scale=vel_scale, torque_scale=torque_scale, self_depth=self_depth,
-        ground_depth=ground_depth, contact_band=contact_band, contact_vz=contact_vz, max_flight_s=max_flight_s,
+        ground_depth=ground_depth, contact_band=contact_band, contact_vz=contact_vz, stance_speed=stance_speed,
+        release_speed=release_speed, min_phase_s=min_phase_s, max_flight_s=max_flight_s,
         skate_cm_s=skate_cm_s, jump_rad=jump_rad, jump_m=jump_m, quat_tol=quat_tol, friction=friction,
         residual_bw=residual_bw, infeasible_frac=infeasible_frac,
     )  # fmt: skip

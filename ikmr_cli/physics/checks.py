@@ -3,7 +3,8 @@
 ``check_trajectory(motion, thresholds) -> CheckReport``. Each check has a documented default threshold
 (``CheckThresholds``, one ``ikmr validate`` flag each) and reports a status, its worst value and the
 frames affected as inclusive ranges. How torques and self-collision exclusions are handled: see
-``physics/sweep.py`` and docs/validate.md.
+``physics/sweep.py`` and docs/validate.md; which foot stands (what ``foot_skating`` and
+``swing_clearance`` judge): ``physics/stance.py``.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
 from ikmr_cli.physics.dynamics import FloorModel
+from ikmr_cli.physics.stance import StanceRule, dragged_swings, frame_ranges, stance
 from ikmr_cli.physics.sweep import Sweep, sweep
-from ikmr_cli.robot.g1 import NUM_DOF, G1Spec, load_mj_model, load_spec
+from ikmr_cli.robot.g1 import FOOT_BODIES, NUM_DOF, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 
 PASS, FAIL, SKIP = "pass", "fail", "skip"
@@ -38,9 +40,12 @@ class CheckThresholds:
     ground_depth: float = 0.01  # m of any robot geom below the floor counted as penetration
     contact_band: float = 0.03  # m: a sole (or any geom) this close to the floor touches it
     contact_vz: float = 0.3  # m/s: a sole moving vertically faster than this is not in contact
+    stance_speed: float = 0.3  # m/s: a touching foot whose contact point is slower starts to stand
+    release_speed: float = 0.5  # m/s: a standing foot whose contact point is faster leaves stance
+    min_phase_s: float = 0.1  # s: shorter stances, and shorter in-band swings between stances, do not count
     max_flight_s: float = 0.5  # s without any ground contact (a G1 jump's flight is shorter)
     skate_cm_s: float = (
-        5.0  # cm/s: mean sliding speed of feet in contact; per-step speeds above it are listed
+        5.0  # cm/s: mean sliding speed of standing feet; per-step speeds above it are listed
     )
     jump_rad: float = 0.5  # rad: a joint step between consecutive frames above this is a discontinuity
     jump_m: float = 0.2  # m: a root step between consecutive frames above this is a discontinuity
@@ -74,6 +79,8 @@ class CheckReport:
     results: list[CheckResult]
     seconds: float
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    stance_share: dict[str, float] = field(default_factory=dict)  # per foot: share of frames it stands
+    double_support_share: float | None = None  # share of frames both feet stand
 
     @property
     def passed(self) -> bool:
@@ -92,6 +99,8 @@ class CheckReport:
             "checker_frames_per_s": metrics.throughput(self.num_frames, self.seconds)
             if self.seconds > 0
             else None,
+            "stance_share": self.stance_share,
+            "double_support_share": self.double_support_share,
             "checks": [asdict(r) for r in self.results],
         }
 
@@ -100,6 +109,9 @@ class CheckReport:
         rows = [
             f"{self.source}  ({self.num_frames} frames at {self.fps:g} fps): {'PASS' if self.passed else 'FAIL'}"
         ]
+        if self.stance_share:
+            rows.append("  stance: " + ", ".join(f"{k} {100 * v:.0f} %" for k, v in self.stance_share.items())
+                        + f" of frames, both {100 * self.double_support_share:.0f} %")
         rows.append(f"  {'check':<20}{'status':<8}{'worst':>12}  {'threshold':>10}  {'unit':<14}frames")
         for r in self.results:
             value = "-" if r.value is None else f"{r.value:.4g}"
@@ -116,13 +128,6 @@ class CheckReport:
 def _ranges_text(ranges: list[tuple[int, int]], limit: int = 6) -> str:
     text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in ranges[:limit])
     return text + (f" (+{len(ranges) - limit} more)" if len(ranges) > limit else "")
-
-
-def frame_ranges(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Inclusive (first, last) ranges of the True runs of a boolean frame mask."""
-    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
-    edges = np.flatnonzero(m[1:] != m[:-1])
-    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
 def _result(name: str, bad: np.ndarray, value: float, unit: str, threshold: float, **kw) -> CheckResult:
@@ -208,16 +213,39 @@ def _floating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
     return _result("floating", bad, longest, "s", th.max_flight_s)
 
 
-def _skating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
-    mean = metrics.foot_skating(sw.contact_track, sw.feet_down, fps)
-    speed = metrics.foot_sliding_speed(sw.contact_track, sw.feet_down, fps) * 100.0  # (T-1, 2) cm/s
-    fast = np.zeros(sw.feet_down.shape[0], bool)
+def stance_rule(th: CheckThresholds) -> StanceRule:
+    return StanceRule(band=th.contact_band, enter_speed=th.stance_speed, stay_speed=th.release_speed,
+                      min_phase_s=th.min_phase_s)
+
+
+def _skating(sw: Sweep, standing: np.ndarray, fps: float, th: CheckThresholds) -> CheckResult:
+    mean = metrics.foot_skating(sw.contact_track, standing, fps)
+    speed = metrics.foot_sliding_speed(sw.contact_track, standing, fps) * 100.0  # (T-1, 2) cm/s
+    fast = np.zeros(standing.shape[0], bool)
     fast[1:] = (speed > th.skate_cm_s).any(axis=1)
     status = FAIL if mean > th.skate_cm_s else PASS
     note = f"worst step {speed.max(initial=0.0):.1f} cm/s; frames list steps above the threshold"
     return CheckResult(
         "foot_skating", status, mean, "cm/s (mean)", th.skate_cm_s, frame_ranges(fast), note=note
     )
+
+
+def _swing_clearance(sw: Sweep, standing: np.ndarray, fps: float, th: CheckThresholds) -> CheckResult:
+    """Swing phases whose sole never rises above the contact band: worst value, the lowest such peak."""
+    dragged = dragged_swings(standing, sw.sole_height, fps, stance_rule(th))
+    bad = np.zeros(standing.shape[0], bool)
+    details: dict[str, dict] = {}
+    for side, k in zip(FOOT_BODIES, range(2), strict=True):
+        mask = np.zeros(standing.shape[0], bool)
+        for d in (d for d in dragged if d.foot == k):
+            mask[d.first : d.last + 1] = True
+        if mask.any():
+            details[f"{side} foot"] = {"worst": min(d.peak for d in dragged if d.foot == k),
+                                       "frames": frame_ranges(mask)}
+        bad |= mask
+    worst = min((d.peak for d in dragged), default=float(sw.sole_height.max(initial=0.0)))
+    return _result("swing_clearance", bad, worst, "m (swing peak)", th.contact_band, details=details,
+                   note=f"{len(dragged)} swing phases keep the sole inside the {100 * th.contact_band:g} cm band")
 
 
 def _dynamic_feasibility(sw: Sweep, th: CheckThresholds) -> CheckResult:
@@ -265,9 +293,11 @@ def check_trajectory(
     finite = _finite(motion)
     results = [_result("finite", ~finite, float((~finite).sum()), "frames", 0.0)]
     names = ("root_quaternion", "discontinuity", "joint_limits", "joint_velocity", "joint_torque",
-             "self_collision", "ground_penetration", "floating", "foot_skating",
+             "self_collision", "ground_penetration", "floating", "foot_skating", "swing_clearance",
              "dynamic_feasibility")  # fmt: skip
     series: dict[str, np.ndarray] = {}
+    shares: dict[str, float] = {}
+    double = None
     if not finite.all():
         results += [CheckResult(n, SKIP, None, "", 0.0, note="not run: non-finite values") for n in names]
     else:
@@ -280,6 +310,9 @@ def check_trajectory(
             contact_vz=th.contact_vz,
             floor=FloorModel(friction=th.friction),
         )
+        standing = stance(sw.feet_down, sw.contact_track, motion.fps, stance_rule(th))
+        shares = {side: float(standing[:, k].mean()) for k, side in enumerate(FOOT_BODIES)}
+        double = float(standing.all(axis=1).mean())
         results += [
             _quaternion(motion, th),
             _discontinuity(motion, spec, th),
@@ -289,7 +322,8 @@ def check_trajectory(
             _self_collision(sw, motion.num_frames, th),
             _ground(sw, th),
             _floating(sw, motion.fps, th),
-            _skating(sw, motion.fps, th),
+            _skating(sw, standing, motion.fps, th),
+            _swing_clearance(sw, standing, motion.fps, th),
             _dynamic_feasibility(sw, th),
         ]
         series = {
@@ -297,9 +331,11 @@ def check_trajectory(
             "dof_vel": sw.dof_vel,
             "floor_dist": sw.floor_dist,
             "feet_down": sw.feet_down,
+            "standing": standing,
             "sole_height": sw.sole_height,
             "residual_bw": sw.residual_bw,
         }
     return CheckReport(
-        motion.source, float(motion.fps), motion.num_frames, results, time.perf_counter() - start, series
+        motion.source, float(motion.fps), motion.num_frames, results, time.perf_counter() - start, series,
+        shares, double,
     )

@@ -89,12 +89,82 @@ def test_floating_and_foot_skating(home_qpos):
     hover.root_pos[:, 2] += 0.02
     report = check_trajectory(hover)
     assert report.result("floating").status == PASS and report.series["feet_down"].all()
-    # Sliding the whole standing robot 1 cm per frame: both feet skate at 30 cm/s.
+    # Sliding the whole standing robot 0.5 cm per frame: both feet stand (slower than the stance speed)
+    # and skate at 15 cm/s.
     sliding = standing(home_qpos, frames=60, fps=fps)
-    sliding.root_pos[:, 0] += 0.01 * np.arange(60)
-    skate = check_trajectory(sliding).result("foot_skating")
-    assert skate.status == FAIL
-    assert skate.value == pytest.approx(30.0, rel=1e-3)
+    sliding.root_pos[:, 0] += 0.005 * np.arange(60)
+    report = check_trajectory(sliding)
+    skate = report.result("foot_skating")
+    assert skate.status == FAIL and report.series["standing"].all()
+    assert skate.value == pytest.approx(15.0, rel=1e-3)
+
+
+def _stand_then_lift(home_qpos: np.ndarray, lift: float) -> RobotMotion:
+    """60 frames at 30 fps: standing with a slow 0.1 cm/frame slip (3 cm/s) for frames 0-29, then the feet
+    rise by ``lift`` over 5 frames and move on at 2 cm per frame (60 cm/s)."""
+    motion = standing(home_qpos, frames=60, fps=30.0)
+    step = np.where(np.arange(60) <= 30, 0.001, 0.02)  # step t: from frame t - 1 to t
+    motion.root_pos[:, 0] += np.concatenate([[0.0], np.cumsum(step[1:])])
+    motion.root_pos[:, 2] += lift * np.clip((np.arange(60) - 29) / 5, 0.0, 1.0)
+    return motion
+
+
+def test_a_foot_that_stands_then_lifts_and_moves_skates_only_while_it_stands(home_qpos):
+    # Lifted 1.5 cm (inside the 3 cm contact band): the feet still touch by height, but they move at 60 cm/s,
+    # so they swing; skating is the standing part's 3 cm/s, and the swing that never clears the band is
+    # its own finding.
+    report = check_trajectory(_stand_then_lift(home_qpos, 0.015))
+    stand = report.series["standing"]
+    assert report.series["feet_down"][40:].all()  # touching by height and vertical speed
+    assert stand[:30].all() and not stand[30:].any()
+    skate = report.result("foot_skating")
+    assert skate.status == PASS and skate.value == pytest.approx(3.0, abs=0.05)
+    clearance = report.result("swing_clearance")
+    assert clearance.status == FAIL and clearance.frames == [(30, 59)]
+    assert clearance.value == pytest.approx(0.015, abs=0.002)
+    assert report.stance_share == {"left": pytest.approx(30 / 60, abs=1 / 60), "right": pytest.approx(0.5, abs=1 / 60)}
+    # Lifted 5 cm, the swing clears the band: the same skating, and no clearance finding.
+    high = check_trajectory(_stand_then_lift(home_qpos, 0.05))
+    assert high.result("foot_skating").value == pytest.approx(3.0, abs=0.05)
+    assert high.result("swing_clearance").status == PASS
+
+
+def _elbow_roll_for_depth(home_qpos: np.ndarray, depth: float) -> float:
+    """The left shoulder roll (rad) at which MuJoCo's own collision puts the left elbow ``depth`` m into the
+    torso (bisection; the overlap grows monotonically as the arm rolls in)."""
+    from ikmr_cli.physics.sweep import collapsed_adjacent_pairs
+
+    model = load_mj_model()
+    data = mujoco.MjData(model)
+    skip = collapsed_adjacent_pairs(model)
+
+    def overlap(roll: float) -> float:
+        data.qpos[:] = home_qpos
+        data.qpos[7 + J["left_shoulder_pitch_joint"]] = -0.3
+        data.qpos[7 + J["left_shoulder_roll_joint"]] = roll
+        data.qpos[7 + J["left_elbow_joint"]] = 1.5
+        mujoco.mj_forward(model, data)
+        depths = [-c.dist for c in data.contact[: data.ncon]
+                  if 0 not in (b := sorted(int(model.geom_bodyid[g]) for g in c.geom)) and tuple(b) not in skip]
+        return max(depths, default=0.0)
+
+    lo, hi = -0.1, -0.35  # no overlap, 3 cm
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if overlap(mid) < depth else (lo, mid)
+    assert overlap(hi) == pytest.approx(depth, abs=1e-4)
+    return hi
+
+
+@pytest.mark.parametrize(("depth", "status"), [(0.005, PASS), (0.015, FAIL)])
+def test_self_collision_tolerance_of_1cm(home_qpos, depth, status):
+    motion = standing(home_qpos)
+    motion.dof_pos[:, J["left_shoulder_pitch_joint"]] = -0.3
+    motion.dof_pos[10:21, J["left_shoulder_roll_joint"]] = _elbow_roll_for_depth(home_qpos, depth)
+    motion.dof_pos[:, J["left_elbow_joint"]] = 1.5
+    selfc = check_trajectory(motion).result("self_collision")
+    assert selfc.status == status
+    assert selfc.frames == ([] if status == PASS else [(10, 20)])
 
 
 def test_velocity_limit_and_discontinuity(home_qpos):
@@ -153,7 +223,26 @@ def teacher_walk(motions_dir) -> RobotMotion:
     return retarget_ik(resample(read_motion(motions_dir / "amass_like" / "cmu_02_01_walk_poses.npz"), 30.0))
 
 
-def test_foot_contact_and_skating_on_a_real_walk(teacher_walk):
+def test_stance_on_a_real_walk(teacher_walk):
+    """The teacher's walk skims the floor with its swing foot (inside the 3 cm band throughout): each foot
+    stands 55-70 % of the frames, both at once in a double support, and the standing feet hardly slide."""
+    report = check_trajectory(teacher_walk)
+    stand = report.series["standing"]
+    assert (report.series["sole_height"] <= 0.03).mean() > 0.95  # height alone would call nearly all contact
+    for side in ("left", "right"):
+        assert 0.55 <= report.stance_share[side] <= 0.70, report.stance_share
+    assert 0.1 <= report.double_support_share <= 0.4
+    assert len(frame_ranges(stand.all(axis=1))) >= 3  # a double support at every step
+    assert (stand.any(axis=1)).all() or (~stand.any(axis=1)).sum() <= 2  # no flight in a walk
+    assert report.result("foot_skating").value < 10.0
+    assert report.result("swing_clearance").status == FAIL  # every swing stays inside the band
+    data = report.to_dict()
+    assert data["stance_share"] == report.stance_share and data["double_support_share"] > 0
+
+
+def test_touching_feet_on_a_real_walk(teacher_walk):
+    """A foot touches (the floor forces act on it) when its real sole is within the band, moving slowly
+    up or down; the feet that stand are among those."""
     from ikmr_cli.robot.fk import G1Kinematics
     from ikmr_cli.robot.post import sole_heights
 
@@ -165,16 +254,7 @@ def test_foot_contact_and_skating_on_a_real_walk(teacher_walk):
     )
     down = report.series["feet_down"]
     assert (down == (sole <= 0.03) & (np.abs(np.gradient(sole, 1 / 30.0, axis=0)) <= 0.3)).all()
-    # Skating is the contact points' slip: the same walk carried along at 1 cm per frame keeps its contacts
-    # and its slip changes by exactly that velocity, so its mean moves by at most 30 cm/s.
-    base = report.result("foot_skating").value
-    carried = replace(
-        teacher_walk,
-        root_pos=teacher_walk.root_pos + [0.01, 0.0, 0.0] * np.arange(teacher_walk.num_frames)[:, None],
-    )
-    moved = check_trajectory(carried)
-    assert (moved.series["feet_down"] == down).all()
-    assert 30.0 - base - 1e-6 <= moved.result("foot_skating").value <= 30.0 + base + 1e-6
+    assert not (report.series["standing"] & ~down).any()
 
 
 def test_contact_point_of_a_foot_pivoting_on_its_toe_does_not_slide():
