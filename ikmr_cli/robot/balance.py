@@ -21,17 +21,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-import torch
-from pytorch_kinematics import transforms as tf
 from scipy import sparse
-from scipy.sparse.linalg import spsolve
+from scipy.linalg import solveh_banded
 
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
 
 GRAVITY = 9.81
+BANDS = 2  # the shift's normal matrix reaches this many frames off the diagonal (the second difference's rows)
 
 
 @dataclass(frozen=True)
@@ -76,10 +76,16 @@ def _second_difference(lengths: int | Sequence[int], dt: float) -> sparse.csr_ma
     return d2 / dt**2
 
 
-def body_centres(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> np.ndarray:
-    """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and wxyz quaternions."""
-    ipos = kin.tensor(g1.mass_properties(kin.spec.xml)[1])  # body index = MuJoCo body id - 1
-    return (pos + tf.quaternion_apply(quat, ipos.expand_as(pos))).cpu().double().numpy()
+@lru_cache(maxsize=8)
+def _mass_properties(xml: str) -> tuple[np.ndarray, np.ndarray]:
+    return g1.mass_properties(xml)
+
+
+def body_centres(pos: np.ndarray, rot: np.ndarray, kin: G1Kinematics) -> np.ndarray:
+    """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and rotation matrices
+    (N, B, 3, 3)."""
+    ipos = _mass_properties(str(kin.spec.xml))[1]  # body index = MuJoCo body id - 1
+    return pos + (rot * ipos[:, None, :]).sum(-1)
 
 
 def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
@@ -124,12 +130,11 @@ def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance:
 def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndarray, fps: float,
                   cfg: BalanceConfig, lengths: Sequence[int] | None = None) -> np.ndarray:
     """Smooth shift (T, 2) whose ZMP change meets ``error`` where ``weight`` (T,) is positive, by that weight
-    (``hold`` elsewhere; module doc): one clip, or clips of ``lengths`` solved together (one sparse
-    factorisation; ``height`` per frame or one)."""
+    (``hold`` elsewhere; module doc): one clip, or clips of ``lengths`` (``height`` per frame or one). The
+    system is pentadiagonal and block-diagonal by clip: it is formed for all clips at once and solved clip by
+    clip (banded Cholesky), so a clip's shift never depends on the clips beside it."""
     lengths = _clips(len(error) if lengths is None else lengths)
     n = len(error)
-    if not (weight > 0).any():
-        return np.zeros_like(error)
     dt = 1.0 / fps
     k = sparse.diags(np.broadcast_to(np.asarray(height, dtype=float), (n,)) / GRAVITY)
     a = sparse.identity(n, format="csr") - k @ _second_difference(lengths, dt)
@@ -137,20 +142,31 @@ def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndar
     step = np.ones(max(n - 1, 0))
     step[np.cumsum(lengths)[:-1] - 1] = 0.0  # no velocity across a clip boundary
     d1 = sparse.diags([-step, step], [0, 1], shape=(n - 1, n)) / dt
-    lhs = (a.T @ w @ a + cfg.smooth * (d1.T @ d1) + cfg.size * sparse.identity(n)).tocsc()
-    shift = spsolve(lhs, a.T @ (w @ error)).reshape(n, 2)
+    lhs = (a.T @ w @ a + cfg.smooth * (d1.T @ d1) + cfg.size * sparse.identity(n)).tocsr()
+    rhs = a.T @ (w @ error)
+    bands = np.zeros((BANDS + 1, n))  # lower banded form: bands[k, j] = lhs[j + k, j]
+    for d in range(min(BANDS + 1, n)):
+        bands[d, :n - d] = lhs.diagonal(-d)
+    shift = np.zeros((n, 2))
+    start = 0
+    for m in lengths:
+        if (weight[start:start + m] > 0).any():
+            shift[start:start + m] = solveh_banded(bands[:min(BANDS + 1, m), start:start + m], rhs[start:start + m],
+                                                   lower=True)
+        start += m
     return np.clip(shift, -cfg.max_shift, cfg.max_shift)
 
 
-def root_shifts(pos: torch.Tensor, quat: torch.Tensor, stance: np.ndarray, lengths: Sequence[int], fps: float,
+def root_shifts(pos: np.ndarray, rot: np.ndarray, stance: np.ndarray, lengths: Sequence[int], fps: float,
                 kin: G1Kinematics, cfg: BalanceConfig) -> np.ndarray:
-    """Horizontal root shifts (N, 2) that balance clips (``lengths``) posed by FK (N, B, ...), stance (N, 2)."""
-    mass = g1.mass_properties(kin.spec.xml)[0]
-    centres = body_centres(pos, quat, kin)
+    """Horizontal root shifts (N, 2) that balance clips (``lengths``) posed by FK positions (N, B, 3) and
+    rotation matrices (N, B, 3, 3), stance (N, 2)."""
+    mass = _mass_properties(str(kin.spec.xml))[0]
+    centres = body_centres(pos, rot, kin)
     feet = [kin.body_index(b) for b in g1.FOOT_BODIES.values()]
-    foot_xy = pos[:, feet, :2].cpu().double().numpy()
-    rot = tf.quaternion_to_matrix(quat[:, feet]).cpu().double().numpy()  # (N, 2, 3, 3)
-    yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])
+    foot_xy = pos[:, feet, :2]
+    foot = rot[:, feet]  # (N, 2, 3, 3)
+    yaw = np.arctan2(foot[..., 1, 0], foot[..., 0, 0])
     com_z = (centres[..., 2] * mass).sum(1) / mass.sum()
     clip = np.repeat(np.arange(len(lengths)), lengths)
     height = (np.bincount(clip, com_z) / np.asarray(lengths))[clip]  # each clip's mean CoM height

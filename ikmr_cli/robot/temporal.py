@@ -8,6 +8,7 @@ frames of two clips.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
@@ -24,6 +25,40 @@ def smooth_clips(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndar
         out[start:start + n] = gaussian_filter1d(x[start:start + n], sigma, axis=0, mode="nearest")
         start += n
     return out
+
+
+@dataclass(frozen=True)
+class CoarseGrid:
+    """Every ``stride``-th frame of each clip (and its last): where the refinement's smoothed steps are
+    solved. A step low-passed over a few frames has nothing finer than that grid, so the frames between take
+    the linear interpolation of their neighbours' steps."""
+
+    frames: np.ndarray  # (M,) the frames solved
+    left: np.ndarray  # (N,) each frame's solved neighbour at or before it (a row of ``frames``)
+    right: np.ndarray  # (N,) and at or after it
+    frac: np.ndarray  # (N, 1) the way from left to right
+
+    def spread(self, x: np.ndarray) -> np.ndarray:
+        """Values (M, ...) on the solved frames -> (N, ...) on every frame."""
+        low = x[self.left]
+        return low + self.frac * (x[self.right] - low)
+
+
+def coarse_grid(lengths: Sequence[int], stride: int) -> CoarseGrid:
+    frames, left, right, frac = [], [], [], []
+    start = solved = 0  # the clip's first frame, and its first row of ``frames``
+    for n in lengths:
+        grid = np.unique(np.r_[np.arange(0, n, stride), n - 1])
+        at = np.arange(n)
+        hi = np.searchsorted(grid, at)  # the first grid frame at or after each frame
+        lo = np.where(grid[hi] == at, hi, hi - 1)
+        frames.append(start + grid)
+        left.append(solved + lo)
+        right.append(solved + hi)
+        frac.append((at - grid[lo]) / np.maximum(grid[hi] - grid[lo], 1))
+        start, solved = start + n, solved + len(grid)
+    return CoarseGrid(*(np.concatenate(x).astype(np.int64) for x in (frames, left, right)),
+                      np.concatenate(frac)[:, None])
 
 
 def turns(quat: np.ndarray) -> np.ndarray:
@@ -69,13 +104,19 @@ def steady_joints(change: np.ndarray, net: np.ndarray, lengths: Sequence[int], l
 
 def steady_turn(quat: np.ndarray, net: np.ndarray, lengths: Sequence[int], cap: float) -> np.ndarray:
     """The root's rotation (N, 4 wxyz) with its correction to the network's ``net`` (a world rotation
-    vector) low-passed where the refined root turns by more than ``cap`` rad from one frame to the next."""
-    base = Rotation.from_quat(net, scalar_first=True)
+    vector) low-passed where the refined root turns by more than ``cap`` rad from one frame to the next
+    (in the clips where it does; the others are returned as they are)."""
+    lengths = np.asarray(lengths, dtype=int)
+    clip = np.repeat(np.arange(len(lengths)), lengths)
     for _ in range(2):
         jump = neighbour_steps(quat, lengths, turns)
-        if jump.max(initial=0.0) <= cap:
+        over = np.bincount(clip, jump[:, 0] > cap, minlength=len(lengths)) > 0
+        if not over.any():
             break
-        turn = (Rotation.from_quat(quat, scalar_first=True) * base.inv()).as_rotvec()
-        quat = (Rotation.from_rotvec(toward_smooth(turn, jump, cap, 0.05, lengths)) * base).as_quat(
+        rows = over[clip]
+        base = Rotation.from_quat(net[rows], scalar_first=True)
+        turn = (Rotation.from_quat(quat[rows], scalar_first=True) * base.inv()).as_rotvec()
+        quat = quat.copy()
+        quat[rows] = (Rotation.from_rotvec(toward_smooth(turn, jump[rows], cap, 0.05, lengths[over])) * base).as_quat(
             scalar_first=True)
     return quat

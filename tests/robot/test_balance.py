@@ -24,19 +24,19 @@ def _home(frames: int = 30) -> RobotMotion:
     return RobotMotion(30.0, np.tile(q[:3], (frames, 1)), np.tile(q[3:7], (frames, 1)), np.tile(q[7:], (frames, 1)))
 
 
-def _pose(motion: RobotMotion):
-    return KIN.forward(*(KIN.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos)))
+def _pose(motion: RobotMotion) -> tuple[np.ndarray, np.ndarray]:
+    """FK positions (T, B, 3) and rotation matrices (T, B, 3, 3)."""
+    pos, quat = KIN.forward(*(KIN.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos)))
+    return pos.numpy(), tf.quaternion_to_matrix(quat).numpy()
 
 
 def _zmp(motion: RobotMotion) -> np.ndarray:
-    pos, quat = _pose(motion)
-    return balance.zmp(balance.body_centres(pos, quat, KIN), g1.mass_properties(KIN.spec.xml)[0], motion.fps)
+    return balance.zmp(balance.body_centres(*_pose(motion), KIN), g1.mass_properties(KIN.spec.xml)[0], motion.fps)
 
 
 def test_the_zmp_of_a_still_pose_is_under_its_centre_of_mass() -> None:
     motion = _home()
-    pos, quat = _pose(motion)
-    centres = balance.body_centres(pos, quat, KIN)
+    centres = balance.body_centres(*_pose(motion), KIN)
     mass = g1.mass_properties(KIN.spec.xml)[0]
     com = (centres * mass[:, None]).sum(1) / mass.sum()
     np.testing.assert_allclose(_zmp(motion), com[:, :2], atol=1e-9)
@@ -48,8 +48,7 @@ def test_accelerating_forward_moves_the_zmp_back_by_height_over_g() -> None:
     t = np.arange(still.num_frames) / still.fps
     moving = RobotMotion(still.fps, still.root_pos + np.c_[0.5 * 2.0 * t**2, 0 * t, 0 * t], still.root_quat,
                          still.dof_pos)
-    pos, quat = _pose(moving)
-    centres = balance.body_centres(pos, quat, KIN)
+    centres = balance.body_centres(*_pose(moving), KIN)
     mass = g1.mass_properties(KIN.spec.xml)[0]
     com = (centres * mass[:, None]).sum(1) / mass.sum()
     np.testing.assert_allclose(_zmp(moving)[:, 0], com[:, 0] - com[:, 2] * 2.0 / balance.GRAVITY, atol=1e-6)
@@ -107,11 +106,10 @@ def test_refine_on_one_foot_brings_the_zmp_over_that_foot() -> None:
     stance[:, 0] = True
 
     def outside(m: RobotMotion) -> float:
-        pos, quat = _pose(m)
+        pos, rot = _pose(m)
         feet = [KIN.body_index(b) for b in g1.FOOT_BODIES.values()]
-        mat = tf.quaternion_to_matrix(quat[:, feet]).numpy()
-        yaw = np.arctan2(mat[..., 1, 0], mat[..., 0, 0])
-        way, _ = balance.zmp_error(_zmp(m), pos[:, feet, :2].numpy(), yaw, stance, CFG)
+        yaw = np.arctan2(rot[:, feet, 1, 0], rot[:, feet, 0, 0])
+        way, _ = balance.zmp_error(_zmp(m), pos[:, feet, :2], yaw, stance, CFG)
         return float(np.linalg.norm(way, axis=1)[5:-5].mean())
 
     assert outside(motion) > 0.08

@@ -17,7 +17,7 @@ KIN64 = G1Kinematics(dtype=torch.float64)
 
 
 def _frame(motion: RobotMotion):
-    s = refine._structure(KIN64)
+    s = refine.structure(KIN64)
     root, quat, dof = (KIN64.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos))
     pos, bq = KIN64.forward(root, quat, dof)
     return s, root, pos, *jacobians.hinge_axes(pos, tf.quaternion_to_matrix(bq), s.joint_body, s.axis)

@@ -31,7 +31,7 @@ def _key_positions(motion: RobotMotion) -> np.ndarray:
 
 
 def _structure_terms(kin: G1Kinematics, motion: RobotMotion):
-    s = refine._structure(kin)
+    s = refine.structure(kin)
     root, quat, dof = (kin.tensor(x) for x in (motion.root_pos, motion.root_quat, motion.dof_pos))
     pos, bq = kin.forward(root, quat, dof)
     return s, root, pos, *jacobians.hinge_axes(pos, tf.quaternion_to_matrix(bq), s.joint_body, s.axis)
@@ -162,3 +162,52 @@ def test_solving_the_smoothed_steps_on_every_other_frame_changes_little() -> Non
     assert np.linalg.norm(reach[1] - body_poses(motion, KIN64)[0][:, wrist], axis=-1).mean() > 0.02  # it moved
     assert np.linalg.norm(reach[1] - reach[2], axis=-1).max() < 0.002
 
+
+
+def _moving(frames: int, seed: int) -> tuple[RobotMotion, np.ndarray, np.ndarray]:
+    """A home pose swinging its joints (the left hand through the hip), its key targets from another such
+    motion 3 cm off, and steps of alternating stance: every term of the refinement acts, balance too."""
+    rng = np.random.default_rng(seed)
+    motion = _home(frames)
+    t = np.arange(frames)[:, None] / 30.0
+    swing = 0.25 * np.sin(2.0 * np.pi * rng.uniform(0.3, 1.2, 29) * t + rng.uniform(0, 6.3, 29))
+    motion.dof_pos = np.clip(motion.dof_pos + swing, KIN.spec.lower, KIN.spec.upper)
+    motion.dof_pos[:, J["left_shoulder_roll_joint"]] = -0.3 + 0.1 * np.sin(4.0 * t[:, 0])
+    motion.root_pos = motion.root_pos + np.c_[0.3 * t[:, 0], 0.02 * np.sin(3.0 * t[:, 0]), 0.0 * t[:, 0]]
+    other = replace(motion, dof_pos=np.clip(motion.dof_pos + rng.normal(0, 0.1, 29), KIN.spec.lower, KIN.spec.upper),
+                    root_pos=motion.root_pos + [0.03, 0.0, 0.01])
+    stance = np.ones((frames, 2), bool)
+    stance[(np.arange(frames) // 12) % 4 == 1, 0] = False
+    stance[(np.arange(frames) // 12) % 4 == 3, 1] = False
+    return motion, _key_positions(other), stance
+
+
+def test_the_compiled_kernels_agree_with_the_torch_path() -> None:
+    """Same mathematics: the compiled CPU path and the torch reference (float64) agree to 1e-6 on clips
+    where key bodies, soles, swing, capsules and balance all act; the correction itself is centimetres."""
+    clips = [_moving(n, seed) for n, seed in ((50, 0), (37, 1))]
+    args = ([c[0] for c in clips], [c[1] for c in clips], [c[2] for c in clips], NAMES, KIN64)
+    fast, ref = refine.refine(*args, compiled=True), refine.refine(*args, compiled=False)
+    for a, b, m in zip(fast, ref, args[0], strict=True):
+        assert np.abs(b.dof_pos - m.dof_pos).max() > 0.05
+        for f in ("root_pos", "root_quat", "dof_pos"):
+            np.testing.assert_allclose(getattr(a, f), getattr(b, f), atol=1e-6)
+
+
+def test_the_compiled_forward_kinematics_equal_the_torch_ones() -> None:
+    motion = _moving(20, 3)[0]
+    pos, rot = refine.refine_cpu.forward(KIN64, refine.structure(KIN64), motion.root_pos, motion.root_quat,
+                                         motion.dof_pos)
+    ref_pos, ref_quat = body_poses(motion, KIN64)
+    np.testing.assert_allclose(pos, ref_pos, atol=1e-12)
+    np.testing.assert_allclose(rot, tf.quaternion_to_matrix(torch.tensor(ref_quat)).numpy(), atol=1e-12)
+
+
+def test_a_clip_is_refined_to_the_same_bytes_alone_and_beside_others() -> None:
+    """Clip A refined alone and between B and C in one call: the same bytes (float32 kinematics, as the
+    converter runs them)."""
+    a, b, c = _moving(45, 4), _moving(61, 5), _moving(8, 6)
+    alone = refine.refine([a[0]], [a[1]], [a[2]], NAMES, KIN)[0]
+    together = refine.refine(*(list(x) for x in zip(b, a, c, strict=True)), NAMES, KIN)[1]
+    for f in ("root_pos", "root_quat", "dof_pos"):
+        assert getattr(alone, f).tobytes() == getattr(together, f).tobytes(), f

@@ -1,0 +1,116 @@
+"""The refinement's Gauss-Newton steps on CPU: ``robot.refine``'s torch loop with its FK and its per-frame
+linearise-and-solve in compiled kernels (``robot.kernels``), float64, numpy in between.
+
+Every operation is either per frame (the kernels, element-wise numpy, ``scipy`` rotations) or per clip
+(``robot.temporal`` filters, ``robot.balance``'s banded solves), so a clip's result is the same bytes
+whether it is refined alone or beside other clips.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.robot import g1, kernels
+from ikmr_cli.robot.balance import root_shifts
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure
+from ikmr_cli.robot.temporal import coarse_grid, smooth_clips
+
+
+@dataclass(frozen=True)
+class _Arrays:
+    """The chain, capsules and soles as the kernels take them (numpy, int64 and float64)."""
+
+    fk: tuple[np.ndarray, ...]  # per body: parent, joint (-1: fixed), offset, offset rotation, hinge axis
+    step: tuple[np.ndarray, ...]  # ``kernels.steps``' structure arguments, in its order after ``prior``
+
+
+def _ordered_columns(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of a 0/1 matrix (R, J), its nonzero columns ascending, padded with 0, and their count."""
+    count = rows.sum(1).astype(np.int64)
+    cols = np.zeros((len(rows), max(int(count.max(initial=0)), 1)), dtype=np.int64)
+    for r, row in enumerate(rows):
+        cols[r, :count[r]] = np.flatnonzero(row)
+    return cols, count
+
+
+@lru_cache(maxsize=8)
+def _arrays(kin: G1Kinematics, s: Structure) -> _Arrays:
+    model = g1.load_mj_model(kin.spec.xml, scene=False)
+    dof_index = {name: i for i, name in enumerate(kin.spec.joint_names)}
+    bodies = range(1, model.nbody)  # kinematics body index = MuJoCo body id - 1
+    joint = [model.body_jntadr[b] if b > 1 and model.body_jntnum[b] else -1 for b in bodies]
+    fk = (np.array([model.body_parentid[b] - 1 for b in bodies], dtype=np.int64),
+          np.array([dof_index[model.joint(j).name] if j >= 0 else -1 for j in joint], dtype=np.int64),
+          np.array(model.body_pos[1:], dtype=np.float64), np.array(model.body_quat[1:], dtype=np.float64),
+          np.array([model.jnt_axis[j] if j >= 0 else np.zeros(3) for j in joint], dtype=np.float64))
+    moves = s.moves.cpu().numpy() > 0
+    chain, chain_count = _ordered_columns(moves)
+    geom_body, pairs = s.geom_body.cpu().numpy(), s.pairs.cpu().numpy()
+    first, second = moves[geom_body[pairs[:, 0]]], moves[geom_body[pairs[:, 1]]]
+    pair_cols, pair_count = _ordered_columns(first | second)
+    take = lambda m: np.take_along_axis(m, pair_cols, 1).astype(np.float64)  # noqa: E731
+    f64 = lambda x: np.ascontiguousarray(x.cpu().numpy(), dtype=np.float64)  # noqa: E731
+    i64 = lambda x: np.ascontiguousarray(x.cpu().numpy(), dtype=np.int64)  # noqa: E731
+    step = (i64(s.joint_body), f64(s.axis), chain, chain_count)
+    soles = (i64(s.sole_body), i64(s.sole_side), f64(s.sole_local), f64(s.sole_radius))
+    capsules = (i64(s.geom_body), f64(s.geom_ends), f64(s.geom_radius), i64(s.pairs), pair_cols, take(first),
+                take(second), pair_count)
+    return _Arrays(fk, (step, soles, capsules))
+
+
+def forward(kin: G1Kinematics, s: Structure, root: np.ndarray, quat: np.ndarray,
+            dof: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """FK (``kernels.forward``): body positions (N, B, 3) and rotation matrices (N, B, 3, 3)."""
+    return kernels.forward(root, quat, dof, *_arrays(kin, s).fk)
+
+
+def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig, s: Structure,
+            reach: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``refine._iterate`` on CPU: refined root, quaternion and joints (float64), before the steadying."""
+    chain, soles, capsules = _arrays(kin, s).step
+    lengths = problem.lengths
+    root, quat, dof, goal = (np.array(x, dtype=np.float64) for x in (problem.root, problem.quat, problem.dof,
+                                                                      problem.goal))
+    stance, lifted = (np.ascontiguousarray(x, dtype=np.float64) for x in (problem.stance, problem.lifted))
+    n = len(root)
+    grid = coarse_grid(lengths, cfg.coarse_stride) if cfg.coarse_stride > 1 else None
+    lower, upper = kin.spec.lower, kin.spec.upper
+    prior = np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(lower), cfg.dof_prior)]
+    weights = np.array([cfg.sole, cfg.swing, cfg.clearance_swing, np.sqrt(cfg.collision), cfg.clearance,
+                        cfg.activation, cfg.damping])
+    total = np.zeros((n, len(prior)))  # change from the network
+    every = np.arange(n, dtype=np.int64)
+    fk = None  # FK of the current pose, when already known
+    for it in range(cfg.iterations):
+        fk = forward(kin, s, root, quat, dof) if fk is None else fk
+        smoothed = it < cfg.iterations - cfg.sharp_iterations
+        sub = grid if smoothed else None
+        step = kernels.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total, prior,
+                             *chain, problem.key_body, problem.weight, *soles, *capsules, weights)
+        if sub is not None:
+            step = sub.spread(step)
+        # The arms' trust region (``refine._iterate``).
+        step = np.clip(step, -reach, reach)
+        if smoothed:
+            step = smooth_clips(step, lengths, cfg.smooth_frames)
+        total += step
+        root = root + step[:, :3]
+        quat = (Rotation.from_rotvec(step[:, 3:6]) * Rotation.from_quat(quat, scalar_first=True)).as_quat(
+            canonical=True, scalar_first=True)
+        dof = np.clip(dof + step[:, 6:], lower, upper)
+        # Balance only where a step follows: its leg rows are what bring the feet back.
+        if cfg.balance is not None and it < min(cfg.balance_passes, cfg.iterations - 1):
+            pos, rot = forward(kin, s, root, quat, dof)
+            shift = root_shifts(pos, rot, problem.planted, lengths, problem.fps, kin, cfg.balance)
+            root[:, :2] += shift
+            goal[..., :2] += problem.share[None, :, None] * shift[:, None]
+            pos[..., :2] += shift[:, None]
+            fk = (pos, rot)
+        else:
+            fk = None
+    return root, quat, dof
