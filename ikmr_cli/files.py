@@ -62,10 +62,17 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
+# Every npz entry's timestamp (zip's earliest): the same arrays make the same bytes, whenever written.
+ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
-    """``np.savez`` (uncompressed) to ``path`` atomically."""
-    with atomic(path) as tmp, open(tmp, "wb") as f:
-        np.savez(f, **arrays)
+    """The arrays as an uncompressed npz (what ``np.savez`` writes, ``np.load`` reads) at ``path``,
+    atomically; the file's bytes are a function of the arrays alone (no write time inside)."""
+    with atomic(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            with zf.open(zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH), "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
 
 
 def save_figure(path: str | Path, fig, dpi: int = 110) -> None:

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from ikmr_cli.files import atomic
+from ikmr_cli.files import atomic, save_npz
 from ikmr_cli.robot.g1 import mass_properties
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -66,14 +66,9 @@ def _f32(x: np.ndarray) -> np.ndarray:
     return np.asarray(x, dtype=np.float32)
 
 
-def _save_npz(path: Path, data: dict) -> None:
-    with atomic(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **data)
-
-
 def write_beyondmimic(path: Path, arrays: dict) -> None:
     """BeyondMimic / mjlab motion NPZ (keys and shapes of mjlab's csv_to_npz)."""
-    _save_npz(Path(path), {
+    save_npz(Path(path), {
         "fps": _fps_array(arrays),
         "joint_pos": _f32(arrays["dof_pos"]),
         "joint_vel": _f32(arrays["dof_vel"]),
@@ -123,7 +118,7 @@ def write_holosoma(path: Path, arrays: dict) -> None:
     def with_world(x: np.ndarray, world: list[float]) -> np.ndarray:
         return np.concatenate([np.broadcast_to(np.array(world), (t, 1, len(world))), x], axis=1)
 
-    _save_npz(Path(path), {
+    save_npz(Path(path), {
         "fps": _fps_array(arrays),
         "joint_pos": np.concatenate([arrays["root_pos"], arrays["root_quat"], arrays["dof_pos"]], axis=1),
         "joint_vel": np.concatenate([arrays["root_lin_vel"], arrays["root_ang_vel"], arrays["dof_vel"]], axis=1),

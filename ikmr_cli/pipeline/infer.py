@@ -24,6 +24,7 @@ from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import feature_kind
+from ikmr_cli.model.ikmr import CPU_CHUNK
 from ikmr_cli.pipeline.guard import GuardConfig, GuardReport, assess
 from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
@@ -107,13 +108,35 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     return ClipInput(root, xa, targets, contacts, planted, goals)
 
 
+# Windows per network call on each device. Every call has exactly this many (the last chunk of a batch
+# is padded by repeating its last window), so a window's output never depends on how many windows, or
+# which, share its batch: kernels choose their blocking by the batch's size (a CPU call of 1 or 5
+# windows differs from the same windows among 128 in the last bits), and a clip's output must be a
+# function of the clip alone.
+TRANSFER_CHUNK = {"cpu": CPU_CHUNK, "cuda": 1024}
+
+
 @torch.inference_mode()
 def transfer_batch(model: torch.nn.Module, batch: Batch) -> np.ndarray:
-    """One packed batch of windows through the network, on the model's device and dtype."""
+    """One packed batch of windows through the network, on the model's device and dtype, in calls of
+    ``TRANSFER_CHUNK`` windows."""
     param = next(model.parameters())
-    xa = torch.from_numpy(batch.xa).to(device=param.device, dtype=param.dtype, non_blocking=True)
-    sa = torch.from_numpy(batch.sa).to(device=param.device, dtype=param.dtype, non_blocking=True)
-    return model.transfer(xa, sa).float().cpu().numpy()
+    chunk = TRANSFER_CHUNK.get(param.device.type, CPU_CHUNK)
+    n = batch.xa.shape[0]
+    out = np.empty((n, *batch.xa.shape[1:-1], ft.ROBOT_DIM), np.float32)
+    for start in range(0, n, chunk):
+        stop = min(start + chunk, n)
+        xa, sa = (torch.from_numpy(_padded(a[start:stop], chunk)).to(device=param.device, dtype=param.dtype)
+                  for a in (batch.xa, batch.sa))
+        out[start:stop] = model.transfer(xa, sa)[: stop - start].float().cpu().numpy()
+    return out
+
+
+def _padded(a: np.ndarray, rows: int) -> np.ndarray:
+    """``a`` with its last row repeated up to ``rows`` rows."""
+    if a.shape[0] == rows:
+        return np.ascontiguousarray(a)
+    return np.concatenate([a, np.broadcast_to(a[-1:], (rows - a.shape[0], *a.shape[1:]))])
 
 
 def decode_clip(windows: np.ndarray, clip: ClipInput, spec: WindowSpec, kin: G1Kinematics) -> RobotMotion:
@@ -133,11 +156,11 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
     (arms swapped: 34 cm from the keypoints unrefined, 11 cm refined)."""
     judged = None
     if refinement is not None:
-        judged = grounded_body_positions(robots, kin, CONTACT_BAND_M)
+        judged = [grounded_body_positions([r], kin, CONTACT_BAND_M)[0] for r in robots]
         robots = refine(robots, [c.goals for c in clips], [c.planted for c in clips], KEY_NAMES, kin, refinement)
     robots = [replace(r, contacts=c.contacts) for r, c in zip(robots, clips, strict=True)]
     out = []
-    grounded = ground_aligned_arrays(robots, kin, contact_band=CONTACT_BAND_M)
+    grounded = [ground_aligned_arrays([r], kin, contact_band=CONTACT_BAND_M)[0] for r in robots]
     for i, ((motion, arrays), clip) in enumerate(zip(grounded, clips, strict=True)):
         body_pos = arrays["body_pos_w"] if judged is None else judged[i]
         report = assess(clip.xa, norm, body_pos, kin.body_names, clip.targets, guard)

@@ -9,9 +9,9 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -107,12 +107,9 @@ def test_ctrl_c_stops_cleanly_and_a_rerun_finishes(motions_dir: Path, checkpoint
     assert sorted(r["source"] for r in _records(out)) == sorted(f"S{i % 2}/{n}" for i, n in enumerate(CLIPS))
 
 
-def _outputs(out: Path) -> dict[str, dict[str, np.ndarray]]:
-    files = {}
-    for p in sorted(out.rglob("*.npz")):
-        with np.load(p, allow_pickle=False) as z:
-            files[str(p.relative_to(out))] = {k: z[k] for k in z.files}
-    return files
+def _files(out: Path) -> list[str]:
+    """Every output file under ``out`` (the manifest aside), relative to it."""
+    return sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and p.name != MANIFEST_NAME)
 
 
 def test_sigkill_then_rerun_finishes_every_clip_once(motions_dir: Path, checkpoint: Path, tmp_path: Path) -> None:
@@ -144,15 +141,33 @@ def test_sigkill_then_rerun_finishes_every_clip_once(motions_dir: Path, checkpoi
         if str(p.relative_to(out)).replace(".beyondmimic", "") in done_before:
             assert p.stat().st_mtime_ns == ns
 
-    clean = tmp_path / "clean"  # the same options in this process, uninterrupted
-    opts = ConvertOptions(checkpoint=checkpoint, batch=1, workers=1, progress=False, formats=("npz", "beyondmimic"))
+    clean = tmp_path / "clean"  # in this process, uninterrupted, other batches and workers: the same bytes
+    opts = ConvertOptions(checkpoint=checkpoint, batch=64, workers=2, progress=False, formats=("npz", "beyondmimic"))
     assert convert_dataset(src, clean, opts, echo=lambda _: None).ok == len(CLIPS)
-    a, b = _outputs(out), _outputs(clean)
-    assert sorted(a) == sorted(b) and len(a) == 2 * len(CLIPS)
-    for name in a:
-        assert sorted(a[name]) == sorted(b[name])
-        for key in a[name]:
-            assert np.array_equal(a[name][key], b[name][key]), (name, key)
+    assert _files(out) == _files(clean) and len(_files(out)) == 2 * len(CLIPS)
+    for name in _files(out):
+        assert (out / name).read_bytes() == (clean / name).read_bytes(), name
+
+
+def test_a_clip_is_written_alone_as_inside_its_folder(tmp_path: Path) -> None:
+    """A clip's files are a function of the clip alone: converted on its own (one worker, one window a
+    model call) and among the others of its folder (two workers; short clips, so that model calls
+    hold windows of several clips and a worker finishes several at once), byte for byte. The shipped
+    model: a random one's output hides the rounding that batch sizes bring."""
+    from ikmr_cli.synth.dataset import synthesize_dataset
+
+    clips = synthesize_dataset(tmp_path / "src", n_clips=10, seed=5, minutes=0.5).files
+    opts = ConvertOptions(progress=False, formats=("npz", "beyondmimic"), refine=False)
+    folder = tmp_path / "folder"
+    assert convert_dataset(tmp_path / "src", folder, replace(opts, batch=256, workers=2),
+                           echo=lambda _: None).ok == len(clips)
+    for clip in clips[::3]:
+        alone = tmp_path / "alone" / clip.stem
+        assert convert_dataset(clip, alone, replace(opts, batch=1, workers=1), echo=lambda _: None).ok == 1
+        assert len(_files(alone)) == 2
+        for name in _files(alone):
+            twin = folder / clip.parent.relative_to(tmp_path / "src") / name
+            assert (alone / name).read_bytes() == twin.read_bytes(), name
 
 
 def test_asf_option_reaches_the_reader(motions_dir: Path, tmp_path: Path) -> None:

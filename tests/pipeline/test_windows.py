@@ -68,3 +68,30 @@ def test_take_hands_out_what_is_queued_up_to_one_batch() -> None:
     assert [len(b.keys) for b in packer.flush()] == [1]
     with pytest.raises(ValueError, match="no windows"):
         packer.take()
+
+
+def test_a_window_comes_out_the_same_whatever_its_batch_mates() -> None:
+    """The shipped model on one window alone, among a few and in a full pass (at any place in it): the same
+    bits (``infer.transfer_batch`` pads every call to one size)."""
+    import torch
+
+    from ikmr_cli import paths
+    from ikmr_cli.model import features as ft
+    from ikmr_cli.model.checkpoint import load_checkpoint
+    from ikmr_cli.pipeline.infer import TRANSFER_CHUNK, transfer_batch
+
+    model, _ = load_checkpoint(paths.DEFAULT_CHECKPOINT)
+    rng, n = np.random.default_rng(0), TRANSFER_CHUNK["cpu"] + 37
+    xa = (rng.standard_normal((n, 64, ft.HUMAN_DIM)) * model.std_a.numpy() + model.mean_a.numpy()).astype(np.float32)
+    sa = rng.uniform(-0.3, 0.3, (22, 3)).astype(np.float32)
+    packer = WindowPacker(batch=n, spec=WindowSpec(64, 16))
+    packer.add_windows("all", xa, sa)
+    whole = transfer_batch(model, packer.take())
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        for rows in (slice(0, 1), slice(5, 10), slice(n - 40, n)):
+            packer.add_windows("part", xa[rows], sa)
+            np.testing.assert_array_equal(transfer_batch(model, packer.take()), whole[rows])
+    finally:
+        torch.set_num_threads(threads)
