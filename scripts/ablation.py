@@ -1,4 +1,5 @@
-"""Loss ablation (dev script): equal short training budgets with and without the extra terms.
+"""Makes docs/model.md's loss table ("Why the cross-domain and end-effector terms"): equal short training
+budgets with and without the terms beyond the paper's.
 
     python scripts/ablation.py PAIRS_DIR OUT_DIR [--steps 2000]
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# The exact sequence that produced models/ikmr_g1_v2.{safetensors,json} (the default models/ikmr_g1) and
-# docs/evaluation/ (dev script: reads the real clips in ../shared/motions). Every step resumes when rerun.
-# WORK holds the data. models/ikmr_g1_v1 is the previous default (rotation features), kept for comparison;
-# it came from the same synthetic corpus and the amass_like clips (the sequence of ikmr 0.x, in git history).
+# Makes the shipped checkpoints models/ikmr_g1_v2 (the default, models/ikmr_g1) and models/ikmr_g1_v3, and
+# docs/evaluation/: the exact sequence, from the real clips in ../shared/motions. Every step resumes when
+# rerun; WORK holds the data. models/ikmr_g1_v1 (rotation features, kept for comparison) came from the
+# synthetic corpus and the AMASS-layout clips by ikmr 0.1.0's earlier sequence (in git history).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . .venv/bin/activate 2>/dev/null || true

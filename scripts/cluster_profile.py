@@ -1,4 +1,4 @@
-"""The per-worker figures of docs/cluster.md, measured in one process with one torch thread: CPU time per
+"""Makes the per-worker figures of docs/cluster.md, measured in one process with one torch thread: CPU time per
 frame of each stage of ``convert`` (prepare, model, finish) and of ``pairs`` (the IK teacher), and the
 bytes each stage hands to the next (what ``--engine ray`` moves through the object store per frame).
 

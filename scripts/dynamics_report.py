@@ -1,4 +1,5 @@
-"""Dynamic feasibility of converted trajectories, before and after ``ikmr filter`` (dev script).
+"""Dynamic feasibility of converted trajectories, before and after ``ikmr filter``: the filter figures of
+README.md and docs/benchmarks.md (scripts/build_models.sh runs it).
 
 usage: python scripts/dynamics_report.py NAME=DIR [NAME=DIR ...] [--filtered NAME=DIR:FROM_NAME ...]
 

@@ -1,4 +1,5 @@
-"""Link the held-out real clips (scripts/holdout.txt) into one tree for `ikmr eval` (dev script).
+"""Makes the held-out tree that `ikmr eval` reads for docs/evaluation/: the held-out real clips
+(scripts/holdout.txt) linked into one folder (run by scripts/build_models.sh).
 
 usage: python scripts/heldout_tree.py SHARED_MOTIONS OUT_DIR
 

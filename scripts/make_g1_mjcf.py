@@ -1,4 +1,4 @@
-"""Write assets/g1/g1.xml and scene.xml from ../shared/robots/g1_29dof.json (dev script).
+"""Makes the shipped assets/g1/g1.xml and scene.xml from ../shared/robots/g1_29dof.json.
 
 Run from the repo root: ``python scripts/make_g1_mjcf.py [--facts PATH]``. The output is committed;
 the installed product never reads ../shared.

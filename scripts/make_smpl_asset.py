@@ -1,4 +1,4 @@
-"""Write assets/smpl/skeleton.json from ../shared/human/smpl_skeleton_facts.json (dev script).
+"""Makes the shipped assets/smpl/skeleton.json from ../shared/human/smpl_skeleton_facts.json.
 
 Run from the repo root: ``python scripts/make_smpl_asset.py [--facts PATH] [--out PATH]``. The output is
 committed, so that the installed package carries its own copy of the 22 body joints' names, parents

@@ -1,4 +1,5 @@
-"""The IK teacher on every clip of a folder: quality table, throughput, and the left/right plot.
+"""Makes docs/teacher.md's per-clip table and docs/teacher_left_right.png: the IK teacher on every clip
+of a folder, its quality, throughput and the left/right plot.
 
     python scripts/teacher_report.py ../shared/motions/amass_like --plot docs/teacher_left_right.png
 

@@ -1,4 +1,5 @@
-"""Run the feasibility checks over the IK teacher's output for every clip of a folder; print a table.
+"""Makes docs/validate.md's table of the IK teacher's outputs: the feasibility checks over every clip of a
+folder, retargeted by the teacher.
 
     python scripts/validate_report.py ../shared/motions/amass_like --out /tmp/ikmr_teacher --fps 30
 
