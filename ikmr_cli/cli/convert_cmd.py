@@ -18,7 +18,7 @@ from ikmr_cli.pipeline.outputs import FORMATS, parse_formats
 
 @app.command()
 def convert(
-    src: Path = typer.Argument(..., help="A motion file or a dataset folder (AMASS layout, BVH, ASF/AMC)."),
+    src: Path = typer.Argument(..., help="A motion file or a dataset folder (AMASS layout, BVH, ASF/AMC, joint positions .npy/.npz)."),
     out_dir: Path = typer.Argument(..., help="Output folder; its tree mirrors the source tree."),
     method: str = typer.Option("ikmr", "--method", help="ikmr (the network), ik (mink IK baseline) or direct."),
     fmt: list[str] = typer.Option(["npz"], "--format", metavar="FORMAT[,...]", help=f"Output formats, repeated or comma-separated: "
@@ -50,13 +50,17 @@ def convert(
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
+    input_fps: float | None = options.INPUT_FPS,
+    up_axis: str | None = options.UP_AXIS,
+    layout: str | None = options.LAYOUT,
     engine: str = options.ENGINE,
     ray_address: str | None = options.RAY_ADDRESS,
 ) -> None:
     """Convert motion files to G1 trajectories; exit 0 only if every file converted."""
     with reported(f"interrupted: the files finished so far are in {out_dir} (manifest.jsonl); "
                   "run the same command again to convert the rest"):
-        opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf), method=method,
+        opts = ConvertOptions(read=options.read_options(body_model, joint_map, asf,
+                                                   options.position_options(input_fps, up_axis, layout)), method=method,
                               formats=parse_formats(options.comma_list(fmt)), checkpoint=checkpoint, batch=batch,
                               device=device, dtype=dtype, fps=fps, check=check, overwrite=overwrite,
                               workers=workers, progress=progress, fallback=fallback, refine=refine,

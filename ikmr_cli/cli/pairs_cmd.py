@@ -24,13 +24,17 @@ def pairs(
     body_model: Path | None = options.BODY_MODEL,
     joint_map: Path | None = options.JOINT_MAP,
     asf: Path | None = options.ASF,
+    input_fps: float | None = options.INPUT_FPS,
+    up_axis: str | None = options.UP_AXIS,
+    layout: str | None = options.LAYOUT,
     engine: str = options.ENGINE,
     ray_address: str | None = options.RAY_ADDRESS,
 ) -> None:
     """Run the IK teacher over a dataset; reruns skip clips already in OUT_DIR/index.jsonl."""
     with reported():
         summary = build_pairs(src_dir, out_dir, workers=workers, fps=fps, limit=limit,
-                              read=options.read_options(body_model, joint_map, asf), engine=Engine(engine, ray_address))
+                              read=options.read_options(
+                                  body_model, joint_map, asf, options.position_options(input_fps, up_axis, layout)), engine=Engine(engine, ray_address))
     for path, reason in summary.broken:
         typer.echo(f"skipped: {path}: {reason}", err=True)
     for path, reason in summary.failed:

@@ -33,7 +33,8 @@ MEAN_LEG_M = 0.8955  # ``leg_length`` of the mean neutral SMPL skeleton
 
 
 def joint_positions(motion: HumanMotion) -> np.ndarray:
-    """World joint positions (T, 22, 3) float64: forward kinematics of the clip on its own skeleton."""
+    """World joint positions (T, 22, 3) float64: forward kinematics of the clip on its own skeleton (for a
+    clip read from joint positions: the positions on the clip's one skeleton of median bone lengths)."""
     return human_fk(np.asarray(motion.quats, dtype=np.float64), motion.root_pos, motion.offsets)[0]
 
 
@@ -52,7 +53,8 @@ def leg_length(offsets: np.ndarray) -> float:
 
 
 @cache
-def _mean_offsets() -> np.ndarray:
+def mean_offsets() -> np.ndarray:
+    """The mean neutral SMPL skeleton's offsets (22, 3), read-only."""
     off = rest_offsets("neutral")
     off.flags.writeable = False
     return off
@@ -60,21 +62,30 @@ def _mean_offsets() -> np.ndarray:
 
 def canonical_offsets(offsets: np.ndarray) -> np.ndarray:
     """(22, 3) float32: the mean SMPL rest bone directions scaled to the source's bone lengths."""
-    mean = _mean_offsets()
+    mean = mean_offsets()
     unit = mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), _EPS)
     out = unit * bone_lengths(offsets)[:, None]
     out[0] = mean[0]
     return out.astype(np.float32)
 
 
+def unit(v: np.ndarray) -> np.ndarray:
+    """Unit vectors along the last axis (0 stays 0)."""
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), _EPS)
+
+
+def orthonormal_frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """Orthonormal (..., 3, 3) with columns (primary, secondary made normal to it, their cross product)."""
+    first = unit(primary)
+    second = unit(secondary - np.sum(secondary * first, axis=-1, keepdims=True) * first)
+    return np.stack([first, second, np.cross(first, second)], axis=-1)
+
+
 def _frame_axes(pos: np.ndarray) -> np.ndarray:
     """Orthonormal (..., 3, 3) with columns (left, up, forward) from hip and spine1 positions (..., 22, 3)."""
     left = pos[..., _J["left_hip"], :] - pos[..., _J["right_hip"], :]
-    left = left / np.maximum(np.linalg.norm(left, axis=-1, keepdims=True), _EPS)
     up = pos[..., _J["spine1"], :] - 0.5 * (pos[..., _J["left_hip"], :] + pos[..., _J["right_hip"], :])
-    up = up - np.sum(up * left, axis=-1, keepdims=True) * left
-    up = up / np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), _EPS)
-    return np.stack([left, up, np.cross(left, up)], axis=-1)
+    return orthonormal_frame(left, up)
 
 
 @cache
@@ -83,7 +94,7 @@ def _rest_frame() -> np.ndarray:
     identity). The skeleton is made left-right symmetric first (the mean shape's sides differ by up to
     1 cm, which tilts the frame by 2 degrees): otherwise a mirrored clip's frame would not be the mirror
     image of the clip's, and mirrored training pairs would carry a heading offset."""
-    joints = rest_joints(np.array(_mean_offsets()))
+    joints = rest_joints(np.array(mean_offsets()))
     symmetric = 0.5 * (joints + joints[MIRROR] * np.array([-1.0, 1.0, 1.0]))
     frame = _frame_axes(symmetric)
     frame.flags.writeable = False

@@ -21,6 +21,24 @@ NUM_JOINTS = len(SMPL_JOINTS)
 SMPL_REST_TO_WORLD = Rotation.from_matrix([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
+@dataclass(frozen=True)
+class PositionSource:
+    """What a clip read from joint positions was, and what the reader assumed or derived for it.
+
+    ``layout``: the keypoint set (``smpl22``, ``smpl24``, ``h36m17``, ``joint-map``); ``assumed``: the rate
+    and axes taken as defaults, not read from the file (empty when the file or the options gave them);
+    ``derived``: the SMPL joints placed from the others; ``bone_spread_m``: the largest standard deviation
+    over the frames of one measured bone's length, and ``worst_bone`` that bone (``parent-child``). The
+    clip's rotations are derived from the positions (bone directions on one skeleton of median bone
+    lengths), so there are no source twists to copy."""
+
+    layout: str
+    assumed: tuple[str, ...] = ()
+    derived: tuple[str, ...] = ()
+    bone_spread_m: float = 0.0
+    worst_bone: str = ""
+
+
 @dataclass
 class HumanMotion:
     """A human clip on the SMPL 22-joint topology, z-up world, metres, radians.
@@ -30,6 +48,8 @@ class HumanMotion:
     maps the y-up body into the z-up world. ``root_pos`` is the pelvis joint's world position
     (for AMASS, ``trans + J_pelvis_rest``). ``offsets[j]`` is joint j's rest position relative to its
     parent in the SMPL body frame (``offsets[0]`` is the pelvis rest position in the model frame).
+    ``positions`` is set where the clip came from joint positions (its rotations derived, see
+    :class:`PositionSource`).
     """
 
     fps: float
@@ -41,6 +61,7 @@ class HumanMotion:
     gender: str = "neutral"
     betas: np.ndarray = field(default_factory=lambda: np.zeros(16))
     joints_present: tuple[str, ...] = SMPL_JOINTS
+    positions: PositionSource | None = None  # set by the joint-position readers (io/positions.py)
 
     @property
     def num_frames(self) -> int:

@@ -10,47 +10,53 @@ from __future__ import annotations
 import errno
 import os
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.human.skeleton import body_height
+from ikmr_cli.io.positions import PositionOptions, is_positions_npz, read_positions
 from ikmr_cli.io.read_errors import MotionReadError, NotAMotion, is_shape_file
 
-SUPPORTED_SUFFIXES: tuple[str, ...] = (".npz", ".bvh", ".amc")
+SUPPORTED_SUFFIXES: tuple[str, ...] = (".npz", ".npy", ".bvh", ".amc")
 
 
 @dataclass(frozen=True)
 class ReadOptions:
-    """Reader options a whole run shares (``--body-model``, ``--joint-map``, ``--asf``); picklable."""
+    """Reader options a whole run shares (``--body-model``, ``--joint-map``, ``--asf``; for joint-position
+    files ``--input-fps``, ``--up-axis``, ``--layout``); picklable."""
 
     body_model: Path | None = None
     joint_map: Path | None = None
     asf: Path | None = None
+    positions: PositionOptions = PositionOptions()
 
     def read(self, path: str | Path, fps: float | None = None) -> HumanMotion:
-        return read_motion(path, body_model=self.body_model, joint_map=self.joint_map, asf=self.asf, fps=fps)
+        return read_motion(path, body_model=self.body_model, joint_map=self.joint_map, asf=self.asf, fps=fps,
+                           positions=self.positions)
 
     def describe(self) -> dict[str, str | None]:
-        """The options as strings (for manifests and option hashes)."""
-        return {k: None if v is None else str(v) for k, v in
-                (("body_model", self.body_model), ("joint_map", self.joint_map), ("asf", self.asf))}
+        """The options as strings (for manifests and option hashes; the positions settings where set)."""
+        out = {k: None if v is None else str(v) for k, v in
+               (("body_model", self.body_model), ("joint_map", self.joint_map), ("asf", self.asf))}
+        return out | {f"positions_{k}": str(v) for k, v in asdict(self.positions).items() if v is not None}
 
 
 def read_motion(path: str | Path, *, body_model: str | Path | None = None,
                 joint_map: str | Path | None = None, asf: str | Path | None = None,
-                fps: float | None = None) -> HumanMotion:
+                fps: float | None = None, positions: PositionOptions = PositionOptions()) -> HumanMotion:
     """Read one motion file into a :class:`HumanMotion` on the SMPL 22-joint topology.
 
     ``body_model`` is the user's SMPL-H/SMPL-X model .npz (exact skeleton from betas);
-    ``joint_map`` maps an unknown BVH/ASF rig to SMPL joints; ``asf`` is the skeleton of an .amc file;
-    ``fps``: the clip resampled to this rate (``human.resample``).
+    ``joint_map`` maps an unknown BVH/ASF rig, or a joint-position file's keypoints, to SMPL joints;
+    ``asf`` is the skeleton of an .amc file; ``positions``: the settings of joint-position files
+    (``io.positions``); ``fps``: the clip resampled to this rate (``human.resample``).
     """
     from ikmr_cli.human.resample import resample
 
-    motion = without_reference_frames(_read(Path(path), body_model, joint_map, asf, fps))
+    motion = without_reference_frames(_read(Path(path), body_model, joint_map, asf, fps, positions))
     return motion if fps is None or motion.fps == fps else resample(motion, fps)
 
 
@@ -78,10 +84,14 @@ def without_reference_frames(motion: HumanMotion, max_frames: int = 2) -> HumanM
 
 
 def _read(path: Path, body_model: str | Path | None, joint_map: str | Path | None, asf: str | Path | None,
-          fps: float | None) -> HumanMotion:
+          fps: float | None, positions: PositionOptions) -> HumanMotion:
     if not path.is_file():
         raise MotionReadError(f"{path}: no such file")
     suffix = path.suffix.lower()
+    if suffix == ".npy" or (suffix == ".npz" and not is_shape_file(path) and is_positions_npz(path)):
+        from ikmr_cli.io.naming import as_joint_map
+
+        return read_positions(path, positions, as_joint_map(joint_map))
     if suffix == ".npz":
         from ikmr_cli.io.amass import read_amass
 
@@ -149,7 +159,9 @@ def scan_motion_files(root: str | Path) -> MotionTree:
 
 @dataclass
 class FileReport:
-    """What ``ikmr inspect`` says about one file; ``error`` is None when the file read fine."""
+    """What ``ikmr inspect`` says about one file; ``error`` is None when the file read fine. For joint
+    positions also the ``layout``, what was ``assumed`` (rate, axes), the ``derived`` joints and the
+    bone-length spread (the largest per-bone std over the frames, cm, and that bone)."""
 
     path: str
     format: str | None = None
@@ -159,6 +171,11 @@ class FileReport:
     body_height_m: float | None = None
     root_travel_m: float | None = None
     joints_present: list[str] | None = None
+    layout: str | None = None
+    assumed: list[str] | None = None
+    derived: list[str] | None = None
+    bone_spread_cm: float | None = None
+    worst_bone: str | None = None
     notice: str | None = None
     error: str | None = None
 
@@ -169,21 +186,27 @@ def root_travel(motion: HumanMotion) -> float:
 
 
 def inspect_file(path: str | Path, *, body_model: str | Path | None = None, joint_map: str | Path | None = None,
-                 asf: str | Path | None = None) -> FileReport:
+                 asf: str | Path | None = None, positions: PositionOptions = PositionOptions()) -> FileReport:
     """Read one file and summarise it; read errors and non-motions end up in the report, not raised."""
     try:
-        motion = read_motion(path, body_model=body_model, joint_map=joint_map, asf=asf)
+        motion = read_motion(path, body_model=body_model, joint_map=joint_map, asf=asf, positions=positions)
     except NotAMotion as note:
         return FileReport(path=str(path), notice=str(note))
     except MotionReadError as err:
         return FileReport(path=str(path), error=str(err))
-    return FileReport(path=str(path), format=motion.format, frames=motion.num_frames, fps=motion.fps,
-                      duration_s=motion.duration_s, body_height_m=body_height(motion.offsets),
-                      root_travel_m=root_travel(motion), joints_present=list(motion.joints_present))
+    report = FileReport(path=str(path), format=motion.format, frames=motion.num_frames, fps=motion.fps,
+                        duration_s=motion.duration_s, body_height_m=body_height(motion.offsets),
+                        root_travel_m=root_travel(motion), joints_present=list(motion.joints_present))
+    src = motion.positions
+    if src is not None:
+        report = replace(report, layout=src.layout, assumed=list(src.assumed), derived=list(src.derived),
+                         bone_spread_cm=100 * src.bone_spread_m, worst_bone=src.worst_bone)
+    return report
 
 
 def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = None,
-                  joint_map: str | Path | None = None, asf: str | Path | None = None) -> list[FileReport]:
+                  joint_map: str | Path | None = None, asf: str | Path | None = None,
+                  positions: PositionOptions = PositionOptions()) -> list[FileReport]:
     """Reports for files and for every motion file under directories (an empty directory is an error; a
     dangling link or a link loop is named in a notice)."""
     reports = []
@@ -194,5 +217,6 @@ def inspect_paths(paths: list[str | Path], *, body_model: str | Path | None = No
         if not files:
             reports.append(FileReport(path=str(path), error=f"{path}: no motion files "
                                       f"({', '.join(SUPPORTED_SUFFIXES)}) in this directory"))
-        reports.extend(inspect_file(f, body_model=body_model, joint_map=joint_map, asf=asf) for f in files)
+        reports.extend(inspect_file(f, body_model=body_model, joint_map=joint_map, asf=asf, positions=positions)
+                       for f in files)
     return reports

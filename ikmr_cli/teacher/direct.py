@@ -19,6 +19,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.errors import InputError
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.robot.motion import RobotMotion
@@ -79,6 +80,9 @@ def retarget_direct(motion: HumanMotion) -> RobotMotion:
     """G1 trajectory at the motion's fps by per-limb Euler decomposition (no IK)."""
     if motion.num_frames < 1:
         raise ValueError(f"{motion.source}: the clip has no frames")
+    if motion.positions is not None:
+        raise InputError(f"{motion.source}: --method direct reads joint rotations off as hinge angles, and joint "
+                         "positions carry none (their twists are unmeasured); use --method ikmr or ik")
     solver = ik_solver(IKConfig())
     model, spec = solver.model, solver.spec
     rest_q = solver.rest_pose(motion.offsets)

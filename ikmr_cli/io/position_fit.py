@@ -1,0 +1,209 @@
+"""Joint positions on the SMPL 22-joint topology as a :class:`HumanMotion`: the joints a keypoint set lacks
+placed from the ones it has, one skeleton per clip, and the rotations that pose that skeleton.
+
+Positions carry no rotations; what the rest of the pipeline needs is derived from them, never invented:
+
+- A missing joint is held where the mean SMPL rest skeleton has it, in a frame built from the joints
+  around it: a spine joint (spine1, spine3 where Human3.6M lacks them) on the spine between the nearest
+  joints below and above it, turned by the hip and shoulder lines; a collar between spine3 and its
+  shoulder; a toe in front of its ankle with the sole level, its heading the knee's hinge axis (the
+  pelvis's left where the leg is straight). Lengths scale with the clip's own (median) lengths.
+- The skeleton: each bone's median length over the clip along the mean SMPL bone direction, so the
+  per-frame length noise of a video lifter neither changes the network's skeleton input nor reaches
+  the joint positions the pipeline reads (they are the forward kinematics of this skeleton).
+- Rotations: each joint's global rotation turns its rest bone onto the measured one; the twist about
+  the bone comes from a second direction: the hip line (pelvis, spine), the collar line (chest, neck),
+  the torso's up (collars) and, for a leg or an arm, the hinge axis of its knee or elbow (normal to the
+  bent limb's plane), so that the knee and elbow turn as hinges. A straight limb has no plane: its axis
+  is then the parent's rest axis carried along the bone. A foot's roll follows its knee's axis; a chain
+  end without a child (head, toes, wrists without hands) turns with its parent.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ikmr_cli.human.canonical import mean_offsets, orthonormal_frame, unit
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
+from ikmr_cli.human.skeleton import rest_joints
+from ikmr_cli.io.rest_alignment import _swings
+
+_J = {n: i for i, n in enumerate(SMPL_JOINTS)}
+PARENTS = np.asarray(SMPL_PARENTS)
+R0 = SMPL_REST_TO_WORLD.as_matrix()
+UP = np.array([0.0, 0.0, 1.0])
+SPINE = tuple(_J[n] for n in ("pelvis", "spine1", "spine2", "spine3", "neck", "head"))
+STRAIGHT_SIN = np.sin(np.radians(20.0))  # a limb bent less than this uses its carried axis (blended in)
+SIDES = ("left", "right")
+# The hands' rest offsets from the wrists (SMPL body frame, m; SMPL-24's left_hand and right_hand joints of
+# the mean neutral shape): the direction a wrist's rotation turns onto the measured wrist-to-hand bone.
+HAND_OFFSETS = np.array([[0.084, -0.0082, -0.0149], [-0.0846, -0.0061, -0.0103]])
+
+
+@cache
+def rest_world() -> np.ndarray:
+    """The mean neutral SMPL rest joints (22, 3) in the world (z up, facing +x), pelvis at the origin."""
+    joints = rest_joints(np.array(mean_offsets()))
+    out = (joints - joints[0]) @ R0.T
+    out.flags.writeable = False
+    return out
+
+
+def _lengths(pos: np.ndarray) -> np.ndarray:
+    """Per-frame bone lengths (T, 22) (entry 0: 0)."""
+    out = np.zeros(pos.shape[:2])
+    out[:, 1:] = np.linalg.norm(pos[:, 1:] - pos[:, PARENTS[1:]], axis=-1)
+    return out
+
+
+def _attach(anchor: np.ndarray, primary: np.ndarray, secondary: np.ndarray, rest: tuple[np.ndarray, np.ndarray,
+            np.ndarray, np.ndarray], scale: float) -> np.ndarray:
+    """A point held at its rest place in the frame (primary, secondary) about ``anchor``, lengths times
+    ``scale``; ``rest`` is (point, anchor, primary, secondary) of the rest skeleton."""
+    point, r_anchor, r_primary, r_secondary = rest
+    local = orthonormal_frame(r_primary, r_secondary).T @ (point - r_anchor)
+    return anchor + scale * (orthonormal_frame(primary, secondary) @ local)
+
+
+def _leg_scale(pos: np.ndarray) -> float:
+    """The clip's median hip-to-ankle length along the bones over the mean SMPL skeleton's."""
+    lengths, rest = np.median(_lengths(pos), axis=0), _lengths(rest_world()[None])[0]
+    legs = [(_J[f"{s}_knee"], _J[f"{s}_ankle"]) for s in SIDES]
+    return float(sum(lengths[a] + lengths[b] for a, b in legs) / sum(rest[a] + rest[b] for a, b in legs))
+
+
+def _hinge(upper: np.ndarray, lower: np.ndarray, carried: np.ndarray) -> np.ndarray:
+    """A limb's hinge axis (T, 3): normal to the plane of its two bones, on the side of ``carried`` (the
+    axis it would have unbent), blended into ``carried`` where the limb is nearly straight."""
+    normal = np.cross(upper, lower)
+    sin = np.linalg.norm(normal, axis=-1) / np.maximum(np.linalg.norm(upper, axis=-1)
+                                                       * np.linalg.norm(lower, axis=-1), 1e-12)
+    normal = unit(normal)
+    normal *= np.where(np.sum(normal * carried, axis=-1) < 0, -1.0, 1.0)[:, None]
+    weight = np.clip(sin / STRAIGHT_SIN, 0.0, 1.0)[:, None]
+    return unit(weight * normal + (1.0 - weight) * carried)
+
+
+def _lines(pos: np.ndarray, a: str, b: str) -> np.ndarray:
+    return unit(pos[..., _J[f"left_{a}"], :] - pos[..., _J[f"right_{b}"], :])
+
+
+def complete_joints(pos: np.ndarray, present: np.ndarray) -> np.ndarray:
+    """World positions (T, 22, 3) with every joint not ``present`` placed from the others (module doc):
+    needs the pelvis, hips, knees, ankles, shoulders, elbows, wrists and one joint above the pelvis."""
+    out, rest = np.array(pos, dtype=np.float64), rest_world()
+    height = lambda p: p[..., 2]  # noqa: E731
+    top = height(rest[_J["neck"]])
+    hips, shoulders = _lines(out, "hip", "hip"), _lines(out, "shoulder", "shoulder")
+    rest_hips, rest_shoulders = _lines(rest, "hip", "hip"), _lines(rest, "shoulder", "shoulder")
+    known = [j for j in SPINE if present[j]]
+    for i, j in enumerate(SPINE):
+        if present[j]:
+            continue
+        below = [k for k in known if SPINE.index(k) < i]
+        above = [k for k in known if SPINE.index(k) > i]
+        lo, hi = (below[-1], above[0]) if above else (below[-2], below[-1])
+        f = float(np.clip(height(rest[j]) / top, 0.0, 1.0))
+        left, rest_left = (1 - f) * hips + f * shoulders, (1 - f) * rest_hips + f * rest_shoulders
+        scale = float(np.median(np.linalg.norm(out[:, hi] - out[:, lo], axis=-1))
+                      / np.linalg.norm(rest[hi] - rest[lo]))
+        out[:, j] = _attach(out[:, lo], out[:, hi] - out[:, lo], left,
+                            (rest[j], rest[lo], rest[hi] - rest[lo], rest_left), scale)
+    chest, neck = _J["spine3"], _J["neck"]
+    for side in SIDES:
+        collar, shoulder = _J[f"{side}_collar"], _J[f"{side}_shoulder"]
+        if not present[collar]:
+            scale = float(np.median(np.linalg.norm(out[:, shoulder] - out[:, chest], axis=-1))
+                          / np.linalg.norm(rest[shoulder] - rest[chest]))
+            out[:, collar] = _attach(out[:, chest], out[:, shoulder] - out[:, chest], out[:, neck] - out[:, chest],
+                                     (rest[collar], rest[chest], rest[shoulder] - rest[chest], rest[neck] - rest[chest]),
+                                     scale)
+    leg = _leg_scale(out)
+    for side in SIDES:
+        hip, knee, ankle, toe = (_J[f"{side}_{n}"] for n in ("hip", "knee", "ankle", "foot"))
+        if not present[toe]:
+            axis = _hinge(out[:, knee] - out[:, hip], out[:, ankle] - out[:, knee], hips)
+            up = np.broadcast_to(UP, axis.shape)
+            out[:, toe] = _attach(out[:, ankle], up, axis, (rest[toe], rest[ankle], UP, rest_hips), leg)
+    return out
+
+
+def skeleton(pos: np.ndarray) -> np.ndarray:
+    """Offsets (22, 3): the mean SMPL bone directions with the clip's median bone lengths (offsets[0]
+    the mean skeleton's pelvis rest position)."""
+    mean = mean_offsets()
+    out = unit(mean) * np.median(_lengths(pos), axis=0)[:, None]
+    out[0] = mean[0]
+    return out
+
+
+def _solve(primary: np.ndarray, secondary: np.ndarray, rest_primary: np.ndarray,
+           rest_secondary: np.ndarray) -> np.ndarray:
+    """Global rotations (T, 3, 3), SMPL body -> world, turning the rest pair onto the measured pair."""
+    rest = orthonormal_frame(rest_primary, rest_secondary)
+    return orthonormal_frame(primary, secondary) @ (np.swapaxes(rest, -1, -2) @ R0)
+
+
+def _carried(parent: np.ndarray, rest_bone: np.ndarray, bone: np.ndarray, rest_axis: np.ndarray) -> np.ndarray:
+    """``rest_axis`` turned with the parent's rotation, then along the shortest turn of the bone from where
+    the parent alone would put it onto where it is (T, 3)."""
+    axis, along = parent @ (R0.T @ rest_axis), unit(parent @ (R0.T @ rest_bone))
+    return np.einsum("tij,tj->ti", _swings(along, unit(bone)), axis)
+
+
+def global_rotations(pos: np.ndarray, hands: np.ndarray | None = None) -> np.ndarray:
+    """Global rotations (T, 22, 3, 3) posing the SMPL skeleton along complete joint positions (T, 22, 3);
+    ``hands`` (T, 2, 3), left and right, give the wrists' rotations (module doc)."""
+    rest = rest_world()
+    g = np.empty(pos.shape[:2] + (3, 3))
+    bone = lambda p, a, b: p[..., _J[b], :] - p[..., _J[a], :]  # noqa: E731
+
+    def set_(j: str, a: np.ndarray, b: np.ndarray, ra: np.ndarray, rb: np.ndarray) -> None:
+        g[:, _J[j]] = _solve(a, b, ra, rb)
+
+    mid = lambda p: 0.5 * (p[..., _J["left_hip"], :] + p[..., _J["right_hip"], :])  # noqa: E731
+    hips, rest_hips = _lines(pos, "hip", "hip"), _lines(rest, "hip", "hip")
+    collars, rest_collars = _lines(pos, "collar", "collar"), _lines(rest, "collar", "collar")
+    set_("pelvis", hips, pos[:, _J["spine1"]] - mid(pos), rest_hips, rest[_J["spine1"]] - mid(rest))
+    set_("spine1", bone(pos, "spine1", "spine2"), hips, bone(rest, "spine1", "spine2"), rest_hips)
+    shoulders, rest_shoulders = _lines(pos, "shoulder", "shoulder"), _lines(rest, "shoulder", "shoulder")
+    set_("spine2", bone(pos, "spine2", "spine3"), hips + shoulders, bone(rest, "spine2", "spine3"),
+         rest_hips + rest_shoulders)
+    set_("spine3", bone(pos, "spine3", "neck"), collars, bone(rest, "spine3", "neck"), rest_collars)
+    set_("neck", bone(pos, "neck", "head"), collars, bone(rest, "neck", "head"), rest_collars)
+    torso, rest_torso = bone(pos, "spine3", "neck"), bone(rest, "spine3", "neck")
+    for k, side in enumerate(SIDES):
+        s = f"{side}_"
+        set_(s + "collar", bone(pos, s + "collar", s + "shoulder"), torso, bone(rest, s + "collar", s + "shoulder"),
+             rest_torso)
+        for (top, mid_j, end, tip), rest_axis in (
+                (("hip", "knee", "ankle", "foot"), np.array([0.0, 1.0, 0.0])),
+                (("shoulder", "elbow", "wrist", None), np.array([0.0, 0.0, -1.0 if side == "left" else 1.0]))):
+            upper, lower = bone(pos, s + top, s + mid_j), bone(pos, s + mid_j, s + end)
+            rest_upper, rest_lower = bone(rest, s + top, s + mid_j), bone(rest, s + mid_j, s + end)
+            parent = g[:, PARENTS[_J[s + top]]]
+            axis = _hinge(upper, lower, _carried(parent, rest_upper, upper, rest_axis))
+            set_(s + top, upper, axis, rest_upper, rest_axis)
+            set_(s + mid_j, lower, axis, rest_lower, rest_axis)
+            if tip is not None:
+                set_(s + end, bone(pos, s + end, s + tip), axis, bone(rest, s + end, s + tip), rest_axis)
+            elif hands is not None:
+                set_(s + end, hands[:, k] - pos[:, _J[s + end]], axis, HAND_OFFSETS[k] @ R0.T, rest_axis)
+            else:
+                g[:, _J[s + end]] = g[:, _J[s + mid_j]]
+    for leaf in ("left_foot", "right_foot", "head"):
+        g[:, _J[leaf]] = g[:, PARENTS[_J[leaf]]]
+    return g
+
+
+
+def local_quaternions(glob: np.ndarray) -> np.ndarray:
+    """Local rotations (T, 22, 4) wxyz from global ones (T, 22, 3, 3); joint 0 keeps its global rotation."""
+    local = np.empty_like(glob)
+    local[:, 0] = glob[:, 0]
+    local[:, 1:] = np.swapaxes(glob[:, PARENTS[1:]], -1, -2) @ glob[:, 1:]
+    quats = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat(scalar_first=True)
+    return quats.reshape(-1, NUM_JOINTS, 4)
