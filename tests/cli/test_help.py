@@ -40,6 +40,7 @@ def test_reflow_joins_a_paragraphs_lines_and_keeps_paragraphs() -> None:
 def test_each_command_reads_as_whole_sentences(name: str) -> None:
     command = GROUP.commands[name]
     out = _help(name)
+    assert str(paths.ROOT) not in out, "a default shows this installation's absolute path"
     paragraphs = reflow(command.help)
     assert paragraphs, f"{name} has no help"
     for paragraph in paragraphs:  # every paragraph on one line at a wide terminal: no break inside it
@@ -69,7 +70,6 @@ def test_narrow_help_wraps_between_words_only() -> None:
 def test_defaults_in_the_checkout_show_as_its_paths_and_brackets_stay_text() -> None:
     convert = _help("convert")
     assert "[default: models/ikmr_g1]" in convert
-    assert str(paths.ROOT) not in convert and str(paths.ROOT) not in _help("bench")
     assert shipped_default(paths.DEFAULT_CHECKPOINT) == "models/ikmr_g1"
     assert shipped_default(paths.ROOT.parent / "elsewhere.npz") is None
     assert "[default: ~/.cache/ikmr/eval]" in _help("eval")  # not swallowed as markup
