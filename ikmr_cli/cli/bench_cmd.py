@@ -12,15 +12,23 @@ from ikmr_cli.cli.app import app, reported
 from ikmr_cli.pipeline.bench import BenchOptions, run_bench
 
 
-def _table(r: dict) -> str:
+def _stages(r: dict) -> str:
+    """Where the time goes: one core's microseconds per output frame in each stage, their sum."""
+    us = r["stages_us_per_frame"]
+    return (f"{', '.join(f'{k} {v:.1f}' for k, v in us.items())} us of one core per frame; sum {sum(us.values()):.1f} "
+            f"({r['stages_frames']} frames, one stage after another)")
+
+
+def table(r: dict) -> str:
     rows = [
         ("model only", f"{r['model_fps']:,.0f} frames/s (batch {r['batch']} x {r['window']}; "
                        f"{r['model_fps_effective']:,.0f} new frames/s after overlap)"),
         ("end to end", f"{r['end_to_end_fps']:,.0f} frames/s, median of "
                        f"{', '.join(f'{x:,.0f}' for x in r['end_to_end_fps_runs'])} ({r['end_to_end_files']} files, "
                        f"{r['end_to_end_frames']} frames, {r['source_minutes']:.1f} min of motion)"),
-        ("refinement", f"{r['refine_fps']:,.0f} frames/s alone, {r['refine_us_per_frame']:.0f} us per frame "
-                       f"({r['refine_frames']} frames; end to end ran with it {'on' if r['refine'] else 'off'})"),
+        ("stages", _stages(r)),
+        ("per frame", f"end to end {r['end_to_end_core_us_per_frame']:.1f} us of a core (wall time x busy cores), "
+                      f"IK baseline {r['ik_us_per_frame']:,.0f} us"),
         ("IK baseline", f"{r['ik_fps']:,.0f} frames/s ({r['ik_note']})"),
         ("ratio", f"end to end {r['ratio_end_to_end']:.1f}x IK, model only {r['ratio_model']:.1f}x IK"),
         ("seam jerk", f"{r['seam_jerk_ratio']:.3f} blended (overlap {r['overlap']}), "
@@ -55,4 +63,4 @@ def bench(
         result = run_bench(BenchOptions(batch=batch, window=window, device=device, dtype=dtype, clips=clips,
                                         checkpoint=checkpoint, workers=workers, e2e_repeats=repeats,
                                         refine=refine))
-    typer.echo(json.dumps(result) if as_json else _table(result))
+    typer.echo(json.dumps(result) if as_json else table(result))

@@ -1,6 +1,6 @@
 """``ikmr bench``: throughput of the shipped model, of the whole converter, and of the IK baseline.
 
-Three figures, in one run on one machine:
+The figures, in one run on one machine:
 - model-only: ``model.transfer`` on a batch of ``batch`` windows of ``window`` frames (frames through
   the network per second; ``model_fps_effective`` counts only the frames that are new after overlap);
 - end to end: ``convert_dataset`` on a generated dataset (the synthesiser's AMASS-layout clips at
@@ -8,8 +8,11 @@ Three figures, in one run on one machine:
   resample, infer, stitch, post, write native NPZ; output frames at the model rate per second of wall
   time, the median of ``e2e_repeats`` runs. The dataset is generated in a separate process, so that
   the converter runs as in a fresh ``ikmr convert`` process (its workers are forked from it);
-- the refinement alone (``robot.refine``, the converter's default stage after the decode) on the
-  decoded output of the first ``seam_clips`` clips: frames/s and microseconds per frame;
+- where the converter's time goes (``pipeline.stages``): read, features, model, decode, refine, post and
+  write timed one after another on one core over the first ``stage_clips`` clips, in microseconds of
+  one core per output frame, beside the end to end run's core-microseconds per frame (its wall time
+  per frame times the cores it keeps busy: ``workers`` processes and the model thread, at most the
+  machine's CPUs) and the IK baseline's;
 - the IK baseline end to end (``convert --method ik``, one process, as optimisation retargeters are
   run and published) on ``ik_clips`` whole clips spread over the same dataset (IK is slow: a subset
   of the clips, said in the output).
@@ -39,17 +42,17 @@ from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion, scan_motion_files
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import check_device, load_checkpoint
-from ikmr_cli.pipeline.convert import DTYPES, ConvertOptions, convert_dataset
-from ikmr_cli.pipeline.infer import decode_clip, prepare_clip, transfer_batch
+from ikmr_cli.pipeline.convert import convert_dataset
+from ikmr_cli.pipeline.engine import DTYPES, ConvertOptions
+from ikmr_cli.pipeline.stages import STAGES, stage_breakdown
 from ikmr_cli.pipeline.stitch import stitch
-from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec, cut_windows, window_starts
+from ikmr_cli.pipeline.windows import WindowSpec, cut_windows, window_starts
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
-from ikmr_cli.robot.refine import RefineConfig, refine
+from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.synth.dataset import synthesize_dataset
 from ikmr_cli.teacher.ik import ik_solver
-from ikmr_cli.teacher.scaling import KEY_NAMES
 
 BUNDLED_SECONDS_PER_CLIP = 12.3  # the real reference set (amass_like): 44 clips, about 9 minutes
 SOURCE_FPS = 120.0  # the rate of the captured clips
@@ -70,6 +73,7 @@ class BenchOptions:
     e2e_repeats: int = 3
     ik_clips: int = 8
     seam_clips: int = 8
+    stage_clips: int = 44  # clips of the per-stage breakdown (``pipeline.stages``): the bundled set's size
     workers: int = 2
     seed: int = 0
     refine: bool = True  # the converter's refinement stage (convert --refine/--no-refine)
@@ -164,32 +168,6 @@ def output_quality(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> d
     return out
 
 
-def refine_throughput(opts: BenchOptions, files: list[Path], spec: WindowSpec) -> dict:
-    """Seconds of ``robot.refine`` alone on the decoded clips of ``files`` (all in one call, as a
-    converter worker refines its group), median of ``repeats``, as frames/s and us per frame."""
-    model, card = load_checkpoint(opts.checkpoint, device=opts.device, dtype=DTYPES[opts.dtype])
-    kin = G1Kinematics()
-    clips = [prepare_clip(read_motion(p, fps=float(card["window"]["fps"]))) for p in files]
-    packer = WindowPacker(batch=opts.batch, spec=spec)
-    outs = [np.empty((packer.add(i, c.xa, c.root.static), spec.length, ft.ROBOT_DIM), np.float32)
-            for i, c in enumerate(clips)]
-    for b in packer.flush():
-        yb, keys = transfer_batch(model, b), np.asarray(b.keys)
-        for k in np.unique(keys):
-            outs[k][b.index[keys == k]] = yb[keys == k]
-    robots = [decode_clip(w, c, spec, kin) for w, c in zip(outs, clips, strict=True)]
-    args = (robots, [c.goals for c in clips], [c.planted for c in clips], KEY_NAMES, kin, RefineConfig())
-    refine(*args)  # warm-up
-    times = []
-    for _ in range(opts.repeats):
-        start = time.perf_counter()
-        refine(*args)
-        times.append(time.perf_counter() - start)
-    frames = sum(r.num_frames for r in robots)
-    sec = float(np.median(times))
-    return {"refine_fps": frames / sec, "refine_us_per_frame": 1e6 * sec / frames, "refine_frames": frames}
-
-
 def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
     """Every figure of ``ikmr bench`` as one dict (see the module docstring)."""
     check_device(opts.device)
@@ -217,7 +195,9 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
                              echo=lambda _: None)
         model = model_throughput(opts, spec)
         seams = output_quality(opts, files[: opts.seam_clips], spec)
-        refined = refine_throughput(opts, files[: opts.seam_clips], spec)
+        stages = stage_breakdown(files[: opts.stage_clips], opts.checkpoint, tmp / "stages", batch=opts.batch,
+                                 window=opts.window, device=opts.device, dtype=DTYPES[opts.dtype],
+                                 refinement=RefineConfig() if opts.refine else None, workers=opts.workers)
     out = {
         **model,
         "end_to_end_fps": e2e.frames_per_s,
@@ -231,7 +211,10 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         "ratio_end_to_end": e2e.frames_per_s / ik.frames_per_s if ik.frames_per_s else float("inf"),
         "ratio_model": model["model_fps"] / ik.frames_per_s if ik.frames_per_s else float("inf"),
         **seams,
-        **refined,
+        "stages_us_per_frame": {k: stages[k] for k in STAGES},
+        "stages_frames": stages["frames"],
+        "end_to_end_core_us_per_frame": 1e6 * min(os.cpu_count() or 1, opts.workers + 1) / e2e.frames_per_s,
+        "ik_us_per_frame": 1e6 / ik.frames_per_s if ik.frames_per_s else float("inf"),
         "refine": opts.refine,
         "end_to_end_peak_rss_mb": e2e_rss,
         "peak_rss_mb": peak_rss_mb(opts.workers),
