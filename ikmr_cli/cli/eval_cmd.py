@@ -36,8 +36,9 @@ def eval_cmd(
     unrefined: bool = typer.Option(False, "--unrefined",
                                    help="Also evaluate each checkpoint without the refinement (convert --no-refine)."),
 ) -> None:
-    """Throughput, smoothness, robustness to root noise, seams, key-body error, limits, checks,
-    tracker assistance and latent correlation; every number measured by this run."""
+    """Throughput, smoothness, robustness to root noise, seams, key-body error, vertical motion and flight,
+    limits, checks and plausibility, tracker assistance and latent correlation; every number measured by this run."""
+    from ikmr_cli.evaluate.quality import RANGE_BAND
     from ikmr_cli.evaluate.report import write_report
     from ikmr_cli.evaluate.suite import EvalConfig, evaluate
 
@@ -51,8 +52,12 @@ def eval_cmd(
                  *(["--unrefined"] if unrefined else [])]
         ev = evaluate(checkpoints, data, cfg, command="ikmr " + shlex.join(words))
         md = write_report(ev, out)
+    lo, hi = RANGE_BAND
     for q in ev.quality:
         assist = "diverged" if q.assist_mean_force_bw is None else f"{q.assist_mean_force_bw:.3f} BW"
+        within = q.vertical["range_ratio_within"]
         typer.echo(f"{q.method}: {q.frames_per_s:,.0f} frames/s, jerk {q.mean_jerk_rad_s3:.1f} rad/s^3, "
-                   f"assist {assist}, checks passed {100 * q.checks_passed:.0f} %")
+                   f"assist {assist}, checks passed {100 * q.checks_passed:.0f} %, "
+                   f"pelvis range within {lo:g}-{hi:g}x the source's on {'—' if within is None else f'{100 * within:.0f} %'}"
+                   f" of the clips, {q.vertical['flight_frames']} flight frames")
     typer.echo(f"wrote {md}")

@@ -1,7 +1,9 @@
 """What one method's clean (noise-free) outputs are like: throughput, smoothness (paper Table 2), seams,
-key-body error and pelvis height against the IK teacher (pooled and per clip), the guard's verdicts
-(how many clips the converter would redo by IK), joint limits, MuJoCo feasibility checks, and how much assistance
-the tracker needs to play them. Every figure is a ``metrics`` function on the output arrays; figures over
+key-body error and pelvis height against the IK teacher (pooled and per clip), the body's vertical
+motion (``vertical``: pelvis height range against the scaled source's, flight frames, the ballistic
+residual in flight), the guard's verdicts (how many clips the converter would redo by IK), joint
+limits, MuJoCo feasibility checks and the frame counts behind them (plausibility), and how much
+assistance the tracker needs to play them. Every figure is a ``metrics`` function on the output arrays; figures over
 several clips pool the clips (weighted by the samples each per-clip mean is over, or the max for worsts).
 """
 
@@ -15,7 +17,8 @@ import numpy as np
 from ikmr_cli import metrics
 from ikmr_cli.evaluate.robustness import pooled
 from ikmr_cli.evaluate.runner import IK, Clip, Method, retarget
-from ikmr_cli.physics.checks import PASS, CheckThresholds, check_trajectory
+from ikmr_cli.evaluate.vertical import vertical_measures
+from ikmr_cli.physics.checks import PASS, CheckReport, CheckThresholds, check_trajectory
 from ikmr_cli.physics.curate import CurationThresholds, curate
 from ikmr_cli.physics.tracker import TrackerConfig, TrackStats, track
 from ikmr_cli.pipeline.windows import WindowSpec, window_starts
@@ -46,6 +49,8 @@ class Quality:
     residual_bw_mean: float  # base wrench no floor force could supply (physics.dynamics), mean over frames
     infeasible_frame_fraction: float  # frames whose residual exceeds the dynamic_feasibility threshold
     torque_ok_frame_fraction: float  # frames with every torque (floor forces applied) within its limit
+    plausibility: dict[str, float]  # frame counts behind the checks, pooled over every frame (``plausibility``)
+    vertical: dict[str, float | int | None]  # pooled vertical-motion figures (``vertical_summary``)
     assist_mean_force_bw: float | None  # tracker figures over the clips whose simulation did not diverge
     assist_peak_force_bw: float | None
     assist_mean_torque_nm: float | None
@@ -93,16 +98,69 @@ def key_bodies(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
     return body_poses(motion, kin)[0][:, [kin.body_index(b) for b in kin.spec.key_bodies.values()]]
 
 
+def plausibility(reports: list[CheckReport], th: CheckThresholds = CheckThresholds()) -> dict[str, float]:
+    """Shares of all frames (every clip's, pooled) with two robot geoms interpenetrating deeper than
+    ``self_depth``, with no robot geom within the contact band of the floor, and with a geom deeper than
+    ``ground_depth`` in it; the standing feet's sliding (cm/s) pooled over every standing step; and the
+    share of (frame, foot) pairs that stand."""
+    frames = sum(r.num_frames for r in reports)
+
+    def share(name: str) -> float:
+        return sum(b - a + 1 for r in reports for a, b in r.result(name).frames) / frames
+
+    standing = [r.series["standing"] for r in reports]
+    steps = [int((s[1:] & s[:-1]).sum()) for s in standing]
+    slide = sum(r.result("foot_skating").value * n for r, n in zip(reports, steps, strict=True))
+    return {
+        "self_collision_frames": share("self_collision"),
+        "no_floor_contact_frames": float(np.mean(np.concatenate([r.series["floor_dist"] for r in reports])
+                                                 > th.contact_band)),
+        "penetration_frames": share("ground_penetration"),
+        "stance_sliding_cm_s": slide / max(sum(steps), 1),
+        "stance_share": float(np.concatenate(standing).mean()),
+    }
+
+
+RANGE_BAND = (0.8, 1.25)  # pelvis height range over the scaled source's that counts as kept
+
+
+def vertical_summary(per_clip: dict[str, dict], outputs: list[RobotMotion],
+                     teacher: list[RobotMotion] | None) -> dict[str, float | int | None]:
+    """Pooled vertical figures: flight frames, the ballistic residual (weighted by its frames), the share
+    of clips whose pelvis height range is within ``RANGE_BAND`` x the scaled source's, the smallest and
+    largest ratio, and (against a teacher) the 95th percentile pelvis height error over every frame."""
+    clips = list(per_clip.values())
+    ratios = [c["pelvis_range_ratio"] for c in clips if c["pelvis_range_ratio"] is not None]
+    weighted = [(c["ballistic_residual_g"], c["ballistic_frames"]) for c in clips if c["ballistic_frames"]]
+    out = {
+        "flight_frames": sum(c["flight_frames"] for c in clips),
+        "ballistic_residual_g": float(np.average([r for r, _ in weighted], weights=[n for _, n in weighted]))
+        if weighted else None,
+        "ballistic_frames": sum(n for _, n in weighted),
+        "range_ratio_within": float(np.mean([RANGE_BAND[0] <= r <= RANGE_BAND[1] for r in ratios]))
+        if ratios else None,
+        "range_ratio_min": min(ratios, default=None),
+        "range_ratio_max": max(ratios, default=None),
+        "pelvis_height_err_p95_cm": None,
+    }
+    if teacher is not None:
+        err = np.concatenate([np.abs(o.root_pos[:, 2] - t.root_pos[:, 2]) for o, t in zip(outputs, teacher, strict=True)])
+        out["pelvis_height_err_p95_cm"] = 100.0 * float(np.percentile(err, 95))
+    return out
+
+
 def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], seconds: float,
             teacher: list[RobotMotion], window: WindowSpec, kin: G1Kinematics,
-            curation: CurationThresholds, tracker: TrackerConfig = TrackerConfig()) -> Quality:
-    """Every clean-output figure of ``method`` (``teacher``: the IK outputs of the same clips)."""
+            curation: CurationThresholds, source_z: list[np.ndarray],
+            tracker: TrackerConfig = TrackerConfig()) -> Quality:
+    """Every clean-output figure of ``method`` (``teacher``: the IK outputs of the same clips; ``source_z``:
+    each clip's scaled source pelvis height, ``vertical.source_pelvis_heights``)."""
     spec = kin.spec
     frames = [c.frames for c in clips]
     per_clip: dict[str, dict] = {}
     stats, reports, seams = [], [], []
     guards = method.guard if method.kind != IK else [None] * len(clips)
-    for clip, out, teach, guard in zip(clips, outputs, teacher, guards, strict=True):
+    for clip, out, teach, guard, src in zip(clips, outputs, teacher, guards, source_z, strict=True):
         report, st = check_trajectory(out), _track_stats(out, tracker)
         ratio = seam_ratio(out, window)
         reports.append(report)
@@ -116,6 +174,8 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
             "checks_passed": report.passed,
             "failed_checks": [r.name for r in report.results if r.status != PASS and r.status != "skip"],
             "tracker": st.to_dict() if st is not None else "diverged",
+            "stance_share": report.stance_share,
+            **vertical_measures(out, report.series["sole_height"], src, None if method.kind == IK else teach),
         }
         if method.kind != IK:
             kb = metrics.key_body_error(key_bodies(out, kin), key_bodies(teach, kin))
@@ -152,6 +212,8 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
         infeasible_frame_fraction=float((residual > CheckThresholds().residual_bw).mean()),
         torque_ok_frame_fraction=float(np.concatenate(
             [(np.abs(r.series["torque"]) <= spec.effort_limit).all(axis=1) for r in reports]).mean()),
+        plausibility=plausibility(reports),
+        vertical=vertical_summary(per_clip, outputs, None if method.kind == IK else teacher),
         assist_mean_force_bw=pooled([s.mean_force_bw for s in tracked], tracked_frames) if tracked else None,
         assist_peak_force_bw=max((s.peak_force_bw for s in tracked), default=None),
         assist_mean_torque_nm=pooled([s.mean_torque for s in tracked], tracked_frames) if tracked else None,

@@ -10,15 +10,16 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from ikmr_cli.evaluate.quality import RANGE_BAND
 from ikmr_cli.evaluate.suite import Evaluation
 from ikmr_cli.files import save_figure, write_text
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.latent import plot_correlation
+from ikmr_cli.pipeline.guard import GuardConfig
 from ikmr_cli.robot.g1 import NUM_DOF
 
 ROBUSTNESS_PNG = "robustness.png"
-
-
+GUARD = GuardConfig()
 
 
 def _num(x: float | None, fmt: str = ".3g") -> str:
@@ -110,7 +111,8 @@ def source_rows(ev: Evaluation) -> list[str]:
                          str(sum(1 for c in clips if c["id"] in r.fallback_clips))])
     per_clip = [[r.method, k, _num(v["key_body_mean_cm"], ".1f"), _num(v["key_body_p95_cm"], ".1f"),
                  _num(v["pelvis_height_cm"], "+.1f"), _num(100 * v["guard"]["outlier_share"], ".2f"),
-                 _num(100 * v["guard"]["key_body_m"], ".1f"), "IK" if k in r.fallback_clips else ""]
+                 _num(100 * v["guard"]["key_body_m"], ".1f"), _num(v["guard"]["height_range_ratio"], ".2f"),
+                 "IK" if k in r.fallback_clips else ""]
                 for r in checkpoints for k, v in r.per_clip.items()]
     return [
         "## By source kind",
@@ -126,10 +128,104 @@ def source_rows(ev: Evaluation) -> list[str]:
         "## Per clip",
         "",
         "Key-body distance to the teacher, mean pelvis height minus the teacher's, and the guard's measures: "
-        "inputs beyond 6 sigma of the training data, key bodies from the scaled human keypoints.",
+        "inputs beyond 6 sigma of the training data, key bodies from the scaled human keypoints, the pelvis "
+        f"height range over the scaled source's (judged where the source's is at least "
+        f"{100 * GUARD.min_source_range_m:g} cm; fails below {GUARD.min_height_range_ratio:g}x).",
         "",
         _table(["method", "clip", "key-body mean (cm)", "p95 (cm)", "pelvis height (cm)", "guard: inputs > 6σ (%)",
-                "guard: from keypoints (cm)", "fallback"], per_clip),
+                "guard: from keypoints (cm)", "guard: height range ratio", "fallback"], per_clip),
+        "",
+    ]
+
+
+def _span(values: list[float | None], fmt: str = ".2f") -> str:
+    """"lo-hi" of the values that are not None ("—" when none)."""
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "—"
+    lo, hi = min(vals), max(vals)
+    return _num(lo, fmt) if lo == hi else f"{_num(lo, fmt)}-{_num(hi, fmt)}"
+
+
+def _residual(clips: list[dict]) -> float | None:
+    """The ballistic residual of several clips, weighted by the flight frames each is over."""
+    pairs = [(c["ballistic_residual_g"], c["ballistic_frames"]) for c in clips if c["ballistic_frames"]]
+    return float(np.average([r for r, _ in pairs], weights=[n for _, n in pairs])) if pairs else None
+
+
+def vertical_rows(ev: Evaluation) -> list[str]:
+    """The vertical-motion section: per method, per source kind and per clip, method beside the teacher."""
+    teacher = ev.quality[0]
+    band = f"{RANGE_BAND[0]:g}-{RANGE_BAND[1]:g}x"
+    kinds = sorted({source_kind(c["id"]) for c in ev.clips})
+    pooled = [[r.method, _num(None if r.vertical["range_ratio_within"] is None else 100 * r.vertical["range_ratio_within"],
+                              ".0f") + " %",
+               _span([r.vertical["range_ratio_min"], r.vertical["range_ratio_max"]]),
+               str(r.vertical["flight_frames"]), _num(r.vertical["pelvis_height_err_p95_cm"], ".1f"),
+               _num(r.vertical["ballistic_residual_g"], ".2f"), str(r.vertical["ballistic_frames"])]
+              for r in ev.quality]
+    by_kind, per_clip = [], []
+    for r in ev.quality[1:]:
+        for kind in kinds:
+            ids = [c["id"] for c in ev.clips if source_kind(c["id"]) == kind]
+            ours, theirs = [r.per_clip[i] for i in ids], [teacher.per_clip[i] for i in ids]
+            by_kind.append([r.method, kind, str(len(ids)), _span([c["source_pelvis_range_m"] for c in ours]),
+                            _span([c["pelvis_range_ratio"] for c in ours]),
+                            _span([c["pelvis_range_ratio"] for c in theirs]),
+                            f"{sum(c['flight_frames'] for c in ours)} / {sum(c['flight_frames'] for c in theirs)}",
+                            _num(max(c["pelvis_height_err_p95_cm"] for c in ours), ".1f"),
+                            f"{_num(_residual(ours), '.2f')} / {_num(_residual(theirs), '.2f')}"])
+        for i in (c["id"] for c in ev.clips):
+            a, b = r.per_clip[i], teacher.per_clip[i]
+            per_clip.append([r.method, i, _num(a["source_pelvis_range_m"], ".3f"), _num(a["pelvis_range_ratio"], ".2f"),
+                             _num(b["pelvis_range_ratio"], ".2f"), f"{a['flight_frames']} / {b['flight_frames']}",
+                             _num(a["pelvis_height_err_p95_cm"], ".1f"),
+                             f"{_num(a['ballistic_residual_g'], '.2f')} / {_num(b['ballistic_residual_g'], '.2f')}"])
+    return [
+        "## Vertical motion",
+        "",
+        "Does a run still rise and a jump still leave the floor (evaluate/vertical.py)? Pelvis height range "
+        "(1st to 99th percentile) over the scaled source's (the teacher's pelvis target: the human pelvis "
+        f"times the leg ratio), and the share of clips within {band}; flight frames: no foot geom within "
+        "2 cm of the floor (MuJoCo kinematics); the per-frame pelvis height error against the teacher (95th "
+        "percentile over every frame); the ballistic residual: |a_z + g| / g of the whole-body centre of mass "
+        "over the flight frames between flight frames (0: a free fall; 1: a body held up in the air).",
+        "",
+        _table(["method", f"clips within {band}", "range ratio", "flight frames", "pelvis height error p95 (cm)",
+                "ballistic residual (g)", "over frames"], pooled),
+        "",
+        "By source kind (method / teacher where two figures share a cell; the height error is the largest "
+        "clip's):",
+        "",
+        _table(["method", "source", "clips", "scaled source range (m)", "range ratio", "teacher's range ratio",
+                "flight frames", "height error p95 (cm)", "ballistic residual (g)"], by_kind),
+        "",
+        "Per clip (method / teacher):",
+        "",
+        _table(["method", "clip", "scaled source range (m)", "range ratio", "teacher's", "flight frames",
+                "height error p95 (cm)", "ballistic residual (g)"], per_clip),
+        "",
+    ]
+
+
+def plausibility_rows(ev: Evaluation) -> list[str]:
+    """The frame counts behind the checks, pooled over every clip's frames, beside the key-body distance."""
+    rows = [[r.method, _num(100 * r.plausibility["self_collision_frames"], ".1f") + " %",
+             _num(100 * r.plausibility["no_floor_contact_frames"], ".1f") + " %",
+             _num(100 * r.plausibility["penetration_frames"], ".1f") + " %",
+             _num(r.plausibility["stance_sliding_cm_s"], ".1f"), _num(100 * r.plausibility["stance_share"], ".0f") + " %",
+             _num(r.residual_bw_mean, ".4f"), _num(100 * r.infeasible_frame_fraction, ".1f") + " %",
+             _num(r.key_body_mean_cm, ".2f")] for r in ev.quality]
+    return [
+        "Plausibility, pooled over every frame of every clip: frames with two robot geoms interpenetrating "
+        "deeper than 1 cm, with no robot geom within the 3 cm contact band of the floor, with a geom more "
+        "than 1 cm in the floor; the standing feet's sliding over every standing step, and the share of "
+        "(frame, foot) pairs that stand (docs/validate.md); the dynamic-feasibility residual and infeasible "
+        "frames; key-body distance to the teacher.",
+        "",
+        _table(["method", "self-collision > 1 cm", "no geom within 3 cm of the floor", "in the floor > 1 cm",
+                "stance sliding (cm/s)", "feet standing", "mean residual (BW)", "infeasible frames",
+                "key-body to teacher (cm)"], rows),
         "",
     ]
 
@@ -215,6 +311,7 @@ def markdown(ev: Evaluation) -> str:
                 for r in ev.quality if r.key_body_mean_cm is not None]),
         "",
         *source_rows(ev),
+        *vertical_rows(ev),
         "## Joint limits",
         "",
         _table(["method", "frames outside a limit", "worst excess (rad)"],
@@ -229,7 +326,7 @@ def markdown(ev: Evaluation) -> str:
     checks = list(ev.quality[0].check_pass)
     rows = [[c, *(_num(100 * q[n].check_pass[c], ".0f") + " %" for n in names)] for c in checks]
     rows.append(["**all checks**", *(_num(100 * q[n].checks_passed, ".0f") + " %" for n in names)])
-    out += [_table(["check", *names], rows), ""]
+    out += [_table(["check", *names], rows), "", *plausibility_rows(ev)]
     out += [
         "## Dynamic feasibility (physics.dynamics)",
         "",

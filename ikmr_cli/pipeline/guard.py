@@ -1,6 +1,6 @@
 """The guard: is the network's output for a clip trustworthy, or should the clip be redone by IK?
 
-Two measures per clip, both recorded in the manifest:
+Three measures per clip, all recorded in the manifest:
 
 - ``outlier_share``: the share of the clip's input values (frames x feature channels) more than
   ``z_limit`` standard deviations from the training set's mean (the checkpoint's normalisation). Inputs
@@ -8,8 +8,16 @@ Two measures per clip, both recorded in the manifest:
 - ``key_body_m``: the mean distance between the network's key bodies (after grounding) and the scaled
   human keypoints, the very targets the IK teacher tracks. It catches an output that is wrong for any
   reason (floating, tumbling, limbs crossed), including inputs that look in range.
+- ``height_range_ratio``: the pelvis's height range over the scaled source pelvis's (``height_range``),
+  on clips whose source pelvis rises and falls by at least ``min_source_range_m`` (a walk's few
+  centimetres would make the ratio noise). The key-body distance is a mean over bodies and frames, so
+  a clip whose rises and flights were flattened (a run turned into a shuffle, a jump into a hop) can
+  keep it small; its height range cannot. Only too small a range fails: the teacher itself crouches
+  deeper than the scaled source (up to 1.7x its range), and where the robot cannot follow a deep
+  duck or bend (the teacher's track departs 10-18 cm from the source's there) a height-track error
+  would reject clips that IK does no better.
 
-A clip fails when either exceeds its limit. The limits were set from the held-out real clips of
+A clip fails when any exceeds its limit. The limits were set from the held-out real clips of
 docs/evaluation (see docs/model.md, "The guard").
 """
 
@@ -30,6 +38,8 @@ class GuardConfig:
     z_limit: float = 6.0  # standard deviations from the training mean that count as out of range
     max_outlier_share: float = 0.02  # of the clip's input values
     max_key_body_m: float = 0.15  # mean key-body distance to the teacher's targets
+    min_height_range_ratio: float = 0.5  # pelvis height range over the scaled source's, below which a clip fails
+    min_source_range_m: float = 0.10  # scaled source pelvis range below which the ratio is not judged
 
 
 @dataclass(frozen=True)
@@ -38,6 +48,7 @@ class GuardReport:
 
     outlier_share: float
     key_body_m: float
+    height_range_ratio: float | None  # None: the source's range is below ``min_source_range_m``
     reason: str | None = None
 
     @property
@@ -61,11 +72,27 @@ def key_body_distance(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list
     return float(np.linalg.norm(body_pos_w[:, index] - targets, axis=-1).mean())
 
 
+def height_range(z: np.ndarray) -> float:
+    """A height track's range (m): its 99th percentile minus its 1st (a glitch frame does not count)."""
+    return float(np.percentile(z, 99) - np.percentile(z, 1)) if np.size(z) else 0.0
+
+
+def height_range_ratio(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list[str], targets: np.ndarray,
+                       min_source_range_m: float) -> float | None:
+    """The pelvis's height range over the scaled source pelvis's (positions as in ``key_body_distance``;
+    the pelvis is the first keypoint), None when the source's range is below ``min_source_range_m``."""
+    source = height_range(targets[:, 0, 2])
+    if source < min_source_range_m:
+        return None
+    return height_range(body_pos_w[:, list(body_names).index(KEY_LINKS[0]), 2]) / source
+
+
 def assess(xa: np.ndarray, norm: FeatureNorm, body_pos_w: np.ndarray, body_names: tuple[str, ...] | list[str],
            targets: np.ndarray, cfg: GuardConfig = GuardConfig()) -> GuardReport:
-    """Both measures of one clip and the verdict."""
+    """The measures of one clip and the verdict."""
     share = outlier_share(xa, norm, cfg.z_limit)
     dist = key_body_distance(body_pos_w, body_names, targets)
+    ratio = height_range_ratio(body_pos_w, body_names, targets, cfg.min_source_range_m)
     reasons = []
     if share > cfg.max_outlier_share:
         reasons.append(f"{100 * share:.1f} % of the inputs lie beyond {cfg.z_limit:g} sigma of the training data "
@@ -73,4 +100,7 @@ def assess(xa: np.ndarray, norm: FeatureNorm, body_pos_w: np.ndarray, body_names
     if dist > cfg.max_key_body_m:
         reasons.append(f"key bodies {100 * dist:.1f} cm from the scaled human keypoints "
                        f"(limit {100 * cfg.max_key_body_m:g} cm)")
-    return GuardReport(share, dist, "; ".join(reasons) or None)
+    if ratio is not None and ratio < cfg.min_height_range_ratio:
+        reasons.append(f"pelvis height range {ratio:.2f}x the scaled source's: flattened "
+                       f"(limit {cfg.min_height_range_ratio:g}x)")
+    return GuardReport(share, dist, ratio, "; ".join(reasons) or None)

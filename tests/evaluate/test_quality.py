@@ -5,9 +5,11 @@ import numpy as np
 from ikmr_cli import metrics
 from ikmr_cli.evaluate.quality import key_bodies, quality, seam_ratio, timed_retarget
 from ikmr_cli.evaluate.runner import ik_method
+from ikmr_cli.evaluate.vertical import flight_frames, source_pelvis_heights
 from ikmr_cli.physics.checks import check_trajectory
 from ikmr_cli.physics.curate import CurationThresholds
 from ikmr_cli.physics.tracker import track
+from ikmr_cli.pipeline.guard import height_range
 from ikmr_cli.robot.fk import G1Kinematics
 
 KIN = G1Kinematics()
@@ -25,13 +27,20 @@ def test_figures_are_the_metrics_on_the_outputs(clips, seeded_method):
     teacher, ik_s = timed_retarget(ik, clips, KIN)
     outputs, s = timed_retarget(seeded_method, clips, KIN)
     keep_all = CurationThresholds(*(1e9,) * 5)
-    q = quality(seeded_method, clips, outputs, s, teacher, seeded_method.window, KIN, keep_all)
-    qi = quality(ik, clips, teacher, ik_s, teacher, seeded_method.window, KIN, keep_all)
+    source_z = source_pelvis_heights([c.motion for c in clips])
+    q = quality(seeded_method, clips, outputs, s, teacher, seeded_method.window, KIN, keep_all, source_z)
+    qi = quality(ik, clips, teacher, ik_s, teacher, seeded_method.window, KIN, keep_all, source_z)
     assert q.frames == 118 and q.frames_per_s == 118 / s and qi.key_body_mean_cm is None
     for clip, out in zip(clips, outputs, strict=True):
         per = q.per_clip[clip.id]
         assert per["mean_jerk_rad_s3"] == metrics.mean_joint_jerk(out.dof_pos, 30.0)
-        assert per["checks_passed"] == check_trajectory(out).passed
+        report = check_trajectory(out)
+        assert per["checks_passed"] == report.passed and per["stance_share"] == report.stance_share
+        # vertical motion: MuJoCo's sole heights, the source's pelvis track, the teacher's pelvis
+        assert per["flight_frames"] == flight_frames(report.series["sole_height"]).sum()
+        assert per["source_pelvis_range_m"] == height_range(source_z[clips.index(clip)])
+        assert per["pelvis_range_ratio"] == height_range(out.root_pos[:, 2]) / per["source_pelvis_range_m"]
+        assert "pelvis_height_err_p95_cm" not in qi.per_clip[clip.id]
         stats = track(out).stats().to_dict()
         assert {k: v for k, v in per["tracker"].items() if k != "realtime_factor"} == \
             {k: v for k, v in stats.items() if k != "realtime_factor"}
@@ -47,3 +56,13 @@ def test_figures_are_the_metrics_on_the_outputs(clips, seeded_method):
     residual = np.concatenate([check_trajectory(o).series["residual_bw"] for o in outputs])
     assert np.isclose(q.residual_bw_mean, residual.mean())
     assert q.infeasible_frame_fraction == (residual > 0.05).mean() and 0.0 <= q.torque_ok_frame_fraction <= 1.0
+    # plausibility: the same checks' frames, pooled
+    reports = [check_trajectory(o) for o in outputs]
+    standing = np.concatenate([r.series["standing"] for r in reports])
+    assert q.plausibility["stance_share"] == standing.mean()
+    assert q.plausibility["self_collision_frames"] == sum(
+        b - a + 1 for r in reports for a, b in r.result("self_collision").frames) / 118
+    err = np.concatenate([np.abs(o.root_pos[:, 2] - t.root_pos[:, 2]) for o, t in zip(outputs, teacher, strict=True)])
+    assert q.vertical["pelvis_height_err_p95_cm"] == 100 * np.percentile(err, 95)
+    assert qi.vertical["pelvis_height_err_p95_cm"] is None
+    assert q.vertical["flight_frames"] == sum(q.per_clip[c.id]["flight_frames"] for c in clips)

@@ -27,3 +27,27 @@ def test_a_finetuned_method_is_judged_against_its_parent_run_the_same_way():
     refined, unrefined = text.split("`v3 unrefined`")
     assert "residual lower: yes; jerk not higher: no" in refined
     assert "residual lower: no; jerk not higher: yes" in unrefined
+
+
+def _clip(ratio: float, flight: int, residual: float | None, err: float | None = None) -> dict:
+    out = {"source_pelvis_range_m": 0.2, "pelvis_range_ratio": ratio, "flight_frames": flight,
+           "ballistic_residual_g": residual, "ballistic_frames": flight - 2 if residual is not None else 0}
+    return out if err is None else out | {"pelvis_height_err_p95_cm": err}
+
+
+def test_vertical_rows_put_the_method_beside_the_teacher_per_kind_and_clip():
+    from ikmr_cli.evaluate.quality import vertical_summary
+    from ikmr_cli.evaluate.report import vertical_rows
+
+    clips = [{"id": "cmu__jump", "frames": 100}, {"id": "cmu__run", "frames": 100}, {"id": "studio__walk", "frames": 50}]
+    teacher = {"cmu__jump": _clip(1.2, 20, 0.1), "cmu__run": _clip(1.1, 12, 0.3), "studio__walk": _clip(1.0, 0, None)}
+    ours = {"cmu__jump": _clip(0.6, 10, 0.5, 4.0), "cmu__run": _clip(0.3, 2, None, 6.0),
+            "studio__walk": _clip(0.9, 0, None, 1.0)}
+    quality = [SimpleNamespace(method=n, per_clip=p, vertical=vertical_summary(p, [], None))
+               for n, p in (("IK (mink)", teacher), ("net", ours))]
+    assert quality[1].vertical["range_ratio_within"] == 1 / 3 and quality[1].vertical["flight_frames"] == 12
+    assert quality[0].vertical["ballistic_residual_g"] == (0.1 * 18 + 0.3 * 10) / 28
+    text = "\n".join(vertical_rows(SimpleNamespace(clips=clips, quality=quality)))
+    assert "| net | cmu | 2 | 0.20 | 0.30-0.60 | 1.10-1.20 | 12 / 32 | 6.0 | 0.50 / 0.17 |" in text
+    assert "| net | studio | 1 | 0.20 | 0.90 | 1.00 | 0 / 0 | 1.0 | — / — |" in text
+    assert "| net | cmu__jump | 0.200 | 0.60 | 1.20 | 10 / 20 | 4.0 | 0.50 / 0.10 |" in text

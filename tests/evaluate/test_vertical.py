@@ -1,0 +1,70 @@
+"""The vertical-motion measures of the evaluation on crafted G1 trajectories (evaluate/vertical.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ikmr_cli.evaluate.vertical import (
+    FLIGHT_CLEARANCE_M,
+    GRAVITY,
+    ballistic_residual,
+    com_height,
+    flight_frames,
+    vertical_measures,
+)
+from ikmr_cli.physics.checks import check_trajectory
+from ikmr_cli.robot.g1 import load_mj_model
+from ikmr_cli.robot.motion import RobotMotion
+
+FPS = 30.0
+
+
+def _hop(arc: bool, frames: int = 60, first: int = 20, last: int = 39) -> RobotMotion:
+    """The home pose standing, then in the air over frames ``first``-``last``: on the free fall at g that
+    leaves the floor one frame before ``first`` and meets it one frame after ``last`` (``arc``), or held
+    10 cm up (a body that cannot be in the air)."""
+    q = load_mj_model().key("home").qpos
+    root = np.tile(q[:3], (frames, 1))
+    span = (last - first + 2) / FPS
+    tau = (np.arange(first, last + 1) - first + 1) / FPS
+    root[first : last + 1, 2] += 0.5 * GRAVITY * tau * (span - tau) if arc else 0.1
+    return RobotMotion(FPS, root, np.tile(q[3:7], (frames, 1)), np.tile(q[7:], (frames, 1)), "hop")
+
+
+def test_flight_frames_need_both_feet_clear_of_the_floor():
+    sole = np.array([[0.0, 0.0], [0.03, 0.01], [0.03, 0.025], [FLIGHT_CLEARANCE_M, 0.2]])
+    assert flight_frames(sole).tolist() == [False, False, True, False]
+
+
+def test_ballistic_residual_is_zero_for_a_free_fall_and_one_for_a_held_body():
+    t = np.arange(20) / FPS
+    flight = np.ones(20, bool)
+    fall = 1.0 + 2.0 * t - 0.5 * GRAVITY * t**2
+    assert ballistic_residual(fall, flight, FPS) == (pytest.approx(0.0, abs=1e-9), 18)
+    assert ballistic_residual(np.full(20, 1.0), flight, FPS) == (pytest.approx(1.0), 18)
+    assert ballistic_residual(fall, np.zeros(20, bool), FPS) == (None, 0)
+
+
+def test_com_moves_with_the_rigid_body():
+    hop = _hop(arc=True)
+    com = com_height(hop)
+    assert 0.5 < com[0] < hop.root_pos[0, 2]  # below the pelvis of the standing robot
+    assert com - com[0] == pytest.approx(hop.root_pos[:, 2] - hop.root_pos[0, 2], abs=1e-9)
+
+
+def test_a_ballistic_hop_against_a_held_one():
+    arc, held = _hop(arc=True), _hop(arc=False)
+    source_z = arc.root_pos[:, 2]
+    report = check_trajectory(arc)
+    m = vertical_measures(arc, report.series["sole_height"], source_z, None)
+    # The feet are within 2 cm of the floor for the first and last frame of the arc only.
+    assert 16 <= m["flight_frames"] <= 20
+    assert m["ballistic_residual_g"] == pytest.approx(0.0, abs=1e-6) and m["ballistic_frames"] >= 14
+    assert m["pelvis_range_ratio"] == pytest.approx(1.0) and "pelvis_height_err_p95_cm" not in m
+    h = vertical_measures(held, check_trajectory(held).series["sole_height"], source_z, arc)
+    assert h["flight_frames"] == 20 and h["ballistic_residual_g"] == pytest.approx(1.0)
+    peak = 0.5 * GRAVITY * (21 / FPS / 2) ** 2  # the arc's apex, half-way through its 21 steps
+    assert h["pelvis_range_ratio"] == pytest.approx(0.1 / (peak * 0.99), rel=0.05)  # 1-99 % range
+    assert h["pelvis_height_err_p95_cm"] == pytest.approx(100 * np.percentile(
+        np.abs(held.root_pos[:, 2] - arc.root_pos[:, 2]), 95))
