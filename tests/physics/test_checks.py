@@ -224,8 +224,8 @@ def teacher_walk(motions_dir) -> RobotMotion:
 
 
 def test_stance_on_a_real_walk(teacher_walk):
-    """The teacher's walk skims the floor with its swing foot (inside the 3 cm band throughout): each foot
-    stands 55-70 % of the frames, both at once in a double support, and the standing feet hardly slide."""
+    """The teacher's walk skims the floor with its swing foot (inside the 3 cm band nearly throughout): each
+    foot stands 55-70 % of the frames, both at once in a double support, and the standing feet hardly slide."""
     report = check_trajectory(teacher_walk)
     stand = report.series["standing"]
     assert (report.series["sole_height"] <= 0.03).mean() > 0.95  # height alone would call nearly all contact
@@ -235,7 +235,12 @@ def test_stance_on_a_real_walk(teacher_walk):
     assert len(frame_ranges(stand.all(axis=1))) >= 3  # a double support at every step
     assert (stand.any(axis=1)).all() or (~stand.any(axis=1)).sum() <= 2  # no flight in a walk
     assert report.result("foot_skating").value < 10.0
-    assert report.result("swing_clearance").status == FAIL  # every swing stays inside the band
+    # swing_clearance lists exactly the swings (of at least 0.1 s) that stay inside the band
+    sole, clearance = report.series["sole_height"], report.result("swing_clearance")
+    for k, side in enumerate(("left", "right")):
+        swings = [(a, b) for a, b in frame_ranges(~stand[:, k]) if b - a + 1 >= 3]
+        dragged = [(a, b) for a, b in swings if (sole[a : b + 1, k] <= 0.03).all()]
+        assert clearance.details.get(f"{side} foot", {"frames": []})["frames"] == dragged
     data = report.to_dict()
     assert data["stance_share"] == report.stance_share and data["double_support_share"] > 0
 
