@@ -28,7 +28,7 @@ from ikmr_cli.model.ikmr import CPU_CHUNK
 from ikmr_cli.pipeline.guard import GuardConfig, GuardReport, assess
 from ikmr_cli.pipeline.stitch import stitch
 from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
-from ikmr_cli.robot import g1
+from ikmr_cli.robot import flight, g1
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import (
@@ -39,7 +39,7 @@ from ikmr_cli.robot.post import (
 )
 from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.teacher import contact
-from ikmr_cli.teacher.contact import plant_feet, stance_and_heel
+from ikmr_cli.teacher.contact import plant_feet, source_vertical, stance_and_heel
 from ikmr_cli.teacher.scaling import KEY_NAMES, keypoint_targets
 
 # The refinement's targets follow the scaled root low-passed by a Gaussian of this std (s): the
@@ -57,6 +57,7 @@ class ClipInput:
     targets: np.ndarray  # (T, K, 3) scaled human keypoints: the teacher's targets, for the guard
     contacts: np.ndarray  # (T, 2) bool: the source's left/right foot stance (heel or toe down)
     planted: np.ndarray  # (T, 2) bool: heel down, the feet the refinement holds flat and still
+    flight: np.ndarray  # (T,) bool: both source feet off the floor (no contact, nothing planted)
     goals: np.ndarray  # (T, K, 3) the refinement's targets: ``targets`` on a smooth root, ankles planted
 
     @property
@@ -79,6 +80,8 @@ def inference_settings(refinement: RefineConfig | None) -> str:
     settings = {"decode_smooth": ft.DECODE_SMOOTH_FRAMES, "anchor": [ft.ANCHOR_TAU_S, ft.ANCHOR_DAMPING],
                 "goal_root_smooth": GOAL_ROOT_SMOOTH_S, "band": CONTACT_BAND_M,
                 "contacts": [contact.ENTER, contact.EXIT, contact.SPEED_SMOOTH_S],
+                "flight": [contact.FLIGHT_HEIGHT, contact.FLIGHT_SMOOTH_S, contact.FLIGHT_MIN_FRAMES,
+                           flight.GRAVITY, flight.FLIGHT_MAX_S],
                 "refine": asdict(refinement) if refinement is not None else None}
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
 
@@ -97,15 +100,20 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     # Scaled on the canonical skeleton (root.offsets): the source's own rest pose would change the leg
     # ratio with the encoding (a rig's bent rest pose shortens its pelvis-to-ankle distance).
     targets = keypoint_targets(pos, root_pos, root.offsets, motion.fps, model)
-    # The refinement's view of the clip: the body about a low-passed root (the source's root noise is
-    # not brought back), from which its targets, the floor under them and the foot contacts all come.
+    # The refinement's view of the clip: the body about a steady root, from which its targets, the floor
+    # under them and the foot contacts all come. The horizontal root is low-passed; the height is rebuilt
+    # from the feet, with the source's flights on a free fall (``contact.source_vertical``): the root's
+    # noise is not brought back, its vertical motion is kept. No foot of a flight frame is down.
+    leg = canonical.leg_length(motion.offsets)
+    airborne, height = source_vertical(pos, motion.fps, leg)
     smooth_root = gaussian_filter1d(root_pos, GOAL_ROOT_SMOOTH_S * motion.fps, axis=0, mode="nearest")
+    smooth_root[:, 2] = height
     steady = pos + (smooth_root - root_pos)[:, None]
     goals = keypoint_targets(steady, smooth_root, root.offsets, motion.fps, model)
-    leg = canonical.leg_length(motion.offsets)
     contacts, planted = stance_and_heel(steady, motion.fps, leg)
+    contacts, planted = contacts & ~airborne[:, None], planted & ~airborne[:, None]
     goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)[0]
-    return ClipInput(root, xa, targets, contacts, planted, goals)
+    return ClipInput(root, xa, targets, contacts, planted, airborne, goals)
 
 
 # Windows per network call on each device. Every call has exactly this many (the last chunk of a batch
@@ -149,18 +157,23 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
                  kin: G1Kinematics, guard: GuardConfig = GuardConfig(),
                  refinement: RefineConfig | None = RefineConfig()) -> list[Retargeted]:
     """Refine decoded clips (``robot.refine``; None: off), ground them frame by frame (stance soles on
-    the floor, ``post.CONTACT_BAND_M``; one FK pass over all of them) and judge each with the guard.
+    the floor, the source's flights on a ballistic arc: ``robot.flight``) and judge each with the
+    guard. FK and velocities run clip by clip: a batched pass over several clips' frames rounds each
+    frame by where it falls in the batch (vectorised kernels end in a scalar tail), and a clip's output
+    must not depend on its batch-mates.
 
     The guard judges the network's own output, grounded the same way: the refinement pulls key bodies
     toward the very keypoints the guard measures against, and would hide a clip the network got wrong
     (arms swapped: 34 cm from the keypoints unrefined, 11 cm refined)."""
     judged = None
     if refinement is not None:
-        judged = [grounded_body_positions([r], kin, CONTACT_BAND_M)[0] for r in robots]
+        judged = [grounded_body_positions([r], kin, CONTACT_BAND_M, [c.flight])[0]
+                  for r, c in zip(robots, clips, strict=True)]
         robots = refine(robots, [c.goals for c in clips], [c.planted for c in clips], KEY_NAMES, kin, refinement)
     robots = [replace(r, contacts=c.contacts) for r, c in zip(robots, clips, strict=True)]
     out = []
-    grounded = [ground_aligned_arrays([r], kin, contact_band=CONTACT_BAND_M)[0] for r in robots]
+    grounded = [ground_aligned_arrays([r], kin, contact_band=CONTACT_BAND_M, flight=[c.flight])[0]
+                for r, c in zip(robots, clips, strict=True)]
     for i, ((motion, arrays), clip) in enumerate(zip(grounded, clips, strict=True)):
         body_pos = arrays["body_pos_w"] if judged is None else judged[i]
         report = assess(clip.xa, norm, body_pos, kin.body_names, clip.targets, guard)

@@ -19,6 +19,7 @@ import torch
 from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.flight import grounding_shift
 from ikmr_cli.robot.g1 import NUM_DOF, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -79,19 +80,22 @@ CONTACT_BAND_M = 0.05
 
 
 def ground_aligned_arrays(
-    motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band: float | None = None
+    motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band: float | None = None,
+    flight: Sequence[np.ndarray] | None = None,
 ) -> list[tuple[RobotMotion, dict[str, np.ndarray]]]:
     """``ground_align`` and ``trajectory_arrays`` of each clip (all at one rate), from one FK pass over
     the frames of all of them; each clip is aligned on its own lowest sole point. With ``contact_band``
     (m) every frame is grounded on its own instead: its root height moves by min(lowest sole, band), so
     that stance feet rest on the floor frame by frame (a clip's single low frame cannot lift the rest of
-    it off the floor) and no frame is below it."""
+    it off the floor) and no frame is below it. With ``flight`` as well (each clip's (T,) source flight
+    frames) stance frames put their lowest sole on the floor and flights follow a ballistic arc
+    (``robot.flight.grounding_shift``)."""
     if not motions:
         return []
     fps = motions[0].fps
     if any(m.fps != fps for m in motions):
         raise ValueError(f"clips aligned together must share one rate, got {sorted({m.fps for m in motions})}")
-    lengths, cat, pos, quat, dz = _grounded_fk(motions, kin, contact_band)
+    lengths, cat, pos, quat, dz = _grounded_fk(motions, kin, contact_band, flight)
     starts = np.cumsum(lengths) - lengths
     aligned = [_lower(m, dz[a:a + n]) for m, a, n in zip(motions, starts, lengths, strict=True)]
     whole = RobotMotion(fps, np.concatenate([m.root_pos for m in aligned]), cat["root_quat"], cat["dof_pos"])
@@ -106,11 +110,14 @@ def _contacts(motion: RobotMotion) -> dict[str, np.ndarray]:
     return {} if motion.contacts is None else {"contacts": np.asarray(motion.contacts, dtype=bool)}
 
 
-def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band: float | None):
+def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band: float | None,
+                 flight: Sequence[np.ndarray] | None = None):
     """Clip lengths, the concatenated arrays, FK of all frames lowered as ``ground_aligned_arrays`` says,
     and each frame's lowering (m)."""
     for motion in motions:
         check_motion(motion)
+    if flight is not None and (contact_band is None or len(flight) != len(motions)):
+        raise ValueError("flight phases need the contact band and one mask per clip")
     lengths = np.array([m.num_frames for m in motions])
     cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
     with torch.no_grad():
@@ -119,18 +126,23 @@ def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band
         if contact_band is None:
             dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
         else:
-            dz = np.minimum(lowest, contact_band)
+            starts = np.cumsum(lengths) - lengths
+            dz = np.concatenate([
+                grounding_shift(lowest[a:a + n], cat["root_pos"][a:a + n, 2], None if flight is None else flight[i],
+                                motions[0].fps, contact_band)
+                for i, (a, n) in enumerate(zip(starts, lengths, strict=True))])
         pos[..., 2] -= torch.from_numpy(dz[:, None]).to(pos)
     return lengths, cat, pos, quat, dz
 
 
 def grounded_body_positions(motions: Sequence[RobotMotion], kin: G1Kinematics,
-                            contact_band: float | None = None) -> list[np.ndarray]:
+                            contact_band: float | None = None,
+                            flight: Sequence[np.ndarray] | None = None) -> list[np.ndarray]:
     """Each clip's body positions (T, B, 3) as ``ground_aligned_arrays`` would write them, without the
     rest of its arrays (one FK pass)."""
     if not motions:
         return []
-    lengths, _, pos, _, _ = _grounded_fk(motions, kin, contact_band)
+    lengths, _, pos, _, _ = _grounded_fk(motions, kin, contact_band, flight)
     return np.split(pos.cpu().numpy(), np.cumsum(lengths)[:-1])
 
 

@@ -16,6 +16,7 @@ from scipy.ndimage import gaussian_filter1d
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.metrics import foot_contact
+from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift
 from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, floor_line, source_floor
 
 RAMP_S = 0.1  # blend time on each side of a contact run
@@ -31,11 +32,22 @@ EXIT = (0.06, 0.8)
 SPEED_SMOOTH_S = 0.05
 FOOT_JOINTS = {"ankle": ("left_ankle", "right_ankle"), "toe": ("left_foot", "right_foot")}
 
-
-def contact_runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Half-open ``[start, stop)`` frame ranges where ``mask`` (T,) is true."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+# Flight (``source_vertical``): both feet above FLIGHT_HEIGHT[0] (m above each joint's floor line, for the
+# mean leg), until one is back within FLIGHT_HEIGHT[1] (a standing foot can be 3 cm above a drifting
+# floor's line); heights low-passed over FLIGHT_SMOOTH_S (s); a run shorter than FLIGHT_MIN_FRAMES is no
+# flight, and neither is one in which the pelvis rises less than FLIGHT_RISE of a free fall's rise over
+# the same time (feet up on the hands, as in a cartwheel).
+FLIGHT_HEIGHT = (0.04, 0.035)
+FLIGHT_SMOOTH_S = 0.05
+FLIGHT_MIN_FRAMES = 2
+FLIGHT_RISE = 0.5
+# A root noisier than NOISY_ROOT_M (m, ``root_noise``; clean mocap: under 0.2 cm) is low-passed over
+# STEADY_S (s) for the floor lines and a held-up body's height, its flights found on heights low-passed
+# over NOISY_SMOOTH_S (s) that clear the thresholds by NOISE_MARGIN times the noise left.
+NOISY_ROOT_M = 0.005
+STEADY_S = 0.2
+NOISY_SMOOTH_S = 0.1
+NOISE_MARGIN = 3.0
 
 
 def _ramp_weights(frames: int, start: int, stop: int, ramp: int) -> np.ndarray:
@@ -64,14 +76,85 @@ def stance_and_heel(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
 
 def _part_conditions(joint_pos: np.ndarray, fps: float, leg: float, part: str) -> tuple[np.ndarray, np.ndarray]:
     """Where one part of each foot may enter stance and where it may stay in it (T, 2) bool each."""
+    joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
+    h, v = _part_heights(joint_pos, fps, leg, part), _speed(joints, fps) * (canonical.MEAN_LEG_M / leg)
+    return (h <= ENTER[0]) & (v <= ENTER[1]), (h <= EXIT[0]) & (v <= EXIT[1])
+
+
+def _part_heights(joint_pos: np.ndarray, fps: float, leg: float, part: str) -> np.ndarray:
+    """Height (T, 2) of one part of each foot above that joint's floor line, in mean-leg metres."""
     scale = leg / canonical.MEAN_LEG_M
     joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
     if part == "ankle":
         floor = source_floor(joint_pos[:, KEY_JOINTS], fps, band=FLOOR_BAND * scale)
     else:
         floor = floor_line(joints[..., 2].min(axis=1), fps, band=FLOOR_BAND * scale)
-    h, v = (joints[..., 2] - floor[:, None]) / scale, _speed(joints, fps) / scale
-    return (h <= ENTER[0]) & (v <= ENTER[1]), (h <= EXIT[0]) & (v <= EXIT[1])
+    return (joints[..., 2] - floor[:, None]) / scale
+
+
+def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The source's flights (T,) bool and its pelvis height (T,) rebuilt from its feet, of joint
+    positions (T, 22, 3) z up in the unit of ``leg`` (as in ``source_contacts``).
+
+    A flight is a run of frames in which both feet are off the floor: every part of both feet higher
+    than ``FLIGHT_HEIGHT[0]`` above its floor line until one comes back within ``FLIGHT_HEIGHT[1]``.
+    Height alone decides it: a foot pushing off moves fast while it is still on the floor, so the
+    stance contacts' speed rule would start a flight before the body has left the ground. The heights
+    and the pelvis are low-passed over ``FLIGHT_SMOOTH_S`` (root noise lifts both feet at once); a run
+    shorter than ``FLIGHT_MIN_FRAMES``, or whose pelvis rises above the line from take-off to landing by
+    less than ``FLIGHT_RISE`` of g T^2 / 8 (T: from the last frame before to the first after), is none.
+
+    The height is the pelvis's with its lowest foot part on that part's floor line, plus what a
+    low-passed lowest part has above ``FLIGHT_HEIGHT[0]`` (a body held up on its hands or a bar), and a
+    flight follows the free fall from take-off to landing (``robot.flight``'s grounding on the source).
+    Where the root is noisy (``root_noise`` over ``NOISY_ROOT_M``) the floor lines and that low-pass are
+    taken with the root low-passed over ``STEADY_S``: noise on the root translation then reaches neither
+    the stance height, which comes from the legs, nor the floor (the minima a floor line is fitted to
+    would follow the noise down), and the feet's heights are moved by their median over the stance frames
+    (``source_contacts`` of the low-passed pose): the low-pass moves a dynamic clip's floor too. A clean
+    root keeps its own floor: a low-passed one would lift a run's floor by the pelvis's dip in stance. A noisy root's flights are found on heights
+    low-passed over ``NOISY_SMOOTH_S``, and must enter, stay and rise ``NOISE_MARGIN`` times the noise that low-pass
+    leaves above the thresholds."""
+    scale = leg / canonical.MEAN_LEG_M
+    root = joint_pos[:, :1]
+    pelvis = root[:, 0, 2] / scale
+    noise, steady, smooth = root_noise(pelvis), root, FLIGHT_SMOOTH_S
+    if noise > NOISY_ROOT_M:
+        steady = gaussian_filter1d(root, STEADY_S * fps, axis=0, mode="nearest")
+        smooth = NOISY_SMOOTH_S
+    floors = {p: _part_heights(joint_pos + (steady - root), fps, leg, p) for p in FOOT_JOINTS}
+    lift = (root[:, 0, 2] - steady[:, 0, 2]) / scale
+    lowest = np.minimum(*floors.values()).min(axis=1) + lift  # the raw root's feet on the steady floor
+    if steady is not root:  # the steady floor is off by the low-pass of the motion: stance feet put it back
+        stance = source_contacts(joint_pos + (steady - root), fps, leg).any(axis=1)
+        lowest = lowest - (float(np.median(lowest[stance])) if stance.any() else 0.0)
+    low, high, held = lowest, pelvis, lowest - lift
+    if len(low) > 1:
+        low, high = (gaussian_filter1d(x, smooth * fps, mode="nearest") for x in (lowest, pelvis))
+    # what is left of white noise after the low-pass: a flight must stand clear of it
+    margin = NOISE_MARGIN * noise / np.sqrt(2.0 * np.sqrt(np.pi) * max(smooth * fps, 1.0))
+    flight = hysteresis(low > FLIGHT_HEIGHT[0] + margin, low > FLIGHT_HEIGHT[1] + margin)
+    for start, stop in contact_runs(flight):
+        a, b = max(start - 1, 0), min(stop, len(low) - 1)
+        span = max(b - a, 1) / fps
+        chord = np.interp(np.arange(start, stop), [a, b], high[[a, b]])
+        rise = float((high[start:stop] - chord).max())
+        if stop - start < FLIGHT_MIN_FRAMES or rise < FLIGHT_RISE * GRAVITY * span ** 2 / 8 + margin:
+            flight[start:stop] = False
+    aloft = np.maximum(held - FLIGHT_HEIGHT[0], 0.0)
+    height = pelvis - grounding_shift(lowest, pelvis, flight, fps, FLIGHT_HEIGHT[0], aloft=aloft)
+    return flight, height * scale
+
+
+def root_noise(z: np.ndarray) -> float:
+    """Robust estimate (m) of frame-to-frame noise on a height track (T,): the median absolute deviation
+    of its third differences, as the std of white noise that gives it (a body's own motion, smooth at the
+    frame rate, hardly reaches them: a 20 cm bob at 1 Hz reads as 0.5 mm at 30 fps)."""
+    if len(z) < 4:
+        return 0.0
+    d3 = np.diff(z, 3)
+    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0))
 
 
 def motion_contacts(motion: HumanMotion) -> np.ndarray:

@@ -49,7 +49,8 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     packer.add(0, clip.xa, clip.root.static)
     windows = np.concatenate([transfer_batch(model, b) for b in packer.flush()])
     refined = refine([decode_clip(windows, clip, spec, KIN)], [clip.goals], [clip.planted], KEY_NAMES, KIN)[0]
-    motion, arrays = ground_aligned_arrays([replace(refined, contacts=clip.contacts)], KIN, CONTACT_BAND_M)[0]
+    motion, arrays = ground_aligned_arrays([replace(refined, contacts=clip.contacts)], KIN, CONTACT_BAND_M,
+                                           [clip.flight])[0]
     # float32 solves batched with other clips' frames round differently, and a capsule pair at the edge
     # of its live band may then be live in one and not the other: equal to 0.1 degree and 1 mm
     np.testing.assert_allclose(got[2].motion.dof_pos, motion.dof_pos, atol=2e-3)
@@ -60,7 +61,7 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     report = got[2].guard
     assert report.outlier_share == pytest.approx(guard.outlier_share(clip.xa, norm, 6.0))
     # the guard judges the network's own output (grounded, not refined)
-    raw, _ = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN, CONTACT_BAND_M)[0]
+    raw, _ = ground_aligned_arrays([decode_clip(windows, clip, spec, KIN)], KIN, CONTACT_BAND_M, [clip.flight])[0]
     assert report.key_body_m == pytest.approx(
         guard.key_body_distance(_fk_positions(raw), KIN.body_names, clip.targets), rel=1e-3)
 
