@@ -244,7 +244,7 @@ def _swing_clearance(sw: Sweep, standing: np.ndarray, fps: float, th: CheckThres
                                        "frames": frame_ranges(mask)}
         bad |= mask
     worst = min((d.peak for d in dragged), default=float(sw.sole_height.max(initial=0.0)))
-    return _result("swing_clearance", bad, worst, "m (swing peak)", th.contact_band, details=details,
+    return _result("swing_clearance", bad, worst, "m (peak)", th.contact_band, details=details,
                    note=f"{len(dragged)} swing phases keep the sole inside the {100 * th.contact_band:g} cm band")
 
 
