@@ -25,8 +25,10 @@ def _line(report: FileReport) -> str:
         return line
     assumed = f"assumed {', '.join(report.assumed)}" if report.assumed else "rate and axes from the file or options"
     derived = f"; derived {', '.join(report.derived)}" if report.derived else ""
+    smoothed = (f"filtered over {report.smoothed_s:.2f} s" if report.smoothed_s else "left unfiltered")
     return (f"{line}; joint positions, layout {report.layout}, {assumed}; bone lengths vary by up to "
-            f"{report.bone_spread_cm:.1f} cm std ({report.worst_bone}), one skeleton of median lengths used{derived}")
+            f"{report.bone_spread_cm:.1f} cm std ({report.worst_bone}), one skeleton of median lengths used; "
+            f"jitter {report.jitter_cm:.1f} cm, {smoothed}{derived}")
 
 
 @app.command()

@@ -28,7 +28,9 @@ class PositionSource:
     ``layout``: the keypoint set (``smpl22``, ``smpl24``, ``h36m17``, ``joint-map``); ``assumed``: the rate
     and axes taken as defaults, not read from the file (empty when the file or the options gave them);
     ``derived``: the SMPL joints placed from the others; ``bone_spread_m``: the largest standard deviation
-    over the frames of one measured bone's length, and ``worst_bone`` that bone (``parent-child``). The
+    over the frames of one measured bone's length, and ``worst_bone`` that bone (``parent-child``);
+    ``jitter_m`` the keypoints' estimated frame-to-frame noise and ``smoothed_s`` the window of the filter
+    that took it out (0: none). The
     clip's rotations are derived from the positions (bone directions on one skeleton of median bone
     lengths), so there are no source twists to copy."""
 
@@ -37,6 +39,8 @@ class PositionSource:
     derived: tuple[str, ...] = ()
     bone_spread_m: float = 0.0
     worst_bone: str = ""
+    jitter_m: float = 0.0
+    smoothed_s: float = 0.0
 
 
 @dataclass

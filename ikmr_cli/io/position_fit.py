@@ -24,6 +24,7 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
+from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.canonical import mean_offsets, orthonormal_frame, unit
@@ -128,6 +129,55 @@ def complete_joints(pos: np.ndarray, present: np.ndarray) -> np.ndarray:
             axis = _hinge(out[:, knee] - out[:, hip], out[:, ankle] - out[:, knee], hips)
             up = np.broadcast_to(UP, axis.shape)
             out[:, toe] = _attach(out[:, ankle], up, axis, (rest[toe], rest[ankle], UP, rest_hips), leg)
+    return out
+
+
+JITTER_FLOOR_M = 0.005  # estimated keypoint jitter below this is left alone (clean mocap, HumanML3D: ~0.002 m)
+SMOOTH_WINDOW_S = 0.35  # the jitter filter's window (a quadratic fitted over it): 7 frames at 20 fps
+
+
+def jitter(pos: np.ndarray) -> float:
+    """The keypoints' frame-to-frame noise (m, per coordinate) of positions (T, J, 3): from the median
+    absolute second difference, which for independent noise of std s is 0.6745 * sqrt(6) * s, and which
+    motion itself barely reaches on most joints and frames."""
+    if len(pos) < 3:
+        return 0.0
+    return float(np.median(np.abs(np.diff(pos, 2, axis=0))) / (0.6745 * np.sqrt(6.0)))
+
+
+def smooth_jitter(pos: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
+    """Positions with a Savitzky-Golay filter (quadratic, ``SMOOTH_WINDOW_S``) over time where their
+    ``jitter`` is above ``JITTER_FLOOR_M`` (video keypoints), as they are otherwise; and the window (s, 0:
+    not filtered)."""
+    window = int(round(SMOOTH_WINDOW_S * fps)) | 1
+    if jitter(pos) < JITTER_FLOOR_M or window < 5 or len(pos) <= window:
+        return pos, 0.0
+    return savgol_filter(pos, window, 2, axis=0, mode="interp"), window / fps
+
+
+# Distances besides the bones that one pose of the skeleton fixes: across the pelvis and across the chest.
+_RIGID = tuple((_J[a], _J[b]) for a, b in (
+    ("left_hip", "right_hip"), ("left_hip", "spine1"), ("right_hip", "spine1"),
+    ("left_collar", "right_collar"), ("left_collar", "neck"), ("right_collar", "neck")))
+EDGES = tuple((int(PARENTS[j]), j) for j in range(1, NUM_JOINTS)) + _RIGID
+PROJECTION_SWEEPS = 6
+
+
+def steady_lengths(pos: np.ndarray, sweeps: int = PROJECTION_SWEEPS) -> np.ndarray:
+    """Positions (T, 22, 3) moved as little as they can be onto one skeleton: each bone (and the pelvis's
+    and chest's cross distances) at its median length over the clip, by a few sweeps that set each
+    distance in turn, moving its two joints equally. Per-frame length noise is taken out where it is,
+    instead of being carried down the chain by stacking measured bone directions."""
+    out = np.array(pos, dtype=np.float64)
+    a, b = (np.array(x) for x in zip(*EDGES, strict=True))
+    target = np.median(np.linalg.norm(out[:, b] - out[:, a], axis=-1), axis=0)
+    for _ in range(sweeps):
+        for k, (i, j) in enumerate(EDGES):
+            d = out[:, j] - out[:, i]
+            n = np.linalg.norm(d, axis=-1, keepdims=True)
+            step = 0.5 * (n - target[k]) * d / np.maximum(n, 1e-12)
+            out[:, i] += step
+            out[:, j] -= step
     return out
 
 

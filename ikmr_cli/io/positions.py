@@ -5,7 +5,8 @@ The keypoint set (``io.position_layouts``) comes from ``--layout``, else a joint
 (its ``joints`` map ``joint_names`` entries, or column indices, to SMPL joints), else the joint count:
 22 and 24 are SMPL, 17 Human3.6M. What the file does not say is taken from HumanML3D (20 fps, y up,
 facing +z, floor at y = 0), said once on stderr; ``--input-fps`` and ``--up-axis`` override the file.
-The joints a set lacks, the clip's one skeleton and its rotations are derived (``io.position_fit``).
+Jittery keypoints (video lifters) are filtered over time, clean ones left as they are; the joints a set
+lacks, the clip's one skeleton and its rotations are derived (``io.position_fit``).
 
 Nothing is unpickled: MDM's ``results.npy`` (a pickled dict) gets a line saying how to save its
 ``motion`` array as a plain ``.npy``. A wrong shape, non-finite frames, a zero-length bone, an
@@ -27,13 +28,15 @@ from ikmr_cli.io.position_fit import (
     PARENTS,
     complete_joints,
     global_rotations,
+    jitter,
     local_quaternions,
     skeleton,
+    smooth_jitter,
+    steady_lengths,
 )
 from ikmr_cli.io.position_layouts import BY_COUNT, HANDS, HUMANML3D_FPS, HUMANML3D_UP, LAYOUTS, file_axes
 from ikmr_cli.io.read_errors import MotionReadError
 
-POSITION_KEYS = ("joints", "fps", "up_axis", "joint_names", "unit_scale")
 LEG_RANGE_M = (0.25, 2.0)  # hip-to-ankle length along the bones of a plausible body, m
 ZERO_BONE_M = 1e-3
 MDM_HINT = ("save its motion array as a plain .npy: r = np.load(path, allow_pickle=True).item(); "
@@ -44,11 +47,13 @@ _said: set[str] = set()
 @dataclass(frozen=True)
 class PositionOptions:
     """Run-wide settings of joint-position files: ``fps`` (``--input-fps``), ``up_axis`` (``--up-axis``),
-    ``layout`` (``--layout``: one of ``LAYOUTS``); None: from the file, else the default."""
+    ``layout`` (``--layout``: one of ``LAYOUTS``); None: from the file, else the default. ``denoise``
+    False leaves jittery keypoints unfiltered (``position_fit.smooth_jitter``; for measuring the filter)."""
 
     fps: float | None = None
     up_axis: str | None = None
     layout: str | None = None
+    denoise: bool = True
 
 
 def _notice_once(topic: str, text: str) -> None:
@@ -186,14 +191,22 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(),
                      "fps and up_axis, set them)")
     scale = meta.get("unit_scale") or (joint_map.unit_scale if joint_map is not None else None) or 1.0
     world = arr @ file_axes(path, str(up)).T * float(scale)
-    pos = np.full((world.shape[0], NUM_JOINTS, 3), np.nan)
+    index = {joint: JOINT_INDEX[joint] for joint in columns if joint in JOINT_INDEX}
     present = np.zeros(NUM_JOINTS, dtype=bool)
-    for joint, col in columns.items():
-        if joint in JOINT_INDEX:
-            pos[:, JOINT_INDEX[joint]], present[JOINT_INDEX[joint]] = world[:, col], True
+    present[list(index.values())] = True
+
+    def smpl(points: np.ndarray) -> np.ndarray:
+        out = np.full((points.shape[0], NUM_JOINTS, 3), np.nan)
+        for joint, j in index.items():
+            out[:, j] = points[:, columns[joint]]
+        return out
+
+    spread, worst = _spread(path, smpl(world), present)
+    noise = jitter(world[:, [columns[j] for j in index]])
+    world, window = smooth_jitter(world, float(fps)) if opts.denoise else (world, 0.0)
+    pos = smpl(world)
     hands = np.stack([world[:, columns[h]] for h in HANDS], axis=1) if all(h in columns for h in HANDS) else None
-    spread, worst = _spread(path, pos, present)
-    full = complete_joints(pos, present)
+    full = steady_lengths(complete_joints(pos, present))
     offsets = skeleton(full)
     legs = offsets[[JOINT_INDEX[f"{s}_{b}"] for s in ("left", "right") for b in ("knee", "ankle")]]
     leg = float(np.linalg.norm(legs, axis=-1).sum() / 2)
@@ -203,7 +216,7 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(),
     quats = local_quaternions(global_rotations(full, hands))
     source = PositionSource(layout=layout, assumed=tuple(assumed),
                             derived=tuple(SMPL_JOINTS[j] for j in np.flatnonzero(~present)),
-                            bone_spread_m=spread, worst_bone=worst)
+                            bone_spread_m=spread, worst_bone=worst, jitter_m=noise, smoothed_s=window)
     return HumanMotion(fps=float(fps), root_pos=full[:, 0].copy(), quats=quats, offsets=offsets, source=str(path),
                        format=f"positions:{layout}", joints_present=tuple(SMPL_JOINTS[j] for j in np.flatnonzero(present)),
                        positions=source)

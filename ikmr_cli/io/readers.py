@@ -161,7 +161,8 @@ def scan_motion_files(root: str | Path) -> MotionTree:
 class FileReport:
     """What ``ikmr inspect`` says about one file; ``error`` is None when the file read fine. For joint
     positions also the ``layout``, what was ``assumed`` (rate, axes), the ``derived`` joints and the
-    bone-length spread (the largest per-bone std over the frames, cm, and that bone)."""
+    bone-length spread (the largest per-bone std over the frames, cm, and that bone), the estimated
+    keypoint jitter (cm) and the window of the filter that took it out (s, 0: none)."""
 
     path: str
     format: str | None = None
@@ -176,6 +177,8 @@ class FileReport:
     derived: list[str] | None = None
     bone_spread_cm: float | None = None
     worst_bone: str | None = None
+    jitter_cm: float | None = None
+    smoothed_s: float | None = None
     notice: str | None = None
     error: str | None = None
 
@@ -200,7 +203,8 @@ def inspect_file(path: str | Path, *, body_model: str | Path | None = None, join
     src = motion.positions
     if src is not None:
         report = replace(report, layout=src.layout, assumed=list(src.assumed), derived=list(src.derived),
-                         bone_spread_cm=100 * src.bone_spread_m, worst_bone=src.worst_bone)
+                         bone_spread_cm=100 * src.bone_spread_m, worst_bone=src.worst_bone,
+                         jitter_cm=100 * src.jitter_m, smoothed_s=src.smoothed_s)
     return report
 
 

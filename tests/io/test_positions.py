@@ -163,3 +163,17 @@ def test_direct_refuses_positions_and_inspect_reports_them(tmp_path, clip):
     assert report.layout == "h36m17" and report.assumed and report.bone_spread_cm < 0.01
     assert "left_foot" in report.derived and report.worst_bone
     assert scan_motion_files(tmp_path).files == [path]
+
+
+def test_jittery_keypoints_are_filtered_and_clean_ones_are_not(tmp_path, clip):
+    clean = read_motion(_save(tmp_path, clip, "smpl22"))
+    assert clean.positions.jitter_m < 0.005 and clean.positions.smoothed_s == 0.0
+    arr = positions_array(clip, "smpl22")
+    np.save(tmp_path / "jitter.npy", arr + np.random.default_rng(2).normal(0.0, 0.02, arr.shape))
+    noisy = read_motion(tmp_path / "jitter.npy")
+    raw = read_motion(tmp_path / "jitter.npy", positions=PositionOptions(denoise=False))
+    assert 0.016 < noisy.positions.jitter_m < 0.024 and noisy.positions.smoothed_s == pytest.approx(0.35)
+    assert raw.positions.smoothed_s == 0.0
+    want = canonical.joint_positions(clean)
+    err = {k: np.linalg.norm(canonical.joint_positions(m) - want, axis=-1).mean() for k, m in (("f", noisy), ("r", raw))}
+    assert err["f"] < 0.6 * err["r"] and err["f"] < 0.025
