@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
 from ikmr_cli.physics.dynamics import FloorModel
-from ikmr_cli.physics.stance import StanceRule, dragged_swings, frame_ranges, stance
+from ikmr_cli.physics.stance import StanceRule, frame_ranges, stance, swings
 from ikmr_cli.physics.sweep import Sweep, sweep
 from ikmr_cli.robot.g1 import FOOT_BODIES, NUM_DOF, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -231,21 +231,24 @@ def _skating(sw: Sweep, standing: np.ndarray, fps: float, th: CheckThresholds) -
 
 
 def _swing_clearance(sw: Sweep, standing: np.ndarray, fps: float, th: CheckThresholds) -> CheckResult:
-    """Swing phases whose sole never rises above the contact band: worst value, the lowest such peak."""
-    dragged = dragged_swings(standing, sw.sole_height, fps, stance_rule(th))
+    """Swing phases whose sole never rises above the contact band; the value is the lowest swing peak."""
+    phases = swings(standing, sw.sole_height, fps, stance_rule(th))
+    dragged = [p for p in phases if p.peak <= th.contact_band]
     bad = np.zeros(standing.shape[0], bool)
     details: dict[str, dict] = {}
-    for side, k in zip(FOOT_BODIES, range(2), strict=True):
+    for k, side in enumerate(FOOT_BODIES):
         mask = np.zeros(standing.shape[0], bool)
-        for d in (d for d in dragged if d.foot == k):
-            mask[d.first : d.last + 1] = True
+        for p in (p for p in dragged if p.foot == k):
+            mask[p.first : p.last + 1] = True
         if mask.any():
-            details[f"{side} foot"] = {"worst": min(d.peak for d in dragged if d.foot == k),
+            details[f"{side} foot"] = {"worst": min(p.peak for p in dragged if p.foot == k),
                                        "frames": frame_ranges(mask)}
         bad |= mask
-    worst = min((d.peak for d in dragged), default=float(sw.sole_height.max(initial=0.0)))
-    return _result("swing_clearance", bad, worst, "m (peak)", th.contact_band, details=details,
-                   note=f"{len(dragged)} swing phases keep the sole inside the {100 * th.contact_band:g} cm band")
+    return CheckResult(
+        "swing_clearance", FAIL if dragged else PASS, min((p.peak for p in phases), default=None), "m (peak)",
+        th.contact_band, frame_ranges(bad), details=details,
+        note=f"{len(dragged)} of {len(phases)} swings keep the sole inside the {100 * th.contact_band:g} cm band",
+    )
 
 
 def _dynamic_feasibility(sw: Sweep, th: CheckThresholds) -> CheckResult:

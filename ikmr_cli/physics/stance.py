@@ -69,8 +69,8 @@ def stance(touching: np.ndarray, track: np.ndarray, fps: float, rule: StanceRule
 
 
 @dataclass(frozen=True)
-class DraggedSwing:
-    """A swing phase of one foot whose sole never rose above the band: inclusive frames and its peak height."""
+class Swing:
+    """A swing phase of one foot: inclusive frames and the peak height of its lowest sole point (m)."""
 
     foot: int
     first: int
@@ -78,14 +78,8 @@ class DraggedSwing:
     peak: float
 
 
-def dragged_swings(standing: np.ndarray, sole_height: np.ndarray, fps: float,
-                   rule: StanceRule = StanceRule()) -> list[DraggedSwing]:
-    """Swing phases (runs of not standing, at least ``min_phase_s`` long) in which the sole stays inside the band."""
+def swings(standing: np.ndarray, sole_height: np.ndarray, fps: float, rule: StanceRule = StanceRule()) -> list[Swing]:
+    """The swing phases (runs of not standing at least ``min_phase_s`` long) of every foot."""
     shortest = max(int(round(rule.min_phase_s * fps)), 1)
-    out = []
-    for k in range(standing.shape[1]):
-        for a, b in frame_ranges(~standing[:, k]):
-            peak = float(sole_height[a : b + 1, k].max())
-            if b - a + 1 >= shortest and peak <= rule.band:
-                out.append(DraggedSwing(k, a, b, peak))
-    return out
+    return [Swing(k, a, b, float(sole_height[a : b + 1, k].max()))
+            for k in range(standing.shape[1]) for a, b in frame_ranges(~standing[:, k]) if b - a + 1 >= shortest]
