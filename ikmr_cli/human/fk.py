@@ -50,19 +50,27 @@ def human_fk(quats: Array, root_pos: Array, offsets: Array) -> tuple[Array, Arra
 
 
 def _human_fk_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``human_fk`` on numpy arrays: computed in float64, returned in the quaternions' float dtype."""
+    """``human_fk`` on numpy arrays: computed in float64, returned in the quaternions' float dtype.
+    Joint-major inside (one contiguous (N, 3, 3) block per joint, so each product of the chain reads and
+    writes whole blocks), the offsets turned by the parents' rotations in one product after the chain."""
     dtype = quats.dtype if np.issubdtype(quats.dtype, np.floating) else np.float64
     q = np.asarray(quats, dtype=np.float64)
     if q.shape[-2:] != (NUM_JOINTS, 4):
         raise ValueError(f"quats must be (..., {NUM_JOINTS}, 4), got {q.shape}")
     batch = q.shape[:-2]
-    local = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(*batch, NUM_JOINTS, 3, 3)
+    n = int(np.prod(batch))
+    by_joint = np.moveaxis(q.reshape(n, NUM_JOINTS, 4), 1, 0).reshape(-1, 4)
+    local = Rotation.from_quat(by_joint, scalar_first=True).as_matrix().reshape(NUM_JOINTS, n, 3, 3)
     off = np.broadcast_to(np.asarray(offsets, dtype=np.float64), (*batch, NUM_JOINTS, 3))
+    off = np.moveaxis(off.reshape(-1, NUM_JOINTS, 3), 1, 0)[..., None]  # (22, N or 1, 3, 1)
     rots = np.empty_like(local)
-    pos = np.empty((*batch, NUM_JOINTS, 3))
-    rots[..., 0, :, :], pos[..., 0, :] = local[..., 0, :, :], np.asarray(root_pos, dtype=np.float64)
+    rots[0] = local[0]
     for j in range(1, NUM_JOINTS):
-        p = SMPL_PARENTS[j]
-        pos[..., j, :] = pos[..., p, :] + (rots[..., p, :, :] @ off[..., j, :, None])[..., 0]
-        rots[..., j, :, :] = rots[..., p, :, :] @ local[..., j, :, :]
-    return pos.astype(dtype, copy=False), rots.astype(dtype, copy=False)
+        np.matmul(rots[SMPL_PARENTS[j]], local[j], out=rots[j])
+    step = np.matmul(rots[list(SMPL_PARENTS[1:])], off[1:])[..., 0]  # (21, N, 3): parent rotation @ offset
+    pos = np.empty((NUM_JOINTS, n, 3))
+    pos[0] = np.broadcast_to(np.asarray(root_pos, dtype=np.float64), (*batch, 3)).reshape(n, 3)
+    for j in range(1, NUM_JOINTS):
+        np.add(pos[SMPL_PARENTS[j]], step[j - 1], out=pos[j])
+    pos = np.ascontiguousarray(np.moveaxis(pos, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3)
+    return pos, np.ascontiguousarray(np.moveaxis(rots, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3, 3)

@@ -177,8 +177,9 @@ def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) ->
     pelvis = canonical.pelvis_frame(pos)
     height, tilt, vel, yaw_rate = _root_features(pos[:, 0], pelvis, HUMAN_FORWARD_AXIS, fps)
     heading_inv = _yaw_matrix(-heading_yaw(pelvis, HUMAN_FORWARD_AXIS))
-    rel = (heading_inv[:, None] @ (pos[:, 1:] - pos[:, :1])[..., None])[..., 0] / unit
-    bones = (pelvis.transpose(0, 2, 1)[:, None] @ canonical.bone_directions(pos)[..., None])[..., 0]
+    # one (21, 3) @ (3, 3) product a frame (rows rotated by the transpose), not 21 matrix-vector ones
+    rel = ((pos[:, 1:] - pos[:, :1]) @ heading_inv.transpose(0, 2, 1)) / unit
+    bones = canonical.bone_directions(pos) @ pelvis
     joints = np.empty((t, NUM_JOINTS, 6))
     joints[:, 0] = _rot6d(tilt)
     joints[:, 1:, :3], joints[:, 1:, 3:] = rel, bones

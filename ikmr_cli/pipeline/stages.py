@@ -13,8 +13,10 @@ on the model thread of a 2-core machine), over the same clips, with the converte
   the same clips just before);
 - ``write``: the native NPZ (``outputs.ClipWriter``).
 
-Figures are microseconds of one core per output frame (at the model rate). Their sum against the end
-to end run's core-microseconds per frame shows what the stages do not: processes, pickling, waiting.
+Figures are microseconds of one core per output frame (at the model rate): this thread's CPU time
+(user and system), so that other work on a shared machine slows them less than it does wall time.
+Their sum against the end to end run's core-microseconds per frame shows what the stages leave out:
+processes, pickling, waiting.
 """
 
 from __future__ import annotations
@@ -52,9 +54,9 @@ class _Clock:
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
-        start = time.perf_counter()
+        start = time.thread_time()
         yield
-        self.last = time.perf_counter() - start
+        self.last = time.thread_time() - start
         self.seconds[name] += self.last
 
 

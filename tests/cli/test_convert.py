@@ -149,7 +149,8 @@ def test_sigkill_then_rerun_finishes_every_clip_once(motions_dir: Path, checkpoi
         assert (out / name).read_bytes() == (clean / name).read_bytes(), name
 
 
-def test_a_clip_is_written_alone_as_inside_its_folder(tmp_path: Path) -> None:
+@pytest.mark.parametrize("refine", [False, True], ids=["unrefined", "refined"])
+def test_a_clip_is_written_alone_as_inside_its_folder(tmp_path: Path, refine: bool) -> None:
     """A clip's files are a function of the clip alone: converted on its own (one worker, one window a
     model call) and among the others of its folder (two workers; short clips, so that model calls
     hold windows of several clips and a worker finishes several at once), byte for byte. The shipped
@@ -157,7 +158,7 @@ def test_a_clip_is_written_alone_as_inside_its_folder(tmp_path: Path) -> None:
     from ikmr_cli.synth.dataset import synthesize_dataset
 
     clips = synthesize_dataset(tmp_path / "src", n_clips=10, seed=5, minutes=0.5).files
-    opts = ConvertOptions(progress=False, formats=("npz", "beyondmimic"), refine=False)
+    opts = ConvertOptions(progress=False, formats=("npz", "beyondmimic"), refine=refine)
     folder = tmp_path / "folder"
     assert convert_dataset(tmp_path / "src", folder, replace(opts, batch=256, workers=2),
                            echo=lambda _: None).ok == len(clips)

@@ -51,7 +51,7 @@ def test_prepare_reports_instead_of_raising(tmp_path: Path, monkeypatch: pytest.
     assert isinstance(skipped, ClipFailure) and skipped.skipped and skipped.message.startswith("NotAMotion:")
 
 
-@pytest.mark.parametrize("refine", [None], ids=["unrefined"])
+@pytest.mark.parametrize("refine", [None, RefineConfig()], ids=["unrefined", "refined"])
 def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions_dir: Path,
                                                         monkeypatch: pytest.MonkeyPatch,
                                                         refine: RefineConfig | None) -> None:
