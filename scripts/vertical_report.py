@@ -6,7 +6,7 @@ Per clip and method:
   source's: the human pelvis's range above the source's floor line (``teacher.scaling.source_floor``:
   mocap floors drift by a few cm over a clip) times the teacher's leg ratio; the raw range is beside it;
 - flight frames: no foot collision geom within 2 cm of the floor (MuJoCo kinematics); the source's are
-  frames where neither source foot is in contact (``teacher.contact.source_contacts``);
+  its flights as the converter finds them (``teacher.contact.source_vertical``);
 - the flight residual: mean |a_z + g| (m/s^2) of the centre of mass over the method's own flight frames
   (the scaled source: its pelvis);
 - key bodies: mean distance (cm) to the teacher's, in the pelvis frame and in the world.
@@ -15,7 +15,9 @@ Per clip and method:
         [--save OUT.json] [--before BEFORE.json]
 
 ``--before`` prints the saved table's default column beside this run's. Clips are read from
-/work/shared/motions (held-out subjects 02, 07, 131; the runs, the hop and the leap marked "trained")."""
+/work/shared/motions (held-out subjects 02, 07, 131; the runs, the hop and the leap marked "trained").
+``--strip ID FIRST LAST OUT.png`` also renders six frames from FIRST to LAST of that clip's default
+output, the source's skeleton over the robot (docs/run_strip.png, docs/jump_strip.png)."""
 
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ import argparse
 import json
 from pathlib import Path
 
+import imageio.v3 as iio
 import mujoco
 import numpy as np
 
@@ -32,10 +35,11 @@ from ikmr_cli.evaluate.runner import MotionCache, checkpoint_method, ik_method, 
 from ikmr_cli.human import canonical
 from ikmr_cli.model.features import root_scale
 from ikmr_cli.paths import DEFAULT_CHECKPOINT
+from ikmr_cli.physics.render import render_frames
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.post import body_poses
-from ikmr_cli.teacher.contact import source_contacts
+from ikmr_cli.teacher.contact import source_vertical
 from ikmr_cli.teacher.scaling import KEY_JOINTS, source_floor
 
 SHARED = Path("/work/shared/motions")
@@ -119,7 +123,7 @@ def measure(clips, outs: dict, kin: G1Kinematics) -> dict:
         pos = canonical.joint_positions(m)
         scale = root_scale(canonical.canonical_offsets(m.offsets))
         src_z = (m.root_pos[:, 2] - source_floor(pos[:, KEY_JOINTS], m.fps)) * scale
-        src_flight = ~source_contacts(pos, m.fps, canonical.leg_length(m.offsets)).any(axis=1)
+        src_flight = source_vertical(pos, m.fps, canonical.leg_length(m.offsets))[0]
         row = {"kind": CLIPS[clip.id][0], "held_out": CLIPS[clip.id][1], "frames": m.num_frames,
                "source": {"range_m": float(np.ptp(src_z)), "raw_range_m": float(np.ptp(m.root_pos[:, 2] * scale)),
                           "flight": int(src_flight.sum()),
@@ -168,6 +172,7 @@ def main() -> None:
     ap.add_argument("--save", type=Path, default=None)
     ap.add_argument("--before", type=Path, default=None)
     ap.add_argument("--clips", nargs="*", default=None, help="clip ids (default: all of the table)")
+    ap.add_argument("--strip", nargs=4, action="append", default=[], metavar=("ID", "FIRST", "LAST", "OUT"))
     args = ap.parse_args()
     ids = tuple(args.clips or CLIPS)
     clips = sorted(load_clips(SHARED, ids), key=lambda c: ids.index(c.id))
@@ -186,6 +191,12 @@ def main() -> None:
     print_table(table, before)
     if args.save:
         args.save.write_text(json.dumps(table, indent=1))
+    for cid, first, last, out in args.strip:
+        i = [c.id for c in clips].index(cid)
+        frames = np.linspace(int(first), int(last), 6).round().astype(int)
+        images = render_frames(default[i], frames, human=clips[i].motion)
+        iio.imwrite(out, np.concatenate(list(images), axis=1))
+        print(f"wrote {out} (frames {', '.join(map(str, frames))})")
 
 
 if __name__ == "__main__":

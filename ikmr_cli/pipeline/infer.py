@@ -81,7 +81,8 @@ def inference_settings(refinement: RefineConfig | None) -> str:
                 "goal_root_smooth": GOAL_ROOT_SMOOTH_S, "band": CONTACT_BAND_M,
                 "contacts": [contact.ENTER, contact.EXIT, contact.SPEED_SMOOTH_S],
                 "flight": [contact.FLIGHT_HEIGHT, contact.FLIGHT_SMOOTH_S, contact.FLIGHT_MIN_FRAMES,
-                           flight.GRAVITY, flight.FLIGHT_MAX_S],
+                           contact.FLIGHT_RISE, contact.NOISY_ROOT_M, contact.STEADY_S, contact.NOISY_SMOOTH_S,
+                           contact.NOISE_MARGIN, flight.GRAVITY, flight.FLIGHT_MAX_S],
                 "refine": asdict(refinement) if refinement is not None else None}
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
 
