@@ -108,14 +108,15 @@ def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
     The height is the pelvis's with its lowest foot part on that part's floor line, plus what a
     low-passed lowest part has above ``FLIGHT_HEIGHT[0]`` (a body held up on its hands or a bar), and a
     flight follows the free fall from take-off to landing (``robot.flight``'s grounding on the source).
+
     Where the root is noisy (``root_noise`` over ``NOISY_ROOT_M``) the floor lines and that low-pass are
     taken with the root low-passed over ``STEADY_S``: noise on the root translation then reaches neither
     the stance height, which comes from the legs, nor the floor (the minima a floor line is fitted to
-    would follow the noise down), and the feet's heights are moved by their median over the stance frames
-    (``source_contacts`` of the low-passed pose): the low-pass moves a dynamic clip's floor too. A clean
-    root keeps its own floor: a low-passed one would lift a run's floor by the pelvis's dip in stance. A noisy root's flights are found on heights
-    low-passed over ``NOISY_SMOOTH_S``, and must enter, stay and rise ``NOISE_MARGIN`` times the noise that low-pass
-    leaves above the thresholds."""
+    would follow the noise down); the feet's heights are then moved by their median over the stance
+    frames (``source_contacts`` of the low-passed pose), as the low-pass moves a dynamic clip's floor
+    too. Its flights are found on heights low-passed over ``NOISY_SMOOTH_S`` and must enter, stay and
+    rise ``NOISE_MARGIN`` times the noise that low-pass leaves above the thresholds. A clean root keeps
+    its own floor: a low-passed one would lift a run's floor by the pelvis's dip in stance."""
     scale = leg / canonical.MEAN_LEG_M
     root = joint_pos[:, :1]
     pelvis = root[:, 0, 2] / scale
@@ -132,19 +133,25 @@ def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
     low, high, held = lowest, pelvis, lowest - lift
     if len(low) > 1:
         low, high = (gaussian_filter1d(x, smooth * fps, mode="nearest") for x in (lowest, pelvis))
-    # what is left of white noise after the low-pass: a flight must stand clear of it
-    margin = NOISE_MARGIN * noise / np.sqrt(2.0 * np.sqrt(np.pi) * max(smooth * fps, 1.0))
+    left = noise / np.sqrt(2.0 * np.sqrt(np.pi) * max(smooth * fps, 1.0))  # white noise after the low-pass
+    flight = _flights(low, high, fps, NOISE_MARGIN * left)
+    aloft = np.maximum(held - FLIGHT_HEIGHT[0], 0.0)
+    height = pelvis - grounding_shift(lowest, pelvis, flight, fps, FLIGHT_HEIGHT[0], aloft=aloft)
+    return flight, height * scale
+
+
+def _flights(low: np.ndarray, pelvis: np.ndarray, fps: float, margin: float) -> np.ndarray:
+    """``source_vertical``'s flights (T,) from the low-passed lowest foot height and pelvis height (T,),
+    both in mean-leg metres, with thresholds raised by ``margin`` (m)."""
     flight = hysteresis(low > FLIGHT_HEIGHT[0] + margin, low > FLIGHT_HEIGHT[1] + margin)
     for start, stop in contact_runs(flight):
         a, b = max(start - 1, 0), min(stop, len(low) - 1)
         span = max(b - a, 1) / fps
-        chord = np.interp(np.arange(start, stop), [a, b], high[[a, b]])
-        rise = float((high[start:stop] - chord).max())
+        chord = np.interp(np.arange(start, stop), [a, b], pelvis[[a, b]])
+        rise = float((pelvis[start:stop] - chord).max())
         if stop - start < FLIGHT_MIN_FRAMES or rise < FLIGHT_RISE * GRAVITY * span ** 2 / 8 + margin:
             flight[start:stop] = False
-    aloft = np.maximum(held - FLIGHT_HEIGHT[0], 0.0)
-    height = pelvis - grounding_shift(lowest, pelvis, flight, fps, FLIGHT_HEIGHT[0], aloft=aloft)
-    return flight, height * scale
+    return flight
 
 
 def root_noise(z: np.ndarray) -> float:
