@@ -42,8 +42,9 @@ from ikmr_cli.teacher import contact
 from ikmr_cli.teacher.contact import plant_feet, source_vertical, stance_and_heel
 from ikmr_cli.teacher.scaling import KEY_NAMES, keypoint_targets
 
-# The refinement's targets follow the scaled root low-passed by a Gaussian of this std (s): the
-# network's root is robust to noise on the source root, and its targets must not bring the noise back.
+# The refinement's targets follow the scaled root's horizontal position low-passed by a Gaussian of this
+# std (s): the network's root is robust to noise on the source root, and its targets must not bring the
+# noise back (their height is rebuilt from the feet instead: ``contact.source_vertical``).
 GOAL_ROOT_SMOOTH_S = 0.2
 ANKLES = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
 
