@@ -70,3 +70,15 @@ def test_direct_refuses_positions(dataset, tmp_path):
     result = runner.invoke(app, ["convert", str(dataset / "walk_smpl22.npy"), str(tmp_path), "--method", "direct",
                                  "--no-progress"])
     assert result.exit_code == 1 and "--method direct" in result.output and "ikmr or ik" in result.output
+
+
+def test_pairs_label_positions(dataset, tmp_path):
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "walk.npy").symlink_to(dataset / "walk_smpl22.npy")
+    (src / "nineteen.npy").symlink_to(dataset / "nineteen.npy")
+    result = runner.invoke(app, ["pairs", str(src), str(tmp_path / "pairs")])
+    assert result.exit_code == 1 and "19 joints" in result.output
+    pair = np.load(tmp_path / "pairs" / "walk.npz", allow_pickle=False)
+    assert pair["human_quats"].shape[1:] == (22, 4) and np.isfinite(pair["robot_dof_pos"]).all()
+    assert float(pair["fps"]) == 30.0

@@ -1,0 +1,191 @@
+"""Joint positions in: the figures of docs/evaluation/positions.md (dev script).
+
+Exports the held-out clips (scripts/holdout.txt; those up to MAX_SECONDS long: AMASS layout, BVH and
+ASF/AMC of CMU subjects 02, 07 and 131, the CC3 walks of 07) with the project's own forward kinematics
+to SMPL-22 and Human3.6M-17 joint positions in HumanML3D's axes and rate (20 fps, y up, plain .npy),
+converts them with the network (default checkpoint, refined, as ``ikmr convert``) and the IK teacher
+(``--method ik``), and prints, key-body mean distances in cm, frame-weighted over the clips (worst clip
+beside):
+
+- SMPL-22 positions against the original file, per method;
+- Human3.6M-17 against SMPL-22, per method;
+- 2 cm iid jitter on every coordinate of the SMPL-22 positions (seed 0): distance from the clean
+  result, mean joint jerk of the network beside the teacher's on the same file (read the same way,
+  its jitter filtered) and on the file unfiltered (``PositionOptions(denoise=False)``), AKTE and MKJA
+  of both (``metrics``; key joints ``metrics.KEY_JOINT_BODIES``);
+- the jumps and hops: the robot pelvis's height range from positions over its range from the file;
+- speed: reading the held-out AMASS npz and their SMPL-22 positions at the model rate, and ``ikmr
+  convert`` (network, 2 workers) on ``--copies`` links to each, alternately twice in this run, best of
+  each, frames/s and their ratio.
+
+    python scripts/positions_report.py [--save OUT.json] [--parts quality,speed] [--copies 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ikmr_cli import metrics
+from ikmr_cli.evaluate.quality import key_bodies
+from ikmr_cli.evaluate.robustness import key_joint_positions
+from ikmr_cli.evaluate.runner import checkpoint_method, ik_method, retarget
+from ikmr_cli.io.position_layouts import positions_array
+from ikmr_cli.io.positions import PositionOptions
+from ikmr_cli.io.readers import read_motion, scan_motion_files
+from ikmr_cli.model.features import MODEL_FPS
+from ikmr_cli.paths import DEFAULT_CHECKPOINT
+from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.teacher.pairs import clip_id
+from ikmr_cli.train.dataset import read_holdout
+
+SHARED = Path("/work/shared/motions")
+HOLDOUT = Path(__file__).resolve().parent / "holdout.txt"
+MAX_SECONDS = 10.0
+JITTER_M = 0.02
+JUMPS = ("131_03", "131_04", "131_08", "02_04")  # start-hop-stop, hop, jump-stop, jump-balance
+
+
+def held_out_clips() -> list[tuple[str, Path]]:
+    patterns = read_holdout(str(HOLDOUT))
+    return [(cid, p) for p in scan_motion_files(SHARED).files
+            if any(fnmatch.fnmatchcase(cid := clip_id(p, SHARED), pat) for pat in patterns)]
+
+
+def distance(a, b, kin) -> float:
+    ka, kb = key_bodies(a, kin), key_bodies(b, kin)
+    n = min(len(ka), len(kb))
+    return metrics.key_body_error(ka[:n], kb[:n]).mean_cm
+
+
+def pooled(values: list[float], frames: list[int]) -> tuple[float, float]:
+    return float(np.average(values, weights=frames)), float(np.max(values))
+
+
+def read_seconds(files: list[Path]) -> float:
+    """Seconds to read every file at the model rate, best of three passes."""
+    best = np.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for f in files:
+            read_motion(f, fps=MODEL_FPS)
+        best = min(best, time.perf_counter() - start)
+    return float(best)
+
+
+def speed(amass: list[Path], positions: list[Path], work: Path, copies: int) -> dict:
+    """``ikmr convert`` frames/s on ``copies`` links to each AMASS file and to each of their positions
+    files (so that the clips, not the start, dominate), alternately twice; and the reading alone."""
+    best = {"read_amass_s": read_seconds(amass), "read_positions_s": read_seconds(positions)}
+    for name, files in (("amass", amass), ("positions", positions)):
+        (work / name).mkdir()
+        for f in files:
+            for k in range(copies):
+                (work / name / f"{f.stem}_{k}{f.suffix}").symlink_to(f)
+    for run in range(2):
+        for name in ("amass", "positions"):
+            out = work / f"out_{name}_{run}"
+            start = time.perf_counter()
+            subprocess.run([str(Path(sys.executable).parent / "ikmr"), "convert", str(work / name), str(out),
+                            "--no-progress", "--workers", "2"], check=True, capture_output=True)
+            seconds = time.perf_counter() - start
+            frames = sum(json.loads(line)["frames"] for line in (out / "manifest.jsonl").read_text().splitlines()
+                         if line.strip() and json.loads(line).get("status") == "ok")
+            best[name] = max(best.get(name, 0.0), frames / seconds)
+    return {**best, "ratio": best["positions"] / best["amass"]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--save", type=Path)
+    ap.add_argument("--parts", default="quality,speed", help="quality, speed or both (comma-separated)")
+    ap.add_argument("--copies", type=int, default=8, help="speed: links to each clip in the converted folders")
+    args = ap.parse_args()
+    kin = G1Kinematics()
+    methods = {"network": checkpoint_method(DEFAULT_CHECKPOINT), "teacher": ik_method()}
+    work = Path(tempfile.mkdtemp(prefix="ikmr_positions_"))
+    ids, orig, read = [], [], {k: [] for k in ("smpl22", "h36m17", "jitter", "jitter_raw")}
+    amass_files, position_files = [], []
+    rng = np.random.default_rng(0)
+    for cid, path in held_out_clips():
+        motion = read_motion(path, fps=MODEL_FPS)
+        if motion.duration_s > MAX_SECONDS:
+            continue
+        src = read_motion(path, fps=20.0)
+        ids.append(cid)
+        orig.append(motion)
+        for layout in ("smpl22", "h36m17"):
+            np.save(work / f"{cid}_{layout}.npy", positions_array(src, layout).astype(np.float32))
+            read[layout].append(read_motion(work / f"{cid}_{layout}.npy", fps=MODEL_FPS))
+        arr = positions_array(src, "smpl22")
+        np.save(work / f"{cid}_jitter.npy", arr + rng.normal(0.0, JITTER_M, arr.shape))
+        read["jitter"].append(read_motion(work / f"{cid}_jitter.npy", fps=MODEL_FPS))
+        read["jitter_raw"].append(read_motion(work / f"{cid}_jitter.npy", fps=MODEL_FPS,
+                                              positions=PositionOptions(denoise=False)))
+        if path.suffix == ".npz":
+            amass_files.append(path)
+            position_files.append(work / f"{cid}_smpl22.npy")
+    frames = [m.num_frames for m in orig]
+    parts = args.parts.split(",")
+    print(f"{len(ids)} held-out clips up to {MAX_SECONDS:g} s ({sum(frames)} frames at {MODEL_FPS:g} fps); "
+          f"machine shared with other work", flush=True)
+    report: dict = {"clips": ids, "frames": sum(frames)}
+    for name, method in methods.items() if "quality" in parts else ():
+        t0 = time.perf_counter()
+        out = {"orig": retarget(method, orig, kin)}
+        for key in ("smpl22", "h36m17", "jitter") + (("jitter_raw",) if name == "teacher" else ()):
+            out[key] = retarget(method, read[key], kin)
+        d22 = [distance(a, b, kin) for a, b in zip(out["smpl22"], out["orig"], strict=True)]
+        d36 = [distance(a, b, kin) for a, b in zip(out["h36m17"], out["smpl22"], strict=True)]
+        dj = [distance(a, b, kin) for a, b in zip(out["jitter"], out["smpl22"], strict=True)]
+        row = {"smpl22_vs_file_cm": pooled(d22, frames), "h36m_vs_smpl22_cm": pooled(d36, frames),
+               "jitter_vs_clean_cm": pooled(dj, frames)}
+        for key in ("smpl22", "jitter") + (("jitter_raw",) if name == "teacher" else ()):
+            row[f"jerk_{key}"] = pooled([metrics.mean_joint_jerk(m.dof_pos, m.fps) for m in out[key]], frames)[0]
+        for key in ("jitter",) + (("jitter_raw",) if name == "teacher" else ()):
+            clean = [key_joint_positions(m, kin) for m in out["smpl22"]]
+            noisy = [key_joint_positions(m, kin) for m in out[key]]
+            row[f"akte_{key}_cm"] = pooled([100 * metrics.akte(c[:len(n)], n[:len(c)])
+                                            for c, n in zip(clean, noisy, strict=True)], frames)[0]
+            row[f"mkja_{key}"] = pooled([metrics.mkja(n, MODEL_FPS) for n in noisy], frames)[0]
+        jumps = [(cid, np.ptp(p.root_pos[:, 2]) / max(np.ptp(o.root_pos[:, 2]), 1e-9))
+                 for cid, p, o in zip(ids, out["smpl22"], out["orig"], strict=True) if any(j in cid for j in JUMPS)]
+        row["jump_rise_ratio"] = {cid: round(float(r), 3) for cid, r in jumps}
+        row["seconds"] = time.perf_counter() - t0
+        report[name] = row
+        print(f"{name}: SMPL-22 vs file {row['smpl22_vs_file_cm'][0]:.2f} cm (worst {row['smpl22_vs_file_cm'][1]:.2f}); "
+              f"H36M-17 vs SMPL-22 {row['h36m_vs_smpl22_cm'][0]:.2f} (worst {row['h36m_vs_smpl22_cm'][1]:.2f}); "
+              f"jittered vs clean {row['jitter_vs_clean_cm'][0]:.2f} (worst {row['jitter_vs_clean_cm'][1]:.2f}); "
+              f"jerk clean {row['jerk_smpl22']:.0f}, jittered {row['jerk_jitter']:.0f} rad/s^3; "
+              f"AKTE {row['akte_jitter_cm']:.2f} cm, MKJA {row['mkja_jitter']:.2f} m/s^2", flush=True)
+        print(f"  jump rise (pelvis height range, positions / file): {row['jump_rise_ratio']}", flush=True)
+    if "quality" in parts:
+        net, teacher = report["network"], report["teacher"]
+        report["jerk_ratio_same_file"] = net["jerk_jitter"] / teacher["jerk_jitter"]
+        report["jerk_ratio_unfiltered_teacher"] = net["jerk_jitter"] / teacher["jerk_jitter_raw"]
+        print(f"jittered jerk, network / teacher on the same file: {report['jerk_ratio_same_file']:.2f}; "
+              f"/ teacher on the file unfiltered: {report['jerk_ratio_unfiltered_teacher']:.2f} (teacher unfiltered: "
+              f"jerk {teacher['jerk_jitter_raw']:.0f}, AKTE {teacher['akte_jitter_raw_cm']:.2f} cm, "
+              f"MKJA {teacher['mkja_jitter_raw']:.2f})", flush=True)
+    if "speed" in parts:
+        report["speed"] = s = speed(amass_files, position_files, work, args.copies)
+        print(f"reading at {MODEL_FPS:g} fps: AMASS npz {s['read_amass_s']:.2f} s, SMPL-22 positions "
+              f"{s['read_positions_s']:.2f} s ({len(amass_files)} clips)")
+        print(f"convert end to end ({args.copies} links to each of {len(amass_files)} clips): AMASS npz "
+              f"{s['amass']:.0f} frames/s, SMPL-22 positions {s['positions']:.0f} frames/s (ratio {s['ratio']:.2f}, "
+              "same run, shared machine)")
+    if args.save:
+        args.save.write_text(json.dumps(report, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
