@@ -27,7 +27,7 @@ import numpy as np
 from scipy import sparse
 from scipy.linalg import solveh_banded
 
-from ikmr_cli.robot import g1
+from ikmr_cli.robot import g1, kernels
 from ikmr_cli.robot.fk import G1Kinematics
 
 GRAVITY = 9.81
@@ -85,7 +85,8 @@ def body_centres(pos: np.ndarray, rot: np.ndarray, kin: G1Kinematics) -> np.ndar
     """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and rotation matrices
     (N, B, 3, 3)."""
     ipos = _mass_properties(str(kin.spec.xml))[1]  # body index = MuJoCo body id - 1
-    return pos + (rot * ipos[:, None, :]).sum(-1)
+    return kernels.body_points(np.ascontiguousarray(pos, dtype=np.float64), np.ascontiguousarray(rot, dtype=np.float64),
+                               ipos)
 
 
 def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:

@@ -16,7 +16,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import config, njit
+
+# numba leaves LLVM's SLP vectoriser off by default; the Cholesky's four lanes need it to share a vector
+# register (3x faster). It is read at each compilation, and nothing else in the project uses numba.
+config.SLP_VECTORIZE = 1
 
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 # Helpers are inlined and take whole arrays with indices: a call or an array view per row would cost a
@@ -39,6 +43,12 @@ def _quat_matrix(w: float, x: float, y: float, z: float, out: np.ndarray, f: int
     out[f, b, 2, 2] = 1.0 - two * (x * x + y * y)
 
 
+@njit(**_INLINE)
+def _turned(rot: np.ndarray, f: int, b: int, i: int, v: np.ndarray, r: int) -> float:
+    """Component i of ``rot[f, b] @ v[r]``."""
+    return rot[f, b, i, 0] * v[r, 0] + rot[f, b, i, 1] * v[r, 1] + rot[f, b, i, 2] * v[r, 2]
+
+
 @njit(**_JIT)
 def forward(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndarray, dof_of: np.ndarray,
             off_pos: np.ndarray, off_quat: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -59,8 +69,7 @@ def forward(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndar
         for b in range(1, nb):
             p = parent[b]
             for i in range(3):
-                pos[f, b, i] = pos[f, p, i] + (rot[f, p, i, 0] * off_pos[b, 0] + rot[f, p, i, 1] * off_pos[b, 1]
-                                               + rot[f, p, i, 2] * off_pos[b, 2])
+                pos[f, b, i] = pos[f, p, i] + _turned(rot, f, p, i, off_pos, b)
             aw, ax, ay, az = q[p, 0], q[p, 1], q[p, 2], q[p, 3]
             bw, bx, by, bz = off_quat[b, 0], off_quat[b, 1], off_quat[b, 2], off_quat[b, 3]
             w = aw * bw - ax * bx - ay * by - az * bz
@@ -94,41 +103,84 @@ def _accumulate(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, vals: np.n
 
 
 @njit(**_INLINE)
-def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, out: np.ndarray, row: int) -> None:
-    """out[row] = -hess^-1 grad for the symmetric positive definite ``hess`` given by its upper triangle
-    (overwritten by the factor U, hess = U^T U; right-looking, so every update is a contiguous row)."""
+def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.ndarray, res: np.ndarray,
+              m: int) -> None:
+    """J^T J (upper triangle) and J^T r of three rows ``rows`` (3, m) on the same ascending columns ``cols``
+    (a key body's three coordinates, or three sole points of a foot; an unused row is zero), residuals
+    ``res`` (3,): one update of each entry for the three."""
+    for a in range(m):
+        ca = cols[a]
+        r0, r1, r2 = rows[0, a], rows[1, a], rows[2, a]
+        grad[ca] += r0 * res[0] + r1 * res[1] + r2 * res[2]
+        for b in range(a, m):
+            hess[ca, cols[b]] += r0 * rows[0, b] + r1 * rows[1, b] + r2 * rows[2, b]
+
+
+@njit(**_INLINE)
+def _external(c: int, nj: int) -> int:
+    """The variable (root translation, root rotation, joints) of the kernel's column c: the kernel orders
+    the joints first and the root's six last, so that the factor keeps the zeros between chains that no
+    row couples (the legs, the arms with the waist) and the Cholesky skips them."""
+    return c + 6 if c < nj else c - nj
+
+
+@njit(**_INLINE)
+def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray) -> None:
+    """x = hess^-1 grad (V, 4) for four symmetric positive definite matrices ``hess`` (V, V, 4), the frames
+    side by side in the last axis, given by their upper triangles (overwritten by the factors U, hess =
+    U^T U). Right-looking, so every update is a contiguous row; the lanes are written out so that the
+    vectoriser puts them in one register. Each lane's arithmetic is that of its matrix alone."""
     v = grad.shape[0]
     for k in range(v):
-        d = math.sqrt(hess[k, k])
-        hess[k, k] = d
-        inv = 1.0 / d
+        d0, d1 = math.sqrt(hess[k, k, 0]), math.sqrt(hess[k, k, 1])
+        d2, d3 = math.sqrt(hess[k, k, 2]), math.sqrt(hess[k, k, 3])
+        hess[k, k, 0], hess[k, k, 1], hess[k, k, 2], hess[k, k, 3] = d0, d1, d2, d3
+        i0, i1, i2, i3 = 1.0 / d0, 1.0 / d1, 1.0 / d2, 1.0 / d3
         for j in range(k + 1, v):
-            hess[k, j] *= inv
+            hess[k, j, 0] *= i0
+            hess[k, j, 1] *= i1
+            hess[k, j, 2] *= i2
+            hess[k, j, 3] *= i3
         for j in range(k + 1, v):
-            u = hess[k, j]
-            if u != 0.0:
-                for i in range(j, v):
-                    hess[j, i] -= u * hess[k, i]
+            a0, a1, a2, a3 = hess[k, j, 0], hess[k, j, 1], hess[k, j, 2], hess[k, j, 3]
+            if a0 == 0.0 and a1 == 0.0 and a2 == 0.0 and a3 == 0.0:
+                continue
+            for i in range(j, v):
+                b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
+                hess[j, i, 0] -= a0 * b0
+                hess[j, i, 1] -= a1 * b1
+                hess[j, i, 2] -= a2 * b2
+                hess[j, i, 3] -= a3 * b3
     for k in range(v):  # U^T y = grad
-        y = grad[k] / hess[k, k]
-        out[row, k] = y
+        y0, y1 = grad[k, 0] / hess[k, k, 0], grad[k, 1] / hess[k, k, 1]
+        y2, y3 = grad[k, 2] / hess[k, k, 2], grad[k, 3] / hess[k, k, 3]
+        x[k, 0], x[k, 1], x[k, 2], x[k, 3] = y0, y1, y2, y3
         for i in range(k + 1, v):
-            grad[i] -= y * hess[k, i]
+            b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
+            grad[i, 0] -= y0 * b0
+            grad[i, 1] -= y1 * b1
+            grad[i, 2] -= y2 * b2
+            grad[i, 3] -= y3 * b3
     for k in range(v - 1, -1, -1):  # U x = y
-        acc = out[row, k]
+        s0, s1, s2, s3 = x[k, 0], x[k, 1], x[k, 2], x[k, 3]
         for i in range(k + 1, v):
-            acc -= hess[k, i] * out[row, i]
-        out[row, k] = acc / hess[k, k]
-    for k in range(v):
-        out[row, k] = -out[row, k]
+            b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
+            s0 -= b0 * x[i, 0]
+            s1 -= b1 * x[i, 1]
+            s2 -= b2 * x[i, 2]
+            s3 -= b3 * x[i, 3]
+        x[k, 0], x[k, 1] = s0 / hess[k, k, 0], s1 / hess[k, k, 1]
+        x[k, 2], x[k, 3] = s2 / hess[k, k, 2], s3 / hess[k, k, 3]
 
 
 @njit(**_INLINE)
 def _closest(ends: np.ndarray, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray) -> None:
-    """Closest points c1, c2 (3,) of the segments ``ends[g1]`` and ``ends[g2]`` (``jacobians.closest_points``)."""
+    """Closest points c1, c2 (3,) of the segments ``ends[g1]`` and ``ends[g2]`` (as
+    ``jacobians.closest_points``)."""
     a = e = b = c = f = 0.0
     for i in range(3):
-        d1, d2, r = ends[g1, 1, i] - ends[g1, 0, i], ends[g2, 1, i] - ends[g2, 0, i], ends[g1, 0, i] - ends[g2, 0, i]
+        d1, d2 = ends[g1, 1, i] - ends[g1, 0, i], ends[g2, 1, i] - ends[g2, 0, i]
+        r = ends[g1, 0, i] - ends[g2, 0, i]
         a += d1 * d1
         e += d2 * d2
         b += d1 * d2
@@ -145,21 +197,23 @@ def _closest(ends: np.ndarray, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray)
 
 @njit(**_INLINE)
 def _point_row(i: int, p: np.ndarray, root: np.ndarray, f: int, axes: np.ndarray, moment: np.ndarray,
-               chain: np.ndarray, b: int, count: int, scale: float, cols: np.ndarray, vals: np.ndarray) -> int:
+               chain: np.ndarray, b: int, count: int, scale: float, cols: np.ndarray,
+               vals: np.ndarray) -> int:
     """Row of d p_i / dx times ``scale`` for a point p (3,) on body b (moved by the ``count`` joints
-    ``chain[b]``), root ``root[f]``: the root's columns, then a x p - a x o of each joint; returns the number
-    of columns."""
+    ``chain[b]``), root ``root[f]``, in the kernel's variable order: a x p - a x o of each joint, then the
+    root's columns; returns the number of columns."""
     j, k = (i + 1) % 3, (i + 2) % 3
-    for c in range(6):
-        cols[c] = c
-        vals[c] = 0.0
-    vals[i] = scale
-    vals[3 + j] = (p[k] - root[f, k]) * scale
-    vals[3 + k] = -(p[j] - root[f, j]) * scale
     for c in range(count):
         jj = chain[b, c]
-        cols[6 + c] = 6 + jj
-        vals[6 + c] = (axes[jj, j] * p[k] - axes[jj, k] * p[j] - moment[jj, i]) * scale
+        cols[c] = jj
+        vals[c] = (axes[jj, j] * p[k] - axes[jj, k] * p[j] - moment[jj, i]) * scale
+    nj = axes.shape[0]
+    for c in range(6):
+        cols[count + c] = nj + c
+        vals[count + c] = 0.0
+    vals[count + i] = scale
+    vals[count + 3 + j] = (p[k] - root[f, k]) * scale
+    vals[count + 3 + k] = -(p[j] - root[f, j]) * scale
     return 6 + count
 
 
@@ -171,9 +225,10 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
           sole_local: np.ndarray, sole_radius: np.ndarray, geom_body: np.ndarray, geom_ends: np.ndarray,
           geom_radius: np.ndarray, pairs: np.ndarray, pair_cols: np.ndarray, pair_one: np.ndarray,
           pair_two: np.ndarray, pair_count: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Gauss-Newton steps (M, V) on the ``frames`` (M,) of the pose (root (N, 3), FK ``pos``, ``rot``):
-    the normal equations of ``refine._normal_equations`` plus the prior (``prior`` per variable times the
-    change ``total`` so far, and ``prior`` + damping on the diagonal), solved per frame.
+    """Gauss-Newton steps (M, V) on the ``frames`` (M,) of the pose (root (N, 3), FK ``pos``, ``rot``), in
+    ``refine``'s variable order: the normal equations of ``refine._normal_equations`` plus the prior
+    (``prior`` per variable times the change ``total`` so far, and ``prior`` + damping on the diagonal),
+    solved per frame. ``geom_ends`` (2 G, 3): both ends of each capsule's segment in its body's frame.
 
     ``weights``: sole, swing, clearance_swing, sqrt(collision), clearance, activation, damping."""
     sole_w, swing_w, clear_swing, scale, clearance, activation, damping = (
@@ -186,52 +241,62 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     moment = np.empty((nj, 3))
     cols = np.empty(nv, dtype=np.int64)
     vals = np.empty(nv)
+    lanes, lane_grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))
+    rows, res3 = np.empty((3, nv)), np.empty(3)
     ends = np.empty((geom_body.shape[0], 2, 3))
     point = np.empty(3)
     c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
-    for row in range(frames.shape[0]):
+    count = frames.shape[0]
+    for row in range(count):
         f = frames[row]
         hess[:] = 0.0
         grad[:] = 0.0
         for jj in range(nj):
             b = joint_body[jj]
             for i in range(3):
-                axes[jj, i] = rot[f, b, i, 0] * axis[jj, 0] + rot[f, b, i, 1] * axis[jj, 1] + rot[f, b, i, 2] * axis[jj, 2]
+                axes[jj, i] = _turned(rot, f, b, i, axis, jj)
             ox, oy, oz = pos[f, b, 0], pos[f, b, 1], pos[f, b, 2]
             moment[jj, 0] = axes[jj, 1] * oz - axes[jj, 2] * oy
             moment[jj, 1] = axes[jj, 2] * ox - axes[jj, 0] * oz
             moment[jj, 2] = axes[jj, 0] * oy - axes[jj, 1] * ox
-        # Key bodies toward their targets.
+        # Key bodies toward their targets: a body's three rows in one update.
         for k in range(key_body.shape[0]):
             b = key_body[k]
             w = key_weight[k]
             for i in range(3):
                 point[i] = pos[f, b, i]
             for i in range(3):
-                m = _point_row(i, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, vals)
-                _accumulate(hess, grad, cols, vals, m, w * (pos[f, b, i] - goal[f, k, i]))
-        # Stance soles flat on the floor, swing soles above the clearance (their heights only).
+                m = _point_row(i, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[i])
+                res3[i] = w * (pos[f, b, i] - goal[f, k, i])
+            _add_rows(hess, grad, cols, rows, res3, m)
+        # Stance soles flat on the floor, swing soles above the clearance (their heights only): a foot's
+        # points (listed together) three at a time.
+        live = 0
         for s in range(sole_body.shape[0]):
             b = sole_body[s]
             for i in range(3):
-                point[i] = pos[f, b, i] + (rot[f, b, i, 0] * sole_local[s, 0] + rot[f, b, i, 1] * sole_local[s, 1]
-                                           + rot[f, b, i, 2] * sole_local[s, 2])
+                point[i] = pos[f, b, i] + _turned(rot, f, b, i, sole_local, s)
             height = point[2] - sole_radius[s]
             st = stance[f, sole_side[s]]
             sw = swing_w * (1.0 - st) * lifted[f, sole_side[s]] * (1.0 if height < clear_swing else 0.0)
             w = math.sqrt(sole_w * st + sw)
-            if w == 0.0:
-                continue
-            res = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
-            m = _point_row(2, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, vals)
-            _accumulate(hess, grad, cols, vals, m, res)
+            if w != 0.0:
+                res3[live] = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
+                m = _point_row(2, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[live])
+                live += 1
+            if live > 0 and (live == 3 or s + 1 == sole_body.shape[0] or sole_body[s + 1] != b):
+                for r in range(live, 3):
+                    res3[r] = 0.0
+                    for c in range(m):
+                        rows[r, c] = 0.0
+                _add_rows(hess, grad, cols, rows, res3, m)
+                live = 0
         # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there).
         for g in range(geom_body.shape[0]):
             b = geom_body[g]
             for e in range(2):
                 for i in range(3):
-                    ends[g, e, i] = pos[f, b, i] + (rot[f, b, i, 0] * geom_ends[g, e, 0] + rot[f, b, i, 1]
-                                                    * geom_ends[g, e, 1] + rot[f, b, i, 2] * geom_ends[g, e, 2])
+                    ends[g, e, i] = pos[f, b, i] + _turned(rot, f, b, i, geom_ends, 2 * g + e)
         for p in range(pairs.shape[0]):
             ga, gb = pairs[p, 0], pairs[p, 1]
             _closest(ends, ga, gb, c1, c2)
@@ -243,11 +308,13 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             for i in range(3):
                 n[i] = (c1[i] - c2[i]) / dist
             d0, d1, d2 = c1[0] - c2[0], c1[1] - c2[1], c1[2] - c2[2]
-            # Rotation columns: (p1 - p2) x n; joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two).
-            cols[0], cols[1], cols[2] = 3, 4, 5
-            vals[0] = -scale * (d1 * n[2] - d2 * n[1])
-            vals[1] = -scale * (d2 * n[0] - d0 * n[2])
-            vals[2] = -scale * (d0 * n[1] - d1 * n[0])
+            # Joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two); rotation columns:
+            # (p1 - p2) x n.
+            m = pair_count[p]
+            cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
+            vals[m] = -scale * (d1 * n[2] - d2 * n[1])
+            vals[m + 1] = -scale * (d2 * n[0] - d0 * n[2])
+            vals[m + 2] = -scale * (d0 * n[1] - d1 * n[0])
             x1 = (c1[1] * n[2] - c1[2] * n[1], c1[2] * n[0] - c1[0] * n[2], c1[0] * n[1] - c1[1] * n[0])
             x2 = (c2[1] * n[2] - c2[2] * n[1], c2[2] * n[0] - c2[0] * n[2], c2[0] * n[1] - c2[1] * n[0])
             for c in range(pair_count[p]):
@@ -257,11 +324,35 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 for i in range(3):
                     arm += axes[jj, i] * (x1[i] * one - x2[i] * two)
                 nm = n[0] * moment[jj, 0] + n[1] * moment[jj, 1] + n[2] * moment[jj, 2]
-                cols[3 + c] = 6 + jj
-                vals[3 + c] = -scale * (arm - nm * (one - two))
-            _accumulate(hess, grad, cols, vals, 3 + pair_count[p], scale * max(overlap, 0.0))
+                cols[c] = jj
+                vals[c] = -scale * (arm - nm * (one - two))
+            _accumulate(hess, grad, cols, vals, m + 3, scale * max(overlap, 0.0))
         for c in range(nv):
-            hess[c, c] += prior[c] + damping
-            grad[c] += prior[c] * total[f, c]
-        _cholesky_solve(hess, grad, out, row)
+            x = _external(c, nj)
+            hess[c, c] += prior[x] + damping
+            grad[c] += prior[x] * total[f, x]
+        # Solved four frames at a time (a short last group repeats its last frame).
+        lane = row % 4
+        for fill in range(lane, 4 if row + 1 == count else lane + 1):
+            for a in range(nv):
+                lane_grad[a, fill] = grad[a]
+                for b in range(a, nv):
+                    lanes[a, b, fill] = hess[a, b]
+        if lane == 3 or row + 1 == count:
+            _cholesky_solve(lanes, lane_grad, solved)
+            for done in range(lane + 1):
+                for c in range(nv):
+                    out[row - lane + done, _external(c, nj)] = -solved[c, done]
+    return out
+
+
+@njit(**_JIT)
+def body_points(pos: np.ndarray, rot: np.ndarray, local: np.ndarray) -> np.ndarray:
+    """World points (N, B, 3) fixed on every body at ``local`` (B, 3), from FK positions and rotations."""
+    n, nb = pos.shape[0], pos.shape[1]
+    out = np.empty((n, nb, 3))
+    for f in range(n):
+        for b in range(nb):
+            for i in range(3):
+                out[f, b, i] = pos[f, b, i] + _turned(rot, f, b, i, local, b)
     return out

@@ -58,8 +58,8 @@ def _arrays(kin: G1Kinematics, s: Structure) -> _Arrays:
     i64 = lambda x: np.ascontiguousarray(x.cpu().numpy(), dtype=np.int64)  # noqa: E731
     step = (i64(s.joint_body), f64(s.axis), chain, chain_count)
     soles = (i64(s.sole_body), i64(s.sole_side), f64(s.sole_local), f64(s.sole_radius))
-    capsules = (i64(s.geom_body), f64(s.geom_ends), f64(s.geom_radius), i64(s.pairs), pair_cols, take(first),
-                take(second), pair_count)
+    capsules = (i64(s.geom_body), f64(s.geom_ends).reshape(-1, 3), f64(s.geom_radius), i64(s.pairs), pair_cols,
+                take(first), take(second), pair_count)
     return _Arrays(fk, (step, soles, capsules))
 
 
