@@ -50,9 +50,8 @@ NOISY_SMOOTH_S = 0.1
 NOISE_MARGIN = 3.0
 
 
-def _ramp_weights(frames: int, start: int, stop: int, ramp: int) -> np.ndarray:
-    """1 inside ``[start, stop)``, falling linearly to 0 over ``ramp`` frames on each side."""
-    t = np.arange(frames)
+def _ramp_weights(t: np.ndarray, start: int, stop: int, ramp: int) -> np.ndarray:
+    """At frames ``t``: 1 inside ``[start, stop)``, falling linearly to 0 over ``ramp`` frames on each side."""
     gap = np.maximum(start - t, t - (stop - 1)).clip(min=0)
     return np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)
 
@@ -196,9 +195,10 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = N
     ramp = max(1, int(round(RAMP_S * fps)))
     for f in range(ankle_pos.shape[1]):
         for start, stop in contact_runs(contact[:, f]):
-            w = _ramp_weights(len(out), start, stop, ramp)[:, None]
+            near = slice(max(0, start - ramp), min(len(out), stop + ramp))  # the frames a run's weight reaches
+            w = _ramp_weights(np.arange(near.start, near.stop), start, stop, ramp)[:, None]
             run = ankle_pos[start:stop, f]
             held = np.append(run[:, :2].mean(axis=0), lowest[f])
-            out[:, f] = w * held + (1.0 - w) * out[:, f]
+            out[near, f] = w * held + (1.0 - w) * out[near, f]
     out[..., 2] = np.maximum(out[..., 2], lowest)
     return out, contact

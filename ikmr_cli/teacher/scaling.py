@@ -134,15 +134,20 @@ def source_floor(human_pos: np.ndarray, fps: float, band: float = FLOOR_BAND) ->
 
 def floor_line(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.ndarray:
     """``source_floor`` of any lowest-point height track (T,): the line through its 1 s window minima."""
-    window = max(1, int(round(fps)))
-    starts = np.arange(0, len(lower), window)
-    minima = np.minimum.reduceat(lower, starts)
+    window, n = max(1, int(round(fps))), len(lower)
+    rows = np.full((-(-n // window), window), np.inf)  # one row a window, the last one padded
+    rows.flat[:n] = lower
+    at = rows.argmin(axis=1)
+    minima = rows[np.arange(len(rows)), at]
     on_floor = minima <= minima.min() + band
     if on_floor.sum() < 3:  # too few floor windows to tell a slope from the motion
-        return np.full(len(lower), minima.min())
-    centres = np.array([np.argmin(lower[a : a + window]) + a for a in starts], dtype=np.float64)
-    slope, offset = np.polyfit(centres[on_floor], minima[on_floor], 1)
-    return offset + slope * np.arange(len(lower))
+        return np.full(n, minima.min())
+    # the least-squares line through the floor windows' minima, at the frames they fall on
+    x = (np.arange(len(rows)) * window + at)[on_floor].astype(np.float64)
+    y = minima[on_floor]
+    dx = x - x.mean()
+    slope = np.dot(dx, y - y.mean()) / np.dot(dx, dx)
+    return y.mean() + slope * (np.arange(n) - x.mean())
 
 
 def ground_shift(human_pos: np.ndarray, fps: float, scaling: Scaling, model: mujoco.MjModel) -> np.ndarray:
