@@ -91,12 +91,8 @@ def body_centres(pos: np.ndarray, rot: np.ndarray, kin: G1Kinematics) -> np.ndar
 
 def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
     """ZMP (T, 2) of body centres (T, B, 3) as point masses ``mass`` (B,): one clip, or clips of ``lengths``."""
-    n = len(centres)
-    acc = (_second_difference(n if lengths is None else lengths, 1.0 / fps) @ centres.reshape(n, -1)).reshape(
-        centres.shape)
-    lift = mass * (GRAVITY + acc[..., 2])  # (T, B)
-    num = (lift[..., None] * centres[..., :2] - (mass * centres[..., 2])[..., None] * acc[..., :2]).sum(1)
-    return num / lift.sum(1, keepdims=True)
+    return kernels.zmp(np.ascontiguousarray(centres, dtype=np.float64), np.asarray(mass, dtype=np.float64),
+                       float(fps), _clips(len(centres) if lengths is None else lengths).astype(np.int64), GRAVITY)
 
 
 def _local(v: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:

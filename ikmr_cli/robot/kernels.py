@@ -356,3 +356,32 @@ def body_points(pos: np.ndarray, rot: np.ndarray, local: np.ndarray) -> np.ndarr
             for i in range(3):
                 out[f, b, i] = pos[f, b, i] + _turned(rot, f, b, i, local, b)
     return out
+
+
+@njit(**_JIT)
+def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: np.ndarray, gravity: float) -> np.ndarray:
+    """ZMP (N, 2) of body centres (N, B, 3) as point masses ``mass`` (B,), clips of ``lengths`` end to end:
+    accelerations by second differences within each clip, a clip's end frames taking their neighbours'
+    (``balance._second_difference``), none in a clip under 3 frames."""
+    n, nb = centres.shape[0], centres.shape[1]
+    out = np.empty((n, 2))
+    scale = fps * fps
+    start = 0
+    for length in lengths:
+        for t in range(start, start + length):
+            mid = min(max(t, start + 1), start + length - 2)  # the frame whose second difference t takes
+            lift = num_x = num_y = 0.0
+            for b in range(nb):
+                ax = ay = az = 0.0
+                if length >= 3:
+                    ax = (centres[mid - 1, b, 0] - 2.0 * centres[mid, b, 0] + centres[mid + 1, b, 0]) * scale
+                    ay = (centres[mid - 1, b, 1] - 2.0 * centres[mid, b, 1] + centres[mid + 1, b, 1]) * scale
+                    az = (centres[mid - 1, b, 2] - 2.0 * centres[mid, b, 2] + centres[mid + 1, b, 2]) * scale
+                up = mass[b] * (gravity + az)
+                lift += up
+                num_x += up * centres[t, b, 0] - mass[b] * centres[t, b, 2] * ax
+                num_y += up * centres[t, b, 1] - mass[b] * centres[t, b, 2] * ay
+            out[t, 0] = num_x / lift
+            out[t, 1] = num_y / lift
+        start += length
+    return out

@@ -133,3 +133,37 @@ def test_clips_solved_together_get_each_their_own_shift() -> None:
     np.testing.assert_allclose(joint, np.concatenate(alone), atol=1e-12)
     blocks = [balance._second_difference(m, 0.1).toarray() for m in lengths]
     np.testing.assert_allclose(balance._second_difference(lengths, 0.1).toarray(), block_diag(*blocks), atol=1e-9)
+
+
+def test_the_zmp_of_clips_end_to_end_is_that_of_the_second_difference() -> None:
+    """The compiled ZMP against its definition: accelerations by ``_second_difference`` (clips of 40, 2, 1,
+    3 and 60 frames, the short ones without accelerations)."""
+    rng = np.random.default_rng(0)
+    lengths = [40, 2, 1, 3, 60]
+    centres = rng.normal(size=(sum(lengths), 30, 3)) + [0.0, 0.0, 1.0]
+    mass = rng.uniform(0.5, 3.0, 30)
+    n = len(centres)
+    acc = (balance._second_difference(lengths, 1 / 30) @ centres.reshape(n, -1)).reshape(centres.shape)
+    lift = mass * (balance.GRAVITY + acc[..., 2])
+    num = (lift[..., None] * centres[..., :2] - (mass * centres[..., 2])[..., None] * acc[..., :2]).sum(1)
+    np.testing.assert_allclose(balance.zmp(centres, mass, 30.0, lengths), num / lift.sum(1, keepdims=True),
+                               atol=1e-9)
+
+
+def test_a_clips_shift_is_the_same_bytes_alone_and_beside_others() -> None:
+    """Balance solves clip by clip: a clip's shift does not change in the last bit with its neighbours."""
+    rng = np.random.default_rng(1)
+    lengths = [50, 33, 70]
+    n = sum(lengths)
+    error, single = rng.normal(0.0, 0.02, (n, 2)), rng.random(n) > 0.4
+    height = np.repeat([0.6, 0.7, 0.65], lengths)
+    joint = balance.balance_shift(error, single, height, 30.0, CFG, lengths)
+    alone = balance.balance_shift(error[50:83], single[50:83], height[50:83], 30.0, CFG)
+    assert joint[50:83].tobytes() == alone.tobytes()
+    dense = balance._second_difference(33, 1 / 30).toarray()
+    a = np.eye(33) - 0.7 / balance.GRAVITY * dense
+    w = np.diag(np.where(single[50:83], 1.0, CFG.hold))
+    d1 = (np.eye(33, k=1) - np.eye(33))[:-1] * 30.0
+    lhs = a.T @ w @ a + CFG.smooth * d1.T @ d1 + CFG.size * np.eye(33)
+    np.testing.assert_allclose(alone, np.clip(np.linalg.solve(lhs, a.T @ w @ error[50:83]), -CFG.max_shift,
+                                              CFG.max_shift), atol=1e-12)
