@@ -89,7 +89,7 @@ def forward(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndar
 
 
 @njit(**_INLINE)
-def _accumulate(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, vals: np.ndarray, m: int,
+def _accumulate(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, vals: np.ndarray, m: int,
                 res: float) -> None:
     """J^T J and J^T r of one row (``vals`` on the ascending columns ``cols``, m of them): upper triangle."""
     for a in range(m):
@@ -97,23 +97,58 @@ def _accumulate(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, vals: np.n
         if va == 0.0:
             continue
         ca = cols[a]
-        grad[ca] += va * res
+        grad[ca, lane] += va * res
         for b in range(a, m):
-            hess[ca, cols[b]] += va * vals[b]
+            hess[ca, cols[b], lane] += va * vals[b]
 
 
 @njit(**_INLINE)
-def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.ndarray, res: np.ndarray,
-              m: int) -> None:
+def _add_rows(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, rows: np.ndarray,
+              res: np.ndarray, m: int) -> None:
     """J^T J (upper triangle) and J^T r of three rows ``rows`` (3, m) on the same ascending columns ``cols``
     (a key body's three coordinates, or three sole points of a foot; an unused row is zero), residuals
     ``res`` (3,): one update of each entry for the three."""
     for a in range(m):
         ca = cols[a]
         r0, r1, r2 = rows[0, a], rows[1, a], rows[2, a]
-        grad[ca] += r0 * res[0] + r1 * res[1] + r2 * res[2]
+        grad[ca, lane] += r0 * res[0] + r1 * res[1] + r2 * res[2]
         for b in range(a, m):
-            hess[ca, cols[b]] += r0 * rows[0, b] + r1 * rows[1, b] + r2 * rows[2, b]
+            hess[ca, cols[b], lane] += r0 * rows[0, b] + r1 * rows[1, b] + r2 * rows[2, b]
+
+
+@njit(**_INLINE)
+def _height_basis(root: np.ndarray, f: int, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int,
+                  count: int, cols: np.ndarray, basis: np.ndarray) -> int:
+    """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_point_row`` with i = 2):
+    ``basis`` (3, m) = u0, u1, u2 on the columns ``cols``; returns m."""
+    for c in range(count):
+        jj = chain[b, c]
+        cols[c] = jj
+        basis[0, c], basis[1, c], basis[2, c] = -moment[jj, 2], -axes[jj, 1], axes[jj, 0]
+    nj = axes.shape[0]
+    for c in range(6):
+        cols[count + c] = nj + c
+        basis[0, count + c] = basis[1, count + c] = basis[2, count + c] = 0.0
+    basis[0, count + 2] = 1.0  # the root's height
+    basis[0, count + 3], basis[2, count + 3] = -root[f, 1], 1.0  # about x: y - root y
+    basis[0, count + 4], basis[1, count + 4] = root[f, 0], -1.0  # about y: -(x - root x)
+    return count + 6
+
+
+@njit(**_INLINE)
+def _add_moments(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, basis: np.ndarray,
+                 mom: np.ndarray, part: np.ndarray, m: int, spread: np.ndarray) -> None:
+    """basis^T mom basis (upper triangle) and basis^T part into one lane of the normal equations on ``cols``
+    (``basis`` (3, m), ``mom`` (3, 3) symmetric, ``part`` (3,); ``spread`` is scratch (3, m))."""
+    for i in range(3):
+        for b in range(m):
+            spread[i, b] = mom[i, 0] * basis[0, b] + mom[i, 1] * basis[1, b] + mom[i, 2] * basis[2, b]
+    for a in range(m):
+        ca = cols[a]
+        u0, u1, u2 = basis[0, a], basis[1, a], basis[2, a]
+        grad[ca, lane] += u0 * part[0] + u1 * part[1] + u2 * part[2]
+        for b in range(a, m):
+            hess[ca, cols[b], lane] += u0 * spread[0, b] + u1 * spread[1, b] + u2 * spread[2, b]
 
 
 @njit(**_INLINE)
@@ -235,22 +270,24 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
         weights[0], weights[1], weights[2], weights[3], weights[4], weights[5], weights[6])
     nj, nv = joint_body.shape[0], prior.shape[0]
     out = np.empty((frames.shape[0], nv))
-    hess = np.empty((nv, nv))
-    grad = np.empty(nv)
+    hess, grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))  # four frames' lanes
     axes = np.empty((nj, 3))
     moment = np.empty((nj, 3))
     cols = np.empty(nv, dtype=np.int64)
     vals = np.empty(nv)
-    lanes, lane_grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))
     rows, res3 = np.empty((3, nv)), np.empty(3)
+    mom, phi, spread = np.empty((3, 3)), np.empty(3), np.empty((3, nv))
     ends = np.empty((geom_body.shape[0], 2, 3))
+    centre, half = np.empty((geom_body.shape[0], 3)), np.empty(geom_body.shape[0])
     point = np.empty(3)
     c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
     count = frames.shape[0]
     for row in range(count):
         f = frames[row]
-        hess[:] = 0.0
-        grad[:] = 0.0
+        lane = row % 4  # the frames are solved four at a time
+        if lane == 0:
+            hess[:] = 0.0
+            grad[:] = 0.0
         for jj in range(nj):
             b = joint_body[jj]
             for i in range(3):
@@ -268,12 +305,18 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             for i in range(3):
                 m = _point_row(i, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[i])
                 res3[i] = w * (pos[f, b, i] - goal[f, k, i])
-            _add_rows(hess, grad, cols, rows, res3, m)
-        # Stance soles flat on the floor, swing soles above the clearance (their heights only): a foot's
-        # points (listed together) three at a time.
-        live = 0
-        for s in range(sole_body.shape[0]):
+            _add_rows(hess, grad, lane, cols, rows, res3, m)
+        # Stance soles flat on the floor, swing soles above the clearance (their heights only). A height
+        # row is affine in its point's x and y, w (u0 + x u1 + y u2) on the foot's columns, so a foot's rows
+        # sum to U^T M U with the moments M = sum w^2 (1, x, y)(1, x, y)^T: one update per foot.
+        live = False
+        nsole = sole_body.shape[0]
+        for s in range(nsole):
             b = sole_body[s]
+            if s == 0 or b != sole_body[s - 1]:  # a foot's points are listed together
+                mom[:] = 0.0
+                res3[:] = 0.0
+                live = False
             for i in range(3):
                 point[i] = pos[f, b, i] + _turned(rot, f, b, i, sole_local, s)
             height = point[2] - sole_radius[s]
@@ -281,24 +324,38 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             sw = swing_w * (1.0 - st) * lifted[f, sole_side[s]] * (1.0 if height < clear_swing else 0.0)
             w = math.sqrt(sole_w * st + sw)
             if w != 0.0:
-                res3[live] = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
-                m = _point_row(2, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[live])
-                live += 1
-            if live > 0 and (live == 3 or s + 1 == sole_body.shape[0] or sole_body[s + 1] != b):
-                for r in range(live, 3):
-                    res3[r] = 0.0
-                    for c in range(m):
-                        rows[r, c] = 0.0
-                _add_rows(hess, grad, cols, rows, res3, m)
-                live = 0
+                res = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
+                phi[0], phi[1], phi[2] = 1.0, point[0], point[1]
+                for a in range(3):
+                    res3[a] += w * res * phi[a]
+                    for c in range(3):
+                        mom[a, c] += w * w * phi[a] * phi[c]
+                live = True
+            if live and (s + 1 == nsole or sole_body[s + 1] != b):
+                m = _height_basis(root, f, axes, moment, chain, b, chain_count[b], cols, rows)
+                _add_moments(hess, grad, lane, cols, rows, mom, res3, m, spread)
         # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there).
         for g in range(geom_body.shape[0]):
             b = geom_body[g]
             for e in range(2):
                 for i in range(3):
                     ends[g, e, i] = pos[f, b, i] + _turned(rot, f, b, i, geom_ends, 2 * g + e)
+        for g in range(geom_body.shape[0]):  # each capsule's centre and half length
+            span = 0.0
+            for i in range(3):
+                centre[g, i] = 0.5 * (ends[g, 0, i] + ends[g, 1, i])
+                span += (ends[g, 1, i] - ends[g, 0, i]) ** 2
+            half[g] = 0.5 * math.sqrt(span)
         for p in range(pairs.shape[0]):
             ga, gb = pairs[p, 0], pairs[p, 1]
+            # Far apart (centres further than both half lengths and the live band): no row, and no
+            # closest points to find (the margin keeps every pair the exact test would take).
+            reach = half[ga] + half[gb] + geom_radius[ga] + geom_radius[gb] + clearance + activation + 1e-6
+            far = 0.0
+            for i in range(3):
+                far += (centre[ga, i] - centre[gb, i]) ** 2
+            if far > reach * reach:
+                continue
             _closest(ends, ga, gb, c1, c2)
             dist = math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
             dist = max(dist, 1e-9)
@@ -326,20 +383,19 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 nm = n[0] * moment[jj, 0] + n[1] * moment[jj, 1] + n[2] * moment[jj, 2]
                 cols[c] = jj
                 vals[c] = -scale * (arm - nm * (one - two))
-            _accumulate(hess, grad, cols, vals, m + 3, scale * max(overlap, 0.0))
+            _accumulate(hess, grad, lane, cols, vals, m + 3, scale * max(overlap, 0.0))
         for c in range(nv):
             x = _external(c, nj)
-            hess[c, c] += prior[x] + damping
-            grad[c] += prior[x] * total[f, x]
-        # Solved four frames at a time (a short last group repeats its last frame).
-        lane = row % 4
-        for fill in range(lane, 4 if row + 1 == count else lane + 1):
-            for a in range(nv):
-                lane_grad[a, fill] = grad[a]
-                for b in range(a, nv):
-                    lanes[a, b, fill] = hess[a, b]
+            hess[c, c, lane] += prior[x] + damping
+            grad[c, lane] += prior[x] * total[f, x]
+        if row + 1 == count:  # a short last group repeats its last frame
+            for fill in range(lane + 1, 4):
+                for a in range(nv):
+                    grad[a, fill] = grad[a, lane]
+                    for b in range(a, nv):
+                        hess[a, b, fill] = hess[a, b, lane]
         if lane == 3 or row + 1 == count:
-            _cholesky_solve(lanes, lane_grad, solved)
+            _cholesky_solve(hess, grad, solved)
             for done in range(lane + 1):
                 for c in range(nv):
                     out[row - lane + done, _external(c, nj)] = -solved[c, done]
