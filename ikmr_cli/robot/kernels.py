@@ -104,16 +104,16 @@ def _accumulate(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray,
 
 @njit(**_INLINE)
 def _add_rows(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, rows: np.ndarray,
-              res: np.ndarray, m: int) -> None:
-    """J^T J (upper triangle) and J^T r of three rows ``rows`` (3, m) on the same ascending columns ``cols``
-    (a key body's three coordinates, or three sole points of a foot; an unused row is zero), residuals
-    ``res`` (3,): one update of each entry for the three."""
+              right: np.ndarray, res: np.ndarray, m: int) -> None:
+    """rows^T right (upper triangle) and rows^T res into one lane of the normal equations, on the ascending
+    columns ``cols`` (``rows``, ``right`` (3, m), ``res`` (3,)): J^T J and J^T r of a key body's three rows
+    (``right`` = ``rows``), one update of each entry for the three."""
     for a in range(m):
         ca = cols[a]
         r0, r1, r2 = rows[0, a], rows[1, a], rows[2, a]
         grad[ca, lane] += r0 * res[0] + r1 * res[1] + r2 * res[2]
         for b in range(a, m):
-            hess[ca, cols[b], lane] += r0 * rows[0, b] + r1 * rows[1, b] + r2 * rows[2, b]
+            hess[ca, cols[b], lane] += r0 * right[0, b] + r1 * right[1, b] + r2 * right[2, b]
 
 
 @njit(**_INLINE)
@@ -143,12 +143,7 @@ def _add_moments(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray
     for i in range(3):
         for b in range(m):
             spread[i, b] = mom[i, 0] * basis[0, b] + mom[i, 1] * basis[1, b] + mom[i, 2] * basis[2, b]
-    for a in range(m):
-        ca = cols[a]
-        u0, u1, u2 = basis[0, a], basis[1, a], basis[2, a]
-        grad[ca, lane] += u0 * part[0] + u1 * part[1] + u2 * part[2]
-        for b in range(a, m):
-            hess[ca, cols[b], lane] += u0 * spread[0, b] + u1 * spread[1, b] + u2 * spread[2, b]
+    _add_rows(hess, grad, lane, cols, basis, spread, part, m)
 
 
 @njit(**_INLINE)
@@ -305,7 +300,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             for i in range(3):
                 m = _point_row(i, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[i])
                 res3[i] = w * (pos[f, b, i] - goal[f, k, i])
-            _add_rows(hess, grad, lane, cols, rows, res3, m)
+            _add_rows(hess, grad, lane, cols, rows, rows, res3, m)
         # Stance soles flat on the floor, swing soles above the clearance (their heights only). A height
         # row is affine in its point's x and y, w (u0 + x u1 + y u2) on the foot's columns, so a foot's rows
         # sum to U^T M U with the moments M = sum w^2 (1, x, y)(1, x, y)^T: one update per foot.
