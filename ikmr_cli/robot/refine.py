@@ -1,4 +1,4 @@
-"""Batched refinement of the network's output: a few Gauss-Newton steps on every frame at once (torch).
+"""Batched refinement of the network's output: a few Gauss-Newton steps on every frame at once.
 
 The network's pose is a good start but a few centimetres off the targets the IK teacher tracks, its
 stance feet are not quite flat on the floor and its hands sometimes pass through the hips. Each step
@@ -25,6 +25,12 @@ steps are solved on every ``coarse_stride``-th frame only and interpolated betwe
 every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
 Last, where the correction would make a joint or the root's rotation step by more than ``max_joint_step``
 between frames (a hand pushed out of the hip in the one frame it passes it), it is low-passed there.
+
+Two paths compute the same steps. On CPU, ``robot.refine_cpu`` with the compiled kernels of
+``robot.kernels`` (float64, frame by frame, rows on their nonzero columns only): the default there, and a
+clip's result is the same bytes whether it is refined alone or beside other clips. The torch path here
+(batched over all frames, the kinematics' dtype, any device) serves CUDA and is the reference the
+compiled path is tested against (``refine(..., compiled=False)``).
 """
 
 from __future__ import annotations
