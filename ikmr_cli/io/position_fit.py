@@ -160,24 +160,30 @@ _RIGID = tuple((_J[a], _J[b]) for a, b in (
     ("left_hip", "right_hip"), ("left_hip", "spine1"), ("right_hip", "spine1"),
     ("left_collar", "right_collar"), ("left_collar", "neck"), ("right_collar", "neck")))
 EDGES = tuple((int(PARENTS[j]), j) for j in range(1, NUM_JOINTS)) + _RIGID
-PROJECTION_SWEEPS = 6
+PROJECTION_SWEEPS = 24
+_EDGE_A, _EDGE_B = (np.array(x) for x in zip(*EDGES, strict=True))
+_INCIDENCE = np.zeros((NUM_JOINTS, len(EDGES)))
+_INCIDENCE[_EDGE_A, np.arange(len(EDGES))], _INCIDENCE[_EDGE_B, np.arange(len(EDGES))] = 0.5, -0.5
+_SHARE = _INCIDENCE / np.abs(_INCIDENCE).sum(axis=1, keepdims=True) * 0.5  # a joint: the mean of its edges' moves
 
 
-def steady_lengths(pos: np.ndarray, sweeps: int = PROJECTION_SWEEPS) -> np.ndarray:
+def edge_lengths(pos: np.ndarray) -> np.ndarray:
+    """The ``EDGES``' lengths (T, E) in every frame of positions (T, 22, 3)."""
+    return np.linalg.norm(pos[:, _EDGE_B] - pos[:, _EDGE_A], axis=-1)
+
+
+def steady_lengths(pos: np.ndarray, target: np.ndarray | None = None, sweeps: int = PROJECTION_SWEEPS) -> np.ndarray:
     """Positions (T, 22, 3) moved as little as they can be onto one skeleton: each bone (and the pelvis's
-    and chest's cross distances) at its median length over the clip, by a few sweeps that set each
-    distance in turn, moving its two joints equally. Per-frame length noise is taken out where it is,
-    instead of being carried down the chain by stacking measured bone directions."""
+    and chest's cross distances) at ``target`` (E,), by default its median length over the clip. Each
+    sweep moves both joints of every edge halfway to its length at once, a joint by the mean of its
+    edges' moves. Per-frame length noise is taken out where it is, instead of being carried down the
+    chain by stacking measured bone directions."""
     out = np.array(pos, dtype=np.float64)
-    a, b = (np.array(x) for x in zip(*EDGES, strict=True))
-    target = np.median(np.linalg.norm(out[:, b] - out[:, a], axis=-1), axis=0)
+    target = np.median(edge_lengths(out), axis=0) if target is None else target
     for _ in range(sweeps):
-        for k, (i, j) in enumerate(EDGES):
-            d = out[:, j] - out[:, i]
-            n = np.linalg.norm(d, axis=-1, keepdims=True)
-            step = 0.5 * (n - target[k]) * d / np.maximum(n, 1e-12)
-            out[:, i] += step
-            out[:, j] -= step
+        d = out[:, _EDGE_B] - out[:, _EDGE_A]
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        out += np.einsum("je,tek->tjk", _SHARE, (1.0 - target[:, None] / np.maximum(n, 1e-12)) * d)
     return out
 
 

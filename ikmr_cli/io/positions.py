@@ -23,10 +23,12 @@ import numpy as np
 
 from ikmr_cli.files import first_line, open_npz
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion, PositionSource
+from ikmr_cli.human.resample import _source_times
 from ikmr_cli.io.naming import CORE, JOINT_INDEX, JointMap, key
 from ikmr_cli.io.position_fit import (
     PARENTS,
     complete_joints,
+    edge_lengths,
     global_rotations,
     jitter,
     local_quaternions,
@@ -165,9 +167,19 @@ def _spread(path: Path, pos: np.ndarray, present: np.ndarray) -> tuple[float, st
     return float(std.max()), f"{SMPL_JOINTS[PARENTS[j]]}-{SMPL_JOINTS[j]}"
 
 
-def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(),
-                   joint_map: JointMap | None = None) -> HumanMotion:
-    """A joint-position file (module doc) as a :class:`HumanMotion` at the file's rate."""
+def _at_rate(pos: np.ndarray, fps: float, rate: float) -> np.ndarray:
+    """Positions (T, ...) at ``rate``: linear in time between the frames (``human.resample``'s times)."""
+    times = _source_times(len(pos), fps, rate)
+    first = np.minimum(np.floor(times).astype(int), len(pos) - 2)
+    w = (times - first).reshape(-1, *([1] * (pos.ndim - 1)))
+    return (1.0 - w) * pos[first] + w * pos[first + 1]
+
+
+def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), joint_map: JointMap | None = None,
+                   rate: float | None = None) -> HumanMotion:
+    """A joint-position file (module doc) as a :class:`HumanMotion` at ``rate`` (None: the file's). The
+    positions are interpolated to the rate before the rotations are derived (cheaper than slerping them
+    after, and the skeleton is measured on the file's own frames)."""
     path = Path(path)
     raw, meta = _read_file(path)
     arr = _array(path, raw)
@@ -206,7 +218,12 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(),
     world, window = smooth_jitter(world, float(fps)) if opts.denoise else (world, 0.0)
     pos = smpl(world)
     hands = np.stack([world[:, columns[h]] for h in HANDS], axis=1) if all(h in columns for h in HANDS) else None
-    full = steady_lengths(complete_joints(pos, present))
+    full = complete_joints(pos, present)
+    lengths = np.median(edge_lengths(full), axis=0)  # the skeleton of the file's own frames
+    if rate is not None and rate != fps:
+        full, hands = (None if x is None else _at_rate(x, float(fps), rate) for x in (full, hands))
+        fps = rate
+    full = steady_lengths(full, lengths)
     offsets = skeleton(full)
     legs = offsets[[JOINT_INDEX[f"{s}_{b}"] for s in ("left", "right") for b in ("knee", "ankle")]]
     leg = float(np.linalg.norm(legs, axis=-1).sum() / 2)

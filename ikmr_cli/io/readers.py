@@ -91,7 +91,7 @@ def _read(path: Path, body_model: str | Path | None, joint_map: str | Path | Non
     if suffix == ".npy" or (suffix == ".npz" and not is_shape_file(path) and is_positions_npz(path)):
         from ikmr_cli.io.naming import as_joint_map
 
-        return read_positions(path, positions, as_joint_map(joint_map))
+        return read_positions(path, positions, as_joint_map(joint_map), fps)
     if suffix == ".npz":
         from ikmr_cli.io.amass import read_amass
 
