@@ -49,3 +49,16 @@ def test_a_root_correction_that_would_make_the_root_jump_is_steadied() -> None:
     np.testing.assert_allclose(out[[0, 39]], refined[[0, 39]], atol=1e-9)
     calm = Rotation.from_euler("z", np.linspace(0.0, 0.3, 40)[:, None]).as_quat(scalar_first=True)
     assert np.array_equal(temporal.steady_turn(calm, net, [40], cap), calm)
+
+
+def test_a_root_steadied_in_one_clip_leaves_the_clip_beside_it_as_it_was() -> None:
+    """Two clips end to end, the first turning too fast: only the first is steadied; the second comes back
+    with the same bytes as when it is steadied alone (and as it went in)."""
+    yaw = np.where(np.arange(40) >= 20, 0.45, 0.0)
+    net = Rotation.from_euler("z", yaw[:, None]).as_quat(scalar_first=True)
+    fast = Rotation.from_euler("z", (yaw + np.where(np.arange(40) >= 20, 0.1, 0.0))[:, None]).as_quat(scalar_first=True)
+    calm = Rotation.from_euler("z", np.linspace(0.0, 0.3, 30)[:, None]).as_quat(scalar_first=True)
+    cap = RefineConfig().max_joint_step
+    both = temporal.steady_turn(np.r_[fast, calm], np.r_[net, calm], [40, 30], cap)
+    assert temporal.turns(both[:40]).max() < 0.5
+    assert both[40:].tobytes() == temporal.steady_turn(calm, calm, [30], cap).tobytes() == calm.tobytes()
