@@ -36,8 +36,11 @@ def eval_cmd(
     unrefined: bool = typer.Option(False, "--unrefined",
                                    help="Also evaluate each checkpoint without the refinement (convert --no-refine)."),
 ) -> None:
-    """Throughput, smoothness, robustness to root noise, seams, key-body error, vertical motion and flight,
-    limits, checks and plausibility, tracker assistance and latent correlation; every number measured by this run."""
+    """Measure the IK baseline and checkpoints side by side on held-out clips.
+
+    Throughput, smoothness, robustness to root noise, seams, key-body error, vertical motion and flight,
+    limits, checks and plausibility, tracker assistance and latent correlation: every number measured by
+    this run."""
     from ikmr_cli.evaluate.quality import RANGE_BAND
     from ikmr_cli.evaluate.report import write_report
     from ikmr_cli.evaluate.suite import EvalConfig, evaluate
