@@ -14,7 +14,8 @@ from ikmr_cli.train.dataset import read_holdout
 
 BODY_MODEL = typer.Option(None, "--body-model", help="Your SMPL-H/SMPL-X model .npz (exact skeleton from betas).")
 JOINT_MAP = typer.Option(
-    None, "--joint-map", help="JSON/YAML map of source joint -> SMPL joint for a BVH/ASF rig ikmr does not know.")
+    None, "--joint-map", help="JSON/YAML map of source joint -> SMPL joint for a BVH/ASF rig ikmr does not know, "
+    "or of a joint-position file's keypoints (joint_names entries or column indices).")
 ASF = typer.Option(None, "--asf", help="ASF skeleton for .amc files (default: the subject's .asf beside them).")
 INPUT_FPS = typer.Option(None, "--input-fps", min=1.0, help="Joint positions (.npy/.npz): the frame rate of files that "
                          "do not state it [default: the npz's fps, else 20, HumanML3D's].")

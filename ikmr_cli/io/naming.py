@@ -34,7 +34,9 @@ class UnknownRigError(MotionReadError):
 
 @dataclass
 class JointMap:
-    """A user's rig description: source joint -> SMPL joint, and optional axes, unit and reference."""
+    """A user's rig description: source joint -> SMPL joint, and optional axes, unit and reference. Its
+    positions form, for a joint-position file (``io.positions``), maps the file's ``joint_names`` entries
+    or column indices ("0", "1", ...) to SMPL joints; ``up_axis`` and ``unit_scale`` apply there too."""
 
     joints: dict[str, str] | None = None  # None: use the built-in naming schemes
     up_axis: str | None = None  # e.g. "y", "z", "-z"; None: detected (head above the feet)
