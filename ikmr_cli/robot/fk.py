@@ -99,6 +99,11 @@ class G1Kinematics:
         self._rotate = _rotation_quadratic(torch.tensor(model.body_pos[2:], dtype=f64)).to(
             self.device, self.dtype
         )
+        # The same constants as numpy arrays for ``poses`` (on the CPU, in this dtype).
+        self._np = {"levels": [(m.cpu().numpy(), r.cpu().numpy()) for m, r in self._levels],
+                    "order": self._order.cpu().numpy(), "dof": self._dof.cpu().numpy(),
+                    "compose": self._compose.cpu().numpy(), "rotate": self._rotate.cpu().numpy(),
+                    "dtype": self._compose.cpu().numpy().dtype}
 
     def body_index(self, name: str) -> int:
         return self.body_names.index(name)
@@ -123,19 +128,46 @@ class G1Kinematics:
         q_root = root_quat.reshape(n, 4).T
         quat = (q_root / torch.linalg.vector_norm(q_root, dim=0))[None]  # (L,4,N): the bodies of one level
         pos = root_pos.reshape(n, 3).T[None]  # (L,3,N)
-        quats, poss = [quat], [pos]
-        for members, parent_row in self._levels:
-            qp = quat[parent_row]
-            pairs = (qp[:, :, None] * qp[:, None]).reshape(len(members), 16, n)
-            r = torch.bmm(self._compose[members], qp)
-            pos = pos[parent_row] + torch.bmm(self._rotate[members], pairs)
-            quat = cos[members, None] * r[:, :4] + sin[members, None] * r[:, 4:]
-            quats.append(quat)
-            poss.append(pos)
+        poss, quats = _chain(pos, quat, cos, sin, self._levels, self._compose, self._rotate)
         bodies = len(self.body_names)
         pos = torch.cat(poss)[self._order].permute(2, 0, 1).contiguous().reshape(*lead, bodies, 3)
         quat = torch.cat(quats)[self._order].permute(2, 0, 1).contiguous().reshape(*lead, bodies, 4)
         return pos, quat
+
+    def poses(self, root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``forward`` on numpy arrays, in this dtype on the CPU (not differentiable): the same chain, at
+        a clip's few hundred frames about twice as fast (torch's per-op overhead is most of its time)."""
+        c = self._np
+        lead, ndof = dof_pos.shape[:-1], len(self.spec.joint_names)
+        n = int(np.prod(lead))
+        dof = np.asarray(dof_pos, dtype=c["dtype"]).reshape(n, ndof)
+        half = 0.5 * np.pad(dof, ((0, 0), (0, 1))).T[c["dof"]]  # (J,N)
+        q_root = np.asarray(root_quat, dtype=c["dtype"]).reshape(n, 4).T
+        quat = (q_root / np.sqrt((q_root * q_root).sum(axis=0)))[None]
+        pos = np.asarray(root_pos, dtype=c["dtype"]).reshape(n, 3).T[None]
+        poss, quats = _chain(pos, quat, np.cos(half), np.sin(half), c["levels"], c["compose"], c["rotate"])
+        bodies = len(self.body_names)
+        pos = np.ascontiguousarray(np.concatenate(poss)[c["order"]].transpose(2, 0, 1)).reshape(*lead, bodies, 3)
+        quat = np.ascontiguousarray(np.concatenate(quats)[c["order"]].transpose(2, 0, 1)).reshape(*lead, bodies, 4)
+        return pos, quat
+
+
+def _chain(pos, quat, cos, sin, levels, compose, rotate) -> tuple[list, list]:
+    """Every level's body positions (L,3,N) and orientations (L,4,N) below the root's (``pos``, ``quat``:
+    (1,3,N), (1,4,N)), torch tensors or numpy arrays alike: per level the parents' states gathered, the
+    hinge composed (``compose``, mixed by the half angles' ``cos``/``sin``) and the offsets rotated (``rotate``
+    on the quaternion's pairwise products)."""
+    quats, poss = [quat], [pos]
+    n = quat.shape[-1]
+    for members, parent_row in levels:
+        qp = quat[parent_row]
+        pairs = (qp[:, :, None] * qp[:, None]).reshape(len(members), 16, n)
+        r = compose[members] @ qp
+        pos = pos[parent_row] + rotate[members] @ pairs
+        quat = cos[members, None] * r[:, :4] + sin[members, None] * r[:, 4:]
+        quats.append(quat)
+        poss.append(pos)
+    return poss, quats
 
 
 def _right_product_matrix(b: torch.Tensor) -> torch.Tensor:

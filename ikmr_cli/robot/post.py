@@ -27,8 +27,17 @@ from ikmr_cli.robot.motion import RobotMotion
 def _fk(motion: RobotMotion, kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
     """Body positions (T,B,3) and wxyz orientations (T,B,4) as tensors in the kinematics' dtype."""
     check_motion(motion)
+    return _poses(motion.root_pos, motion.root_quat, motion.dof_pos, kin)
+
+
+def _poses(root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray,
+           kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
+    """FK as tensors: on the CPU numpy's chain (``G1Kinematics.poses``: at a clip's length torch's per-op
+    overhead would double the time), elsewhere torch's."""
+    if kin.device.type == "cpu":
+        return tuple(torch.from_numpy(a) for a in kin.poses(root_pos, root_quat, dof_pos))
     with torch.no_grad():
-        return kin.forward(kin.tensor(motion.root_pos), kin.tensor(motion.root_quat), kin.tensor(motion.dof_pos))
+        return kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
 
 
 def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
@@ -120,8 +129,8 @@ def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band
         raise ValueError("flight phases need the contact band and one mask per clip")
     lengths = np.array([m.num_frames for m in motions])
     cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
+    pos, quat = _poses(cat["root_pos"], cat["root_quat"], cat["dof_pos"], kin)
     with torch.no_grad():
-        pos, quat = kin.forward(*(kin.tensor(cat[k]) for k in ("root_pos", "root_quat", "dof_pos")))
         lowest = _lowest_sole(pos, quat, kin).cpu().double().numpy()
         if contact_band is None:
             dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)

@@ -57,6 +57,20 @@ def test_matches_mujoco_on_random_configurations(dtype: torch.dtype, tol: float)
     assert kin.body_names == tuple(load_mj_model(scene=False).body(b).name for b in range(1, 31))
 
 
+@pytest.mark.parametrize(("dtype", "tol"), [(torch.float64, 1e-9), (torch.float32, 1e-5)])
+def test_numpy_poses_match_mujoco_and_the_torch_chain(dtype: torch.dtype, tol: float) -> None:
+    kin = G1Kinematics(dtype=dtype)
+    root_pos, root_quat, dof_pos = _random_configs(64, seed=2, kin=kin)
+    pos, quat = kin.poses(root_pos, 1.3 * root_quat, dof_pos)  # the root quaternion need not be unit
+    assert pos.dtype == torch.empty((), dtype=dtype).numpy().dtype and pos.shape == (64, 30, 3)
+    ref_pos, ref_quat = _mujoco_poses(root_pos, root_quat, dof_pos)
+    assert np.abs(pos - ref_pos).max() < tol and _quat_error(quat, ref_quat) < tol
+    torch_pos, _ = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
+    assert np.abs(pos - torch_pos.numpy()).max() < tol
+    lead_pos, _ = kin.poses(root_pos.reshape(8, 8, 3), 1.3 * root_quat.reshape(8, 8, 4), dof_pos.reshape(8, 8, -1))
+    np.testing.assert_array_equal(lead_pos.reshape(64, 30, 3), pos)
+
+
 def test_unnormalised_root_quaternion_and_batch_shapes() -> None:
     kin = G1Kinematics(dtype=torch.float64)
     root_pos, root_quat, dof_pos = _random_configs(6, seed=2, kin=kin)
