@@ -68,14 +68,10 @@ def _files(out: Path) -> list[str]:
 
 
 def _same_outputs(a: Path, b: Path) -> None:
-    """The same files; every trajectory's joints within 1e-5 rad, root within 1e-5 m."""
+    """The same files, byte for byte (a clip's outputs are a function of the clip alone)."""
     assert _files(a) == _files(b)
     for name in _files(a):
-        if name.endswith(".npz") and ".beyondmimic" not in name:
-            ma, _ = read_native(a / name)
-            mb, _ = read_native(b / name)
-            np.testing.assert_allclose(ma.dof_pos, mb.dof_pos, atol=1e-5, err_msg=name)
-            np.testing.assert_allclose(ma.root_pos, mb.root_pos, atol=1e-5, err_msg=name)
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
 def test_ray_equals_local_names_broken_files_and_a_rerun_skips(motions_dir: Path, checkpoint: Path,
