@@ -51,10 +51,11 @@ def _turned(rot: np.ndarray, f: int, b: int, i: int, v: np.ndarray, r: int) -> f
 
 @njit(**_JIT)
 def forward(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndarray, dof_of: np.ndarray,
-            off_pos: np.ndarray, off_quat: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            off_pos: np.ndarray, off_quat: np.ndarray, off_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Body positions (N, B, 3) and rotation matrices (N, B, 3, 3) of root poses (N, 3), (N, 4) wxyz and
-    joints (N, J): body b hangs on ``parent[b]`` at ``off_pos[b]`` turned by ``off_quat[b]`` and then by
-    its hinge (``dof_of[b]``, -1: fixed) about ``axis[b]`` (body 0 is the root)."""
+    joints (N, J): body b hangs on ``parent[b]`` at ``off_pos[b]``, turned by ``off_quat[b]`` and then by
+    its hinge (``dof_of[b]``, -1: fixed) about its axis a: ``off ⊗ (cos θ/2, sin θ/2 a)`` = ``cos θ/2 off +
+    sin θ/2 off_axis`` with ``off_axis[b]`` = off ⊗ (0, a) (body 0 is the root)."""
     n, nb = root.shape[0], parent.shape[0]
     pos = np.empty((n, nb, 3))
     rot = np.empty((n, nb, 3, 3))
@@ -70,19 +71,18 @@ def forward(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndar
             p = parent[b]
             for i in range(3):
                 pos[f, b, i] = pos[f, p, i] + _turned(rot, f, p, i, off_pos, b)
-            aw, ax, ay, az = q[p, 0], q[p, 1], q[p, 2], q[p, 3]
             bw, bx, by, bz = off_quat[b, 0], off_quat[b, 1], off_quat[b, 2], off_quat[b, 3]
-            w = aw * bw - ax * bx - ay * by - az * bz
-            x = aw * bx + ax * bw + ay * bz - az * by
-            y = aw * by - ax * bz + ay * bw + az * bx
-            z = aw * bz + ax * by - ay * bx + az * bw
             d = dof_of[b]
             if d >= 0:
                 half = 0.5 * dof[f, d]
                 c, s = math.cos(half), math.sin(half)
-                hx, hy, hz = s * axis[b, 0], s * axis[b, 1], s * axis[b, 2]
-                w, x, y, z = (w * c - x * hx - y * hy - z * hz, w * hx + x * c + y * hz - z * hy,
-                              w * hy - x * hz + y * c + z * hx, w * hz + x * hy - y * hx + z * c)
+                bw, bx = c * bw + s * off_axis[b, 0], c * bx + s * off_axis[b, 1]
+                by, bz = c * by + s * off_axis[b, 2], c * bz + s * off_axis[b, 3]
+            aw, ax, ay, az = q[p, 0], q[p, 1], q[p, 2], q[p, 3]
+            w = aw * bw - ax * bx - ay * by - az * bz
+            x = aw * bx + ax * bw + ay * bz - az * by
+            y = aw * by - ax * bz + ay * bw + az * bx
+            z = aw * bz + ax * by - ay * bx + az * bw
             q[b, 0], q[b, 1], q[b, 2], q[b, 3] = w, x, y, z
             _quat_matrix(w, x, y, z, rot, f, b)
     return pos, rot

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+import torch
+from pytorch_kinematics import transforms as tf
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.robot import g1, kernels
@@ -25,7 +27,8 @@ from ikmr_cli.robot.temporal import coarse_grid, smooth_clips
 class _Arrays:
     """The chain, capsules and soles as the kernels take them (numpy, int64 and float64)."""
 
-    fk: tuple[np.ndarray, ...]  # per body: parent, joint (-1: fixed), offset, offset rotation, hinge axis
+    fk: tuple[np.ndarray, ...]  # per body: parent, joint (-1: fixed), offset, offset rotation, and that
+    # rotation times the hinge's axis (``kernels.forward``)
     step: tuple[np.ndarray, ...]  # ``kernels.steps``' structure arguments, in its order after ``prior``
 
 
@@ -44,10 +47,12 @@ def _arrays(kin: G1Kinematics, s: Structure) -> _Arrays:
     dof_index = {name: i for i, name in enumerate(kin.spec.joint_names)}
     bodies = range(1, model.nbody)  # kinematics body index = MuJoCo body id - 1
     joint = [model.body_jntadr[b] if b > 1 and model.body_jntnum[b] else -1 for b in bodies]
+    off = torch.tensor(model.body_quat[1:], dtype=torch.float64)
+    axis = torch.tensor(np.array([model.jnt_axis[j] if j >= 0 else np.zeros(3) for j in joint]), dtype=torch.float64)
     fk = (np.array([model.body_parentid[b] - 1 for b in bodies], dtype=np.int64),
           np.array([dof_index[model.joint(j).name] if j >= 0 else -1 for j in joint], dtype=np.int64),
-          np.array(model.body_pos[1:], dtype=np.float64), np.array(model.body_quat[1:], dtype=np.float64),
-          np.array([model.jnt_axis[j] if j >= 0 else np.zeros(3) for j in joint], dtype=np.float64))
+          np.array(model.body_pos[1:], dtype=np.float64), off.numpy(),
+          tf.quaternion_raw_multiply(off, torch.nn.functional.pad(axis, (1, 0))).numpy())
     moves = s.moves.cpu().numpy() > 0
     chain, chain_count = _ordered_columns(moves)
     geom_body, pairs = s.geom_body.cpu().numpy(), s.pairs.cpu().numpy()
