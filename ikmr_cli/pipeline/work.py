@@ -1,8 +1,9 @@
 """Per-clip work of ``ikmr convert`` and the worker processes that run it.
 
 Two jobs per clip: ``prepare`` (read, resample to the model rate, human features) before the model,
-and ``finish_windows`` (stitch, decode, limits, ground, body poses, the guard, checks, every format)
-after it, which takes a few clips per call (their FK and velocities run as one pass). Both run the
+and ``finish_windows`` (stitch, decode, limits, refine, ground, body poses, the guard, checks, every
+format) after it, which takes a few clips per call (one refinement call for them; grounding, FK and
+velocities clip by clip, so that no clip's output depends on the others of its call). Both run the
 stages of the one inference path, ``pipeline.infer``. A clip the guard rejects is redone by the IK
 teacher (``fallback`` "ik") and its record says so. With ``filter``, every clip (any method) goes through
 the dynamics filter last; one it loses is written unfiltered and its record says why.
@@ -94,12 +95,12 @@ class ClipSettings:
 
 def write_clips(clips: Sequence[tuple[Job, RobotMotion | ClipFailure]], settings: ClipSettings,
                 kin: G1Kinematics) -> list[Record]:
-    """Post-process retargeted clips (limits, then ground and body poses from one FK pass over all of
-    them, checks) and write each in every format; a record per clip, in order. A clip that failed
-    before (a ``ClipFailure``) or fails here is reported by name; the others are still written."""
+    """Post-process retargeted clips (limits, then ground and body poses clip by clip, checks) and write
+    each in every format; a record per clip, in order. A clip that failed before (a ``ClipFailure``) or
+    fails here is reported by name; the others are still written."""
     clips = [(job, _within_limits(robot, kin)) for job, robot in clips]
     try:
-        posted = iter(ground_aligned_arrays([r for _, r in clips if isinstance(r, RobotMotion)], kin))
+        posted = iter([ground_aligned_arrays([r], kin)[0] for _, r in clips if isinstance(r, RobotMotion)])
     except Exception as exc:  # noqa: BLE001 - not the data (every clip was checked): all are reported
         error = ClipFailure.from_exception(exc)
         clips = [(job, error) for job, _ in clips]

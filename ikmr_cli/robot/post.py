@@ -3,9 +3,10 @@
 Velocities are central differences (one-sided at the two ends), in 1/s; angular velocities are world
 frame, from the relative rotation between neighbouring frames (exact for a constant angular velocity).
 Forward kinematics runs once per clip: ``ground_aligned_arrays`` takes the ground offset from the same
-FK pass as the body poses (a vertical shift of the root shifts every body by the same amount), and runs
-that pass once over the frames of several clips (the converter finishes a few clips per call: at a few
-hundred frames per clip, FK and velocities cost more in per-call overhead than in arithmetic).
+FK pass as the body poses (a vertical shift of the root shifts every body by the same amount). It can
+run that pass over the frames of several clips at once; the converter calls it clip by clip, since a
+batched pass rounds a frame by where it falls in the batch. On the CPU the FK is numpy's
+(``G1Kinematics.poses``: at a few hundred frames torch's per-op overhead would double its time).
 """
 
 from __future__ import annotations
