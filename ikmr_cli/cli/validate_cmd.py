@@ -41,7 +41,12 @@ def validate(
     min_phase_s: float = typer.Option(
         D.min_phase_s, help="s: shorter stances, and shorter touching swings between stances, do not count."
     ),
-    max_flight_s: float = typer.Option(D.max_flight_s, help="s without ground contact counted as floating."),
+    max_flight_s: float = typer.Option(
+        D.max_flight_s, help="s without ground contact, off a ballistic arc, counted as floating."
+    ),
+    ballistic_tol: float = typer.Option(
+        D.ballistic_tol, help="|a_z + g| / g of the centre of mass up to which a time off the floor is a flight."
+    ),
     skate_cm_s: float = typer.Option(D.skate_cm_s, help="cm/s mean sliding speed of the standing feet."),
     jump_rad: float = typer.Option(D.jump_rad, help="rad per frame: a larger joint step is a discontinuity."),
     jump_m: float = typer.Option(D.jump_m, help="m per frame: a larger root step is a discontinuity."),
@@ -66,8 +71,8 @@ def validate(
         limit_tol=limit_tol, vel_scale=vel_scale, torque_scale=torque_scale, self_depth=self_depth,
         ground_depth=ground_depth, contact_band=contact_band, contact_vz=contact_vz, stance_speed=stance_speed,
         release_speed=release_speed, min_phase_s=min_phase_s, max_flight_s=max_flight_s,
-        skate_cm_s=skate_cm_s, jump_rad=jump_rad, jump_m=jump_m, quat_tol=quat_tol, friction=friction,
-        residual_bw=residual_bw, infeasible_frac=infeasible_frac,
+        ballistic_tol=ballistic_tol, skate_cm_s=skate_cm_s, jump_rad=jump_rad, jump_m=jump_m, quat_tol=quat_tol,
+        friction=friction, residual_bw=residual_bw, infeasible_frac=infeasible_frac,
     )  # fmt: skip
     with reported():
         result = validate_paths(list(paths), thresholds, xml=robot_xml)

@@ -20,25 +20,15 @@ Per clip:
 
 from __future__ import annotations
 
-from functools import lru_cache
-
-import mujoco
 import numpy as np
 
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.physics.sweep import motion_qpos
+from ikmr_cli.physics.checks import com_height, free_fall_error
 from ikmr_cli.pipeline.guard import height_range
 from ikmr_cli.pipeline.infer import prepare_clip
-from ikmr_cli.robot.g1 import load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 
 FLIGHT_CLEARANCE_M = 0.02  # m: a frame with no sole point this close to the floor is in flight
-GRAVITY = 9.81  # m/s^2
-
-
-@lru_cache(maxsize=1)
-def _model() -> mujoco.MjModel:
-    return load_mj_model(scene=False)
 
 
 def flight_frames(sole_height: np.ndarray) -> np.ndarray:
@@ -46,30 +36,13 @@ def flight_frames(sole_height: np.ndarray) -> np.ndarray:
     return np.asarray(sole_height).min(axis=1) > FLIGHT_CLEARANCE_M
 
 
-def com_height(motion: RobotMotion) -> np.ndarray:
-    """(T,) height (m) of the robot's whole-body centre of mass, from MuJoCo kinematics."""
-    model = _model()
-    data = mujoco.MjData(model)
-    qpos = motion_qpos(model, load_spec(), motion)
-    out = np.empty(motion.num_frames)
-    for t in range(motion.num_frames):
-        data.qpos[:] = qpos[t]
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        out[t] = data.subtree_com[0, 2]
-    return out
-
-
 def ballistic_residual(com_z: np.ndarray, flight: np.ndarray, fps: float) -> tuple[float | None, int]:
-    """Mean |a_z + g| / g of the centre of mass over the flight frames whose both neighbours are flight
-    frames (None when there are none), and how many frames that is."""
-    inner = np.zeros_like(flight)
-    inner[1:-1] = flight[:-2] & flight[1:-1] & flight[2:]
-    if not inner.any():
-        return None, 0
-    acc = np.zeros_like(com_z)
-    acc[1:-1] = (com_z[2:] - 2.0 * com_z[1:-1] + com_z[:-2]) * fps * fps
-    return float(np.mean(np.abs(acc[inner] + GRAVITY)) / GRAVITY), int(inner.sum())
+    """Mean free-fall error |a_z + g| / g (``physics.checks.free_fall_error``) of the centre of mass over
+    the flight frames whose both neighbours are flight frames (None when there are none), and how many
+    frames that is."""
+    err = free_fall_error(np.asarray(com_z, float), np.asarray(flight, bool), fps)
+    inner = np.isfinite(err)
+    return (float(err[inner].mean()), int(inner.sum())) if inner.any() else (None, 0)
 
 
 def vertical_measures(out: RobotMotion, sole_height: np.ndarray, source_z: np.ndarray,

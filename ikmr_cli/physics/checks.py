@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli import metrics
 from ikmr_cli.physics.dynamics import FloorModel
 from ikmr_cli.physics.stance import StanceRule, frame_ranges, stance, swings
-from ikmr_cli.physics.sweep import Sweep, sweep
+from ikmr_cli.physics.sweep import Sweep, motion_qpos, sweep
 from ikmr_cli.robot.g1 import FOOT_BODIES, NUM_DOF, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -43,7 +43,8 @@ class CheckThresholds:
     stance_speed: float = 0.3  # m/s: a touching foot whose contact point is slower starts to stand
     release_speed: float = 0.5  # m/s: a standing foot whose contact point is faster leaves stance
     min_phase_s: float = 0.1  # s: shorter stances, and shorter in-band swings between stances, do not count
-    max_flight_s: float = 0.5  # s without any ground contact (a G1 jump's flight is shorter)
+    max_flight_s: float = 0.5  # s without any ground contact that is not a ballistic flight
+    ballistic_tol: float = 0.5  # |a_z + g| / g of the centre of mass (window mean) up to which it is in free fall
     skate_cm_s: float = (
         5.0  # cm/s: mean sliding speed of standing feet; per-step speeds above it are listed
     )
@@ -203,14 +204,70 @@ def _ground(sw: Sweep, th: CheckThresholds) -> CheckResult:
     return _result("ground_penetration", bad, depth.max(), "m", th.ground_depth, note=note)
 
 
-def _floating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
-    runs = frame_ranges(~sw.support)
-    longest = max(((b - a + 1) / fps for a, b in runs), default=0.0)
-    bad = np.zeros(sw.support.shape[0], bool)
+GRAVITY = 9.81  # m/s^2
+BALLISTIC_WINDOW_S = 0.2  # s: the free-fall error is averaged over this window within a run off the floor
+
+
+def com_height(motion: RobotMotion, xml: str | Path | None = None) -> np.ndarray:
+    """(T,) height (m) of the robot's whole-body centre of mass (MuJoCo's subtree centre of mass)."""
+    spec, _, model = _models(None if xml is None else str(xml))
+    data = mujoco.MjData(model)
+    out = np.empty(motion.num_frames)
+    for t, q in enumerate(motion_qpos(model, spec, motion)):
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        out[t] = data.subtree_com[0, 2]
+    return out
+
+
+def free_fall_error(com_z: np.ndarray, airborne: np.ndarray, fps: float) -> np.ndarray:
+    """(T,) |a_z + g| / g of the centre of mass (second central differences) at the airborne frames whose
+    both neighbours are airborne too (the difference then spans no take-off or landing); NaN elsewhere.
+    0 in free fall, 1 for a body held at a constant height in the air."""
+    err = np.full(len(com_z), np.nan)
+    if len(com_z) < 3:
+        return err
+    inner = airborne[:-2] & airborne[1:-1] & airborne[2:]
+    acc = (com_z[2:] - 2.0 * com_z[1:-1] + com_z[:-2]) * fps * fps
+    err[1:-1] = np.where(inner, np.abs(acc + GRAVITY) / GRAVITY, np.nan)
+    return err
+
+
+def ballistic(com_z: np.ndarray, airborne: np.ndarray, fps: float, tol: float) -> np.ndarray:
+    """(T,) bool: airborne frames on a free fall. Within each airborne run, a frame's ``free_fall_error`` is
+    averaged over the run's frames within ``BALLISTIC_WINDOW_S`` of it (single frames of real motion read up
+    to 0.6 g, a flight's mean 0.1-0.3 g); the frame is ballistic when that mean is at most ``tol``."""
+    err = free_fall_error(com_z, airborne, fps)
+    half = max(int(round(BALLISTIC_WINDOW_S * fps / 2)), 1)
+    kernel = np.ones(2 * half + 1)
+    out = np.zeros(len(com_z), bool)
+    for a, b in frame_ranges(airborne):
+        e = err[a : b + 1]
+        known = np.isfinite(e)
+        total = np.convolve(np.where(known, e, 0.0), kernel, mode="same")
+        count = np.convolve(known.astype(float), kernel, mode="same")
+        out[a : b + 1] = (count > 0) & (total <= tol * np.maximum(count, 1.0))
+    return out
+
+
+def _floating(sw: Sweep, motion: RobotMotion, xml: str | None, th: CheckThresholds) -> CheckResult:
+    """Runs of frames with no geom within the contact band of the floor whose frames off a free fall last
+    longer than ``max_flight_s``: a jump's flight follows a ballistic arc and is not floating."""
+    fps, off = motion.fps, ~sw.support
+    runs = [(a, b) for a, b in frame_ranges(off) if (b - a + 1) / fps > th.max_flight_s]
+    held = off.copy()
+    if runs:  # the centre of mass only where a run is long enough to matter
+        com = com_height(motion, xml)
+        held &= ~ballistic(com, off, fps, th.ballistic_tol)
+    longest = max((held[a : b + 1].sum() / fps for a, b in frame_ranges(off)), default=0.0)
+    bad = np.zeros(off.shape[0], bool)
     for a, b in runs:
-        if (b - a + 1) / fps > th.max_flight_s:
-            bad[a : b + 1] = True
-    return _result("floating", bad, longest, "s", th.max_flight_s)
+        if held[a : b + 1].sum() / fps > th.max_flight_s:
+            bad[a : b + 1] = held[a : b + 1]
+    flights = sum(1 for a, b in runs if not bad[a : b + 1].any())
+    return _result("floating", bad, longest, "s", th.max_flight_s,
+                   note=f"{flights} flights longer than {th.max_flight_s:g} s on a ballistic arc" if flights else "")
 
 
 def stance_rule(th: CheckThresholds) -> StanceRule:
@@ -324,7 +381,7 @@ def check_trajectory(
             _ratio_check("joint_torque", sw.torque, spec.effort_limit, th.torque_scale, spec),
             _self_collision(sw, motion.num_frames, th),
             _ground(sw, th),
-            _floating(sw, motion.fps, th),
+            _floating(sw, motion, None if xml is None else str(xml), th),
             _skating(sw, standing, motion.fps, th),
             _swing_clearance(sw, standing, motion.fps, th),
             _dynamic_feasibility(sw, th),

@@ -7,13 +7,11 @@ import pytest
 
 from ikmr_cli.evaluate.vertical import (
     FLIGHT_CLEARANCE_M,
-    GRAVITY,
     ballistic_residual,
-    com_height,
     flight_frames,
     vertical_measures,
 )
-from ikmr_cli.physics.checks import check_trajectory
+from ikmr_cli.physics.checks import GRAVITY, check_trajectory, com_height
 from ikmr_cli.robot.g1 import load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 

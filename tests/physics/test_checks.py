@@ -10,7 +10,17 @@ import numpy as np
 import pytest
 import torch
 
-from ikmr_cli.physics.checks import FAIL, PASS, SKIP, CheckThresholds, check_trajectory, frame_ranges
+from ikmr_cli.physics.checks import (
+    FAIL,
+    GRAVITY,
+    PASS,
+    SKIP,
+    CheckThresholds,
+    ballistic,
+    check_trajectory,
+    frame_ranges,
+    free_fall_error,
+)
 from ikmr_cli.physics.sweep import contact_track, finite_difference_qvel_qacc
 from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
@@ -97,6 +107,46 @@ def test_floating_and_foot_skating(home_qpos):
     skate = report.result("foot_skating")
     assert skate.status == FAIL and report.series["standing"].all()
     assert skate.value == pytest.approx(15.0, rel=1e-3)
+
+
+def _in_the_air(home_qpos: np.ndarray, ballistic: bool, first: int = 20, last: int = 49) -> RobotMotion:
+    """90 frames at 30 fps of the home pose, off the floor over frames ``first``-``last`` (1 s): on the free
+    fall at g that leaves the floor one frame before ``first`` and meets it one frame after ``last``, or held
+    30 cm up."""
+    motion = standing(home_qpos, frames=90, fps=30.0)
+    span = (last - first + 2) / 30.0
+    tau = (np.arange(first, last + 1) - first + 1) / 30.0
+    motion.root_pos[first : last + 1, 2] += 0.5 * GRAVITY * tau * (span - tau) if ballistic else 0.3
+    return motion
+
+
+def test_a_ballistic_flight_is_not_floating_a_hover_is(home_qpos):
+    flight = check_trajectory(_in_the_air(home_qpos, ballistic=True))
+    off = frame_ranges(~(flight.series["floor_dist"] <= CheckThresholds().contact_band))
+    assert len(off) == 1 and (off[0][1] - off[0][0] + 1) / 30.0 > 0.8  # well past the 0.5 s limit
+    floating = flight.result("floating")
+    assert floating.status == PASS and floating.value == 0.0 and floating.frames == []
+    assert "on a ballistic arc" in floating.note
+    hover = check_trajectory(_in_the_air(home_qpos, ballistic=False)).result("floating")
+    assert hover.status == FAIL and hover.frames == [(20, 49)] and hover.value == pytest.approx(1.0)
+    # The same arc at half of g is no free fall: mean error 0.5 g is at the tolerance, 0.6 g past it.
+    slow = _in_the_air(home_qpos, ballistic=True)
+    slow.root_pos[:, 2] = home_qpos[2] + 0.4 * (slow.root_pos[:, 2] - home_qpos[2])
+    assert check_trajectory(slow).result("floating").status == FAIL
+
+
+def test_free_fall_error_and_ballistic_frames():
+    t = np.arange(20) / 30.0
+    fall = 1.0 + 2.0 * t - 0.5 * GRAVITY * t**2
+    air = np.ones(20, bool)
+    err = free_fall_error(fall, air, 30.0)
+    assert np.isnan(err[[0, -1]]).all() and err[1:-1] == pytest.approx(0.0, abs=1e-9)
+    assert free_fall_error(np.full(20, 1.0), air, 30.0)[1:-1] == pytest.approx(1.0)
+    assert ballistic(fall, air, 30.0, 0.5).all() and not ballistic(np.full(20, 1.0), air, 30.0, 0.5).any()
+    # A hold after half a second of fall: the frames a window away from the fall are not ballistic.
+    held = np.concatenate([fall[:10], np.full(10, fall[9])])
+    b = ballistic(held, air, 30.0, 0.5)
+    assert b[:6].all() and not b[10:].any()
 
 
 def _stand_then_lift(home_qpos: np.ndarray, lift: float) -> RobotMotion:
