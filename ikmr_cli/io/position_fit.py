@@ -6,8 +6,10 @@ Positions carry no rotations; what the rest of the pipeline needs is derived fro
 - A missing joint is held where the mean SMPL rest skeleton has it, in a frame built from the joints
   around it: a spine joint (spine1, spine3 where Human3.6M lacks them) on the spine between the nearest
   joints below and above it, turned by the hip and shoulder lines; a collar between spine3 and its
-  shoulder; a toe in front of its ankle with the sole level, its heading the knee's hinge axis (the
-  pelvis's left where the leg is straight). Lengths scale with the clip's own (median) lengths.
+  shoulder; a toe in front of its ankle, its heading the knee's hinge axis (the pelvis's left where the
+  leg is straight), the sole level near the floor and the foot at its rest angle to the shank once the
+  ankle is well off it (a foot in the air points along the leg). Lengths scale with the clip's own
+  (median) lengths.
 - The skeleton: each bone's median length over the clip along the mean SMPL bone direction, so the
   per-frame length noise of a video lifter neither changes the network's skeleton input nor reaches
   the joint positions the pipeline reads (they are the forward kinematics of this skeleton).
@@ -39,6 +41,12 @@ UP = np.array([0.0, 0.0, 1.0])
 SPINE = tuple(_J[n] for n in ("pelvis", "spine1", "spine2", "spine3", "neck", "head"))
 STRAIGHT_SIN = np.sin(np.radians(20.0))  # a limb bent less than this uses its carried axis (blended in)
 SIDES = ("left", "right")
+# A derived toe: the sole level while the ankle is within FOOT_LEVEL_M of its floor line (its height
+# over the clip's lowest GROUND_QUANTILE of frames), the foot at its rest angle to the shank once the
+# ankle is FOOT_FREE_M higher still, blended in between.
+GROUND_QUANTILE = 0.05
+FOOT_LEVEL_M = 0.05
+FOOT_FREE_M = 0.10
 # The hands' rest offsets from the wrists (SMPL body frame, m; SMPL-24's left_hand and right_hand joints of
 # the mean neutral shape): the direction a wrist's rotation turns onto the measured wrist-to-hand bone.
 HAND_OFFSETS = np.array([[0.084, -0.0082, -0.0149], [-0.0846, -0.0061, -0.0103]])
@@ -128,7 +136,13 @@ def complete_joints(pos: np.ndarray, present: np.ndarray) -> np.ndarray:
         if not present[toe]:
             axis = _hinge(out[:, knee] - out[:, hip], out[:, ankle] - out[:, knee], hips)
             up = np.broadcast_to(UP, axis.shape)
-            out[:, toe] = _attach(out[:, ankle], up, axis, (rest[toe], rest[ankle], UP, rest_hips), leg)
+            level = _attach(out[:, ankle], up, axis, (rest[toe], rest[ankle], UP, rest_hips), leg)
+            shank = out[:, ankle] - out[:, knee]
+            along = _attach(out[:, ankle], shank, axis, (rest[toe], rest[ankle], rest[ankle] - rest[knee], rest_hips),
+                            leg)
+            lift = out[:, ankle, 2] - np.quantile(out[:, ankle, 2], GROUND_QUANTILE)
+            w = np.clip((lift - FOOT_LEVEL_M) / FOOT_FREE_M, 0.0, 1.0)[:, None]
+            out[:, toe] = (1.0 - w) * level + w * along
     return out
 
 

@@ -59,8 +59,10 @@ def test_h36m_positions_derive_what_they_lack(tmp_path, clip):
     err = np.linalg.norm(got - want, axis=-1)
     limbs = [_J[f"{s}_{n}"] for s in ("left", "right") for n in ("hip", "knee", "ankle", "shoulder", "elbow", "wrist")]
     assert err[:, limbs].mean() < 0.02 and err[:, [_J["left_foot"], _J["right_foot"]]].mean() < 0.1
-    # The toes are placed in front of the ankles, the sole level: never above the ankle.
-    assert (got[:, [_J["left_foot"], _J["right_foot"]], 2] < got[:, [_J["left_ankle"], _J["right_ankle"]], 2]).all()
+    # Near the floor the toes are placed in front of the ankles with the sole level: below the ankle.
+    ankles, toes = got[:, [_J["left_ankle"], _J["right_ankle"]], 2], got[:, [_J["left_foot"], _J["right_foot"]], 2]
+    low = ankles - np.quantile(ankles, 0.05, axis=0) < 0.05
+    assert low.any() and (toes[low] < ankles[low]).all()
 
 
 def test_npz_keys_and_options_set_rate_axes_and_unit(tmp_path, clip):
