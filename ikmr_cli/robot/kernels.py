@@ -1,16 +1,19 @@
-"""Compiled per-frame kernels of the refinement on CPU (numba): forward kinematics and one Gauss-Newton step.
+"""Compiled kernels of the refinement on CPU (numba): forward kinematics, one Gauss-Newton step, the ZMP.
 
 The mathematics is that of the torch path (``robot.refine``, ``robot.jacobians``, ``robot.fk``), written
-as loops over one frame at a time in float64, so that a frame's result never depends on the frames
-beside it (no batched reductions, no vector-width tails): a clip refined alone or beside others gives the
-same bytes. The structure is used instead of padding: each row of the Jacobian is formed on its nonzero
-columns only (the root's and those of the joints that move its body), only the capsule pairs within their
-activation distance make rows, and J^T W J is accumulated on the upper triangle, factorised in place by a
-right-looking Cholesky (contiguous updates) and solved.
+as loops over frames in float64 in which every frame's arithmetic is its own (no reductions across frames;
+the Cholesky runs four frames side by side in vector lanes, each lane as it would alone), so a clip
+refined alone or beside others gives the same bytes. The structure is used instead of padding: each row
+of the Jacobian is formed on its nonzero columns only (the root's and those of the joints that move its
+body), a key body's three rows and a foot's sole rows (through their moments) go in as one update, only
+the capsule pairs within their activation distance make rows (far ones are skipped on their centres
+before any closest point), and J^T W J is accumulated on the upper triangle with the joints ordered
+before the root (the factor keeps the zeros between uncoupled chains), factorised in place by a
+right-looking Cholesky and solved.
 
-Variables per frame: root translation (3), root rotation (world axis-angle, 3), the joints (J).
+Variables per frame, outside the kernels: root translation (3), root rotation (world axis-angle, 3), the
+joints (J).
 """
-
 from __future__ import annotations
 
 import math
