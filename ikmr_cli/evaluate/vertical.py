@@ -1,32 +1,46 @@
 """The body's vertical motion in an output against the scaled source and the teacher: does a run still
-rise, does a jump still leave the floor, and is a flight ballistic?
+rise, does a jump still leave the floor, and is a flight ballistic? ``ikmr eval`` and
+scripts/vertical_report.py (docs/evaluation/vertical.md) both measure through this module.
 
 Per clip:
 
-- pelvis height range (``pipeline.guard.height_range``: 1st to 99th percentile) of the output and of the
-  scaled source (the teacher's pelvis target: the human pelvis times the leg ratio, raised so that a
-  standing foot has the G1's ankle height), and their ratio;
-- flight frames: no foot geom (the lowest sole point of either foot) within ``FLIGHT_CLEARANCE_M`` of
-  the floor, from MuJoCo kinematics (``CheckReport.series["sole_height"]``);
+- pelvis height range: the 1st to 99th percentile of the pelvis height (``pipeline.guard.height_range``,
+  the guard's own range: one glitch frame does not set it, while a 0.6 s flight's apex spans far more
+  than 1 % of a clip's frames), of the output and of the scaled source, and their ratio. The scaled
+  source is the teacher's pelvis target: the human pelvis's height above the source's floor line
+  (``teacher.scaling.source_floor``, a line through each 1 s window's lowest ankle: mocap floors drift by
+  a few cm over a walk, which a raw range would count as vertical motion) times the leg ratio, raised so
+  that a standing foot has the G1's ankle height;
+- flight frames: no foot within ``FLIGHT_CLEARANCE_M`` of the floor, a foot's height being its lowest
+  sole point (the collision capsules), from MuJoCo kinematics (``CheckReport.series["sole_height"]``, the
+  heights every contact check reads); the source's flights are the ones the converter finds
+  (``teacher.contact.source_vertical``, ``ClipInput.flight``);
 - the per-frame pelvis height error against the teacher's output (95th percentile);
 - the ballistic residual over the flight frames: in flight nothing but gravity acts on the robot, so its
-  centre of mass must fall at g. The residual is |a_z + g| / g of the whole-body centre of mass (MuJoCo's
-  subtree centre of mass, second central differences), over the flight frames whose neighbours are
-  flight frames too (the difference then spans no take-off or landing): 0 for a free fall, 1 for a body
-  held at a constant height in the air. It is the vertical part of the base-wrench residual
-  (``physics.dynamics``) on those frames, without the moments, and it does not depend on whether a foot
-  2-3 cm up is given floor forces.
+  centre of mass must fall at g. The residual is the mean free-fall error |a_z + g| / g of the whole-body
+  centre of mass (``physics.checks.free_fall_error``: MuJoCo's subtree centre of mass, second central
+  differences) over the flight frames whose neighbours are flight frames too (the difference then spans
+  no take-off or landing): 0 for a free fall, 1 for a body held at a constant height in the air. It is
+  the vertical part of the base-wrench residual (``physics.dynamics``) on those frames, without the
+  moments, and it does not depend on whether a foot 2-3 cm up is given floor forces. The source's is
+  that of its scaled pelvis over its own flights;
+- key bodies: mean distance (cm) to the teacher's key bodies, in the world and in the pelvis frame (each
+  body's offset from its own pelvis, turned into the pelvis's axes: the pose without the root).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
+from ikmr_cli import metrics
 from ikmr_cli.human.motion import HumanMotion
 from ikmr_cli.physics.checks import com_height, free_fall_error
 from ikmr_cli.pipeline.guard import height_range
 from ikmr_cli.pipeline.infer import prepare_clip
+from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.robot.post import body_poses
 
 FLIGHT_CLEARANCE_M = 0.02  # m: a frame with no sole point this close to the floor is in flight
 
@@ -66,7 +80,37 @@ def vertical_measures(out: RobotMotion, sole_height: np.ndarray, source_z: np.nd
     return record
 
 
+def source_track(motion: HumanMotion) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled source pelvis height (T,) of a clip and its flights (T,) bool, as the converter reads
+    them (``pipeline.infer.prepare_clip``: the teacher's pelvis target, ``ClipInput.flight``)."""
+    clip = prepare_clip(motion)
+    return clip.targets[:, 0, 2], clip.flight
+
+
+def source_measures(z: np.ndarray, flight: np.ndarray, fps: float) -> dict:
+    """The scaled source's own figures from its ``source_track``: pelvis height range, flight frames and
+    the ballistic residual of its scaled pelvis over its flights."""
+    residual, frames = ballistic_residual(z, flight, fps)
+    return {"pelvis_range_m": height_range(z), "flight_frames": int(flight.sum()),
+            "ballistic_residual_g": residual, "ballistic_frames": frames}
+
+
 def source_pelvis_heights(motions: list[HumanMotion]) -> list[np.ndarray]:
-    """(T,) scaled source pelvis height of each clip: the pelvis keypoint of the targets the guard and the
-    teacher use (``pipeline.infer.prepare_clip``)."""
-    return [prepare_clip(m).targets[:, 0, 2] for m in motions]
+    """(T,) scaled source pelvis height of each clip (``source_track``)."""
+    return [source_track(m)[0] for m in motions]
+
+
+def _key_bodies(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """(T, K, 3) key-body positions in the world and in the pelvis frame."""
+    pos, quat = body_poses(motion, kin)
+    world = pos[:, [kin.body_index(b) for b in kin.spec.key_bodies.values()]]
+    inv = Rotation.from_quat(quat[:, 0], scalar_first=True).inv()
+    local = np.stack([inv.apply(world[:, k] - pos[:, 0]) for k in range(world.shape[1])], axis=1)
+    return world, local
+
+
+def key_body_distances(out: RobotMotion, teacher: RobotMotion, kin: G1Kinematics) -> dict:
+    """Mean distance (cm) of the output's key bodies to the teacher's, in the world and in the pelvis frame."""
+    (world, local), (t_world, t_local) = _key_bodies(out, kin), _key_bodies(teacher, kin)
+    return {"key_body_world_cm": metrics.key_body_error(world, t_world).mean_cm,
+            "key_body_pelvis_cm": metrics.key_body_error(local, t_local).mean_cm}

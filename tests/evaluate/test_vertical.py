@@ -4,16 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
+from ikmr_cli.evaluate.runner import load_clips
 from ikmr_cli.evaluate.vertical import (
     FLIGHT_CLEARANCE_M,
     ballistic_residual,
     flight_frames,
+    key_body_distances,
+    source_measures,
+    source_track,
     vertical_measures,
 )
+from ikmr_cli.human import canonical
 from ikmr_cli.physics.checks import GRAVITY, check_trajectory, com_height
+from ikmr_cli.pipeline.guard import height_range
+from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
+from ikmr_cli.teacher.scaling import compute_scaling
 
 FPS = 30.0
 
@@ -66,3 +75,29 @@ def test_a_ballistic_hop_against_a_held_one():
     assert h["pelvis_range_ratio"] == pytest.approx(0.1 / (peak * 0.99), rel=0.05)  # 1-99 % range
     assert h["pelvis_height_err_p95_cm"] == pytest.approx(100 * np.percentile(
         np.abs(held.root_pos[:, 2] - arc.root_pos[:, 2]), 95))
+
+
+def test_key_bodies_to_the_teacher_in_the_world_and_in_the_pelvis_frame():
+    kin = G1Kinematics()
+    teacher = _hop(arc=True)
+    moved = _hop(arc=True)
+    moved.root_pos[:, 0] += 0.1  # the same pose 10 cm away
+    d = key_body_distances(moved, teacher, kin)
+    assert d["key_body_world_cm"] == pytest.approx(10.0) and d["key_body_pelvis_cm"] == pytest.approx(0.0, abs=1e-4)
+    turned = _hop(arc=True)
+    turned.root_quat[:] = Rotation.from_euler("z", 90, degrees=True).as_quat(scalar_first=True)
+    d = key_body_distances(turned, teacher, kin)
+    assert d["key_body_world_cm"] > 5.0 and d["key_body_pelvis_cm"] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_source_range_on_a_real_walk_is_above_its_floor_line(motions_dir):
+    """The walk's mocap floor drifts: its pelvis height range above the floor line is well below the raw
+    one (both times the leg ratio), and the walk has no flight."""
+    clip = load_clips(motions_dir, ("amass_like__cmu_02_01_walk_poses",))[0]
+    z, flight = source_track(clip.motion)
+    raw = clip.motion.root_pos[:, 2] * compute_scaling(
+        canonical.canonical_offsets(clip.motion.offsets), load_mj_model(scene=False)).leg_ratio
+    assert height_range(z) < 0.6 * height_range(raw)
+    m = source_measures(z, flight, clip.motion.fps)
+    assert m["flight_frames"] == 0 and m["ballistic_residual_g"] is None
+    assert m["pelvis_range_m"] == pytest.approx(height_range(z))
