@@ -439,3 +439,14 @@ def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: np.ndarray, 
             out[t, 1] = num_y / lift
         start += length
     return out
+
+
+@njit(**_JIT)
+def lerp_rows(x: np.ndarray, left: np.ndarray, right: np.ndarray, frac: np.ndarray) -> np.ndarray:
+    """Rows (N, C): ``x[left] + frac (x[right] - x[left])`` for ``x`` (M, C), ``frac`` (N,)."""
+    out = np.empty((left.shape[0], x.shape[1]))
+    for t in range(left.shape[0]):
+        lo, hi, w = left[t], right[t], frac[t]
+        for c in range(x.shape[1]):
+            out[t, c] = x[lo, c] + w * (x[hi, c] - x[lo, c])
+    return out

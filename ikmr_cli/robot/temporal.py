@@ -14,6 +14,8 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.robot import kernels
+
 
 def smooth_clips(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndarray:
     """Each clip of ``x`` (N, ...) low-passed along axis 0 by a Gaussian of std ``sigma`` frames (0: as is)."""
@@ -39,9 +41,8 @@ class CoarseGrid:
     frac: np.ndarray  # (N, 1) the way from left to right
 
     def spread(self, x: np.ndarray) -> np.ndarray:
-        """Values (M, ...) on the solved frames -> (N, ...) on every frame."""
-        low = x[self.left]
-        return low + self.frac * (x[self.right] - low)
+        """Values (M, C) on the solved frames -> (N, C) on every frame."""
+        return kernels.lerp_rows(np.ascontiguousarray(x, dtype=np.float64), self.left, self.right, self.frac[:, 0])
 
 
 def coarse_grid(lengths: Sequence[int], stride: int) -> CoarseGrid:
