@@ -236,8 +236,8 @@ def free_fall_error(com_z: np.ndarray, airborne: np.ndarray, fps: float) -> np.n
 
 def ballistic(com_z: np.ndarray, airborne: np.ndarray, fps: float, tol: float) -> np.ndarray:
     """(T,) bool: airborne frames on a free fall. Within each airborne run, a frame's ``free_fall_error`` is
-    averaged over the run's frames within ``BALLISTIC_WINDOW_S`` of it (single frames of real motion read up
-    to 0.6 g, a flight's mean 0.1-0.3 g); the frame is ballistic when that mean is at most ``tol``."""
+    averaged over the run's frames within ``BALLISTIC_WINDOW_S`` of it (single frames of a real jump read up
+    to 0.6 g, a flight's mean under 0.25 g); the frame is ballistic when that mean is at most ``tol``."""
     err = free_fall_error(com_z, airborne, fps)
     half = max(int(round(BALLISTIC_WINDOW_S * fps / 2)), 1)
     kernel = np.ones(2 * half + 1)
@@ -266,8 +266,8 @@ def _floating(sw: Sweep, motion: RobotMotion, xml: str | None, th: CheckThreshol
         if held[a : b + 1].sum() / fps > th.max_flight_s:
             bad[a : b + 1] = held[a : b + 1]
     flights = sum(1 for a, b in runs if not bad[a : b + 1].any())
-    return _result("floating", bad, longest, "s", th.max_flight_s,
-                   note=f"{flights} flights longer than {th.max_flight_s:g} s on a ballistic arc" if flights else "")
+    note = f"{flights} run(s) off the floor longer than {th.max_flight_s:g} s on a ballistic arc, not counted"
+    return _result("floating", bad, longest, "s", th.max_flight_s, note=note if flights else "")
 
 
 def stance_rule(th: CheckThresholds) -> StanceRule:

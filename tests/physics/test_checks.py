@@ -10,6 +10,10 @@ import numpy as np
 import pytest
 import torch
 
+from ikmr_cli import paths
+from ikmr_cli.io.readers import read_motion
+from ikmr_cli.model import features as ft
+from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.physics.checks import (
     FAIL,
     GRAVITY,
@@ -22,6 +26,8 @@ from ikmr_cli.physics.checks import (
     free_fall_error,
 )
 from ikmr_cli.physics.sweep import contact_track, finite_difference_qvel_qacc
+from ikmr_cli.pipeline.infer import retarget_clips
+from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import DOF_ORDER, load_mj_model
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -133,6 +139,24 @@ def test_a_ballistic_flight_is_not_floating_a_hover_is(home_qpos):
     slow = _in_the_air(home_qpos, ballistic=True)
     slow.root_pos[:, 2] = home_qpos[2] + 0.4 * (slow.root_pos[:, 2] - home_qpos[2])
     assert check_trajectory(slow).result("floating").status == FAIL
+
+
+def test_a_real_held_out_jump_through_the_default_path_is_not_floating(motions_dir):
+    """cmu_131_08 (held out): a standing jump 0.6 s in the air. Converted by the shipped checkpoint, it is
+    off the floor longer than the 0.5 s limit on a ballistic arc and passes; its pelvis held at the
+    flight's top instead fails."""
+    jump = read_motion(motions_dir / "amass_like/cmu_131_08_poses.npz", fps=ft.MODEL_FPS)
+    model, card = load_checkpoint(paths.DEFAULT_CHECKPOINT)
+    out = retarget_clips(model, card, [jump], G1Kinematics())[0].motion
+    report = check_trajectory(out)
+    off = frame_ranges(~(report.series["floor_dist"] <= CheckThresholds().contact_band))
+    a, b = max(off, key=lambda r: r[1] - r[0])
+    assert (b - a + 1) / out.fps > CheckThresholds().max_flight_s
+    assert report.result("floating").status == PASS
+    held = replace(out, root_pos=out.root_pos.copy())
+    held.root_pos[a : b + 1, 2] = out.root_pos[a : b + 1, 2].max()
+    floating = check_trajectory(held).result("floating")
+    assert floating.status == FAIL and floating.frames == [(a, b)]
 
 
 def test_free_fall_error_and_ballistic_frames():
