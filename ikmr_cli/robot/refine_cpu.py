@@ -1,5 +1,5 @@
 """The refinement's Gauss-Newton steps on CPU: ``robot.refine``'s torch loop with its FK and its per-frame
-linearise-and-solve in compiled kernels (``robot.kernels``), float64, numpy in between.
+linearise-and-solve in compiled kernels (``robot.kernels``, ``robot.step_kernel``), float64, numpy in between.
 
 Every operation is either per frame (the kernels, element-wise numpy, ``scipy`` rotations) or per clip
 (``robot.temporal`` filters, ``robot.balance``'s banded solves), so a clip's result is the same bytes
@@ -16,7 +16,7 @@ import torch
 from pytorch_kinematics import transforms as tf
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.robot import g1, kernels
+from ikmr_cli.robot import g1, kernels, step_kernel
 from ikmr_cli.robot.balance import root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure
@@ -29,7 +29,7 @@ class _Arrays:
 
     fk: tuple[np.ndarray, ...]  # per body: parent, joint (-1: fixed), offset, offset rotation, and that
     # rotation times the hinge's axis (``kernels.forward``)
-    step: tuple[np.ndarray, ...]  # ``kernels.steps``' structure arguments, in its order after ``prior``
+    step: tuple[np.ndarray, ...]  # ``step_kernel.steps``' structure arguments, in its order after ``prior``
 
 
 def _ordered_columns(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -95,7 +95,7 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig, s: Structure
         fk = forward(kin, s, root, quat, dof) if fk is None else fk
         smoothed = it < cfg.iterations - cfg.sharp_iterations
         sub = grid if smoothed else None
-        step = kernels.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total, prior,
+        step = step_kernel.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total, prior,
                              *chain, problem.key_body, problem.weight, *soles, *capsules, weights)
         if sub is not None:
             step = sub.spread(step)
