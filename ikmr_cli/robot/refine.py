@@ -27,8 +27,8 @@ Last, where the correction would make a joint or the root's rotation step by mor
 between frames (a hand pushed out of the hip in the one frame it passes it), it is low-passed there.
 
 Two paths compute the same steps. On CPU, ``robot.refine_cpu`` with the compiled kernels of
-``robot.kernels`` (float64, frame by frame, rows on their nonzero columns only): the default there, and a
-clip's result is the same bytes whether it is refined alone or beside other clips. The torch path here
+``robot.step_kernel`` and ``robot.kernels`` (float64, frame by frame, rows on their nonzero columns only):
+the default there, and a clip's result is the same bytes whether it is refined alone or beside other clips. The torch path here
 (batched over all frames, the kinematics' dtype, any device) serves CUDA and is the reference the
 compiled path is tested against (``refine(..., compiled=False)``).
 """
