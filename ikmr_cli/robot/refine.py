@@ -28,9 +28,9 @@ between frames (a hand pushed out of the hip in the one frame it passes it), it 
 
 Two paths compute the same steps. On CPU, ``robot.refine_cpu`` with the compiled kernels of
 ``robot.step_kernel`` and ``robot.kernels`` (float64, frame by frame, rows on their nonzero columns only):
-the default there, and a clip's result is the same bytes whether it is refined alone or beside other clips. The torch path here
-(batched over all frames, the kinematics' dtype, any device) serves CUDA and is the reference the
-compiled path is tested against (``refine(..., compiled=False)``).
+the default there, and a clip's result is the same bytes whether it is refined alone or beside other
+clips. The torch path here (batched over all frames, the kinematics' dtype, any device) serves CUDA and
+is the reference the compiled path is tested against (``refine(..., compiled=False)``).
 """
 
 from __future__ import annotations
