@@ -48,7 +48,8 @@ def _arrays(kin: G1Kinematics, s: Structure) -> _Arrays:
     bodies = range(1, model.nbody)  # kinematics body index = MuJoCo body id - 1
     joint = [model.body_jntadr[b] if b > 1 and model.body_jntnum[b] else -1 for b in bodies]
     off = torch.tensor(model.body_quat[1:], dtype=torch.float64)
-    axis = torch.tensor(np.array([model.jnt_axis[j] if j >= 0 else np.zeros(3) for j in joint]), dtype=torch.float64)
+    axis = torch.tensor(np.array([model.jnt_axis[j] if j >= 0 else np.zeros(3) for j in joint]),
+                        dtype=torch.float64)
     fk = (np.array([model.body_parentid[b] - 1 for b in bodies], dtype=np.int64),
           np.array([dof_index[model.joint(j).name] if j >= 0 else -1 for j in joint], dtype=np.int64),
           np.array(model.body_pos[1:], dtype=np.float64), off.numpy(),
@@ -63,8 +64,8 @@ def _arrays(kin: G1Kinematics, s: Structure) -> _Arrays:
     i64 = lambda x: np.ascontiguousarray(x.cpu().numpy(), dtype=np.int64)  # noqa: E731
     step = (i64(s.joint_body), f64(s.axis), chain, chain_count)
     soles = (i64(s.sole_body), i64(s.sole_side), f64(s.sole_local), f64(s.sole_radius))
-    capsules = (i64(s.geom_body), f64(s.geom_ends).reshape(-1, 3), f64(s.geom_radius), i64(s.pairs), pair_cols,
-                take(first), take(second), pair_count)
+    capsules = (i64(s.geom_body), f64(s.geom_ends).reshape(-1, 3), f64(s.geom_radius), i64(s.pairs),
+                pair_cols, take(first), take(second), pair_count)
     return _Arrays(fk, (step, soles, capsules))
 
 
@@ -95,8 +96,8 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig, s: Structure
         fk = forward(kin, s, root, quat, dof) if fk is None else fk
         smoothed = it < cfg.iterations - cfg.sharp_iterations
         sub = grid if smoothed else None
-        step = step_kernel.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total, prior,
-                             *chain, problem.key_body, problem.weight, *soles, *capsules, weights)
+        step = step_kernel.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total,
+                                 prior, *chain, problem.key_body, problem.weight, *soles, *capsules, weights)
         if sub is not None:
             step = sub.spread(step)
         # The arms' trust region (``refine._iterate``).
