@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -104,6 +105,14 @@ def speed(amass: list[Path], positions: list[Path], work: Path, copies: int) -> 
 
 
 def main() -> int:
+    work = Path(tempfile.mkdtemp(prefix="ikmr_positions_"))
+    try:
+        return report(work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def report(work: Path) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--save", type=Path)
     ap.add_argument("--parts", default="quality,speed", help="quality, speed or both (comma-separated)")
@@ -111,7 +120,6 @@ def main() -> int:
     args = ap.parse_args()
     kin = G1Kinematics()
     methods = {"network": checkpoint_method(DEFAULT_CHECKPOINT), "teacher": ik_method()}
-    work = Path(tempfile.mkdtemp(prefix="ikmr_positions_"))
     ids, orig, read = [], [], {k: [] for k in ("smpl22", "h36m17", "jitter", "jitter_raw")}
     amass_files, position_files = [], []
     rng = np.random.default_rng(0)
