@@ -54,7 +54,7 @@ def latent_png(name: str) -> str:
 
 
 def finetune_rows(ev: Evaluation) -> list[str]:
-    """For each finetuned checkpoint evaluated beside its parent: the issue's criteria, measured."""
+    """For each finetuned checkpoint evaluated beside its parent: its finetuning criteria, measured."""
     q = {r.method: r for r in ev.quality}
     # a finetuned checkpoint beside its parent run the same way (both refined, or both not)
     by_sha = {(m["sha256"], m.get("refine", True)): m["name"] for m in ev.methods if m["sha256"]}
