@@ -23,7 +23,7 @@ def resample(motion: HumanMotion, fps: float) -> HumanMotion:
     frames = motion.num_frames
     if frames < 2:
         raise ValueError(f"{motion.source}: cannot resample a clip of {frames} frame(s)")
-    src = _source_times(frames, motion.fps, fps)
+    src = source_times(frames, motion.fps, fps)
     picked = _on_source_frames(src)
     if picked is not None:
         return dataclasses.replace(motion, fps=float(fps), root_pos=motion.root_pos[picked],
@@ -42,7 +42,7 @@ def exact_frames(frames: int, source_fps: float, fps: float) -> np.ndarray | Non
     """Indices of the source frames that are the frames at ``fps``, when every new frame falls on one
     (a whole ratio such as 120 -> 30 fps); None when resampling must interpolate. Readers use it to
     drop frames before converting rotations."""
-    return _on_source_frames(_source_times(frames, source_fps, fps))
+    return _on_source_frames(source_times(frames, source_fps, fps))
 
 
 def _on_source_frames(src: np.ndarray) -> np.ndarray | None:
@@ -50,7 +50,7 @@ def _on_source_frames(src: np.ndarray) -> np.ndarray | None:
     return picked if np.abs(src - picked).max() < EXACT else None
 
 
-def _source_times(frames: int, source_fps: float, fps: float) -> np.ndarray:
+def source_times(frames: int, source_fps: float, fps: float) -> np.ndarray:
     """Times of the frames at ``fps`` over the source's span, in (fractional) source frames."""
     if not np.isfinite(fps) or fps <= 0:
         raise ValueError(f"target fps must be positive, got {fps}")

@@ -23,7 +23,7 @@ import numpy as np
 
 from ikmr_cli.files import first_line, open_npz
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion, PositionSource
-from ikmr_cli.human.resample import _source_times
+from ikmr_cli.human.resample import source_times
 from ikmr_cli.io.naming import CORE, JOINT_INDEX, JointMap, key
 from ikmr_cli.io.position_fit import (
     PARENTS,
@@ -169,7 +169,7 @@ def _spread(path: Path, pos: np.ndarray, present: np.ndarray) -> tuple[float, st
 
 def _at_rate(pos: np.ndarray, fps: float, rate: float) -> np.ndarray:
     """Positions (T, ...) at ``rate``: linear in time between the frames (``human.resample``'s times)."""
-    times = _source_times(len(pos), fps, rate)
+    times = source_times(len(pos), fps, rate)
     first = np.minimum(np.floor(times).astype(int), len(pos) - 2)
     w = (times - first).reshape(-1, *([1] * (pos.ndim - 1)))
     return (1.0 - w) * pos[first] + w * pos[first + 1]
