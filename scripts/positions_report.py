@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -48,7 +49,7 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.teacher.pairs import clip_id
 from ikmr_cli.train.dataset import read_holdout
 
-SHARED = Path("/work/shared/motions")
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "motions"  # ../shared beside the checkout
 HOLDOUT = Path(__file__).resolve().parent / "holdout.txt"
 MAX_SECONDS = 10.0
 JITTER_M = 0.02
@@ -144,7 +145,7 @@ def report(work: Path) -> int:
     frames = [m.num_frames for m in orig]
     parts = args.parts.split(",")
     print(f"{len(ids)} held-out clips up to {MAX_SECONDS:g} s ({sum(frames)} frames at {MODEL_FPS:g} fps); "
-          f"machine shared with other work", flush=True)
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs", flush=True)
     report: dict = {"clips": ids, "frames": sum(frames)}
     for name, method in methods.items() if "quality" in parts else ():
         t0 = time.perf_counter()
@@ -189,7 +190,7 @@ def report(work: Path) -> int:
               f"{s['read_positions_s']:.2f} s ({len(amass_files)} clips)")
         print(f"convert end to end ({args.copies} links to each of {len(amass_files)} clips): AMASS npz "
               f"{s['amass']:.0f} frames/s, SMPL-22 positions {s['positions']:.0f} frames/s (ratio {s['ratio']:.2f}, "
-              "same run, shared machine)")
+              f"same run; load average {os.getloadavg()[0]:.1f})")
     if args.save:
         args.save.write_text(json.dumps(report, indent=1))
     return 0
