@@ -12,7 +12,7 @@ teacher's (world and pelvis frame).
 
 ``--outputs DIR`` measures native files DIR/<clip id>.npz (another version's outputs) as the default
 column instead of converting; ``--before`` prints a saved table's default column beside this run's.
-Clips are read from /work/shared/motions (held-out subjects 02, 07, 131; the runs, the hop and the leap
+Clips are read from ../shared/motions beside the checkout (held-out subjects 02, 07, 131; the runs, the hop and the leap
 marked "trained"). ``--strip ID FIRST LAST OUT.png`` also renders six frames from FIRST to LAST of that
 clip's default output, the source's skeleton over the robot (docs/run_strip.png, docs/jump_strip.png)."""
 
@@ -33,7 +33,7 @@ from ikmr_cli.physics.checks import check_trajectory
 from ikmr_cli.physics.render import render_frames
 from ikmr_cli.robot.fk import G1Kinematics
 
-SHARED = Path("/work/shared/motions")
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "motions"  # ../shared beside the checkout
 CLIPS = {  # clip id -> (kind, held out)
     "amass_like__cmu_131_03_start_hop_stop_mj_poses": ("hop", True),
     "cmu_bvh__cmu_131_03_start_hop_stop_mj": ("hop", True),
