@@ -21,7 +21,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from scipy import sparse
@@ -76,15 +75,10 @@ def _second_difference(lengths: int | Sequence[int], dt: float) -> sparse.csr_ma
     return d2 / dt**2
 
 
-@lru_cache(maxsize=8)
-def _mass_properties(xml: str) -> tuple[np.ndarray, np.ndarray]:
-    return g1.mass_properties(xml)
-
-
 def body_centres(pos: np.ndarray, rot: np.ndarray, kin: G1Kinematics) -> np.ndarray:
     """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and rotation matrices
     (N, B, 3, 3)."""
-    ipos = _mass_properties(str(kin.spec.xml))[1]  # body index = MuJoCo body id - 1
+    ipos = g1.mass_properties(kin.spec.xml)[1]  # body index = MuJoCo body id - 1
     return kernels.body_points(np.ascontiguousarray(pos, dtype=np.float64), np.ascontiguousarray(rot, dtype=np.float64),
                                ipos)
 
@@ -158,7 +152,7 @@ def root_shifts(pos: np.ndarray, rot: np.ndarray, stance: np.ndarray, lengths: S
                 kin: G1Kinematics, cfg: BalanceConfig) -> np.ndarray:
     """Horizontal root shifts (N, 2) that balance clips (``lengths``) posed by FK positions (N, B, 3) and
     rotation matrices (N, B, 3, 3), stance (N, 2)."""
-    mass = _mass_properties(str(kin.spec.xml))[0]
+    mass = g1.mass_properties(kin.spec.xml)[0]
     centres = body_centres(pos, rot, kin)
     feet = [kin.body_index(b) for b in g1.FOOT_BODIES.values()]
     foot_xy = pos[:, feet, :2]
