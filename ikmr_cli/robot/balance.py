@@ -28,8 +28,8 @@ from scipy.linalg import solveh_banded
 
 from ikmr_cli.robot import g1, kernels
 from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.flight import GRAVITY
 
-GRAVITY = 9.81
 BANDS = 2  # the shift's normal matrix reaches this many frames off the diagonal (the second difference's rows)
 
 
