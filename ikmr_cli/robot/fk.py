@@ -102,8 +102,7 @@ class G1Kinematics:
         # The same constants as numpy arrays for ``poses`` (on the CPU, in this dtype).
         self._np = {"levels": [(m.cpu().numpy(), r.cpu().numpy()) for m, r in self._levels],
                     "order": self._order.cpu().numpy(), "dof": self._dof.cpu().numpy(),
-                    "compose": self._compose.cpu().numpy(), "rotate": self._rotate.cpu().numpy(),
-                    "dtype": self._compose.cpu().numpy().dtype}
+                    "compose": self._compose.cpu().numpy(), "rotate": self._rotate.cpu().numpy()}
 
     def body_index(self, name: str) -> int:
         return self.body_names.index(name)
@@ -138,13 +137,14 @@ class G1Kinematics:
         """``forward`` on numpy arrays, in this dtype on the CPU (not differentiable): the same chain, at
         a clip's few hundred frames about twice as fast (torch's per-op overhead is most of its time)."""
         c = self._np
+        dtype = c["compose"].dtype
         lead, ndof = dof_pos.shape[:-1], len(self.spec.joint_names)
         n = int(np.prod(lead))
-        dof = np.asarray(dof_pos, dtype=c["dtype"]).reshape(n, ndof)
+        dof = np.asarray(dof_pos, dtype=dtype).reshape(n, ndof)
         half = 0.5 * np.pad(dof, ((0, 0), (0, 1))).T[c["dof"]]  # (J,N)
-        q_root = np.asarray(root_quat, dtype=c["dtype"]).reshape(n, 4).T
+        q_root = np.asarray(root_quat, dtype=dtype).reshape(n, 4).T
         quat = (q_root / np.sqrt((q_root * q_root).sum(axis=0)))[None]
-        pos = np.asarray(root_pos, dtype=c["dtype"]).reshape(n, 3).T[None]
+        pos = np.asarray(root_pos, dtype=dtype).reshape(n, 3).T[None]
         poss, quats = _chain(pos, quat, np.cos(half), np.sin(half), c["levels"], c["compose"], c["rotate"])
         bodies = len(self.body_names)
         pos = np.ascontiguousarray(np.concatenate(poss)[c["order"]].transpose(2, 0, 1)).reshape(*lead, bodies, 3)
