@@ -58,9 +58,9 @@ def measure(clips, outs: dict, kin: G1Kinematics) -> dict:
                "source": source_measures(src_z, src_flight, clip.motion.fps)}
         teacher = outs["teacher"][i]
         for name, out in ((n, o[i]) for n, o in outs.items()):
-            sole = check_trajectory(out).series["sole_height"]
+            series = check_trajectory(out).series
             other = None if name == "teacher" else teacher
-            row[name] = vertical_measures(out, sole, src_z, other)
+            row[name] = vertical_measures(out, series, src_z, other)
             if other is not None:
                 row[name] |= key_body_distances(out, teacher, kin)
         table[clip.id] = row

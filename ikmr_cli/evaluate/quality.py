@@ -175,7 +175,7 @@ def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], secon
             "failed_checks": [r.name for r in report.results if r.status != PASS and r.status != "skip"],
             "tracker": st.to_dict() if st is not None else "diverged",
             "stance_share": report.stance_share,
-            **vertical_measures(out, report.series["sole_height"], src, None if method.kind == IK else teach),
+            **vertical_measures(out, report.series, src, None if method.kind == IK else teach),
         }
         if method.kind != IK:
             kb = metrics.key_body_error(key_bodies(out, kin), key_bodies(teach, kin))

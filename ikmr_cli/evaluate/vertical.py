@@ -18,7 +18,8 @@ Per clip:
 - the per-frame pelvis height error against the teacher's output (95th percentile);
 - the ballistic residual over the flight frames: in flight nothing but gravity acts on the robot, so its
   centre of mass must fall at g. The residual is the mean free-fall error |a_z + g| / g of the whole-body
-  centre of mass (``physics.checks.free_fall_error``: MuJoCo's subtree centre of mass, second central
+  centre of mass (``physics.checks.free_fall_error``: MuJoCo's subtree centre of mass from the checks'
+  inverse dynamics pass, ``CheckReport.series["com_height"]``; second central
   differences) over the flight frames whose neighbours are flight frames too (the difference then spans
   no take-off or landing): 0 for a free fall, 1 for a body held at a constant height in the air. It is
   the vertical part of the base-wrench residual (``physics.dynamics``) on those frames, without the
@@ -35,7 +36,7 @@ from scipy.spatial.transform import Rotation
 
 from ikmr_cli import metrics
 from ikmr_cli.human.motion import HumanMotion
-from ikmr_cli.physics.checks import com_height, free_fall_error
+from ikmr_cli.physics.checks import free_fall_error
 from ikmr_cli.pipeline.guard import height_range
 from ikmr_cli.pipeline.infer import prepare_clip
 from ikmr_cli.robot.fk import G1Kinematics
@@ -59,13 +60,14 @@ def ballistic_residual(com_z: np.ndarray, flight: np.ndarray, fps: float) -> tup
     return (float(err[inner].mean()), int(inner.sum())) if inner.any() else (None, 0)
 
 
-def vertical_measures(out: RobotMotion, sole_height: np.ndarray, source_z: np.ndarray,
+def vertical_measures(out: RobotMotion, series: dict[str, np.ndarray], source_z: np.ndarray,
                       teacher: RobotMotion | None) -> dict:
-    """The per-clip figures of the module docstring (``teacher`` None: the output is the teacher's; no
-    height error then)."""
+    """The per-clip figures of the module docstring from the output's check series
+    (``CheckReport.series``: sole and centre of mass heights; ``teacher`` None: the output is the
+    teacher's; no height error then)."""
     z = out.root_pos[:, 2]
-    flight = flight_frames(sole_height)
-    residual, frames = ballistic_residual(com_height(out), flight, out.fps) if flight.any() else (None, 0)
+    flight = flight_frames(series["sole_height"])
+    residual, frames = ballistic_residual(series["com_height"], flight, out.fps) if flight.any() else (None, 0)
     src_range = height_range(source_z)
     record = {
         "pelvis_range_m": height_range(z),

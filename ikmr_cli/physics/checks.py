@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli import metrics
 from ikmr_cli.physics.dynamics import FloorModel
 from ikmr_cli.physics.stance import StanceRule, frame_ranges, stance, swings
-from ikmr_cli.physics.sweep import Sweep, motion_qpos, sweep
+from ikmr_cli.physics.sweep import Sweep, sweep
 from ikmr_cli.robot.g1 import FOOT_BODIES, NUM_DOF, G1Spec, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 
@@ -208,19 +208,6 @@ GRAVITY = 9.81  # m/s^2
 BALLISTIC_WINDOW_S = 0.2  # s: the free-fall error is averaged over this window within a run off the floor
 
 
-def com_height(motion: RobotMotion, xml: str | Path | None = None) -> np.ndarray:
-    """(T,) height (m) of the robot's whole-body centre of mass (MuJoCo's subtree centre of mass)."""
-    spec, _, model = _models(None if xml is None else str(xml))
-    data = mujoco.MjData(model)
-    out = np.empty(motion.num_frames)
-    for t, q in enumerate(motion_qpos(model, spec, motion)):
-        data.qpos[:] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        out[t] = data.subtree_com[0, 2]
-    return out
-
-
 def free_fall_error(com_z: np.ndarray, airborne: np.ndarray, fps: float) -> np.ndarray:
     """(T,) |a_z + g| / g of the centre of mass (second central differences) at the airborne frames whose
     both neighbours are airborne too (the difference then spans no take-off or landing); NaN elsewhere.
@@ -251,15 +238,14 @@ def ballistic(com_z: np.ndarray, airborne: np.ndarray, fps: float, tol: float) -
     return out
 
 
-def _floating(sw: Sweep, motion: RobotMotion, xml: str | None, th: CheckThresholds) -> CheckResult:
+def _floating(sw: Sweep, fps: float, th: CheckThresholds) -> CheckResult:
     """Runs of frames with no geom within the contact band of the floor whose frames off a free fall last
     longer than ``max_flight_s``: a jump's flight follows a ballistic arc and is not floating."""
-    fps, off = motion.fps, ~sw.support
+    off = ~sw.support
     runs = [(a, b) for a, b in frame_ranges(off) if (b - a + 1) / fps > th.max_flight_s]
     held = off.copy()
-    if runs:  # the centre of mass only where a run is long enough to matter
-        com = com_height(motion, xml)
-        held &= ~ballistic(com, off, fps, th.ballistic_tol)
+    if runs:  # free falls only matter where a run is long enough
+        held &= ~ballistic(sw.com_height, off, fps, th.ballistic_tol)
     longest = max((held[a : b + 1].sum() / fps for a, b in frame_ranges(off)), default=0.0)
     bad = np.zeros(off.shape[0], bool)
     for a, b in runs:
@@ -381,7 +367,7 @@ def check_trajectory(
             _ratio_check("joint_torque", sw.torque, spec.effort_limit, th.torque_scale, spec),
             _self_collision(sw, motion.num_frames, th),
             _ground(sw, th),
-            _floating(sw, motion, None if xml is None else str(xml), th),
+            _floating(sw, motion.fps, th),
             _skating(sw, standing, motion.fps, th),
             _swing_clearance(sw, standing, motion.fps, th),
             _dynamic_feasibility(sw, th),
@@ -393,6 +379,7 @@ def check_trajectory(
             "feet_down": sw.feet_down,
             "standing": standing,
             "sole_height": sw.sole_height,
+            "com_height": sw.com_height,
             "residual_bw": sw.residual_bw,
         }
     return CheckReport(

@@ -116,6 +116,7 @@ class FloorDynamics:
     residual: np.ndarray  # (T, 6) free-joint residual (world force N, body-frame moment N m)
     residual_bw: np.ndarray  # (T,) body weights
     supported: np.ndarray  # (T,) bool, some sole point touching
+    com_height: np.ndarray  # (T,) m, height of the whole-body centre of mass (MuJoCo's subtree centre of mass)
 
 
 def floor_dynamics(
@@ -139,10 +140,11 @@ def floor_dynamics(
     hull = [support_points(spec, side) for side in FOOT_BODIES]
     T = qpos.shape[0]
     torque, residual = np.zeros((T, len(hinge_dofs))), np.zeros((T, 6))
-    supported = np.zeros(T, bool)
+    supported, com = np.zeros(T, bool), np.empty(T)
     for t in range(T):
         data.qpos[:], data.qvel[:], data.qacc[:] = qpos[t], qvel[t], qacc[t]
         mujoco.mj_inverse(model, data)
+        com[t] = data.subtree_com[0, 2]
         qfrc = data.qfrc_inverse.copy()
         points, owners = [], []
         for k in range(2):
@@ -156,4 +158,4 @@ def floor_dynamics(
             qfrc -= basis @ best_forces(basis, qfrc, hinge_dofs, spec.effort_limit, weight, floor.lever)
         residual[t] = qfrc[:6]
         torque[t] = qfrc[hinge_dofs]
-    return FloorDynamics(torque, residual, residual_bw(residual, weight, floor.lever), supported)
+    return FloorDynamics(torque, residual, residual_bw(residual, weight, floor.lever), supported, com)

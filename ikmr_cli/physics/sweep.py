@@ -57,6 +57,7 @@ class Sweep:
     feet_down: np.ndarray  # (T, 2) bool, left/right foot in contact (metrics.foot_contact)
     sole_height: np.ndarray  # (T, 2) m, lowest sole point of the left and right foot
     contact_track: np.ndarray  # (T, 2, 2) m, path of each foot's contact point on the floor (x, y)
+    com_height: np.ndarray  # (T,) m, height of the whole-body centre of mass
     self_contacts: list[SelfContact]
 
 
@@ -210,4 +211,5 @@ def sweep(
         sole_height=sole_h,
         contact_track=np.stack([contact_track(p) for p in soles], axis=1),
         self_contacts=self_contacts,
+        com_height=dyn.com_height,
     )

@@ -17,7 +17,7 @@ from ikmr_cli.evaluate.vertical import (
     vertical_measures,
 )
 from ikmr_cli.human import canonical
-from ikmr_cli.physics.checks import GRAVITY, check_trajectory, com_height
+from ikmr_cli.physics.checks import GRAVITY, check_trajectory
 from ikmr_cli.pipeline.guard import height_range
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model
@@ -55,7 +55,7 @@ def test_ballistic_residual_is_zero_for_a_free_fall_and_one_for_a_held_body():
 
 def test_com_moves_with_the_rigid_body():
     hop = _hop(arc=True)
-    com = com_height(hop)
+    com = check_trajectory(hop).series["com_height"]
     assert 0.5 < com[0] < hop.root_pos[0, 2]  # below the pelvis of the standing robot
     assert com - com[0] == pytest.approx(hop.root_pos[:, 2] - hop.root_pos[0, 2], abs=1e-9)
 
@@ -64,12 +64,12 @@ def test_a_ballistic_hop_against_a_held_one():
     arc, held = _hop(arc=True), _hop(arc=False)
     source_z = arc.root_pos[:, 2]
     report = check_trajectory(arc)
-    m = vertical_measures(arc, report.series["sole_height"], source_z, None)
+    m = vertical_measures(arc, report.series, source_z, None)
     # The feet are within 2 cm of the floor for the first and last frame of the arc only.
     assert 16 <= m["flight_frames"] <= 20
     assert m["ballistic_residual_g"] == pytest.approx(0.0, abs=1e-6) and m["ballistic_frames"] >= 14
     assert m["pelvis_range_ratio"] == pytest.approx(1.0) and "pelvis_height_err_p95_cm" not in m
-    h = vertical_measures(held, check_trajectory(held).series["sole_height"], source_z, arc)
+    h = vertical_measures(held, check_trajectory(held).series, source_z, arc)
     assert h["flight_frames"] == 20 and h["ballistic_residual_g"] == pytest.approx(1.0)
     peak = 0.5 * GRAVITY * (21 / FPS / 2) ** 2  # the arc's apex, half-way through its 21 steps
     assert h["pelvis_range_ratio"] == pytest.approx(0.1 / (peak * 0.99), rel=0.05)  # 1-99 % range
