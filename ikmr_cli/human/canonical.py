@@ -63,8 +63,7 @@ def mean_offsets() -> np.ndarray:
 def canonical_offsets(offsets: np.ndarray) -> np.ndarray:
     """(22, 3) float32: the mean SMPL rest bone directions scaled to the source's bone lengths."""
     mean = mean_offsets()
-    unit = mean / np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), _EPS)
-    out = unit * bone_lengths(offsets)[:, None]
+    out = unit(mean) * bone_lengths(offsets)[:, None]
     out[0] = mean[0]
     return out.astype(np.float32)
 

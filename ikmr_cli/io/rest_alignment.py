@@ -32,9 +32,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.human.canonical import unit
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS
 from ikmr_cli.io.naming import JOINT_INDEX
-from ikmr_cli.io.rig_axes import unit
 from ikmr_cli.io.source_motion import SourceMotion
 
 _J = JOINT_INDEX

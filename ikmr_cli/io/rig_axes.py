@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ikmr_cli.human.canonical import unit
 from ikmr_cli.io.naming import JOINT_INDEX, JointMap, Rig, parse_axis
 from ikmr_cli.io.read_errors import MotionReadError
 from ikmr_cli.io.source_motion import SourceMotion, rest_positions
@@ -21,12 +22,6 @@ WORLD_UP = np.array([0.0, 0.0, 1.0])
 WORLD_BASIS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # columns: left +x, up +z, forward -y
 PARALLEL_COS = 0.5  # a forward axis whose |cos| with up exceeds this is not orthogonal to it
 HIPS_OFF_UP_SIN = 0.5  # the hip line gives forward when more than 30 degrees off up (sin above this)
-TINY_NORM = 1e-12  # the floor of a norm divided by
-
-
-def unit(v: np.ndarray) -> np.ndarray:
-    """Vectors (..., 3) scaled to unit length (a zero vector stays zero)."""
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), TINY_NORM)
 
 
 def snap(v: np.ndarray) -> np.ndarray:
