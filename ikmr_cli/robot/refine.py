@@ -54,6 +54,7 @@ from ikmr_cli.robot.refine_setup import (
     Structure,
     arm_reach,
     problem,
+    step_prior,
     structure,
 )
 from ikmr_cli.robot.temporal import coarse_grid, smooth_clips, steady_joints, steady_turn
@@ -127,7 +128,7 @@ def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contac
     if compiled is None:
         compiled = kin.device.type == "cpu"
     s = structure(kin)
-    root, quat, dof = (refine_cpu.iterate(clips, kin, cfg, s, arm_reach(kin, cfg)) if compiled
+    root, quat, dof = (refine_cpu.iterate(clips, kin, cfg, s) if compiled
                        else _iterate(clips, kin, cfg, s))
     lengths, lower, upper = clips.lengths, kin.spec.lower, kin.spec.upper
     change = steady_joints(dof - clips.dof, clips.dof, lengths, cfg.max_change_step, cfg.max_joint_step)
@@ -154,7 +155,7 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
     groups = _groups(s, key_body)
     coarse = _Coarse.of(lengths, cfg.coarse_stride, kin.device) if cfg.coarse_stride > 1 else None
     lower, upper = t(kin.spec.lower), t(kin.spec.upper)
-    prior = t(np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(lower), cfg.dof_prior)])
+    prior = t(step_prior(kin, cfg))
     total = torch.zeros(len(dof), NUM_VARS, dtype=kin.dtype, device=kin.device)  # change from the network
     reach = t(arm_reach(kin, cfg))
     fk = None  # FK of the current pose, when already known

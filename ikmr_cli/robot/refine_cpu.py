@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.robot import g1, kernels, step_kernel
 from ikmr_cli.robot.balance import root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure
+from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure, arm_reach, step_prior
 from ikmr_cli.robot.temporal import coarse_grid, smooth_clips
 
 
@@ -75,8 +75,8 @@ def forward(kin: G1Kinematics, s: Structure, root: np.ndarray, quat: np.ndarray,
     return kernels.forward(root, quat, dof, *_arrays(kin, s).fk)
 
 
-def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig, s: Structure,
-            reach: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
+            s: Structure) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``refine._iterate`` on CPU: refined root, quaternion and joints (float64), before the steadying."""
     chain, soles, capsules = _arrays(kin, s).step
     lengths = problem.lengths
@@ -86,7 +86,7 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig, s: Structure
     n = len(root)
     grid = coarse_grid(lengths, cfg.coarse_stride) if cfg.coarse_stride > 1 else None
     lower, upper = kin.spec.lower, kin.spec.upper
-    prior = np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(lower), cfg.dof_prior)]
+    prior, reach = step_prior(kin, cfg), arm_reach(kin, cfg)
     weights = np.array([cfg.sole, cfg.swing, cfg.clearance_swing, np.sqrt(cfg.collision), cfg.clearance,
                         cfg.activation, cfg.damping])
     total = np.zeros((n, len(prior)))  # change from the network

@@ -175,6 +175,11 @@ def problem(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], conta
     )
 
 
+def step_prior(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:
+    """The prior's weight per variable (V,): root translation, root rotation, joints."""
+    return np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(kin.spec.lower), cfg.dof_prior)]
+
+
 def arm_reach(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:
     """The trust region of a step (V,): ``max_arm_step`` on the arm joints, unbounded elsewhere."""
     reach = np.full(NUM_VARS, np.inf)
