@@ -62,10 +62,16 @@ def mean_offsets() -> np.ndarray:
 
 def canonical_offsets(offsets: np.ndarray) -> np.ndarray:
     """(22, 3) float32: the mean SMPL rest bone directions scaled to the source's bone lengths."""
+    return offsets_at_lengths(bone_lengths(offsets)).astype(np.float32)
+
+
+def offsets_at_lengths(lengths: np.ndarray) -> np.ndarray:
+    """Offsets (22, 3) float64: the mean SMPL rest bone directions at bone ``lengths`` (22,) (entry 0 the
+    mean skeleton's pelvis rest position)."""
     mean = mean_offsets()
-    out = unit(mean) * bone_lengths(offsets)[:, None]
+    out = unit(mean) * lengths[:, None]
     out[0] = mean[0]
-    return out.astype(np.float32)
+    return out
 
 
 def unit(v: np.ndarray) -> np.ndarray:

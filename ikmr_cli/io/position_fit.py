@@ -29,7 +29,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.human.canonical import mean_offsets, orthonormal_frame, unit
+from ikmr_cli.human.canonical import mean_offsets, offsets_at_lengths, orthonormal_frame, unit
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
 from ikmr_cli.human.skeleton import rest_joints
 from ikmr_cli.io.rest_alignment import _swings
@@ -204,10 +204,7 @@ def steady_lengths(pos: np.ndarray, target: np.ndarray | None = None, sweeps: in
 def skeleton(pos: np.ndarray) -> np.ndarray:
     """Offsets (22, 3): the mean SMPL bone directions with the clip's median bone lengths (offsets[0]
     the mean skeleton's pelvis rest position)."""
-    mean = mean_offsets()
-    out = unit(mean) * np.median(_lengths(pos), axis=0)[:, None]
-    out[0] = mean[0]
-    return out
+    return offsets_at_lengths(np.median(_lengths(pos), axis=0))
 
 
 def _solve(primary: np.ndarray, secondary: np.ndarray, rest_primary: np.ndarray,
