@@ -96,8 +96,9 @@ def _hinge(upper: np.ndarray, lower: np.ndarray, carried: np.ndarray) -> np.ndar
     return unit(weight * normal + (1.0 - weight) * carried)
 
 
-def _lines(pos: np.ndarray, a: str, b: str) -> np.ndarray:
-    return unit(pos[..., _J[f"left_{a}"], :] - pos[..., _J[f"right_{b}"], :])
+def _lines(pos: np.ndarray, part: str) -> np.ndarray:
+    """The unit line (..., 3) from the right ``part`` (hip, shoulder, collar) to the left one."""
+    return unit(pos[..., _J[f"left_{part}"], :] - pos[..., _J[f"right_{part}"], :])
 
 
 def complete_joints(pos: np.ndarray, present: np.ndarray) -> np.ndarray:
@@ -106,8 +107,8 @@ def complete_joints(pos: np.ndarray, present: np.ndarray) -> np.ndarray:
     out, rest = np.array(pos, dtype=np.float64), rest_world()
     height = lambda p: p[..., 2]  # noqa: E731
     top = height(rest[_J["neck"]])
-    hips, shoulders = _lines(out, "hip", "hip"), _lines(out, "shoulder", "shoulder")
-    rest_hips, rest_shoulders = _lines(rest, "hip", "hip"), _lines(rest, "shoulder", "shoulder")
+    hips, shoulders = _lines(out, "hip"), _lines(out, "shoulder")
+    rest_hips, rest_shoulders = _lines(rest, "hip"), _lines(rest, "shoulder")
     known = [j for j in SPINE if present[j]]
     for i, j in enumerate(SPINE):
         if present[j]:
@@ -232,11 +233,11 @@ def global_rotations(pos: np.ndarray, hands: np.ndarray | None = None) -> np.nda
         g[:, _J[j]] = _solve(a, b, ra, rb)
 
     mid = lambda p: 0.5 * (p[..., _J["left_hip"], :] + p[..., _J["right_hip"], :])  # noqa: E731
-    hips, rest_hips = _lines(pos, "hip", "hip"), _lines(rest, "hip", "hip")
-    collars, rest_collars = _lines(pos, "collar", "collar"), _lines(rest, "collar", "collar")
+    hips, rest_hips = _lines(pos, "hip"), _lines(rest, "hip")
+    collars, rest_collars = _lines(pos, "collar"), _lines(rest, "collar")
     set_("pelvis", hips, pos[:, _J["spine1"]] - mid(pos), rest_hips, rest[_J["spine1"]] - mid(rest))
     set_("spine1", bone(pos, "spine1", "spine2"), hips, bone(rest, "spine1", "spine2"), rest_hips)
-    shoulders, rest_shoulders = _lines(pos, "shoulder", "shoulder"), _lines(rest, "shoulder", "shoulder")
+    shoulders, rest_shoulders = _lines(pos, "shoulder"), _lines(rest, "shoulder")
     set_("spine2", bone(pos, "spine2", "spine3"), hips + shoulders, bone(rest, "spine2", "spine3"),
          rest_hips + rest_shoulders)
     set_("spine3", bone(pos, "spine3", "neck"), collars, bone(rest, "spine3", "neck"), rest_collars)
