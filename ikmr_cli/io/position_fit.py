@@ -32,7 +32,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.human.canonical import mean_offsets, offsets_at_lengths, orthonormal_frame, unit
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
 from ikmr_cli.human.skeleton import rest_joints
-from ikmr_cli.io.rest_alignment import _swings
+from ikmr_cli.io.rest_alignment import shortest_rotations
 
 _J = {n: i for i, n in enumerate(SMPL_JOINTS)}
 PARENTS = np.asarray(SMPL_PARENTS)
@@ -219,7 +219,7 @@ def _carried(parent: np.ndarray, rest_bone: np.ndarray, bone: np.ndarray, rest_a
     """``rest_axis`` turned with the parent's rotation, then along the shortest turn of the bone from where
     the parent alone would put it onto where it is (T, 3)."""
     axis, along = parent @ (R0.T @ rest_axis), unit(parent @ (R0.T @ rest_bone))
-    return np.einsum("tij,tj->ti", _swings(along, unit(bone)), axis)
+    return np.einsum("tij,tj->ti", shortest_rotations(along, unit(bone)), axis)
 
 
 def global_rotations(pos: np.ndarray, hands: np.ndarray | None = None) -> np.ndarray:

@@ -57,7 +57,7 @@ def _shortest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return Rotation.align_vectors(b[None], a[None])[0].as_matrix()
 
 
-def _swings(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def shortest_rotations(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per frame, the shortest rotation (T, 3, 3) taking unit vector a[t] onto unit vector b[t]."""
     axis = np.cross(a, b)
     sin, cos = np.linalg.norm(axis, axis=-1), np.sum(a * b, axis=-1)
@@ -179,7 +179,7 @@ def global_rotations(src: SourceMotion, idx: np.ndarray, pos: np.ndarray, chain:
             target = unit(pos[:, idx[c]] - pos[:, k])
             g = s[:, k] @ (corr[j] if corr is not None else _shortest(bone, _local_frames(s[:, k], target).mean(0)))
             if c != _J["neck"]:  # the torso's top keeps its source frame: the collars hang from it too
-                g = _swings(g @ bone, target) @ g
+                g = shortest_rotations(g @ bone, target) @ g
             if corr is None:  # turned about the bone so that its twist from the parent averages zero
                 twist = _twist(np.swapaxes(glob[:, p], -1, -2) @ g, bone)
                 mean = np.arctan2(np.sin(twist).mean(), np.cos(twist).mean())
