@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from ikmr_cli.errors import InputError
 from ikmr_cli.human import canonical
@@ -35,8 +36,7 @@ def _save(tmp_path, motion, layout, name="clip.npy"):
 
 
 def _rotation_deg(a, b):
-    cos = (np.trace(np.swapaxes(a, -1, -2) @ b, axis1=-2, axis2=-1) - 1) / 2
-    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    return np.degrees(Rotation.from_matrix(np.swapaxes(a, -1, -2) @ b).magnitude())
 
 
 @pytest.mark.parametrize("layout", ["smpl22", "smpl24"])
