@@ -187,15 +187,14 @@ def edge_lengths(pos: np.ndarray) -> np.ndarray:
     return np.linalg.norm(pos[:, _EDGE_B] - pos[:, _EDGE_A], axis=-1)
 
 
-def steady_lengths(pos: np.ndarray, target: np.ndarray | None = None, sweeps: int = PROJECTION_SWEEPS) -> np.ndarray:
+def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Positions (T, 22, 3) moved as little as they can be onto one skeleton: each bone (and the pelvis's
-    and chest's cross distances) at ``target`` (E,), by default its median length over the clip. Each
-    sweep moves both joints of every edge halfway to its length at once, a joint by the mean of its
-    edges' moves. Per-frame length noise is taken out where it is, instead of being carried down the
-    chain by stacking measured bone directions."""
+    and chest's cross distances) at ``target`` (E,), the clip's median lengths. Each of
+    ``PROJECTION_SWEEPS`` sweeps moves both joints of every edge halfway to its length at once, a joint by
+    the mean of its edges' moves. Per-frame length noise is taken out where it is, instead of being
+    carried down the chain by stacking measured bone directions."""
     out = np.array(pos, dtype=np.float64)
-    target = np.median(edge_lengths(out), axis=0) if target is None else target
-    for _ in range(sweeps):
+    for _ in range(PROJECTION_SWEEPS):
         d = out[:, _EDGE_B] - out[:, _EDGE_A]
         n = np.linalg.norm(d, axis=-1, keepdims=True)
         out += np.einsum("je,tek->tjk", _SHARE, (1.0 - target[:, None] / np.maximum(n, 1e-12)) * d)
