@@ -30,11 +30,12 @@ from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.canonical import mean_offsets, offsets_at_lengths, orthonormal_frame, unit
-from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
+from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
 from ikmr_cli.human.skeleton import rest_joints
+from ikmr_cli.io.naming import JOINT_INDEX
 from ikmr_cli.io.rest_alignment import shortest_rotations
 
-_J = {n: i for i, n in enumerate(SMPL_JOINTS)}
+_J = JOINT_INDEX
 PARENTS = np.asarray(SMPL_PARENTS)
 R0 = SMPL_REST_TO_WORLD.as_matrix()
 UP = np.array([0.0, 0.0, 1.0])

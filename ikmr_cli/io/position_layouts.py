@@ -23,7 +23,7 @@ import numpy as np
 
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
-from ikmr_cli.io.naming import parse_axis
+from ikmr_cli.io.naming import JOINT_INDEX, parse_axis
 from ikmr_cli.io.position_fit import HAND_OFFSETS
 
 HANDS = ("left_hand", "right_hand")
@@ -72,7 +72,7 @@ def positions_array(motion: HumanMotion, layout: str, up_axis: str = HUMANML3D_U
     the head)."""
     pos, rot = human_fk(np.asarray(motion.quats, dtype=np.float64), np.asarray(motion.root_pos, dtype=np.float64),
                         motion.offsets)
-    index = {n: i for i, n in enumerate(SMPL_JOINTS)}
+    index = JOINT_INDEX
     extra = {hand: pos[:, index[w]] + rot[:, index[w]] @ off
              for hand, w, off in zip(HANDS, ("left_wrist", "right_wrist"), HAND_OFFSETS, strict=True)}
     top = pos[:, index["head"]] + rot[:, index["head"]] @ HEAD_TOP_OFFSET
