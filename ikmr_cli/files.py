@@ -10,6 +10,7 @@ whole lines; one whose writer was killed can end in a cut line, which readers sk
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -68,11 +69,15 @@ ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """The arrays as an uncompressed npz (what ``np.savez`` writes, ``np.load`` reads) at ``path``,
-    atomically; the file's bytes are a function of the arrays alone (no write time inside)."""
-    with atomic(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+    atomically; the file's bytes are a function of the arrays alone (no write time inside). The archive
+    is built in memory and written in one call (zip's per-entry seeks and small writes stay off the disk)."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
         for name, value in arrays.items():
             with zf.open(zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH), "w", force_zip64=True) as f:
                 np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    with atomic(path) as tmp, open(tmp, "wb") as out:
+        out.write(buffer.getbuffer())
 
 
 def save_figure(path: str | Path, fig, dpi: int = 110) -> None:
