@@ -96,7 +96,7 @@ class G1Kinematics:
             ],
             dim=1,
         ).to(self.device, self.dtype)  # (J,8,4): cos part, sin part
-        self._rotate = _rotation_quadratic(torch.tensor(model.body_pos[2:], dtype=f64)).to(
+        self._rotate = rotation_quadratic(torch.tensor(model.body_pos[2:], dtype=f64)).to(
             self.device, self.dtype
         )
         # The same constants as numpy arrays for ``poses`` (on the CPU, in this dtype).
@@ -176,7 +176,7 @@ def _right_product_matrix(b: torch.Tensor) -> torch.Tensor:
     return tf.quaternion_raw_multiply(basis[None, :, :], b[:, None, :]).transpose(1, 2)
 
 
-def _rotation_quadratic(v: torch.Tensor) -> torch.Tensor:
+def rotation_quadratic(v: torch.Tensor) -> torch.Tensor:
     """(J,3) -> (J,3,16) matrices W with W @ (q_i q_k)_{i,k} = q ⊗ (0, v) ⊗ q̄, by polarisation of
     ``quaternion_apply`` (a homogeneous quadratic form in q with symmetric matrix S)."""
     basis = torch.eye(4, dtype=v.dtype)

@@ -19,57 +19,65 @@ import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
 
-from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.fk import G1Kinematics, rotation_quadratic
 from ikmr_cli.robot.flight import grounding_shift
 from ikmr_cli.robot.g1 import NUM_DOF, G1Spec
 from ikmr_cli.robot.motion import RobotMotion
 
 
-def _fk(motion: RobotMotion, kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
-    """Body positions (T,B,3) and wxyz orientations (T,B,4) as tensors in the kinematics' dtype."""
+def _fk(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """Body positions (T,B,3) and wxyz orientations (T,B,4) in the kinematics' dtype."""
     check_motion(motion)
     return _poses(motion.root_pos, motion.root_quat, motion.dof_pos, kin)
 
 
 def _poses(root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray,
-           kin: G1Kinematics) -> tuple[torch.Tensor, torch.Tensor]:
-    """FK as tensors: on the CPU numpy's chain (``G1Kinematics.poses``: at a clip's length torch's per-op
-    overhead would double the time), elsewhere torch's."""
+           kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
+    """FK as numpy arrays: on the CPU numpy's chain (``G1Kinematics.poses``: at a clip's length torch's
+    per-op overhead would double the time), elsewhere torch's, copied back."""
     if kin.device.type == "cpu":
-        return tuple(torch.from_numpy(a) for a in kin.poses(root_pos, root_quat, dof_pos))
+        return kin.poses(root_pos, root_quat, dof_pos)
     with torch.no_grad():
-        return kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
+        pos, quat = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
+    return pos.cpu().numpy(), quat.cpu().numpy()
 
 
 def body_poses(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
     """World positions (T,B,3) and wxyz orientations (T,B,4) of every body, float64."""
     pos, quat = _fk(motion, kin)
-    return pos.cpu().double().numpy(), quat.cpu().double().numpy()
+    return pos.astype(np.float64), quat.astype(np.float64)
 
 
-def _lowest_sole(pos: torch.Tensor, quat: torch.Tensor, kin: G1Kinematics) -> torch.Tensor:
-    """Height (T,) of the lowest point of either foot's collision capsules, from FK output. Only the
-    points' heights are formed: the third row of each foot's rotation matrix times the point."""
-    feet, foot_of, local, radius = (torch.from_numpy(a).to(pos.device) for a in _sole_points(kin))
-    row = tf.quaternion_to_matrix(quat[:, feet])[:, foot_of, 2]  # (T, K, 3)
-    return (pos[:, feet[foot_of], 2] + (row * local.to(pos)).sum(-1) - radius.to(pos)).amin(dim=-1)
+def _lowest_sole(pos: np.ndarray, quat: np.ndarray, kin: G1Kinematics) -> np.ndarray:
+    """Height (T,) float64 of the lowest point of either foot's collision capsules, from FK output. Only
+    the points' heights are formed, each a quadratic form in its foot's quaternion
+    (``fk.rotation_quadratic``): one product of the feet's pairwise quaternion products with the
+    points' height rows."""
+    feet, height_rows, base, radius = _sole_points(kin)
+    q = quat[:, feet].astype(np.float64)  # (T, F, 4)
+    pairs = (q[..., :, None] * q[..., None, :]).reshape(len(q), -1)  # (T, F * 16)
+    return (pos[:, base, 2] + pairs @ height_rows - radius).min(axis=1)
 
 
 @lru_cache(maxsize=8)
 def _sole_points(kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Both soles' body indices (F,), and for every capsule end point the foot it is on (K,), its local
-    position (K, 3) and radius (K,) (once per model)."""
+    """Both soles' body indices (F,); for every capsule end point (K) its height above its foot's origin
+    as a linear map of the foot's pairwise quaternion products (F * 16, K: zero on the other foot's),
+    its foot's body index (K,) and its radius (K,) (once per model)."""
     soles = list(kin.spec.soles.values())
     feet = np.array([kin.body_index(sole.body) for sole in soles])
     foot_of = np.concatenate([np.full(len(sole.points), i) for i, sole in enumerate(soles)])
-    return (feet, foot_of, np.concatenate([sole.points for sole in soles]),
+    local = torch.from_numpy(np.concatenate([sole.points for sole in soles]).astype(np.float64))
+    rows = rotation_quadratic(local)[:, 2].numpy()  # (K, 16): the rotated point's height
+    height_rows = np.zeros((len(feet), 16, len(foot_of)))
+    height_rows[foot_of, :, np.arange(len(foot_of))] = rows
+    return (feet, height_rows.reshape(-1, len(foot_of)), feet[foot_of],
             np.concatenate([sole.radius for sole in soles]))
 
 
 def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
     """Height (T,) of the lowest point of either foot's collision capsules in each frame."""
-    with torch.no_grad():
-        return _lowest_sole(*_fk(motion, kin), kin).cpu().double().numpy()
+    return _lowest_sole(*_fk(motion, kin), kin)
 
 
 def _lower(motion: RobotMotion, dz: float | np.ndarray) -> RobotMotion:
@@ -131,17 +139,16 @@ def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band
     lengths = np.array([m.num_frames for m in motions])
     cat = {k: np.concatenate([getattr(m, k) for m in motions]) for k in ("root_pos", "root_quat", "dof_pos")}
     pos, quat = _poses(cat["root_pos"], cat["root_quat"], cat["dof_pos"], kin)
-    with torch.no_grad():
-        lowest = _lowest_sole(pos, quat, kin).cpu().double().numpy()
-        if contact_band is None:
-            dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
-        else:
-            starts = np.cumsum(lengths) - lengths
-            dz = np.concatenate([
-                grounding_shift(lowest[a:a + n], cat["root_pos"][a:a + n, 2], None if flight is None else flight[i],
-                                motions[0].fps, contact_band)
-                for i, (a, n) in enumerate(zip(starts, lengths, strict=True))])
-        pos[..., 2] -= torch.from_numpy(dz[:, None]).to(pos)
+    lowest = _lowest_sole(pos, quat, kin)
+    if contact_band is None:
+        dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
+    else:
+        starts = np.cumsum(lengths) - lengths
+        dz = np.concatenate([
+            grounding_shift(lowest[a:a + n], cat["root_pos"][a:a + n, 2], None if flight is None else flight[i],
+                            motions[0].fps, contact_band)
+            for i, (a, n) in enumerate(zip(starts, lengths, strict=True))])
+    pos[..., 2] -= dz[:, None].astype(pos.dtype)
     return lengths, cat, pos, quat, dz
 
 
@@ -153,7 +160,7 @@ def grounded_body_positions(motions: Sequence[RobotMotion], kin: G1Kinematics,
     if not motions:
         return []
     lengths, _, pos, _, _ = _grounded_fk(motions, kin, contact_band, flight)
-    return np.split(pos.cpu().numpy(), np.cumsum(lengths)[:-1])
+    return np.split(pos, np.cumsum(lengths)[:-1])
 
 
 def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
@@ -197,14 +204,13 @@ _NAMES = ("joint_names", "body_names")
 
 
 def _native_arrays(
-    motion: RobotMotion, kin: G1Kinematics, spec: G1Spec, pos: torch.Tensor, quat: torch.Tensor,
+    motion: RobotMotion, kin: G1Kinematics, spec: G1Spec, body_pos: np.ndarray, body_quat: np.ndarray,
     lengths: Sequence[int],
 ) -> dict[str, np.ndarray]:
     """``trajectory_arrays`` from FK output, of clips of ``lengths`` frames one after another in
     ``motion`` (body velocities in the FK dtype; the root's are the pelvis body's, the first body)."""
     with torch.no_grad():
-        body_ang_vel = _angular_velocity(quat, motion.fps, lengths).cpu().numpy()
-    body_pos, body_quat = pos.cpu().numpy(), quat.cpu().numpy()
+        body_ang_vel = _angular_velocity(torch.from_numpy(body_quat), motion.fps, lengths).numpy()
     body_lin_vel = linear_velocity(body_pos, motion.fps, lengths)
     arrays = {
         "dof_pos": motion.dof_pos,
