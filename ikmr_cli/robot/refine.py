@@ -216,7 +216,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     # the foot flat on z = 0); swing soles above the clearance (a foot skimming the floor would drag: a
     # one-sided row). Each sole row is scaled by the square root of its weight.
     p = pos.index_select(1, key_body)
-    key_res = weight[:, None] * (p - goal)  # (N, K, 3)
+    key_res = weight * (p - goal)  # (N, K, 3); weight (K, 3): per axis
     point = pos.index_select(1, s.sole_body) + rotate(rot.index_select(1, s.sole_body), s.sole_local)  # (N, S, 3)
     height = point[..., 2] - s.sole_radius
     stance = planted.index_select(1, s.sole_side)
@@ -225,8 +225,8 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     sole_res = (cfg.sole * stance * height + swing * (height - cfg.clearance_swing)) / w.clamp_min(1e-12)
     for g in groups:
         frame = (root, axes.index_select(1, g.joints), moment.index_select(1, g.joints), s.moves[:, g.joints])
-        jac = torch.cat([point_jacobian(p.index_select(1, g.keys), key_body[g.keys], *frame,
-                                         weight[g.keys]).flatten(1, 2),
+        jac = torch.cat([(point_jacobian(p.index_select(1, g.keys), key_body[g.keys], *frame)
+                          * weight[g.keys][..., None]).flatten(1, 2),
                          point_jacobian(point.index_select(1, g.soles), s.sole_body[g.soles], *frame,
                                          w.index_select(1, g.soles), rows=(2,))[:, :, 0]], dim=1)
         res = torch.cat([key_res.index_select(1, g.keys).flatten(1), sole_res.index_select(1, g.soles)], dim=1)

@@ -35,6 +35,11 @@ class RefineConfig:
 
     iterations: int = 3
     key_weights: dict[str, float] = field(default_factory=lambda: dict(KEY_WEIGHTS))
+    height_weights: dict[str, float] = field(default_factory=dict)  # per m^2 of the listed key bodies'
+    # height error in place of their ``key_weights`` (their horizontal rows keep those). {"pelvis": 10}
+    # holds the pelvis to the goals' height, rebuilt from the source's standing legs: walks' pelvis range
+    # 1.17-1.25x the scaled source's instead of 1.20-1.45x, but key bodies 0.1-0.3 cm further from the
+    # teacher on jumps and hops (docs/evaluation/vertical.md); off by default
     dof_prior: float = 0.02  # per rad^2 of joint change from the network's output
     root_prior: float = 1.0  # per m^2 of root translation change
     tilt_prior: float = 0.1  # per rad^2 of root rotation change
@@ -147,7 +152,7 @@ class Problem:
     stance: np.ndarray  # (N, 2) stance weights (ramped)
     planted: np.ndarray  # (N, 2) bool: what balance judges single support by
     share: np.ndarray  # (K,) how much of a balance shift each key target takes
-    weight: np.ndarray  # (K,) square roots of the key weights
+    weight: np.ndarray  # (K, 3) square roots of the key weights, per axis (x, y, z)
     key_body: np.ndarray  # (K,) kinematics body index of each live key
 
 
@@ -170,9 +175,15 @@ def problem(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], conta
         stance=smooth_clips(contact.astype(np.float64), lengths, cfg.contact_ramp_frames),
         planted=contact.astype(bool),
         share=np.array([0.0 if "ankle" in key_names[i] else 0.5 if "knee" in key_names[i] else 1.0 for i in live]),
-        weight=np.sqrt([cfg.key_weights[key_names[i]] for i in live]),
+        weight=np.sqrt(np.reshape([_axis_weights(cfg, key_names[i]) for i in live], (-1, 3))),
         key_body=np.array([kin.body_index(g1.KEY_BODIES[key_names[i]]) for i in live], dtype=np.int64),
     )
+
+
+def _axis_weights(cfg: RefineConfig, key: str) -> list[float]:
+    """A key body's weights on its x, y and z rows."""
+    w = cfg.key_weights[key]
+    return [w, w, cfg.height_weights.get(key, w)]
 
 
 def step_prior(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:

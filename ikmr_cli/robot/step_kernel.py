@@ -231,10 +231,10 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
         # Key bodies toward their targets: a body's three rows in one update.
         for k in range(key_body.shape[0]):
             b = key_body[k]
-            w = key_weight[k]
             for i in range(3):
                 point[i] = pos[f, b, i]
             for i in range(3):
+                w = key_weight[k, i]
                 m = _point_row(i, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[i])
                 res3[i] = w * (pos[f, b, i] - goal[f, k, i])
             _add_rows(hess, grad, lane, cols, rows, rows, res3, m)

@@ -12,7 +12,7 @@ from pytorch_kinematics import transforms as tf
 from ikmr_cli.robot import g1, jacobians, refine
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
-from ikmr_cli.robot.post import body_poses, sole_heights
+from ikmr_cli.robot.post import body_poses, ground_align, sole_heights
 
 KIN = G1Kinematics()
 KIN64 = G1Kinematics(dtype=torch.float64)
@@ -57,7 +57,9 @@ def test_key_bodies_move_onto_reachable_targets_within_the_limits() -> None:
 
 
 def test_a_pose_on_its_own_targets_is_left_alone() -> None:
-    motion = _home()
+    """The home pose, its soles put exactly on the floor (the keyframe's are 0.5 mm under it, which the
+    planted soles' rows would lift), on its own key positions: nothing to correct."""
+    motion = ground_align(_home(), KIN64)
     out = refine.refine([motion], [_key_positions(motion)], [np.ones((T, 2), bool)], NAMES, KIN)[0]
     np.testing.assert_allclose(out.dof_pos, motion.dof_pos, atol=2e-3)
     np.testing.assert_allclose(out.root_pos, motion.root_pos, atol=1e-3)
@@ -164,6 +166,23 @@ def test_solving_the_smoothed_steps_on_every_other_frame_changes_little() -> Non
 
 
 
+def test_a_height_weight_holds_the_pelvis_to_its_goal_height_alone() -> None:
+    """Targets 3 cm below and 3 cm beside the home pose's pelvis, feet planted: a heavier height row
+    brings the pelvis nearer its goal height and leaves the horizontal pull as it was (the ankles' rows
+    resist both)."""
+    motion = ground_align(_home(), KIN64)
+    goal = _key_positions(motion)
+    goal[:, 0] += [0.03, 0.0, -0.03]
+    pelvis = KIN64.body_index(g1.KEY_BODIES["pelvis"])
+    off = {}
+    for hw in ({}, {"pelvis": 10.0}):
+        out = refine.refine([motion], [goal], [np.ones((T, 2), bool)], NAMES, KIN64,
+                            refine.RefineConfig(height_weights=hw, balance=None))[0]
+        off[len(hw)] = np.abs(body_poses(out, KIN64)[0][:, pelvis] - goal[:, 0]).mean(axis=0)
+    assert off[1][2] < 0.75 * off[0][2]
+    assert abs(off[1][0] - off[0][0]) < 0.3 * off[0][0]
+
+
 def _moving(frames: int, seed: int) -> tuple[RobotMotion, np.ndarray, np.ndarray]:
     """A home pose swinging its joints (the left hand through the hip), its key targets from another such
     motion 3 cm off, and steps of alternating stance: every term of the refinement acts, balance too."""
@@ -186,7 +205,8 @@ def test_the_compiled_kernels_agree_with_the_torch_path() -> None:
     """Same mathematics: the compiled CPU path and the torch reference (float64) agree to 1e-6 on clips
     where key bodies, soles, swing, capsules and balance all act; the correction itself is centimetres."""
     clips = [_moving(n, seed) for n, seed in ((50, 0), (37, 1))]
-    args = ([c[0] for c in clips], [c[1] for c in clips], [c[2] for c in clips], NAMES, KIN64)
+    cfg = refine.RefineConfig(height_weights={"pelvis": 10.0})  # a key body's rows weighted per axis too
+    args = ([c[0] for c in clips], [c[1] for c in clips], [c[2] for c in clips], NAMES, KIN64, cfg)
     fast, ref = refine.refine(*args, compiled=True), refine.refine(*args, compiled=False)
     for a, b, m in zip(fast, ref, args[0], strict=True):
         assert np.abs(b.dof_pos - m.dof_pos).max() > 0.05
