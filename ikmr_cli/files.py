@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import struct
 import tempfile
 import zipfile
 import zlib
@@ -26,6 +27,9 @@ from ikmr_cli.errors import IkmrError, InputError, OutputError
 
 TEMP_SUFFIX = ".tmp"  # temporary files are ``.<name>.<random>.tmp``: a rerun removes stale ones
 ZIP_MAGIC = b"PK\x03\x04"
+# A zip local file header: 30 bytes, its name's and extra field's lengths (2 bytes each) the last four.
+_LOCAL_HEADER_SIZE = 30
+_LOCAL_NAME_LENGTHS = 26
 
 
 def first_line(exc: BaseException) -> str:
@@ -113,6 +117,38 @@ class NpzArrays:
                 raise self.error(f"{self.path}: '{key}' is an object array that would need pickle (refused)") from None
             raise self.error(f"{self.path}: unreadable .npz entry '{key}' ({first_line(exc)})") from None
         except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise self.error(f"{self.path}: unreadable .npz entry '{key}' (truncated or corrupt: "
+                             f"{first_line(exc)})") from None
+
+    def mapped(self, key: str) -> np.ndarray:
+        """The entry as a read-only array mapped from the file when it is stored uncompressed (as
+        ``save_npz`` and ``np.savez`` write): only the parts a caller reads are read, so slice it before
+        copying (a clip read at a quarter of its rate reads a quarter of its poses). The zip CRC covers
+        the whole entry and is not checked on this path. A compressed entry is read as ``self[key]``."""
+        if key not in self._npz.files:
+            raise self.error(f"{self.path}: missing key '{key}'")
+        info = self._npz.zip.getinfo(f"{key}.npy")
+        if info.compress_type != zipfile.ZIP_STORED:
+            return self[key]
+        try:
+            with self._npz.zip.open(info) as entry:
+                version = np.lib.format.read_magic(entry)
+                read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                               else np.lib.format.read_array_header_2_0)
+                shape, fortran, dtype = read_header(entry)
+                header = entry.tell()
+            if dtype.hasobject:
+                return self[key]  # refused there, with the reason
+            with self.path.open("rb") as f:  # the entry's local header: its name and extra field lengths
+                f.seek(info.header_offset + _LOCAL_NAME_LENGTHS)
+                name, extra = struct.unpack("<HH", f.read(4))
+            start = info.header_offset + _LOCAL_HEADER_SIZE + name + extra + header
+            if start + dtype.itemsize * int(np.prod(shape)) > self.path.stat().st_size:
+                raise EOFError("the entry runs past the end of the file")
+            if not np.prod(shape):
+                return np.empty(shape, dtype)
+            return np.memmap(self.path, dtype, "r", offset=start, shape=shape, order="F" if fortran else "C")
+        except (OSError, EOFError, ValueError, struct.error, zipfile.BadZipFile) as exc:
             raise self.error(f"{self.path}: unreadable .npz entry '{key}' (truncated or corrupt: "
                              f"{first_line(exc)})") from None
 

@@ -30,9 +30,11 @@ def _numeric(path: Path, npz: NpzArrays, key: str, shape: tuple[int | None, ...]
     return _finite(path, key, _array(path, npz, key, shape))
 
 
-def _array(path: Path, npz: NpzArrays, key: str, shape: tuple[int | None, ...] | None) -> np.ndarray:
-    """The numeric array of ``shape`` (as in ``_numeric``) stored under ``key``, as stored."""
-    arr = npz[key]
+def _array(path: Path, npz: NpzArrays, key: str, shape: tuple[int | None, ...] | None,
+           mapped: bool = False) -> np.ndarray:
+    """The numeric array of ``shape`` (as in ``_numeric``) stored under ``key``, as stored (``mapped``:
+    mapped from the file, read where sliced: ``NpzArrays.mapped``)."""
+    arr = npz.mapped(key) if mapped else npz[key]
     if not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
         raise MotionReadError(f"{path}: '{key}' must be numeric, got dtype {arr.dtype}")
     if shape is not None and (arr.ndim != len(shape) or
@@ -49,20 +51,26 @@ def _finite(path: Path, key: str, arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _body_pose(path: Path, npz: NpzArrays) -> tuple[np.ndarray, str]:
-    """Axis-angle of the 22 body joints (T, 66) and the format name."""
+def _body_pose(path: Path, npz: NpzArrays) -> tuple[list[tuple[str, np.ndarray, int]], str]:
+    """The stored arrays of the 22 body joints' axis-angle as (key, array mapped from the file, columns
+    used), and the format name; ``_read_pose`` reads them."""
     if "pose_body" in npz.files or "root_orient" in npz.files:
-        body = _numeric(path, npz, "pose_body", (None, _BODY - 3))
-        root = _numeric(path, npz, "root_orient", (body.shape[0], 3))
-        return np.concatenate([root, body], axis=1), "amass-smplx"
+        body = _array(path, npz, "pose_body", (None, _BODY - 3), mapped=True)
+        root = _array(path, npz, "root_orient", (body.shape[0], 3), mapped=True)
+        return [("root_orient", root, 3), ("pose_body", body, _BODY - 3)], "amass-smplx"
     if "poses" not in npz.files:
         raise MotionReadError(f"{path}: missing key 'poses' (or 'pose_body' + 'root_orient')")
-    poses = _array(path, npz, "poses", (None, None))
+    poses = _array(path, npz, "poses", (None, None), mapped=True)
     if poses.shape[1] not in POSE_LAYOUTS:
         raise MotionReadError(f"{path}: 'poses' has shape {poses.shape}, expected (T, 156) SMPL-H, "
                               "(T, 165) SMPL-X or (T, 72) SMPL")
-    # Only the body joints are used, so only they are checked (hands, jaw and eyes may hold anything).
-    return _finite(path, "poses", poses[:, :_BODY]), POSE_LAYOUTS[poses.shape[1]]
+    return [("poses", poses, _BODY)], POSE_LAYOUTS[poses.shape[1]]
+
+
+def _read_pose(path: Path, parts: list[tuple[str, np.ndarray, int]], frames: np.ndarray | slice) -> np.ndarray:
+    """Axis-angle (T, 66) of the body joints at ``frames``, from ``_body_pose``'s arrays: only these
+    frames and the body joints' columns are read and checked (hands, jaw and eyes may hold anything)."""
+    return np.concatenate([_finite(path, key, np.array(arr[frames, :cols])) for key, arr, cols in parts], axis=1)
 
 
 def _fps(path: Path, npz: NpzArrays) -> float:
@@ -107,21 +115,23 @@ def read_amass(path: str | Path, *, body_model: str | Path | None = None, fps: f
     if is_shape_file(path):
         raise NotAMotion(f"{path}: an AMASS body-shape file, not a motion (skipped)")
     with open_npz(path, MotionReadError) as npz:
-        pose, fmt = _body_pose(path, npz)
-        frames = pose.shape[0]
+        parts, fmt = _body_pose(path, npz)
+        frames = parts[0][1].shape[0]
         if frames < 2:
             raise MotionReadError(f"{path}: {frames} frame(s); a motion needs at least 2")
         trans = _numeric(path, npz, "trans", (frames, 3))
         source_fps, betas, gender = _fps(path, npz), _betas(path, npz), _gender(path, npz)
+        picked = exact_frames(frames, source_fps, fps) if fps is not None else None
+        pose = _read_pose(path, parts, slice(None) if picked is None else picked)
+        del parts  # the file's maps
     try:
         offsets = rest_offsets(gender, betas, body_model)
     except BodyModelError:
         raise
     except ValueError as err:
         raise MotionReadError(f"{path}: {err}") from err
-    picked = exact_frames(frames, source_fps, fps) if fps is not None else None
     if picked is not None:
-        pose, trans, source_fps = pose[picked], trans[picked], float(fps)
+        trans, source_fps = trans[picked], float(fps)
     quats = tf.axis_angle_to_quaternion(torch.from_numpy(pose.reshape(-1, NUM_JOINTS, 3))).numpy()
     return HumanMotion(fps=source_fps, root_pos=trans + offsets[0], quats=quats, offsets=offsets, source=str(path),
                        format=fmt, gender=gender, betas=betas, joints_present=SMPL_JOINTS)
