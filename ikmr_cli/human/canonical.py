@@ -19,7 +19,7 @@ from functools import cache
 
 import numpy as np
 
-from ikmr_cli.human.fk import human_fk
+from ikmr_cli.human import fk
 from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_PARENTS, HumanMotion
 from ikmr_cli.human.skeleton import rest_joints, rest_offsets
 
@@ -35,7 +35,7 @@ MEAN_LEG_M = 0.8955  # ``leg_length`` of the mean neutral SMPL skeleton
 def joint_positions(motion: HumanMotion) -> np.ndarray:
     """World joint positions (T, 22, 3) float64: forward kinematics of the clip on its own skeleton (for a
     clip read from joint positions: the positions on the clip's one skeleton of median bone lengths)."""
-    return human_fk(np.asarray(motion.quats, dtype=np.float64), motion.root_pos, motion.offsets)[0]
+    return fk.joint_positions(np.asarray(motion.quats, dtype=np.float64), motion.root_pos, motion.offsets)
 
 
 def bone_lengths(offsets: np.ndarray) -> np.ndarray:

@@ -49,10 +49,38 @@ def human_fk(quats: Array, root_pos: Array, offsets: Array) -> tuple[Array, Arra
     return torch.stack(pos, dim=-2), torch.stack(rots, dim=-3)
 
 
+def _levels() -> list[tuple[np.ndarray, np.ndarray]]:
+    """The joints at each depth below the pelvis and their parents, parents' levels first."""
+    depth = [0] * NUM_JOINTS
+    for j in range(1, NUM_JOINTS):
+        depth[j] = depth[SMPL_PARENTS[j]] + 1
+    levels = [np.flatnonzero(np.array(depth) == d) for d in range(1, max(depth) + 1)]
+    return [(joints, np.array([SMPL_PARENTS[j] for j in joints])) for joints in levels]
+
+
+_LEVELS = _levels()
+
+
+def joint_positions(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """The joint world positions of ``human_fk`` (numpy in, numpy out), without forming its rotations'
+    output array."""
+    pos, _, batch, dtype = _chain_numpy(quats, root_pos, offsets)
+    return np.ascontiguousarray(pos.transpose(2, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3)
+
+
 def _human_fk_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``human_fk`` on numpy arrays: computed in float64, returned in the quaternions' float dtype.
-    Joint-major inside (one contiguous (N, 3, 3) block per joint, so each product of the chain reads and
-    writes whole blocks), the offsets turned by the parents' rotations in one product after the chain."""
+    """``human_fk`` on numpy arrays: computed in float64, returned in the quaternions' float dtype."""
+    pos, rots, batch, dtype = _chain_numpy(quats, root_pos, offsets)
+    pos = np.ascontiguousarray(pos.transpose(2, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3)
+    return pos, np.ascontiguousarray(rots.transpose(3, 0, 1, 2), dtype=dtype).reshape(*batch, NUM_JOINTS, 3, 3)
+
+
+def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray):
+    """The chain in float64, component-major: positions (22, 3, N) and rotations (22, 3, 3, N) of the
+    N = prod(batch) poses, the batch shape and the output dtype (the quaternions' float dtype). The
+    joints of one depth of the tree are composed together, each 3x3 product as three element-wise
+    products of whole component rows, not a loop over frames of tiny matrix products (8 levels instead
+    of 21 joints)."""
     dtype = quats.dtype if np.issubdtype(quats.dtype, np.floating) else np.float64
     q = np.asarray(quats, dtype=np.float64)
     if q.shape[-2:] != (NUM_JOINTS, 4):
@@ -61,16 +89,18 @@ def _human_fk_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray
     n = int(np.prod(batch))
     by_joint = np.moveaxis(q.reshape(n, NUM_JOINTS, 4), 1, 0).reshape(-1, 4)
     local = Rotation.from_quat(by_joint, scalar_first=True).as_matrix().reshape(NUM_JOINTS, n, 3, 3)
-    off = np.broadcast_to(np.asarray(offsets, dtype=np.float64), (*batch, NUM_JOINTS, 3))
-    off = np.moveaxis(off.reshape(-1, NUM_JOINTS, 3), 1, 0)[..., None]  # (22, N or 1, 3, 1)
+    local = np.ascontiguousarray(local.transpose(0, 2, 3, 1))  # (22, 3, 3, N)
+    off = np.asarray(offsets, dtype=np.float64)
+    if off.shape == (NUM_JOINTS, 3):
+        off = off[..., None]  # (22, 3, 1): one skeleton for every frame
+    else:
+        off = np.broadcast_to(off, (*batch, NUM_JOINTS, 3)).reshape(n, NUM_JOINTS, 3).transpose(1, 2, 0)
     rots = np.empty_like(local)
     rots[0] = local[0]
-    for j in range(1, NUM_JOINTS):
-        np.matmul(rots[SMPL_PARENTS[j]], local[j], out=rots[j])
-    step = np.matmul(rots[list(SMPL_PARENTS[1:])], off[1:])[..., 0]  # (21, N, 3): parent rotation @ offset
-    pos = np.empty((NUM_JOINTS, n, 3))
-    pos[0] = np.broadcast_to(np.asarray(root_pos, dtype=np.float64), (*batch, 3)).reshape(n, 3)
-    for j in range(1, NUM_JOINTS):
-        np.add(pos[SMPL_PARENTS[j]], step[j - 1], out=pos[j])
-    pos = np.ascontiguousarray(np.moveaxis(pos, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3)
-    return pos, np.ascontiguousarray(np.moveaxis(rots, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3, 3)
+    pos = np.empty((NUM_JOINTS, 3, n))
+    pos[0] = np.broadcast_to(np.asarray(root_pos, dtype=np.float64), (*batch, 3)).reshape(n, 3).T
+    for joints, parents in _LEVELS:  # a joint sits at parent_pos + G_parent @ offset, turns by G_parent @ R_local
+        g, r, o = rots[parents], local[joints], off[joints]
+        rots[joints] = g[:, :, 0, None] * r[:, None, 0] + g[:, :, 1, None] * r[:, None, 1] + g[:, :, 2, None] * r[:, None, 2]
+        pos[joints] = pos[parents] + g[:, :, 0] * o[:, None, 0] + g[:, :, 1] * o[:, None, 1] + g[:, :, 2] * o[:, None, 2]
+    return pos, rots, batch, dtype

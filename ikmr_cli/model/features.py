@@ -145,13 +145,20 @@ def _rates(x: np.ndarray, fps: float) -> np.ndarray:
     return np.concatenate([d, d[-1:]], axis=0)
 
 
-def _root_features(root_pos: np.ndarray, root_rot: np.ndarray, forward_axis: int, fps: float):
-    """(height (T,), pitch/roll rotation in the heading frame (T,3,3), heading velocity (T,3), yaw rate (T,))."""
-    yaw = heading_yaw(root_rot, forward_axis)
-    heading_inv = _yaw_matrix(-yaw)
+def _root_features(root_pos: np.ndarray, root_rot: np.ndarray, forward_axis: int, fps: float,
+                   heading: tuple[np.ndarray, np.ndarray] | None = None):
+    """(height (T,), pitch/roll rotation in the heading frame (T,3,3), heading velocity (T,3), yaw rate (T,));
+    ``heading``: the root's ``_heading`` when the caller has it."""
+    yaw, heading_inv = _heading(root_rot, forward_axis) if heading is None else heading
     tilt = heading_inv @ root_rot
     vel = (heading_inv @ _rates(root_pos, fps)[..., None])[..., 0]
     return root_pos[:, 2], tilt, vel, _rates(yaw, fps)
+
+
+def _heading(rot: np.ndarray, forward_axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """The unwrapped heading yaw (T,) of rotations (T,3,3) and the rotations about z that undo it."""
+    yaw = heading_yaw(rot, forward_axis)
+    return yaw, _yaw_matrix(-yaw)
 
 
 def _yaw_matrix(yaw: np.ndarray) -> np.ndarray:
@@ -175,8 +182,9 @@ def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) ->
     if not unit > 1e-6:
         raise ValueError("the skeleton has no leg length (hip, knee and ankle bones of zero length)")
     pelvis = canonical.pelvis_frame(pos)
-    height, tilt, vel, yaw_rate = _root_features(pos[:, 0], pelvis, HUMAN_FORWARD_AXIS, fps)
-    heading_inv = _yaw_matrix(-heading_yaw(pelvis, HUMAN_FORWARD_AXIS))
+    heading = _heading(pelvis, HUMAN_FORWARD_AXIS)
+    height, tilt, vel, yaw_rate = _root_features(pos[:, 0], pelvis, HUMAN_FORWARD_AXIS, fps, heading)
+    heading_inv = heading[1]
     # one (21, 3) @ (3, 3) product a frame (rows rotated by the transpose), not 21 matrix-vector ones
     rel = ((pos[:, 1:] - pos[:, :1]) @ heading_inv.transpose(0, 2, 1)) / unit
     bones = canonical.bone_directions(pos) @ pelvis
@@ -204,10 +212,9 @@ def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | N
         raise InputError(f"unknown human feature kind {kind!r} (this ikmr has {', '.join(FEATURE_KINDS)})")
     pos = canonical.joint_positions(motion) if pos is None else pos
     xa, pelvis = features_from_positions(pos, motion.offsets, motion.fps)
-    quat = Rotation.from_matrix(pelvis).as_quat(scalar_first=True)
     offsets = canonical.canonical_offsets(motion.offsets)
-    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), quat, offsets, skeleton_input(offsets),
-                     motion.source)
+    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), heading_yaw(pelvis, HUMAN_FORWARD_AXIS),
+                     offsets, skeleton_input(offsets), motion.source)
     return root, xa
 
 
@@ -225,14 +232,14 @@ def _rotation_inputs(motion: HumanMotion) -> tuple[HumanRoot, np.ndarray]:
     _check_rate(motion.fps)
     t = motion.num_frames
     rot = Rotation.from_quat(motion.quats.reshape(-1, 4), scalar_first=True).as_matrix().reshape(t, NUM_JOINTS, 3, 3)
+    heading = heading_yaw(rot[:, 0], HUMAN_FORWARD_AXIS)
     height, tilt, vel, yaw_rate = _root_features(motion.root_pos, rot[:, 0], HUMAN_FORWARD_AXIS, motion.fps)
     rot[:, 0] = tilt
     out = np.empty((t, HUMAN_DIM))
     out[:, H_ROT] = _rot6d(rot).reshape(t, -1)
     out[:, H_HEIGHT], out[:, H_VEL], out[:, H_YAW_RATE] = height, vel, yaw_rate
     offsets = np.asarray(motion.offsets, dtype=np.float32)
-    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), np.array(motion.quats[:, 0], dtype=np.float64),
-                     offsets, offsets, motion.source)
+    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), heading, offsets, offsets, motion.source)
     return root, out.astype(np.float32)
 
 
@@ -288,13 +295,13 @@ def _anchor(increments: np.ndarray, source: np.ndarray, fps: float) -> np.ndarra
 
 @dataclass(frozen=True)
 class HumanRoot:
-    """What the decode takes from the human clip: its root track, the pelvis frame built from joint
-    positions (``canonical.pelvis_frame``), the canonical skeleton (S_A, whose leg length scales the
-    root) and its name; a small record, sent between the converter's processes instead of the clip.
-    Build it with ``human_inputs``."""
+    """What the decode takes from the human clip: its root track, the heading of the pelvis frame built
+    from joint positions (``canonical.pelvis_frame``), the canonical skeleton (S_A, whose leg length
+    scales the root) and its name; a small record, sent between the converter's processes instead of
+    the clip. Build it with ``human_inputs``."""
 
     root_pos: np.ndarray  # (T, 3)
-    root_quat: np.ndarray  # (T, 4) wxyz
+    heading: np.ndarray  # (T,) the pelvis's unwrapped heading yaw (rad, ``heading_yaw``)
     offsets: np.ndarray  # (22, 3) canonical, metres: the leg length scales the root
     static: np.ndarray  # (22, 3) the network's skeleton input S_A (``skeleton_input``)
     source: str = ""
@@ -320,9 +327,7 @@ def decode_robot(yb: np.ndarray, human: HumanRoot, spec: g1.G1Spec, fps: float =
     if smooth > 0:
         yb = gaussian_filter1d(yb, smooth, axis=0, mode="nearest")
     src_pos = human.root_pos * root_scale(human.offsets)
-    src_rot = Rotation.from_quat(human.root_quat, scalar_first=True).as_matrix()
-    src_yaw = heading_yaw(src_rot, HUMAN_FORWARD_AXIS)
-    yaw = _anchor(yb[:, R_YAW_RATE] / fps, src_yaw, fps)
+    yaw = _anchor(yb[:, R_YAW_RATE] / fps, human.heading, fps)
     root_pos = np.empty_like(src_pos)
     root_pos[:, :2] = _anchor((_yaw_matrix(yaw) @ yb[:, R_VEL, None])[:, :2, 0] / fps, src_pos[:, :2], fps)
     root_pos[:, 2] = yb[:, R_HEIGHT]

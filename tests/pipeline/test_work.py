@@ -36,7 +36,7 @@ def test_a_dead_worker_fails_its_clip_and_the_pool_goes_on(tmp_path: Path, motio
             pool.submit(_die).result()
         clip = pool.submit(work.prepare, motions_dir / "amass_like" / "cmu_09_06_poses.npz").result()
     assert isinstance(clip, ClipInput) and clip.xa.shape == (clip.num_frames, ft.HUMAN_DIM)
-    assert clip.xa.dtype == np.float32 and clip.root.root_quat.shape == (clip.num_frames, 4)
+    assert clip.xa.dtype == np.float32 and clip.root.heading.shape == (clip.num_frames,)
     assert clip.targets.shape == (clip.num_frames, len(KEY_LINKS), 3)
 
 
