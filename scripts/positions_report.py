@@ -14,11 +14,11 @@ beside):
   its jitter filtered) and on the file unfiltered (``PositionOptions(denoise=False)``), AKTE and MKJA
   of both (``metrics``; key joints ``metrics.KEY_JOINT_BODIES``);
 - the jumps and hops: the robot pelvis's height range from positions over its range from the file;
-- speed: reading the held-out AMASS npz and their SMPL-22 positions at the model rate, and ``ikmr
-  convert`` (network, 2 workers) on ``--copies`` links to each, alternately twice in this run, best of
-  each, frames/s and their ratio.
+- speed: reading the held-out AMASS npz and the SMPL-22 positions of the same motion at the model
+  rate, and ``ikmr convert`` (network, 2 workers) on ``--copies`` links to each, in ``--repeats`` rounds
+  of both forms one after the other (order alternating): per round the ratio, and the median round.
 
-    python scripts/positions_report.py [--save OUT.json] [--parts quality,speed] [--copies 8]
+    python scripts/positions_report.py [--save OUT.json] [--parts quality,speed] [--copies 8] [--repeats 4]
 """
 
 from __future__ import annotations
@@ -73,36 +73,51 @@ def pooled(values: list[float], frames: list[int]) -> tuple[float, float]:
 
 
 def read_seconds(files: list[Path]) -> float:
-    """Seconds to read every file at the model rate, best of three passes."""
-    best = np.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        for f in files:
-            read_motion(f, fps=MODEL_FPS)
-        best = min(best, time.perf_counter() - start)
-    return float(best)
+    """Seconds to read every file at the model rate."""
+    start = time.perf_counter()
+    for f in files:
+        read_motion(f, fps=MODEL_FPS)
+    return time.perf_counter() - start
 
 
-def speed(amass: list[Path], positions: list[Path], work: Path, copies: int) -> dict:
-    """``ikmr convert`` frames/s on ``copies`` links to each AMASS file and to each of their positions
-    files (so that the clips, not the start, dominate), alternately twice; and the reading alone."""
-    best = {"read_amass_s": read_seconds(amass), "read_positions_s": read_seconds(positions)}
+def convert_rate(folder: Path, out: Path) -> float:
+    """``ikmr convert`` (network, 2 workers, the process start included) on a folder: frames/s."""
+    start = time.perf_counter()
+    subprocess.run([str(Path(sys.executable).parent / "ikmr"), "convert", str(folder), str(out), "--no-progress",
+                    "--workers", "2"], check=True, capture_output=True)
+    seconds = time.perf_counter() - start
+    rows = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines() if line.strip()]
+    return sum(r["frames"] for r in rows if r.get("status") == "ok") / seconds
+
+
+def speed(amass: list[Path], positions: list[Path], work: Path, copies: int, repeats: int) -> dict:
+    """Reading each AMASS file and its positions file at the model rate, and ``ikmr convert`` frames/s on
+    ``copies`` links to each (so that the clips, not the start, dominate): ``repeats`` rounds, the two
+    forms one after the other in each (the order swapped every round). A round's ratio (positions over
+    AMASS) compares two runs a few seconds apart, so the host's drift cancels; the median round's is
+    reported."""
     for name, files in (("amass", amass), ("positions", positions)):
         (work / name).mkdir()
         for f in files:
             for k in range(copies):
                 (work / name / f"{f.stem}_{k}{f.suffix}").symlink_to(f)
-    for run in range(2):
-        for name in ("amass", "positions"):
-            out = work / f"out_{name}_{run}"
-            start = time.perf_counter()
-            subprocess.run([str(Path(sys.executable).parent / "ikmr"), "convert", str(work / name), str(out),
-                            "--no-progress", "--workers", "2"], check=True, capture_output=True)
-            seconds = time.perf_counter() - start
-            frames = sum(json.loads(line)["frames"] for line in (out / "manifest.jsonl").read_text().splitlines()
-                         if line.strip() and json.loads(line).get("status") == "ok")
-            best[name] = max(best.get(name, 0.0), frames / seconds)
-    return {**best, "ratio": best["positions"] / best["amass"]}
+    read_motion(positions[0], fps=MODEL_FPS), read_motion(amass[0], fps=MODEL_FPS)  # imports, caches
+    rounds = []
+    for run in range(repeats):
+        order = ("amass", "positions") if run % 2 == 0 else ("positions", "amass")
+        row = {}
+        for name in order:
+            row[f"read_{name}_s"] = read_seconds(amass if name == "amass" else positions)
+        for name in order:
+            row[name] = convert_rate(work / name, work / f"out_{name}_{run}")
+        row["read_ratio"] = row["read_amass_s"] / row["read_positions_s"]
+        row["ratio"] = row["positions"] / row["amass"]
+        rounds.append(row)
+        print(f"  round {run + 1}: read AMASS {row['read_amass_s']:.3f} s, positions {row['read_positions_s']:.3f} s; "
+              f"convert AMASS {row['amass']:.0f}, positions {row['positions']:.0f} frames/s "
+              f"(ratio {row['ratio']:.2f})", flush=True)
+    median = lambda k: float(np.median([r[k] for r in rounds]))  # noqa: E731
+    return {"rounds": rounds, **{k: median(k) for k in rounds[0]}}
 
 
 def main() -> int:
@@ -118,6 +133,7 @@ def report(work: Path) -> int:
     ap.add_argument("--save", type=Path)
     ap.add_argument("--parts", default="quality,speed", help="quality, speed or both (comma-separated)")
     ap.add_argument("--copies", type=int, default=8, help="speed: links to each clip in the converted folders")
+    ap.add_argument("--repeats", type=int, default=4, help="speed: rounds of both forms, alternating")
     args = ap.parse_args()
     kin = G1Kinematics()
     methods = {"network": checkpoint_method(DEFAULT_CHECKPOINT), "teacher": ik_method()}
@@ -185,12 +201,14 @@ def report(work: Path) -> int:
               f"jerk {teacher['jerk_jitter_raw']:.0f}, AKTE {teacher['akte_jitter_raw_cm']:.2f} cm, "
               f"MKJA {teacher['mkja_jitter_raw']:.2f})", flush=True)
     if "speed" in parts:
-        report["speed"] = s = speed(amass_files, position_files, work, args.copies)
-        print(f"reading at {MODEL_FPS:g} fps: AMASS npz {s['read_amass_s']:.2f} s, SMPL-22 positions "
-              f"{s['read_positions_s']:.2f} s ({len(amass_files)} clips)")
-        print(f"convert end to end ({args.copies} links to each of {len(amass_files)} clips): AMASS npz "
-              f"{s['amass']:.0f} frames/s, SMPL-22 positions {s['positions']:.0f} frames/s (ratio {s['ratio']:.2f}, "
-              f"same run; load average {os.getloadavg()[0]:.1f})")
+        report["speed"] = s = speed(amass_files, position_files, work, args.copies, args.repeats)
+        print(f"reading at {MODEL_FPS:g} fps ({len(amass_files)} clips, median of {args.repeats} rounds): AMASS npz "
+              f"{s['read_amass_s']:.3f} s, SMPL-22 positions {s['read_positions_s']:.3f} s (AMASS / positions "
+              f"{s['read_ratio']:.2f})")
+        each = ", ".join(f"{r['ratio']:.2f}" for r in s["rounds"])
+        print(f"convert end to end ({args.copies} links to each of {len(amass_files)} clips, median round): AMASS npz "
+              f"{s['amass']:.0f} frames/s, SMPL-22 positions {s['positions']:.0f} frames/s (positions / AMASS "
+              f"{s['ratio']:.2f}; the rounds: {each}; load average {os.getloadavg()[0]:.1f})")
     if args.save:
         args.save.write_text(json.dumps(report, indent=1))
     return 0

@@ -92,8 +92,8 @@ def _hinge(upper: np.ndarray, lower: np.ndarray, carried: np.ndarray) -> np.ndar
     sin = np.linalg.norm(normal, axis=-1) / np.maximum(np.linalg.norm(upper, axis=-1)
                                                        * np.linalg.norm(lower, axis=-1), 1e-12)
     normal = unit(normal)
-    normal *= np.where(np.sum(normal * carried, axis=-1) < 0, -1.0, 1.0)[:, None]
-    weight = np.clip(sin / STRAIGHT_SIN, 0.0, 1.0)[:, None]
+    normal *= np.where(np.sum(normal * carried, axis=-1) < 0, -1.0, 1.0)[..., None]
+    weight = np.clip(sin / STRAIGHT_SIN, 0.0, 1.0)[..., None]
     return unit(weight * normal + (1.0 - weight) * carried)
 
 
@@ -177,6 +177,7 @@ _RIGID = tuple((_J[a], _J[b]) for a, b in (
     ("left_collar", "right_collar"), ("left_collar", "neck"), ("right_collar", "neck")))
 EDGES = tuple((int(PARENTS[j]), j) for j in range(1, NUM_JOINTS)) + _RIGID
 PROJECTION_SWEEPS = 24
+STEADY_TOL_M = 5e-4  # an edge this near its length is on the skeleton
 _EDGE_A, _EDGE_B = (np.array(x) for x in zip(*EDGES, strict=True))
 _INCIDENCE = np.zeros((NUM_JOINTS, len(EDGES)))
 _INCIDENCE[_EDGE_A, np.arange(len(EDGES))], _INCIDENCE[_EDGE_B, np.arange(len(EDGES))] = 0.5, -0.5
@@ -190,22 +191,26 @@ def edge_lengths(pos: np.ndarray) -> np.ndarray:
 
 def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Positions (T, 22, 3) moved as little as they can be onto one skeleton: each bone (and the pelvis's
-    and chest's cross distances) at ``target`` (E,), the clip's median lengths. Each of
+    and chest's cross distances) at ``target`` (E,), the clip's median lengths. Each of up to
     ``PROJECTION_SWEEPS`` sweeps moves both joints of every edge halfway to its length at once, a joint by
-    the mean of its edges' moves. Per-frame length noise is taken out where it is, instead of being
-    carried down the chain by stacking measured bone directions."""
+    the mean of its edges' moves; the sweeps stop once every edge is within ``STEADY_TOL_M`` of its length
+    (clean positions: at once). Per-frame length noise is taken out where it is, instead of being carried
+    down the chain by stacking measured bone directions."""
     out = np.array(pos, dtype=np.float64)
     for _ in range(PROJECTION_SWEEPS):
         d = out[:, _EDGE_B] - out[:, _EDGE_A]
-        n = np.linalg.norm(d, axis=-1, keepdims=True)
-        out += np.einsum("je,tek->tjk", _SHARE, (1.0 - target[:, None] / np.maximum(n, 1e-12)) * d)
+        n = np.sqrt(np.einsum("tek,tek->te", d, d))
+        excess = n - target
+        if np.abs(excess).max() < STEADY_TOL_M:
+            break
+        out += _SHARE @ ((excess / np.maximum(n, 1e-12))[..., None] * d)
     return out
 
 
-def skeleton(pos: np.ndarray) -> np.ndarray:
-    """Offsets (22, 3): the mean SMPL bone directions with the clip's median bone lengths (offsets[0]
-    the mean skeleton's pelvis rest position)."""
-    return offsets_at_lengths(np.median(_lengths(pos), axis=0))
+def skeleton(lengths: np.ndarray) -> np.ndarray:
+    """Offsets (22, 3): the mean SMPL bone directions at ``lengths`` (E,), the ``EDGES``' lengths (the
+    bones first); offsets[0] the mean skeleton's pelvis rest position."""
+    return offsets_at_lengths(np.r_[0.0, lengths[:NUM_JOINTS - 1]])
 
 
 def _solve(primary: np.ndarray, secondary: np.ndarray, rest_primary: np.ndarray,
@@ -215,57 +220,57 @@ def _solve(primary: np.ndarray, secondary: np.ndarray, rest_primary: np.ndarray,
     return orthonormal_frame(primary, secondary) @ (np.swapaxes(rest, -1, -2) @ R0)
 
 
-def _carried(parent: np.ndarray, rest_bone: np.ndarray, bone: np.ndarray, rest_axis: np.ndarray) -> np.ndarray:
-    """``rest_axis`` turned with the parent's rotation, then along the shortest turn of the bone from where
-    the parent alone would put it onto where it is (T, 3)."""
-    axis, along = parent @ (R0.T @ rest_axis), unit(parent @ (R0.T @ rest_bone))
-    return np.einsum("tij,tj->ti", shortest_rotations(along, unit(bone)), axis)
+_TORSO = tuple(_J[n] for n in ("pelvis", "spine1", "spine2", "spine3", "neck", "left_collar", "right_collar"))
+# The limbs: (top, middle, end, tip (None: the hand, if given), the hinge axis at rest (world), the top's parent).
+_LIMBS = tuple((f"{s}_hip", f"{s}_knee", f"{s}_ankle", f"{s}_foot", (0.0, 1.0, 0.0)) for s in SIDES) + tuple(
+    (f"{s}_shoulder", f"{s}_elbow", f"{s}_wrist", None, (0.0, 0.0, -1.0 if s == "left" else 1.0)) for s in SIDES)
+_TOP, _MID, _END = (np.array([_J[limb[i]] for limb in _LIMBS]) for i in range(3))
+_LEG_TIP = np.array([_J[limb[3]] for limb in _LIMBS[:2]])
+_LIMB_AXIS = np.array([limb[4] for limb in _LIMBS])
+_WRISTS = _END[2:]
+
+
+def _torso_pairs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The (primary, secondary) directions (..., 7, 3) that turn the ``_TORSO`` joints (module doc)."""
+    bone = lambda a, b: p[..., _J[b], :] - p[..., _J[a], :]  # noqa: E731
+    hips, shoulders, collars = _lines(p, "hip"), _lines(p, "shoulder"), _lines(p, "collar")
+    mid = 0.5 * (p[..., _J["left_hip"], :] + p[..., _J["right_hip"], :])
+    torso = bone("spine3", "neck")
+    primary = (hips, bone("spine1", "spine2"), bone("spine2", "spine3"), torso, bone("neck", "head"),
+               bone("left_collar", "left_shoulder"), bone("right_collar", "right_shoulder"))
+    secondary = (p[..., _J["spine1"], :] - mid, hips, hips + shoulders, collars, collars, torso, torso)
+    return np.stack(primary, axis=-2), np.stack(secondary, axis=-2)
 
 
 def global_rotations(pos: np.ndarray, hands: np.ndarray | None = None) -> np.ndarray:
     """Global rotations (T, 22, 3, 3) posing the SMPL skeleton along complete joint positions (T, 22, 3);
-    ``hands`` (T, 2, 3), left and right, give the wrists' rotations (module doc)."""
-    rest = rest_world()
+    ``hands`` (T, 2, 3), left and right, give the wrists' rotations (module doc). Two batched solves: the
+    torso's joints, then the four limbs, whose hinge axes start from their parents' rotations."""
+    rest, t = rest_world(), len(pos)
     g = np.empty(pos.shape[:2] + (3, 3))
-    bone = lambda p, a, b: p[..., _J[b], :] - p[..., _J[a], :]  # noqa: E731
-
-    def set_(j: str, a: np.ndarray, b: np.ndarray, ra: np.ndarray, rb: np.ndarray) -> None:
-        g[:, _J[j]] = _solve(a, b, ra, rb)
-
-    mid = lambda p: 0.5 * (p[..., _J["left_hip"], :] + p[..., _J["right_hip"], :])  # noqa: E731
-    hips, rest_hips = _lines(pos, "hip"), _lines(rest, "hip")
-    collars, rest_collars = _lines(pos, "collar"), _lines(rest, "collar")
-    set_("pelvis", hips, pos[:, _J["spine1"]] - mid(pos), rest_hips, rest[_J["spine1"]] - mid(rest))
-    set_("spine1", bone(pos, "spine1", "spine2"), hips, bone(rest, "spine1", "spine2"), rest_hips)
-    shoulders, rest_shoulders = _lines(pos, "shoulder"), _lines(rest, "shoulder")
-    set_("spine2", bone(pos, "spine2", "spine3"), hips + shoulders, bone(rest, "spine2", "spine3"),
-         rest_hips + rest_shoulders)
-    set_("spine3", bone(pos, "spine3", "neck"), collars, bone(rest, "spine3", "neck"), rest_collars)
-    set_("neck", bone(pos, "neck", "head"), collars, bone(rest, "neck", "head"), rest_collars)
-    torso, rest_torso = bone(pos, "spine3", "neck"), bone(rest, "spine3", "neck")
-    for k, side in enumerate(SIDES):
-        s = f"{side}_"
-        set_(s + "collar", bone(pos, s + "collar", s + "shoulder"), torso, bone(rest, s + "collar", s + "shoulder"),
-             rest_torso)
-        for (top, mid_j, end, tip), rest_axis in (
-                (("hip", "knee", "ankle", "foot"), np.array([0.0, 1.0, 0.0])),
-                (("shoulder", "elbow", "wrist", None), np.array([0.0, 0.0, -1.0 if side == "left" else 1.0]))):
-            upper, lower = bone(pos, s + top, s + mid_j), bone(pos, s + mid_j, s + end)
-            rest_upper, rest_lower = bone(rest, s + top, s + mid_j), bone(rest, s + mid_j, s + end)
-            parent = g[:, PARENTS[_J[s + top]]]
-            axis = _hinge(upper, lower, _carried(parent, rest_upper, upper, rest_axis))
-            set_(s + top, upper, axis, rest_upper, rest_axis)
-            set_(s + mid_j, lower, axis, rest_lower, rest_axis)
-            if tip is not None:
-                set_(s + end, bone(pos, s + end, s + tip), axis, bone(rest, s + end, s + tip), rest_axis)
-            elif hands is not None:
-                set_(s + end, hands[:, k] - pos[:, _J[s + end]], axis, HAND_OFFSETS[k] @ R0.T, rest_axis)
-            else:
-                g[:, _J[s + end]] = g[:, _J[s + mid_j]]
+    g[:, _TORSO] = _solve(*_torso_pairs(pos), *_torso_pairs(rest))
+    upper, lower = pos[:, _MID] - pos[:, _TOP], pos[:, _END] - pos[:, _MID]
+    rest_upper, rest_lower = rest[_MID] - rest[_TOP], rest[_END] - rest[_MID]
+    parent = g[:, PARENTS[_TOP]]  # (T, 4, 3, 3)
+    carried = np.einsum("tlij,lj->tli", parent, _LIMB_AXIS @ R0)
+    along = unit(np.einsum("tlij,lj->tli", parent, rest_upper @ R0))
+    turn = shortest_rotations(along.reshape(-1, 3), unit(upper).reshape(-1, 3)).reshape(t, -1, 3, 3)
+    axis = _hinge(upper, lower, np.einsum("tlij,tlj->tli", turn, carried))
+    ends = [pos[:, _LEG_TIP] - pos[:, _END[:2]]]
+    rest_ends = [rest[_LEG_TIP] - rest[_END[:2]]]
+    if hands is not None:
+        ends.append(hands - pos[:, _WRISTS])
+        rest_ends.append(HAND_OFFSETS @ R0.T)
+    joints = np.concatenate([_TOP, _MID, _END[:len(ends) * 2]])
+    g[:, joints] = _solve(np.concatenate([upper, lower, *ends], axis=1),
+                          np.concatenate([axis, axis, axis[:, :len(ends) * 2]], axis=1),
+                          np.concatenate([rest_upper, rest_lower, *rest_ends]),
+                          np.concatenate([_LIMB_AXIS, _LIMB_AXIS, _LIMB_AXIS[:len(ends) * 2]]))
+    if hands is None:
+        g[:, _WRISTS] = g[:, _MID[2:]]  # wrists without hands turn with the forearm
     for leaf in ("left_foot", "right_foot", "head"):
         g[:, _J[leaf]] = g[:, PARENTS[_J[leaf]]]
     return g
-
 
 
 def local_quaternions(glob: np.ndarray) -> np.ndarray:

@@ -178,8 +178,9 @@ def _at_rate(pos: np.ndarray, fps: float, rate: float) -> np.ndarray:
 def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), joint_map: JointMap | None = None,
                    rate: float | None = None) -> HumanMotion:
     """A joint-position file (module doc) as a :class:`HumanMotion` at ``rate`` (None: the file's). The
-    positions are interpolated to the rate before the rotations are derived (cheaper than slerping them
-    after, and the skeleton is measured on the file's own frames)."""
+    skeleton is measured and the positions moved onto it on the file's own frames; they are then
+    interpolated to the rate, before the rotations are derived (cheaper than slerping them after; the
+    rotations read directions only)."""
     path = Path(path)
     raw, meta = _read_file(path)
     arr = _array(path, raw)
@@ -207,24 +208,25 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), 
     present = np.zeros(NUM_JOINTS, dtype=bool)
     present[list(index.values())] = True
 
+    targets, sources = list(index.values()), [columns[joint] for joint in index]
+
     def smpl(points: np.ndarray) -> np.ndarray:
         out = np.full((points.shape[0], NUM_JOINTS, 3), np.nan)
-        for joint, j in index.items():
-            out[:, j] = points[:, columns[joint]]
+        out[:, targets] = points[:, sources]
         return out
 
     spread, worst = _spread(path, smpl(world), present)
-    noise = jitter(world[:, [columns[j] for j in index]])
+    noise = jitter(world[:, sources])
     world, window = smooth_jitter(world, float(fps)) if opts.denoise else (world, 0.0)
     pos = smpl(world)
     hands = np.stack([world[:, columns[h]] for h in HANDS], axis=1) if all(h in columns for h in HANDS) else None
     full = complete_joints(pos, present)
     lengths = np.median(edge_lengths(full), axis=0)  # the skeleton of the file's own frames
+    full = steady_lengths(full, lengths)
     if rate is not None and rate != fps:
         full, hands = (None if x is None else _at_rate(x, float(fps), rate) for x in (full, hands))
         fps = rate
-    full = steady_lengths(full, lengths)
-    offsets = skeleton(full)
+    offsets = skeleton(lengths)
     legs = offsets[[JOINT_INDEX[f"{s}_{b}"] for s in ("left", "right") for b in ("knee", "ankle")]]
     leg = float(np.linalg.norm(legs, axis=-1).sum() / 2)
     if not LEG_RANGE_M[0] <= leg <= LEG_RANGE_M[1]:
