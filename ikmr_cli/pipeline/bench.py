@@ -11,8 +11,8 @@ The figures, in one run on one machine:
 - where the converter's time goes (``pipeline.stages``): read, features, model, decode, refine, post and
   write timed one after another on one core over the first ``stage_clips`` clips, in microseconds of
   one core per output frame, beside the end to end run's core-microseconds per frame (its wall time
-  per frame times the cores it keeps busy: ``workers`` processes and the model thread, at most the
-  machine's CPUs) and the IK baseline's;
+  per frame times the cores it keeps busy: ``workers`` processes, which hold the network on a CPU,
+  and with a GPU the model thread beside them; at most the machine's CPUs) and the IK baseline's;
 - the IK baseline end to end (``convert --method ik``, one process, as optimisation retargeters are
   run and published) on ``ik_clips`` whole clips spread over the same dataset (IK is slow: a subset
   of the clips, said in the output).
@@ -213,7 +213,8 @@ def run_bench(opts: BenchOptions, work_dir: Path | None = None) -> dict:
         **seams,
         "stages_us_per_frame": {k: stages[k] for k in STAGES},
         "stages_frames": stages["frames"],
-        "end_to_end_core_us_per_frame": 1e6 * min(os.cpu_count() or 1, opts.workers + 1) / e2e.frames_per_s,
+        "end_to_end_core_us_per_frame": 1e6 * min(os.cpu_count() or 1, opts.workers + (opts.device != "cpu"))
+                                        / e2e.frames_per_s,
         "ik_us_per_frame": 1e6 / ik.frames_per_s if ik.frames_per_s else float("inf"),
         "refine": opts.refine,
         "end_to_end_peak_rss_mb": e2e_rss,

@@ -1,12 +1,16 @@
 """The streaming dataset converter behind ``ikmr convert``.
 
-ikmr method: worker processes (``pipeline.work``) read, resample and featurise files (a bounded
-read-ahead); the main process cuts each clip into overlapping windows, packs windows from many clips
-into full batches, runs the model, and hands a clip back to a worker as soon as its last window is back
-(stitch, decode, limits, ground, body poses, checks, every format); the main process writes its
-manifest record. Memory is bounded by the read-ahead, one batch of windows and the writer backlog,
-whatever the dataset size. ik/direct: the teacher's process pool retargets whole files; post and
-writing are the same.
+ikmr method on a CPU: each worker process (``pipeline.work``) converts a group of files end to end
+(read, resample, features, windows packed across the group's clips into model calls of up to
+``--batch`` windows on its own copy of the network, stitch, decode, limits, refinement, ground, body
+poses, checks, every format) and sends back their records; the main process plans the groups
+(``engine.file_groups``), hands them out, and writes the manifest. Nothing but paths and records
+crosses between processes; memory is bounded by a group per worker. With ``--device cuda``, the
+network runs in the main process instead: the workers read, resample and featurise files (a bounded
+read-ahead); the main process packs windows from many clips into full batches, runs the model, and
+hands a clip back to a worker as soon as its last window is back (stitch ... every format); memory
+is bounded by the read-ahead, one batch of windows and the writer backlog, whatever the dataset size.
+ik/direct: the teacher's process pool retargets whole files; post and writing are the same.
 
 Every output is renamed into place when complete and the file's manifest record is written after its
 outputs, so a rerun after any interruption redoes exactly the files that have no record.
@@ -50,7 +54,7 @@ from ikmr_cli.pipeline.engine import (
     EARLY_WINDOWS,
     READ_AHEAD,
     ConvertOptions,
-    finish_groups,
+    file_groups,
     teacher_clip,
 )
 from ikmr_cli.pipeline.infer import ClipInput, transfer_batch
@@ -62,6 +66,8 @@ from ikmr_cli.pipeline.work import (
     ClipSettings,
     Job,
     WorkerPool,
+    convert_files,
+    finish_groups,
     finish_windows,
     prepare,
     write_clips,
@@ -130,7 +136,36 @@ class _Bounded:
         self.items.clear()
 
 
+def _model_in_workers(opts: ConvertOptions) -> bool:
+    """Whether the workers hold the network (a CPU's); a GPU's stays in this process (CUDA does not
+    survive a fork, and one GPU serves the workers better than it is shared between them)."""
+    return opts.device == "cpu"
+
+
+def _run_groups(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: WorkerPool, spec: WindowSpec) -> None:
+    """CPU: groups of files to the workers, each converted there end to end (``work.convert_files``);
+    at most two groups per worker are handed out at a time (a worker that dies fails its groups only,
+    the next ones start a fresh pool)."""
+    backlog = _Bounded(2 * opts.workers)
+    for group in file_groups(jobs, [_size(job.path) for job in jobs], opts.workers):
+        if run.stopped is not None:
+            break
+        fut = pool.submit(convert_files, group, spec, opts.batch)
+        fut.add_done_callback(run.recorder(group))
+        backlog.push(fut)
+    backlog.drain()
+
+
+def _size(path: Path) -> int:
+    """A file's size in bytes (0 if it cannot be read: its worker reports why)."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
+
+
 def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: WorkerPool) -> None:
+    """GPU: the workers prepare and finish clips, the network runs here, on batches packed across clips."""
     # The model runs on its own thread with the cores the worker processes leave (at least one): intra-op
     # threads spinning against busy cores cost more than they gain.
     model_threads = {"initializer": torch.set_num_threads,
@@ -251,9 +286,12 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
         if jobs and opts.engine.ray:
             stack.enter_context(session(opts.engine, opts.workers))
         # ikmr: the workers are forked first, while this process runs no other thread (tqdm's monitor
-        # and the model thread come after).
+        # and the model thread come after); on a CPU they inherit the network, loaded just before.
         local = bool(jobs) and opts.method == "ikmr" and not opts.engine.ray
-        pool = stack.enter_context(WorkerPool(opts.workers, settings, kin)) if local else None
+        model = None
+        if local and _model_in_workers(opts):
+            model = load_checkpoint(opts.checkpoint, device="cpu", dtype=DTYPES[opts.dtype])[0]
+        pool = stack.enter_context(WorkerPool(opts.workers, settings, kin, model)) if local else None
         bar = stack.enter_context(tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress,
                                        desc="convert", dynamic_ncols=True))
         run = RunState(settings, kin, manifest, summary, bar)
@@ -266,6 +304,8 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
                 ray_engine.run_ikmr(run, opts, jobs, window_spec(card, opts))
             else:
                 ray_engine.run_teacher(run, opts, jobs)
+        elif model is not None:
+            _run_groups(run, opts, jobs, pool, window_spec(card, opts))
         elif pool is not None:
             _run_ikmr(run, opts, jobs, pool)
         elif jobs:

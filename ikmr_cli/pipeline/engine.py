@@ -1,8 +1,8 @@
 """What both converter engines share: the local processes (``pipeline.convert``) and Ray
 (``pipeline.ray_engine``).
 
-The options of ``ikmr convert``, the tuning constants of the streaming model path, how the clips one
-batch finished are grouped for the workers, and the teacher's per-file work for ``--method ik`` and
+The options of ``ikmr convert``, the tuning constants of the streaming model path, how files are grouped
+for the workers, and the teacher's per-file work for ``--method ik`` and
 ``--method direct``. Both engines import this module; neither imports the other at file level.
 """
 
@@ -31,9 +31,14 @@ METHODS = ("ikmr", "ik", "direct")
 # of this size already run near the model's per-window speed on a CPU).
 EARLY_WINDOWS = 64
 READ_AHEAD = 4  # files being read per worker process, ahead of the model
-# Most frames of finished clips a worker takes per call: their FK and velocities run as one pass
-# (per-call overhead dominates those at a few hundred frames per clip).
-FINISH_FRAMES = 2048
+# Files per worker call with the network in the workers (CPU), by their size on disk: the remaining
+# bytes over ``GROUP_SHARE`` calls per worker (big calls first, small ones at the end: no worker idles
+# long at the end of a run), within these bounds (a group's windows fill the network's calls of
+# ``infer.TRANSFER_CHUNK``; its clips are held in memory together). ~5 kB a frame at 30 fps in AMASS
+# layout at 120 fps: 16 MB ~ 3k frames ~ 64 windows, 128 MB ~ 24k frames.
+GROUP_SHARE = 3
+MIN_GROUP_BYTES = 16 << 20
+MAX_GROUP_BYTES = 128 << 20
 DTYPES = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 T = TypeVar("T")
 
@@ -78,17 +83,20 @@ class ConvertOptions:
         return {k: v for k, v in asdict(self).items() if k in keep} | {"read": self.read.describe()}
 
 
-def finish_groups(items: Sequence[T], frames: Sequence[int], workers: int) -> Iterator[list[T]]:
-    """The clips one batch finished (``frames`` each), in groups for the workers: each group is closed
-    once it holds the workers' even share of the frames, or ``FINISH_FRAMES`` if that is less (no
-    worker is left idle at the end of a run)."""
-    share = min(FINISH_FRAMES, -(-sum(frames) // workers))
+def file_groups(items: Sequence[T], sizes: Sequence[int], workers: int) -> Iterator[list[T]]:
+    """``items`` (files of ``sizes`` bytes) in order, in groups for ``workers``: each group is closed once
+    it holds the remaining bytes' share (``GROUP_SHARE`` groups per worker), kept within
+    ``MIN_GROUP_BYTES`` (or the first share, when that is less: a small dataset still spreads over the
+    workers) and ``MAX_GROUP_BYTES``."""
+    left = sum(sizes)
+    least = min(MIN_GROUP_BYTES, left // (GROUP_SHARE * workers))
     group, n = [], 0
-    for item, f in zip(items, frames, strict=True):
+    for item, size in zip(items, sizes, strict=True):
         group.append(item)
-        n += f
-        if n >= share:
+        n += size
+        if n >= min(MAX_GROUP_BYTES, max(least, left // (GROUP_SHARE * workers))):
             yield group
+            left -= n
             group, n = [], 0
     if group:
         yield group

@@ -6,7 +6,7 @@ The same functions as the local converter, placed on a cluster:
   the clip's windows (``windows.cut_windows``); it returns a small head (window and frame counts, or
   why the file cannot be used) for the driver, and leaves the clip and its windows in the object store;
 - ``ModelActor``s hold the network (one per GPU with ``--device cuda``): a call packs a group of clips'
-  windows into batches of ``--batch`` (``WindowPacker``) through ``infer.transfer_batch`` and returns
+  windows into batches of ``--batch`` (``work.transfer_clips``) and returns
   each clip's output windows as its own object;
 - CPU task ``_finish``: ``work.finish_windows`` over a group of clips (stitch, decode, limits,
   refinement, ground, guard and IK fallback, checks, every format, atomically) on the nodes, onto the
@@ -43,13 +43,11 @@ from ikmr_cli.pipeline.engine import (
     EARLY_WINDOWS,
     READ_AHEAD,
     ConvertOptions,
-    finish_groups,
     teacher_clip,
 )
-from ikmr_cli.pipeline.infer import transfer_batch
 from ikmr_cli.pipeline.manifest import Record
 from ikmr_cli.pipeline.runstate import RunState
-from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec, cut_windows
+from ikmr_cli.pipeline.windows import WindowSpec, cut_windows
 from ikmr_cli.robot.fk import G1Kinematics
 
 # CPUs of the cluster per CPU model actor (without GPUs): one model thread runs ~40k frames/s, a worker
@@ -99,13 +97,7 @@ class ModelActor:
     def transfer(self, *clips: tuple[np.ndarray, np.ndarray]) -> np.ndarray | tuple[np.ndarray, ...]:
         """Each clip's (windows, skeleton) in, each clip's output windows out (one object per clip)."""
         self.start()
-        packer = WindowPacker(batch=self.batch, spec=self.spec)
-        outs = [np.empty((packer.add_windows(i, wins, sa), self.spec.length, ft.ROBOT_DIM), np.float32)
-                for i, (wins, sa) in enumerate(clips)]
-        for batch in packer.flush():
-            yb = transfer_batch(self.model, batch)
-            for key, sel in batch.parts():
-                outs[key][batch.index[sel]] = yb[sel]
+        outs = work.transfer_clips(self.model, clips, self.spec, self.batch)
         return outs[0] if len(outs) == 1 else tuple(outs)
 
 
@@ -183,7 +175,7 @@ def run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[work.Job], spec: Wi
     def finish(i: int, group: list[_Ready], outs: list[Any]) -> None:
         calls[i] -= 1
         windows["model"] -= sum(c.windows for c in group)
-        for part in finish_groups(list(zip(group, outs, strict=True)), [c.frames for c in group], cpus):
+        for part in work.finish_groups(list(zip(group, outs, strict=True)), [c.frames for c in group], cpus):
             refs = [ref for c, out in part for ref in (c.clip, out)]
             finishing[_finish.remote(settings, spec, [c.job for c, _ in part], *refs)] = [c.job for c, _ in part]
 

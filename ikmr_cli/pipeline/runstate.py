@@ -6,7 +6,7 @@ lock."""
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 
@@ -83,8 +83,7 @@ class RunState:
     def unprepared(self, job: Job, failure: ClipFailure) -> None:
         """A file ``prepare`` could not use: counted as skipped when it holds no motion, else failed."""
         if failure.skipped:
-            with self.lock:
-                self.summary.skipped += 1
+            self._take([failure])
         else:
             self.fail(job, failure.message)
 
@@ -95,20 +94,27 @@ class RunState:
                 self.collect(jobs, fut.result)
         return done
 
-    def collect(self, jobs: list[Job], result: Callable[[], list[Record]]) -> None:
-        """Record what a worker's call over ``jobs`` returned (``result()``: its Records), or what it
-        raised: an ``OutputError`` keeps the records of the clips written before it and stops the run;
-        anything else means the worker died, which fails its clips only."""
+    def collect(self, jobs: list[Job], result: Callable[[], list[Record | ClipFailure]]) -> None:
+        """Record what a worker's call over ``jobs`` returned (``result()``: its Records, and a
+        ``ClipFailure`` for each file that holds no motion), or what it raised: an ``OutputError`` keeps
+        the records of the clips written before it and stops the run; anything else means the worker
+        died, which fails its clips only."""
         try:
             records = result()
         except OutputError as exc:  # the clips written before it keep their records; a rerun does the rest
-            for rec in exc.finished:
-                self.record(rec)
+            self._take(exc.finished)
             self.stop(exc)
             return
         except BaseException as exc:  # noqa: BLE001 - a dead worker fails its clips only
             for job in jobs:
                 self.fail(job, f"worker process died: {ClipFailure.from_exception(exc).message}")
             return
+        self._take(records)
+
+    def _take(self, records: Iterable[Record | ClipFailure]) -> None:
         for rec in records:
-            self.record(rec)
+            if isinstance(rec, ClipFailure):  # no motion in the file: counted, no record
+                with self.lock:
+                    self.summary.skipped += 1
+            else:
+                self.record(rec)

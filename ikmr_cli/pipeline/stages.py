@@ -5,7 +5,7 @@ on the model thread of a 2-core machine), over the same clips, with the converte
 
 - ``read``: read the file and resample it to the model rate (``ReadOptions.read``);
 - ``features``: features, root track, targets and contacts (``infer.prepare_clip``);
-- ``model``: windows packed into batches and through the network (``infer.transfer_batch``);
+- ``model``: windows packed into batches and through the network (``work.transfer_clips``);
 - ``decode``: stitch, decode, limits (``infer.decode_clip``);
 - ``refine``: ``robot.refine`` on the clips of one finish group (as a worker refines them);
 - ``post``: the guard's grounded view, grounding, FK, velocities and the guard's verdict: what
@@ -27,17 +27,16 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from ikmr_cli import __version__
 from ikmr_cli.io.readers import ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import feature_kind, load_checkpoint
-from ikmr_cli.pipeline.engine import finish_groups
-from ikmr_cli.pipeline.infer import decode_clip, finish_clips, prepare_clip, transfer_batch
+from ikmr_cli.pipeline.infer import decode_clip, finish_clips, prepare_clip
 from ikmr_cli.pipeline.outputs import ClipWriter
-from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
+from ikmr_cli.pipeline.windows import WindowSpec, cut_windows
+from ikmr_cli.pipeline.work import finish_groups, transfer_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.teacher.scaling import KEY_NAMES
@@ -108,13 +107,7 @@ def _timed(run: _Run, files: Sequence[Path], out_dir: Path, clock: _Clock) -> in
     motions = _each(clock, "read", lambda p: ReadOptions().read(p, run.fps), files)
     clips = _each(clock, "features", lambda m: prepare_clip(m, run.kind), motions)
     with clock.stage("model"):
-        packer = WindowPacker(batch=run.batch, spec=spec)
-        outs = [np.empty((packer.add(i, c.xa, c.root.static), spec.length, ft.ROBOT_DIM), np.float32)
-                for i, c in enumerate(clips)]
-        for b in packer.flush():
-            yb = transfer_batch(run.model, b)
-            for key, rows in b.parts():
-                outs[key][b.index[rows]] = yb[rows]
+        outs = transfer_clips(run.model, [(cut_windows(c.xa, spec), c.root.static) for c in clips], spec, run.batch)
     robots = _each(clock, "decode", lambda wc: decode_clip(*wc, spec, kin), list(zip(outs, clips, strict=True)))
     done = []
     for group in finish_groups(list(range(len(clips))), [c.num_frames for c in clips], run.workers):

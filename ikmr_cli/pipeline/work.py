@@ -4,7 +4,10 @@ Two jobs per clip: ``prepare`` (read, resample to the model rate, human features
 and ``finish_windows`` (stitch, decode, limits, refine, ground, body poses, the guard, checks, every
 format) after it, which takes a few clips per call (one refinement call for them; grounding, FK and
 velocities clip by clip, so that no clip's output depends on the others of its call). Both run the
-stages of the one inference path, ``pipeline.infer``. A clip the guard rejects is redone by the IK
+stages of the one inference path, ``pipeline.infer``. On a CPU, ``convert_files`` does both and the
+model between them for a group of files in one worker (its own copy of the network, inherited when
+forked, on the worker's one thread): only the files' paths go to a worker and only their small records
+come back. With a GPU, the network runs in the converter's process instead and the clips travel. A clip the guard rejects is redone by the IK
 teacher (``fallback`` "ik") and its record says so. With ``filter``, every clip (any method) goes through
 the dynamics filter last; one it loses is written unfiltered and its record says why.
 Both are many small numpy/torch calls whose Python glue holds the GIL, so threads kept only ~1.35 of
@@ -21,11 +24,12 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -41,10 +45,17 @@ from ikmr_cli.physics.checks import check_trajectory
 from ikmr_cli.physics.filter import FilterConfig, FilterError
 from ikmr_cli.physics.filter_dataset import filter_motion
 from ikmr_cli.pipeline.guard import GuardConfig
-from ikmr_cli.pipeline.infer import ClipInput, Retargeted, decode_clip, finish_clips, prepare_clip
+from ikmr_cli.pipeline.infer import (
+    ClipInput,
+    Retargeted,
+    decode_clip,
+    finish_clips,
+    prepare_clip,
+    transfer_batch,
+)
 from ikmr_cli.pipeline.manifest import Record
 from ikmr_cli.pipeline.outputs import ClipWriter
-from ikmr_cli.pipeline.windows import WindowSpec
+from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec, cut_windows
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import check_motion, clamp_to_limits, ground_aligned_arrays
@@ -53,6 +64,10 @@ from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.contact import motion_contacts
 
 FALLBACKS = ("ik", "none")
+# Most frames of finished clips a worker takes per call: their FK and velocities run as one pass
+# (per-call overhead dominates those at a few hundred frames per clip).
+FINISH_FRAMES = 2048
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -173,18 +188,21 @@ PARENT_POLL_S = 0.5  # how often a worker checks that the converter is still the
 # Set by ``configure``: once per forked worker process, by each Ray task (pipeline.ray_engine).
 _settings: ClipSettings | None = None
 _kin: G1Kinematics | None = None
+_model: torch.nn.Module | None = None  # the network, for ``convert_files`` (CPU)
 
 
-def configure(settings: ClipSettings, kin: G1Kinematics) -> None:
-    """Give this process the run's settings for ``prepare`` / ``finish_windows``, with one torch thread
-    (the processes are the parallelism): a forked worker at its start, a Ray task before its work."""
-    global _settings, _kin
-    _settings, _kin = settings, kin
+def configure(settings: ClipSettings, kin: G1Kinematics, model: torch.nn.Module | None = None) -> None:
+    """Give this process the run's settings for ``prepare`` / ``finish_windows`` (and the network for
+    ``convert_files``), with one torch thread (the processes are the parallelism): a forked worker at its
+    start, a Ray task before its work."""
+    global _settings, _kin, _model
+    _settings, _kin, _model = settings, kin, model
     torch.set_num_threads(1)
 
 
-def _start_worker(settings: ClipSettings, kin: G1Kinematics, notice: _FirstCall | None = None) -> None:
-    configure(settings, kin)
+def _start_worker(settings: ClipSettings, kin: G1Kinematics, model: torch.nn.Module | None,
+                  notice: _FirstCall | None = None) -> None:
+    configure(settings, kin, model)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the converter's to handle: it stops the pool
     threading.Thread(target=_exit_with_converter, args=(multiprocessing.parent_process().pid,), daemon=True,
                      name="ikmr-watch-parent").start()
@@ -221,7 +239,61 @@ def prepare(path: Path) -> ClipInput | ClipFailure:
         return ClipFailure.from_exception(exc)
 
 
+def finish_groups(items: Sequence[T], frames: Sequence[int], workers: int) -> Iterator[list[T]]:
+    """The clips one batch finished (``frames`` each), in groups for the workers: each group is closed
+    once it holds the workers' even share of the frames, or ``FINISH_FRAMES`` if that is less (no
+    worker is left idle at the end of a run)."""
+    share = min(FINISH_FRAMES, -(-sum(frames) // workers))
+    group, n = [], 0
+    for item, f in zip(items, frames, strict=True):
+        group.append(item)
+        n += f
+        if n >= share:
+            yield group
+            group, n = [], 0
+    if group:
+        yield group
+
+
 Finished = tuple[Job, ClipInput, np.ndarray]  # a clip, its inputs, its output windows
+
+
+def transfer_clips(model: torch.nn.Module, clips: Sequence[tuple[np.ndarray, np.ndarray]], spec: WindowSpec,
+                   batch: int) -> list[np.ndarray]:
+    """Each clip's windows (cut already: ``cut_windows``) and skeleton through the network, packed across
+    the clips into calls of up to ``batch`` windows (``infer.transfer_batch``); each clip's output windows."""
+    packer = WindowPacker(batch=batch, spec=spec)
+    outs = [np.empty((packer.add_windows(i, wins, sa), spec.length, ft.ROBOT_DIM), np.float32)
+            for i, (wins, sa) in enumerate(clips)]
+    for b in packer.flush():
+        yb = transfer_batch(model, b)
+        for key, rows in b.parts():
+            outs[key][b.index[rows]] = yb[rows]
+    return outs
+
+
+def convert_files(jobs: Sequence[Job], spec: WindowSpec, batch: int) -> list[Record | ClipFailure]:
+    """Worker, with the network (CPU): a group of files end to end: ``prepare`` each, their windows
+    through this process's network (``transfer_clips``), ``finish_windows`` on them in groups of about
+    ``FINISH_FRAMES`` frames. A record per file that was used or failed, in order; a file that holds no
+    motion is its ``ClipFailure`` (skipped, no record). An output-side failure ends the group as in
+    ``finish_windows`` (its ``OutputError`` carries the records before it)."""
+    if _model is None:
+        raise RuntimeError("convert_files needs a worker configured with the network")
+    prepared = [(job, prepare(job.path)) for job in jobs]
+    early: list[Record | ClipFailure] = [clip if clip.skipped else _settings.failed(job, clip.message)
+                                         for job, clip in prepared if isinstance(clip, ClipFailure)]
+    good = [(job, clip) for job, clip in prepared if isinstance(clip, ClipInput)]
+    outs = transfer_clips(_model, [(cut_windows(c.xa, spec), c.root.static) for _, c in good], spec, batch)
+    finished = [(job, clip, out) for (job, clip), out in zip(good, outs, strict=True)]
+    records: list[Record | ClipFailure] = list(early)
+    for group in finish_groups(finished, [c.num_frames for _, c, _ in finished], 1):
+        try:
+            records += finish_windows(group, spec)
+        except OutputError as exc:
+            exc.finished = (*records, *exc.finished)
+            raise
+    return records
 
 
 def _decoded(windows: np.ndarray, clip: ClipInput, spec: WindowSpec) -> RobotMotion | ClipFailure:
@@ -257,14 +329,16 @@ def finish_windows(clips: Sequence[Finished], spec: WindowSpec) -> list[Record]:
 
 
 class WorkerPool:
-    """``workers`` forked processes running ``prepare`` / ``finish_windows``.
+    """``workers`` forked processes running ``prepare`` / ``finish_windows``, or, given the network
+    (``model``, on a CPU: each worker inherits it when forked), ``convert_files``.
 
     A worker that dies (a crash in native code) fails the clips it held, reported as such; the next
     submission starts a fresh pool, so the rest of the dataset still converts.
     """
 
-    def __init__(self, workers: int, settings: ClipSettings, kin: G1Kinematics) -> None:
-        self.workers, self.settings, self.kin = workers, settings, kin
+    def __init__(self, workers: int, settings: ClipSettings, kin: G1Kinematics,
+                 model: torch.nn.Module | None = None) -> None:
+        self.workers, self.settings, self.kin, self.model = workers, settings, kin, model
         # fork where the platform has it (Linux); spawn elsewhere (slower to start, same results).
         self._ctx = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
         self._notice = _FirstCall(self._ctx)  # library notices (e.g. the skeleton's): once per run
@@ -273,7 +347,7 @@ class WorkerPool:
 
     def _start(self) -> None:
         self._pool = ProcessPoolExecutor(self.workers, mp_context=self._ctx, initializer=_start_worker,
-                                         initargs=(self.settings, self.kin, self._notice))
+                                         initargs=(self.settings, self.kin, self.model, self._notice))
         # Fork every worker now, before the converter starts its own threads: with fork, the first
         # submission starts all of them (without waiting for them to come up).
         self._pool.submit(int)

@@ -38,7 +38,7 @@ def test_bench_reports_every_figure(tmp_path: Path) -> None:
     assert r["seam_jerk_ratio"] < r["seam_jerk_ratio_no_blend"]
     assert r["refine"] and r["stages_frames"] == r["end_to_end_frames"]  # both clips, every stage timed
     assert list(r["stages_us_per_frame"]) == list(STAGES) and min(r["stages_us_per_frame"].values()) > 0
-    busy = min(os.cpu_count(), opts.workers + 1)  # the workers and the model thread
+    busy = min(os.cpu_count(), opts.workers)  # on a CPU the workers hold the network: no model thread
     assert r["end_to_end_core_us_per_frame"] == pytest.approx(busy * 1e6 / r["end_to_end_fps"])
     assert r["ik_us_per_frame"] == pytest.approx(1e6 / r["ik_fps"])
     assert all(f"{stage} " in table(r) for stage in STAGES)

@@ -104,6 +104,24 @@ def test_short_clip_and_batch_size_do_not_change_the_result(motions_dir: Path, c
         np.testing.assert_allclose(a.root_pos, b.root_pos, atol=1e-5)
 
 
+def test_the_network_in_the_workers_or_in_this_process_writes_the_same_bytes(
+        motions_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a CPU the workers hold the network (each converts whole files); with a GPU it stays in the
+    converter's process and the clips travel to it and back (run here on the CPU): the same files, byte
+    for byte. The shipped model: a random one's output hides the rounding that batch sizes bring."""
+    from ikmr_cli.pipeline import convert
+
+    src = _tree(motions_dir, tmp_path / "src", (*CLIPS, BVH))
+    opts = ConvertOptions(progress=False, batch=64, formats=("npz", "beyondmimic"))
+    assert convert_dataset(src, tmp_path / "workers", opts, echo=lambda _: None).ok == 4
+    monkeypatch.setattr(convert, "_model_in_workers", lambda _: False)
+    assert convert_dataset(src, tmp_path / "here", opts, echo=lambda _: None).ok == 4
+    files = sorted(p.relative_to(tmp_path / "here") for p in (tmp_path / "here").rglob("*.npz"))
+    assert len(files) == 8
+    for rel in files:
+        assert (tmp_path / "here" / rel).read_bytes() == (tmp_path / "workers" / rel).read_bytes(), rel
+
+
 @pytest.mark.parametrize("method", ["ik", "direct"])
 def test_teacher_methods_write_the_same_tree(motions_dir: Path, tmp_path: Path, method: str) -> None:
     src = _tree(motions_dir, tmp_path / "src", CLIPS[:1])

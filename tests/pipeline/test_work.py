@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import save_checkpoint
@@ -82,6 +83,36 @@ def test_clips_finished_together_are_written_as_if_alone(tmp_path: Path, motions
         rel = clips[i][0].outputs["npz"]
         assert (tmp_path / "together" / rel).read_bytes() == (tmp_path / "alone" / rel).read_bytes(), rel
     assert not any((tmp_path / "together").glob("[12]_*"))
+
+
+def test_a_group_converted_in_one_call_is_written_as_each_file_alone(tmp_path: Path, motions_dir: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """``convert_files``: a file that cannot be read fails by name, one that holds no motion comes back
+    as skipped, and the others are written byte for byte as when each is converted on its own (their
+    windows share the network's calls in the group)."""
+    from ikmr_cli.pipeline.outputs import output_paths
+    from ikmr_cli.pipeline.windows import WindowSpec
+
+    torch.manual_seed(0)
+    monkeypatch.setattr(work, "_kin", G1Kinematics())
+    monkeypatch.setattr(work, "_model", IKMR().eval())
+    broken, shape = tmp_path / "broken_poses.npz", tmp_path / "shape.npz"
+    broken.write_bytes(b"not a zip")
+    shape.write_bytes(b"")
+    paths = [motions_dir / "amass_like" / "cmu_09_06_poses.npz", broken, shape,
+             motions_dir / "amass_like" / "cmu_02_01_walk_poses.npz", motions_dir / "amass_like" / "cmu_02_02_poses.npz"]
+    jobs = [work.Job(p, Path(f"{i}_{p.name}"), output_paths(Path(f"{i}_{p.name}"), ("npz",))) for i, p in enumerate(paths)]
+    spec = WindowSpec(64, 16)
+    monkeypatch.setattr(work, "_settings", _settings(tmp_path / "together"))
+    got = work.convert_files(jobs, spec, batch=8)
+    assert isinstance(got[1], ClipFailure) and got[1].skipped
+    assert got[0].status == "failed" and str(broken) in got[0].error
+    assert [r.status for r in got[2:]] == ["ok"] * 3 and [r.source for r in got[2:]] == [str(jobs[i].rel) for i in (0, 3, 4)]
+    monkeypatch.setattr(work, "_settings", _settings(tmp_path / "alone"))
+    for i in (0, 3, 4):
+        assert [r.status for r in work.convert_files([jobs[i]], spec, batch=1)] == ["ok"]
+        rel = jobs[i].outputs["npz"]
+        assert (tmp_path / "together" / rel).read_bytes() == (tmp_path / "alone" / rel).read_bytes(), rel
 
 
 def test_the_skeleton_notice_is_said_once_per_run(tmp_path: Path, capfd: pytest.CaptureFixture) -> None:
