@@ -47,6 +47,7 @@ from ikmr_cli.teacher.scaling import KEY_NAMES, keypoint_targets
 # noise back (their height is rebuilt from the feet instead: ``contact.source_vertical``).
 GOAL_ROOT_SMOOTH_S = 0.2
 ANKLES = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
+PELVIS = KEY_NAMES.index("pelvis")
 
 
 @dataclass(frozen=True)
@@ -171,7 +172,8 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
     if refinement is not None:
         judged = [grounded_body_positions([r], kin, CONTACT_BAND_M, [c.flight])[0]
                   for r, c in zip(robots, clips, strict=True)]
-        robots = refine(robots, [c.goals for c in clips], [c.planted for c in clips], KEY_NAMES, kin, refinement)
+        goals = [levelled_goals(c, j, r.fps, kin, refinement) for r, c, j in zip(robots, clips, judged, strict=True)]
+        robots = refine(robots, goals, [c.planted for c in clips], KEY_NAMES, kin, refinement)
     robots = [replace(r, contacts=c.contacts) for r, c in zip(robots, clips, strict=True)]
     out = []
     grounded = [ground_aligned_arrays([r], kin, contact_band=CONTACT_BAND_M, flight=[c.flight])[0]
@@ -181,6 +183,16 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
         report = assess(clip.xa, norm, body_pos, kin.body_names, clip.targets, guard)
         out.append(Retargeted(motion, arrays, report))
     return out
+
+
+def levelled_goals(clip: ClipInput, body_pos: np.ndarray, fps: float, kin: G1Kinematics,
+                    refinement: RefineConfig) -> np.ndarray:
+    """The clip's goals with the pelvis's height at the level of the network's grounded pelvis (``body_pos``,
+    T x B x 3): ``robot.flight.levelled``."""
+    goals = clip.goals.copy()
+    z = body_pos[:, kin.body_index(g1.KEY_BODIES["pelvis"]), 2]
+    goals[:, PELVIS, 2] = flight.levelled(goals[:, PELVIS, 2], z, clip.flight, fps, refinement.goal_level_s)
+    return goals
 
 
 def retarget_clips(model: torch.nn.Module, card: dict, motions: Sequence[HumanMotion], kin: G1Kinematics,

@@ -16,6 +16,7 @@ flights (a cartwheel's feet, up while the hands carry the body, do not pull it d
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 GRAVITY = 9.81  # m/s^2
 FLIGHT_MAX_S = 0.8  # s: a free fall of 0.8 s rises 0.78 m, more than a standing jump
@@ -53,3 +54,17 @@ def grounding_shift(lowest: np.ndarray, root_z: np.ndarray, flight: np.ndarray |
         arc = ballistic_arc(grounded[start - 1], grounded[stop], stop - start, fps, gravity)
         dz[start:stop] = root_z[start:stop] - np.maximum(arc, root_z[start:stop] - lowest[start:stop])
     return dz
+
+
+def levelled(goal_z: np.ndarray, z: np.ndarray, flight: np.ndarray, fps: float, smooth_s: float) -> np.ndarray:
+    """Goal heights (T,) raised by the slow part of ``z`` (T) over them: their difference low-passed by
+    a Gaussian of ``smooth_s`` (s) over the frames outside ``flight`` (T,) bool. The goals keep their
+    motion (a walk's bob, a crouch), ``z`` sets their level (0: ``goal_z`` as it is)."""
+    if smooth_s <= 0 or len(goal_z) == 0:
+        return goal_z
+    w = (~np.asarray(flight, bool)).astype(np.float64)
+    if not w.any():
+        return goal_z
+    sigma = smooth_s * fps
+    diff = gaussian_filter1d((z - goal_z) * w, sigma, mode="nearest")
+    return goal_z + diff / np.maximum(gaussian_filter1d(w, sigma, mode="nearest"), 1e-9)

@@ -27,6 +27,13 @@ KEY_WEIGHTS: dict[str, float] = {
     "left_ankle": 4.0, "right_ankle": 4.0, "left_elbow": 0.5, "right_elbow": 0.5, "left_wrist": 1.0,
     "right_wrist": 1.0,
 }  # fmt: skip
+# Key bodies whose horizontal and height rows weigh other than ``KEY_WEIGHTS`` says: (horizontal, height)
+# per m^2. The goals' pelvis height is rebuilt from the source's standing legs
+# (``teacher.contact.source_vertical``) at the level of the network's (``RefineConfig.goal_level_s``);
+# at the pelvis's weight of 1 the prior on the joints kept the network's own bob, about 1 cm more on
+# walks (pelvis range 1.2-1.45x the scaled source's; 1.05-1.2x at 20, its planted feet sliding a little
+# more: docs/evaluation/vertical.md).
+AXIS_WEIGHTS: dict[str, tuple[float, float]] = {"pelvis": (1.0, 20.0)}
 
 
 @dataclass(frozen=True)
@@ -35,11 +42,11 @@ class RefineConfig:
 
     iterations: int = 3
     key_weights: dict[str, float] = field(default_factory=lambda: dict(KEY_WEIGHTS))
-    height_weights: dict[str, float] = field(default_factory=dict)  # per m^2 of the listed key bodies'
-    # height error in place of their ``key_weights`` (their horizontal rows keep those). {"pelvis": 10}
-    # holds the pelvis to the goals' height, rebuilt from the source's standing legs: walks' pelvis range
-    # 1.17-1.25x the scaled source's instead of 1.20-1.45x, but key bodies 0.1-0.3 cm further from the
-    # teacher on jumps and hops (docs/evaluation/vertical.md); off by default
+    axis_weights: dict[str, tuple[float, float]] = field(default_factory=lambda: dict(AXIS_WEIGHTS))  # the
+    # listed key bodies' (horizontal, height) weights, in place of their ``key_weights``
+    goal_level_s: float = 3.0  # s: the pelvis goal's level follows the network's grounded pelvis, low-passed
+    # over this (``robot.flight.levelled``; pipeline.infer applies it); 0: the goals' own level. The source's
+    # level asks the knees to bend more than the teacher's do (key bodies 0.05 cm further from it)
     dof_prior: float = 0.02  # per rad^2 of joint change from the network's output
     root_prior: float = 1.0  # per m^2 of root translation change
     tilt_prior: float = 0.1  # per rad^2 of root rotation change
@@ -183,7 +190,8 @@ def problem(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], conta
 def _axis_weights(cfg: RefineConfig, key: str) -> list[float]:
     """A key body's weights on its x, y and z rows."""
     w = cfg.key_weights[key]
-    return [w, w, cfg.height_weights.get(key, w)]
+    across, up = cfg.axis_weights.get(key, (w, w))
+    return [across, across, up]
 
 
 def step_prior(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:

@@ -17,12 +17,12 @@ from ikmr_cli.model.checkpoint import load_checkpoint, save_checkpoint
 from ikmr_cli.model.ikmr import IKMR
 from ikmr_cli.pipeline import guard
 from ikmr_cli.pipeline.convert import ConvertOptions, convert_dataset
-from ikmr_cli.pipeline.infer import decode_clip, prepare_clip, retarget_clips, transfer_batch
+from ikmr_cli.pipeline.infer import decode_clip, levelled_goals, prepare_clip, retarget_clips, transfer_batch
 from ikmr_cli.pipeline.manifest import MANIFEST_NAME
 from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.post import CONTACT_BAND_M, ground_aligned_arrays, sole_heights
-from ikmr_cli.robot.refine import refine
+from ikmr_cli.robot.post import CONTACT_BAND_M, ground_aligned_arrays, grounded_body_positions, sole_heights
+from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
 
@@ -48,7 +48,10 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     packer = WindowPacker(batch=1024, spec=spec)
     packer.add(0, clip.xa, clip.root.static)
     windows = np.concatenate([transfer_batch(model, b) for b in packer.flush()])
-    refined = refine([decode_clip(windows, clip, spec, KIN)], [clip.goals], [clip.planted], KEY_NAMES, KIN)[0]
+    decoded = decode_clip(windows, clip, spec, KIN)
+    network = grounded_body_positions([decoded], KIN, CONTACT_BAND_M, [clip.flight])[0]
+    goals = levelled_goals(clip, network, decoded.fps, KIN, RefineConfig())
+    refined = refine([decoded], [goals], [clip.planted], KEY_NAMES, KIN)[0]
     motion, arrays = ground_aligned_arrays([replace(refined, contacts=clip.contacts)], KIN, CONTACT_BAND_M,
                                            [clip.flight])[0]
     # float32 solves batched with other clips' frames round differently, and a capsule pair at the edge

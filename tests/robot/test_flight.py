@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.flight import FLIGHT_MAX_S, GRAVITY, ballistic_arc, grounding_shift
+from ikmr_cli.robot.flight import FLIGHT_MAX_S, GRAVITY, ballistic_arc, grounding_shift, levelled
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import ground_aligned_arrays, grounded_body_positions, sole_heights
 
@@ -32,6 +32,19 @@ def _clip(t: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     root_z[15:25] += 0.05 * np.sin(np.linspace(0, np.pi, 10))
     lowest[15:25] = 0.20  # the legs tucked up
     return root_z, lowest, flight
+
+
+def test_levelled_goals_keep_their_motion_at_the_level_of_the_other_track() -> None:
+    """A walk's 2 Hz bob in the goals, another track 3 cm higher with its own faster bob and, in a flight,
+    50 cm higher: the goals keep their bob and move up by the 3 cm; the flight does not lift them."""
+    t = np.arange(300) / FPS
+    goal = 0.75 + 0.01 * np.sin(2 * np.pi * 2.0 * t)
+    other = goal + 0.03 + 0.01 * np.sin(2 * np.pi * 3.0 * t)
+    flight = (t > 4.0) & (t < 4.5)
+    other[flight] += 0.5
+    out = levelled(goal, other, flight, FPS, 3.0)
+    np.testing.assert_allclose(out - goal, 0.03, atol=4e-3)
+    np.testing.assert_array_equal(levelled(goal, other, flight, FPS, 0.0), goal)
 
 
 def test_grounding_shift_puts_stance_on_the_floor_and_flights_on_a_free_fall() -> None:

@@ -175,9 +175,9 @@ def test_a_height_weight_holds_the_pelvis_to_its_goal_height_alone() -> None:
     goal[:, 0] += [0.03, 0.0, -0.03]
     pelvis = KIN64.body_index(g1.KEY_BODIES["pelvis"])
     off = {}
-    for hw in ({}, {"pelvis": 10.0}):
+    for hw in ({}, {"pelvis": (1.0, 10.0)}):
         out = refine.refine([motion], [goal], [np.ones((T, 2), bool)], NAMES, KIN64,
-                            refine.RefineConfig(height_weights=hw, balance=None))[0]
+                            refine.RefineConfig(axis_weights=hw, balance=None))[0]
         off[len(hw)] = np.abs(body_poses(out, KIN64)[0][:, pelvis] - goal[:, 0]).mean(axis=0)
     assert off[1][2] < 0.75 * off[0][2]
     assert abs(off[1][0] - off[0][0]) < 0.3 * off[0][0]
@@ -205,7 +205,7 @@ def test_the_compiled_kernels_agree_with_the_torch_path() -> None:
     """Same mathematics: the compiled CPU path and the torch reference (float64) agree to 1e-6 on clips
     where key bodies, soles, swing, capsules and balance all act; the correction itself is centimetres."""
     clips = [_moving(n, seed) for n, seed in ((50, 0), (37, 1))]
-    cfg = refine.RefineConfig(height_weights={"pelvis": 10.0})  # a key body's rows weighted per axis too
+    cfg = refine.RefineConfig(axis_weights={"pelvis": (1.0, 10.0)})  # a key body's rows weighted per axis
     args = ([c[0] for c in clips], [c[1] for c in clips], [c[2] for c in clips], NAMES, KIN64, cfg)
     fast, ref = refine.refine(*args, compiled=True), refine.refine(*args, compiled=False)
     for a, b, m in zip(fast, ref, args[0], strict=True):
