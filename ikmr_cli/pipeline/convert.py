@@ -55,6 +55,7 @@ from ikmr_cli.pipeline.engine import (
     READ_AHEAD,
     ConvertOptions,
     file_groups,
+    file_size,
     teacher_clip,
 )
 from ikmr_cli.pipeline.infer import ClipInput, transfer_batch
@@ -136,32 +137,18 @@ class _Bounded:
         self.items.clear()
 
 
-def _model_in_workers(opts: ConvertOptions) -> bool:
-    """Whether the workers hold the network (a CPU's); a GPU's stays in this process (CUDA does not
-    survive a fork, and one GPU serves the workers better than it is shared between them)."""
-    return opts.device == "cpu"
-
-
 def _run_groups(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: WorkerPool, spec: WindowSpec) -> None:
     """CPU: groups of files to the workers, each converted there end to end (``work.convert_files``);
     at most two groups per worker are handed out at a time (a worker that dies fails its groups only,
     the next ones start a fresh pool)."""
     backlog = _Bounded(2 * opts.workers)
-    for group in file_groups(jobs, [_size(job.path) for job in jobs], opts.workers):
+    for group in file_groups(jobs, [file_size(job.path) for job in jobs], opts.workers):
         if run.stopped is not None:
             break
         fut = pool.submit(convert_files, group, spec, opts.batch)
         fut.add_done_callback(run.recorder(group))
         backlog.push(fut)
     backlog.drain()
-
-
-def _size(path: Path) -> int:
-    """A file's size in bytes (0 if it cannot be read: its worker reports why)."""
-    try:
-        return path.stat().st_size
-    except OSError:
-        return 0
 
 
 def _run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[Job], pool: WorkerPool) -> None:
@@ -289,7 +276,7 @@ def convert_dataset(src: Path, out_dir: Path, opts: ConvertOptions = ConvertOpti
         # and the model thread come after); on a CPU they inherit the network, loaded just before.
         local = bool(jobs) and opts.method == "ikmr" and not opts.engine.ray
         model = None
-        if local and _model_in_workers(opts):
+        if local and opts.model_in_workers:
             model = load_checkpoint(opts.checkpoint, device="cpu", dtype=DTYPES[opts.dtype])[0]
         pool = stack.enter_context(WorkerPool(opts.workers, settings, kin, model)) if local else None
         bar = stack.enter_context(tqdm(total=None, unit="frame", unit_scale=True, disable=not opts.progress,

@@ -77,6 +77,13 @@ class ConvertOptions:
         if self.method == "ikmr" and not self.engine.ray:  # on Ray: the cluster's GPUs (pipeline.ray_engine)
             check_device(self.device)
 
+    @property
+    def model_in_workers(self) -> bool:
+        """ikmr on a CPU: each worker holds the network and converts whole files; a GPU's network stays
+        in one process that serves the workers (CUDA does not survive a fork, and one GPU is not shared
+        well between processes)."""
+        return self.device == "cpu"
+
     def hashed(self) -> dict:
         keep = ("method", "formats", "dtype", "fps", "check", "window", "filter") + (
             ("fallback", "refine") if self.method == "ikmr" else ())
@@ -100,6 +107,14 @@ def file_groups(items: Sequence[T], sizes: Sequence[int], workers: int) -> Itera
             group, n = [], 0
     if group:
         yield group
+
+
+def file_size(path: Path) -> int:
+    """A file's size in bytes for ``file_groups`` (0 if it cannot be read: its worker reports why)."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
 
 
 def teacher_clip(path: Path, method: str, fps: float, read: ReadOptions = ReadOptions()) -> RobotMotion:

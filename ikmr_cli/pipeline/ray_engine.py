@@ -1,6 +1,10 @@
 """``ikmr convert --engine ray``: the converter's stages as Ray tasks and actors (docs/cluster.md).
 
-The same functions as the local converter, placed on a cluster:
+The same functions as the local converter, placed on a cluster. On a CPU (``--device cpu``), as
+locally: CPU task ``_convert`` runs ``work.convert_files`` on a group of files (``file_groups`` over
+the cluster's CPUs) with its worker process's own copy of the network, end to end onto the shared
+filesystem, and returns their manifest records; only paths and records travel. With ``--device cuda``
+the network serves the CPU tasks from GPU actors:
 
 - CPU task ``_prepare``: ``work.prepare`` (read, resample, features, root track, guard targets) and
   the clip's windows (``windows.cut_windows``); it returns a small head (window and frame counts, or
@@ -43,6 +47,8 @@ from ikmr_cli.pipeline.engine import (
     EARLY_WINDOWS,
     READ_AHEAD,
     ConvertOptions,
+    file_groups,
+    file_size,
     teacher_clip,
 )
 from ikmr_cli.pipeline.manifest import Record
@@ -78,6 +84,46 @@ def _finish(settings: work.ClipSettings, spec: WindowSpec, jobs: list[work.Job],
     """``parts``: each clip's ``ClipInput`` and output windows, in turn."""
     work.configure(settings, _kin())
     return work.finish_windows(list(zip(jobs, parts[::2], parts[1::2], strict=True)), spec)
+
+
+@cache
+def _network(checkpoint: Path, dtype: str) -> torch.nn.Module:
+    """This worker process's network on its CPU (loaded once per process)."""
+    return load_checkpoint(checkpoint, device="cpu", dtype=DTYPES[dtype])[0]
+
+
+@ray.remote
+def _load(checkpoint: Path, dtype: str) -> None:
+    """Load the network once before the run: a checkpoint a node cannot read is one error at the driver."""
+    _network(checkpoint, dtype)
+
+
+@ray.remote
+def _convert(settings: work.ClipSettings, spec: WindowSpec, batch: int, checkpoint: Path, dtype: str,
+             jobs: list[work.Job]) -> list[Record | ClipFailure]:
+    work.configure(settings, _kin(), _network(checkpoint, dtype))
+    return work.convert_files(jobs, spec, batch)
+
+
+def _run_groups(run: RunState, opts: ConvertOptions, jobs: list[work.Job], spec: WindowSpec) -> None:
+    """CPU: groups of files as ``_convert`` tasks, at most two per CPU of the cluster in flight."""
+    cpus = cluster_cpus(ray)
+    get(ray, _load.remote(opts.checkpoint, opts.dtype))
+    settings = ray.put(run.settings)
+    running: dict[Any, list[work.Job]] = {}
+
+    def take_one() -> None:
+        ref = ray.wait(list(running), num_returns=1)[0][0]
+        run.collect(running.pop(ref), partial(get, ray, ref))
+
+    for group in file_groups(jobs, [file_size(job.path) for job in jobs], cpus):
+        if run.stopped is not None:
+            break
+        running[_convert.remote(settings, spec, opts.batch, opts.checkpoint, opts.dtype, group)] = group
+        while len(running) >= 2 * cpus:
+            take_one()
+    while running:
+        take_one()
 
 
 class ModelActor:
@@ -130,6 +176,9 @@ class _Ready:
 
 def run_ikmr(run: RunState, opts: ConvertOptions, jobs: list[work.Job], spec: WindowSpec) -> None:
     """Convert ``jobs`` with the network on the connected cluster; records go to ``run``."""
+    if opts.model_in_workers:
+        _run_groups(run, opts, jobs, spec)
+        return
     cpus = cluster_cpus(ray)
     settings = ray.put(run.settings)
     actors = _actors(opts, spec, cpus)

@@ -109,12 +109,10 @@ def test_the_network_in_the_workers_or_in_this_process_writes_the_same_bytes(
     """On a CPU the workers hold the network (each converts whole files); with a GPU it stays in the
     converter's process and the clips travel to it and back (run here on the CPU): the same files, byte
     for byte. The shipped model: a random one's output hides the rounding that batch sizes bring."""
-    from ikmr_cli.pipeline import convert
-
     src = _tree(motions_dir, tmp_path / "src", (*CLIPS, BVH))
     opts = ConvertOptions(progress=False, batch=64, formats=("npz", "beyondmimic"))
     assert convert_dataset(src, tmp_path / "workers", opts, echo=lambda _: None).ok == 4
-    monkeypatch.setattr(convert, "_model_in_workers", lambda _: False)
+    monkeypatch.setattr(ConvertOptions, "model_in_workers", property(lambda _: False))
     assert convert_dataset(src, tmp_path / "here", opts, echo=lambda _: None).ok == 4
     files = sorted(p.relative_to(tmp_path / "here") for p in (tmp_path / "here").rglob("*.npz"))
     assert len(files) == 8

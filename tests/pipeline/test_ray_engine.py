@@ -106,6 +106,20 @@ def test_ray_equals_local_names_broken_files_and_a_rerun_skips(motions_dir: Path
     assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
 
 
+def test_the_network_in_the_tasks_or_in_an_actor_writes_the_same_bytes(motions_dir: Path, tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """On a CPU each task converts whole files with its own copy of the network; with GPUs the network
+    serves the tasks from actors (run here on the CPU): the same files, byte for byte (the shipped
+    model: a random one's output hides the rounding that batch sizes bring)."""
+    src = _src(motions_dir, tmp_path / "src", CLIPS[:3])
+    opts = ConvertOptions(progress=False, batch=16, formats=("npz", "beyondmimic"), engine=RAY)
+    assert convert_dataset(src, tmp_path / "tasks", opts, echo=lambda _: None).ok == 3
+    monkeypatch.setattr(ConvertOptions, "model_in_workers", property(lambda _: False))
+    assert convert_dataset(src, tmp_path / "actors", opts, echo=lambda _: None).ok == 3
+    _same_outputs(tmp_path / "tasks", tmp_path / "actors")
+    assert len(_files(tmp_path / "tasks")) == 6
+
+
 def test_teacher_methods_pairs_and_track_on_ray_equal_local(motions_dir: Path, tmp_path: Path) -> None:
     src = _src(motions_dir, tmp_path / "src", CLIPS[:2])
     (src / "S0" / "bad_poses.npz").write_bytes(b"garbage")
