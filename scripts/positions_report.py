@@ -10,15 +10,18 @@ beside):
 - SMPL-22 positions against the original file, per method;
 - Human3.6M-17 against SMPL-22, per method;
 - 2 cm iid jitter on every coordinate of the SMPL-22 positions (seed 0): distance from the clean
-  result, mean joint jerk of the network beside the teacher's on the same file (read the same way,
-  its jitter filtered) and on the file unfiltered (``PositionOptions(denoise=False)``), AKTE and MKJA
-  of both (``metrics``; key joints ``metrics.KEY_JOINT_BODIES``);
+  result (and the clips further than 3 cm); mean joint jerk of the network beside the teacher's on the
+  same file read the same way (``--method ik`` on it: the reader's jitter filter acts for both), and
+  beside the teacher's on the file unfiltered (``PositionOptions(denoise=False)``); AKTE and MKJA of
+  both (``metrics``; key joints ``metrics.KEY_JOINT_BODIES``);
 - the jumps and hops: the robot pelvis's height range from positions over its range from the file;
+- where the network's jerk comes from (``JERK_SOURCES``): unrefined, refined, the refinement without
+  its last unsmoothed step, and without its capsule rows, on the clean and the jittered positions;
 - speed: reading the held-out AMASS npz and the SMPL-22 positions of the same motion at the model
   rate, and ``ikmr convert`` (network, 2 workers) on ``--copies`` links to each, in ``--repeats`` rounds
   of both forms one after the other (order alternating): per round the ratio, and the median round.
 
-    python scripts/positions_report.py [--save OUT.json] [--parts quality,speed] [--copies 8] [--repeats 4]
+    python scripts/positions_report.py [--save OUT.json] [--parts quality,sources,speed] [--copies 8] [--repeats 4]
 """
 
 from __future__ import annotations
@@ -45,7 +48,9 @@ from ikmr_cli.io.positions import PositionOptions
 from ikmr_cli.io.readers import read_motion, scan_motion_files
 from ikmr_cli.model.features import MODEL_FPS
 from ikmr_cli.paths import DEFAULT_CHECKPOINT
+from ikmr_cli.pipeline.infer import retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.refine_setup import RefineConfig
 from ikmr_cli.teacher.pairs import clip_id
 from ikmr_cli.train.dataset import read_holdout
 
@@ -53,6 +58,7 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "motions"  # ../shared
 HOLDOUT = Path(__file__).resolve().parent / "holdout.txt"
 MAX_SECONDS = 10.0
 JITTER_M = 0.02
+JITTER_NEAR_CM = 3.0  # the target: a jittered clip within this of its clean result
 JUMPS = ("131_03", "131_04", "131_08", "02_04")  # start-hop-stop, hop, jump-stop, jump-balance
 
 
@@ -120,6 +126,24 @@ def speed(amass: list[Path], positions: list[Path], work: Path, copies: int, rep
     return {"rounds": rounds, **{k: median(k) for k in rounds[0]}}
 
 
+# Where the network path's jerk comes from: its output unrefined, the refinement without its last (unsmoothed)
+# Gauss-Newton step, and without the capsule rows that step resolves collisions with.
+JERK_SOURCES = {"unrefined": None, "refined": RefineConfig(), "no sharp step": RefineConfig(sharp_iterations=0),
+                "no capsule rows": RefineConfig(collision=0.0)}
+
+
+def jerk_sources(method, read: dict, frames: list[int], kin) -> dict:
+    """The network's mean joint jerk on the clean and the jittered SMPL-22 positions per ``JERK_SOURCES``."""
+    out = {}
+    for name, cfg in JERK_SOURCES.items():
+        out[name] = {key: pooled([metrics.mean_joint_jerk(r.motion.dof_pos, r.motion.fps) for r in
+                                  retarget_clips(method.model, method.card, read[key], kin, refinement=cfg)], frames)[0]
+                     for key in ("smpl22", "jitter")}
+        print(f"  network jerk, {name}: clean {out[name]['smpl22']:.0f}, jittered {out[name]['jitter']:.0f} rad/s^3",
+              flush=True)
+    return out
+
+
 def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="ikmr_positions_"))
     try:
@@ -131,7 +155,8 @@ def main() -> int:
 def report(work: Path) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--save", type=Path)
-    ap.add_argument("--parts", default="quality,speed", help="quality, speed or both (comma-separated)")
+    ap.add_argument("--parts", default="quality,sources,speed", help="quality, sources (of the network's jerk), "
+                    "speed (comma-separated)")
     ap.add_argument("--copies", type=int, default=8, help="speed: links to each clip in the converted folders")
     ap.add_argument("--repeats", type=int, default=4, help="speed: rounds of both forms, alternating")
     args = ap.parse_args()
@@ -172,7 +197,8 @@ def report(work: Path) -> int:
         d36 = [distance(a, b, kin) for a, b in zip(out["h36m17"], out["smpl22"], strict=True)]
         dj = [distance(a, b, kin) for a, b in zip(out["jitter"], out["smpl22"], strict=True)]
         row = {"smpl22_vs_file_cm": pooled(d22, frames), "h36m_vs_smpl22_cm": pooled(d36, frames),
-               "jitter_vs_clean_cm": pooled(dj, frames)}
+               "jitter_vs_clean_cm": pooled(dj, frames),
+               "jitter_over_3cm": {cid: round(d, 2) for cid, d in zip(ids, dj, strict=True) if d > JITTER_NEAR_CM}}
         for key in ("smpl22", "jitter") + (("jitter_raw",) if name == "teacher" else ()):
             row[f"jerk_{key}"] = pooled([metrics.mean_joint_jerk(m.dof_pos, m.fps) for m in out[key]], frames)[0]
         for key in ("jitter",) + (("jitter_raw",) if name == "teacher" else ()):
@@ -191,6 +217,8 @@ def report(work: Path) -> int:
               f"jittered vs clean {row['jitter_vs_clean_cm'][0]:.2f} (worst {row['jitter_vs_clean_cm'][1]:.2f}); "
               f"jerk clean {row['jerk_smpl22']:.0f}, jittered {row['jerk_jitter']:.0f} rad/s^3; "
               f"AKTE {row['akte_jitter_cm']:.2f} cm, MKJA {row['mkja_jitter']:.2f} m/s^2", flush=True)
+        print(f"  jittered clips further than {JITTER_NEAR_CM:g} cm from clean: {len(row['jitter_over_3cm'])} of {len(ids)} "
+              f"{row['jitter_over_3cm']}", flush=True)
         print(f"  jump rise (pelvis height range, positions / file): {row['jump_rise_ratio']}", flush=True)
     if "quality" in parts:
         net, teacher = report["network"], report["teacher"]
@@ -200,6 +228,8 @@ def report(work: Path) -> int:
               f"/ teacher on the file unfiltered: {report['jerk_ratio_unfiltered_teacher']:.2f} (teacher unfiltered: "
               f"jerk {teacher['jerk_jitter_raw']:.0f}, AKTE {teacher['akte_jitter_raw_cm']:.2f} cm, "
               f"MKJA {teacher['mkja_jitter_raw']:.2f})", flush=True)
+    if "sources" in parts:
+        report["jerk_sources"] = jerk_sources(methods["network"], read, frames, kin)
     if "speed" in parts:
         report["speed"] = s = speed(amass_files, position_files, work, args.copies, args.repeats)
         print(f"reading at {MODEL_FPS:g} fps ({len(amass_files)} clips, median of {args.repeats} rounds): AMASS npz "

@@ -178,9 +178,9 @@ def _at_rate(pos: np.ndarray, fps: float, rate: float) -> np.ndarray:
 def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), joint_map: JointMap | None = None,
                    rate: float | None = None) -> HumanMotion:
     """A joint-position file (module doc) as a :class:`HumanMotion` at ``rate`` (None: the file's). The
-    skeleton is measured and the positions moved onto it on the file's own frames; they are then
-    interpolated to the rate, before the rotations are derived (cheaper than slerping them after; the
-    rotations read directions only)."""
+    skeleton is measured on the file's own frames; the positions are interpolated to the rate and then
+    moved onto it, before the rotations are derived (cheaper than slerping them after).
+    """
     path = Path(path)
     raw, meta = _read_file(path)
     arr = _array(path, raw)
@@ -222,10 +222,10 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), 
     hands = np.stack([world[:, columns[h]] for h in HANDS], axis=1) if all(h in columns for h in HANDS) else None
     full = complete_joints(pos, present)
     lengths = np.median(edge_lengths(full), axis=0)  # the skeleton of the file's own frames
-    full = steady_lengths(full, lengths)
     if rate is not None and rate != fps:
         full, hands = (None if x is None else _at_rate(x, float(fps), rate) for x in (full, hands))
         fps = rate
+    full = steady_lengths(full, lengths)
     offsets = skeleton(lengths)
     legs = offsets[[JOINT_INDEX[f"{s}_{b}"] for s in ("left", "right") for b in ("knee", "ankle")]]
     leg = float(np.linalg.norm(legs, axis=-1).sum() / 2)
