@@ -5,7 +5,9 @@ stance feet are not quite flat on the floor and its hands sometimes pass through
 linearises, per frame, these weighted residuals around the current pose and solves the 35 x 35 normal
 equations of the root (translation, rotation) and the 29 joints, for all frames in one batched solve:
 
-- key bodies toward their targets (the scaled human keypoints with planted ankles);
+- key bodies toward their targets (the scaled human keypoints with planted ankles), each axis's row
+  weighted by ``RefineConfig.axis_weights`` where listed (the pelvis's height more than its horizontal
+  position: the goals' height comes from the source's standing legs);
 - in stance (the human's foot contacts), every sole point of that foot at floor height: flat on z = 0;
 - in swing, where the human's ankle is clearly up, no sole point below ``clearance_swing`` (a foot
   skimming the floor drags: the validator counts it as a sliding contact);
