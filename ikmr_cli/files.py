@@ -133,6 +133,8 @@ class NpzArrays:
         try:
             with self._npz.zip.open(info) as entry:
                 version = np.lib.format.read_magic(entry)
+                if version not in ((1, 0), (2, 0)):
+                    return self[key]
                 read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
                                else np.lib.format.read_array_header_2_0)
                 shape, fortran, dtype = read_header(entry)
