@@ -17,7 +17,7 @@ from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.metrics import foot_contact
 from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift
-from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, floor_line, source_floor
+from ikmr_cli.teacher.scaling import FLOOR_BAND, floor_line
 
 RAMP_S = 0.1  # blend time on each side of a contact run
 
@@ -50,45 +50,53 @@ NOISY_SMOOTH_S = 0.1
 NOISE_MARGIN = 3.0
 
 
-def _ramp_weights(t: np.ndarray, start: int, stop: int, ramp: int) -> np.ndarray:
-    """At frames ``t``: 1 inside ``[start, stop)``, falling linearly to 0 over ``ramp`` frames on each side."""
-    gap = np.maximum(start - t, t - (stop - 1)).clip(min=0)
-    return np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)
+# The SMPL indices of each part's (left, right) joints, and of every part's pair in ``FOOT_JOINTS``'s order.
+_FOOT_INDEX = {part: [SMPL_JOINTS.index(j) for j in joints] for part, joints in FOOT_JOINTS.items()}
+_ALL_PARTS = tuple(FOOT_JOINTS)
+_FEET = sum(_FOOT_INDEX.values(), [])
 
 
 def source_contacts(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M,
-                    parts: tuple[str, ...] = ("ankle", "toe")) -> np.ndarray:
+                    parts: tuple[str, ...] = _ALL_PARTS) -> np.ndarray:
     """Left/right stance (T, 2) bool of a human clip from its joint positions (T, 22, 3), z up, in the
     unit of ``leg`` (its leg length, ``canonical.leg_length``): a foot is down when any of its ``parts``
     (``FOOT_JOINTS`` keys) is; ``("ankle",)`` gives heel contact, the flat-foot phase of a stance (the
     toe-off that follows is the toe's alone)."""
-    conditions = [_part_conditions(joint_pos, fps, leg, part) for part in parts]
-    return hysteresis(np.logical_or.reduce([c[0] for c in conditions]), np.logical_or.reduce([c[1] for c in conditions]))
+    feet = joint_pos[:, sum((_FOOT_INDEX[p] for p in parts), [])]
+    enter, stay = _conditions(feet, _heights(feet[..., 2], fps, leg), fps, leg)
+    return _stance(enter, stay)
 
 
 def stance_and_heel(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M) -> tuple[np.ndarray, np.ndarray]:
     """``source_contacts`` of both feet with every part and with the heel alone, each part's floor and
     speed computed once."""
-    (heel_in, heel_stay), (toe_in, toe_stay) = (_part_conditions(joint_pos, fps, leg, p) for p in ("ankle", "toe"))
-    return hysteresis(heel_in | toe_in, heel_stay | toe_stay), hysteresis(heel_in, heel_stay)
+    feet = joint_pos[:, _FEET]
+    enter, stay = _conditions(feet, _heights(feet[..., 2], fps, leg), fps, leg)
+    return _stance(enter, stay), hysteresis(enter[:, :2], stay[:, :2])
 
 
-def _part_conditions(joint_pos: np.ndarray, fps: float, leg: float, part: str) -> tuple[np.ndarray, np.ndarray]:
-    """Where one part of each foot may enter stance and where it may stay in it (T, 2) bool each."""
-    joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
-    h, v = _part_heights(joint_pos, fps, leg, part), _speed(joints, fps) * (canonical.MEAN_LEG_M / leg)
-    return (h <= ENTER[0]) & (v <= ENTER[1]), (h <= EXIT[0]) & (v <= EXIT[1])
+def _stance(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
+    """Left/right stance (T, 2) from where each part of each foot may enter and stay (T, 2P), parts'
+    pairs side by side: a foot is down when any of its parts is."""
+    pairs = (len(enter), -1, 2)
+    return hysteresis(enter.reshape(pairs).any(axis=1), stay.reshape(pairs).any(axis=1))
 
 
-def _part_heights(joint_pos: np.ndarray, fps: float, leg: float, part: str) -> np.ndarray:
-    """Height (T, 2) of one part of each foot above that joint's floor line, in mean-leg metres."""
+def _conditions(feet: np.ndarray, heights: np.ndarray, fps: float, leg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Where each foot joint (T, J, 3), ``heights`` (T, J) above its floor line, may enter stance and
+    where it may stay in it (T, J) bool each."""
+    v = _speed(feet, fps) * (canonical.MEAN_LEG_M / leg)
+    return (heights <= ENTER[0]) & (v <= ENTER[1]), (heights <= EXIT[0]) & (v <= EXIT[1])
+
+
+def _heights(z: np.ndarray, fps: float, leg: float) -> np.ndarray:
+    """Heights (T, 2P) in mean-leg metres of the foot joints at heights ``z`` (T, 2P), parts' pairs side
+    by side, each above its part's floor line (the line of the pair's lower joint; for the ankles
+    ``scaling.source_floor``)."""
     scale = leg / canonical.MEAN_LEG_M
-    joints = joint_pos[:, [SMPL_JOINTS.index(j) for j in FOOT_JOINTS[part]]]
-    if part == "ankle":
-        floor = source_floor(joint_pos[:, KEY_JOINTS], fps, band=FLOOR_BAND * scale)
-    else:
-        floor = floor_line(joints[..., 2].min(axis=1), fps, band=FLOOR_BAND * scale)
-    return (joints[..., 2] - floor[:, None]) / scale
+    pairs = (z[:, i:i + 2] for i in range(0, z.shape[1], 2))
+    return np.concatenate([(p - floor_line(p.min(axis=1), fps, band=FLOOR_BAND * scale)[:, None]) / scale
+                           for p in pairs], axis=1)
 
 
 def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M
@@ -123,11 +131,14 @@ def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
     if noise > NOISY_ROOT_M:
         steady = gaussian_filter1d(root, STEADY_S * fps, axis=0, mode="nearest")
         smooth = NOISY_SMOOTH_S
-    floors = {p: _part_heights(joint_pos + (steady - root), fps, leg, p) for p in FOOT_JOINTS}
+    feet = joint_pos[:, _FEET]
+    if steady is not root:
+        feet = feet + (steady - root)
+    heights = _heights(feet[..., 2], fps, leg)
     lift = (root[:, 0, 2] - steady[:, 0, 2]) / scale
-    lowest = np.minimum(*floors.values()).min(axis=1) + lift  # the raw root's feet on the steady floor
+    lowest = heights.min(axis=1) + lift  # the raw root's feet on the steady floor
     if steady is not root:  # the steady floor is off by the low-pass of the motion: stance feet put it back
-        stance = source_contacts(joint_pos + (steady - root), fps, leg).any(axis=1)
+        stance = _stance(*_conditions(feet, heights, fps, leg)).any(axis=1)
         lowest = lowest - (float(np.median(lowest[stance])) if stance.any() else 0.0)
     low, high, held = lowest, pelvis, lowest - lift
     if len(low) > 1:
@@ -169,11 +180,20 @@ def motion_contacts(motion: HumanMotion) -> np.ndarray:
 
 
 def _speed(pos: np.ndarray, fps: float) -> np.ndarray:
-    """Speed (T, F) of points (T, F, 3), from positions low-passed over ``SPEED_SMOOTH_S``."""
+    """Speed (T, F) of points (T, F, 3), from positions low-passed over ``SPEED_SMOOTH_S``: the central
+    difference inside, one-sided at the ends (``np.gradient``'s), on a (F, 3, T) copy whose rows are
+    contiguous (one filter pass and three row sums rather than a strided filter and a norm)."""
     if len(pos) < 2:
         return np.zeros(pos.shape[:2])
-    smooth = gaussian_filter1d(pos, SPEED_SMOOTH_S * fps, axis=0, mode="nearest")
-    return np.linalg.norm(np.gradient(smooth, 1.0 / fps, axis=0), axis=-1)
+    smooth = gaussian_filter1d(np.ascontiguousarray(pos.transpose(1, 2, 0)), SPEED_SMOOTH_S * fps, axis=-1,
+                               mode="nearest")
+    dt = 1.0 / fps
+    vel = np.empty_like(smooth)
+    vel[..., 1:-1] = (smooth[..., 2:] - smooth[..., :-2]) / (2.0 * dt)
+    vel[..., 0] = (smooth[..., 1] - smooth[..., 0]) / dt
+    vel[..., -1] = (smooth[..., -1] - smooth[..., -2]) / dt
+    vel *= vel
+    return np.sqrt(vel[:, 0] + vel[:, 1] + vel[:, 2]).T
 
 
 def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
@@ -187,18 +207,51 @@ def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
 
 def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Planted ankle targets (T, F, 3) and the contact mask (T, F) from scaled ankles (T, F, 3); the mask
-    is ``contact`` when given, else ``metrics.foot_contact`` on the ankles' heights (the teacher's)."""
+    is ``contact`` when given, else ``metrics.foot_contact`` on the ankles' heights (the teacher's).
+
+    Each run's target is blended in, one run after the other, with its weight: 1 inside the run, falling
+    linearly to 0 over ``RAMP_S`` on each side. A frame within reach of several runs' ramps (runs closer
+    than two ramps) gets them in the runs' order: a frame's k-th blend is its k-th run's, for all frames
+    at once."""
     lowest = ankle_pos[..., 2].min(axis=0)
     if contact is None:
         contact = foot_contact(ankle_pos[..., 2] - lowest, fps)
     out = ankle_pos.copy()
     ramp = max(1, int(round(RAMP_S * fps)))
-    for f in range(ankle_pos.shape[1]):
-        for start, stop in contact_runs(contact[:, f]):
-            near = slice(max(0, start - ramp), min(len(out), stop + ramp))  # the frames a run's weight reaches
-            w = _ramp_weights(np.arange(near.start, near.stop), start, stop, ramp)[:, None]
-            run = ankle_pos[start:stop, f]
-            held = np.append(run[:, :2].mean(axis=0), lowest[f])
-            out[near, f] = w * held + (1.0 - w) * out[near, f]
+    # Both feet's frames in one line, each foot's after a gap of free frames that no ramp crosses.
+    n, feet = contact.shape
+    row = n + ramp + 1
+    line = np.zeros((feet, row), bool)
+    line[:, :n] = contact.T
+    runs = np.array(contact_runs(line.ravel()), dtype=np.int64).reshape(-1, 2)
+    if not len(runs):
+        out[..., 2] = np.maximum(out[..., 2], lowest)
+        return out, contact
+    start, stop = runs.T
+    foot = start // row
+    held = np.empty((len(runs), 3), dtype=ankle_pos.dtype)
+    held[:, :2] = _run_means(ankle_pos[..., :2], start - foot * row, stop - foot * row, foot)
+    held[:, 2] = lowest[foot]
+    q = np.arange(feet * row)
+    first = np.searchsorted(stop + ramp, q, side="right")  # the runs whose ramps reach each frame
+    count = np.searchsorted(start - ramp, q, side="right") - first
+    count[q % row >= n] = 0  # the gaps' frames
+    for k in range(int(count.max())):
+        at = np.flatnonzero(count > k)
+        run = first[at] + k
+        gap = np.maximum(start[run] - at, at - (stop[run] - 1)).clip(min=0)
+        w = np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)[:, None]
+        t, f = at % row, at // row
+        out[t, f] = w * held[run] + (1.0 - w) * out[t, f]
     out[..., 2] = np.maximum(out[..., 2], lowest)
     return out, contact
+
+
+def _run_means(x: np.ndarray, start: np.ndarray, stop: np.ndarray, foot: np.ndarray) -> np.ndarray:
+    """Means (R, D) of ``x`` (T, F, D) over the frame ranges ``[start, stop)`` of feet ``foot`` (R,), in
+    ``x``'s dtype, summed frame after frame (as ``np.mean`` over axis 0 adds them)."""
+    length = stop - start
+    k = np.arange(length.max())
+    inside = k < length[:, None]
+    rows = np.where(inside[..., None], x[np.minimum(start[:, None] + k, len(x) - 1), foot[:, None]], 0.0)
+    return (rows.sum(axis=1) / length[:, None]).astype(x.dtype, copy=False)
