@@ -24,8 +24,13 @@ FLIGHT_MAX_S = 0.8  # s: a free fall of 0.8 s rises 0.78 m, more than a standing
 
 def contact_runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Half-open ``[start, stop)`` frame ranges where ``mask`` (T,) is true."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+    return list(zip(*run_bounds(mask), strict=True))
+
+
+def run_bounds(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``contact_runs`` as two arrays (R,): the runs' first frames and the frames after their last."""
+    edges = np.diff(mask.astype(np.int8), prepend=0, append=0)
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
 def ballistic_arc(start: float, stop: float, frames: int, fps: float, gravity: float = GRAVITY) -> np.ndarray:

@@ -16,7 +16,7 @@ from scipy.ndimage import gaussian_filter1d
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.metrics import foot_contact
-from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift
+from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift, run_bounds
 from ikmr_cli.teacher.scaling import FLOOR_BAND, floor_line
 
 RAMP_S = 0.1  # blend time on each side of a contact run
@@ -53,7 +53,7 @@ NOISE_MARGIN = 3.0
 # The SMPL indices of each part's (left, right) joints, and of every part's pair in ``FOOT_JOINTS``'s order.
 _FOOT_INDEX = {part: [SMPL_JOINTS.index(j) for j in joints] for part, joints in FOOT_JOINTS.items()}
 _ALL_PARTS = tuple(FOOT_JOINTS)
-_FEET = sum(_FOOT_INDEX.values(), [])
+_FEET = np.array(sum(_FOOT_INDEX.values(), []))
 
 
 def source_contacts(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M,
@@ -132,17 +132,20 @@ def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
         steady = gaussian_filter1d(root, STEADY_S * fps, axis=0, mode="nearest")
         smooth = NOISY_SMOOTH_S
     feet = joint_pos[:, _FEET]
-    if steady is not root:
+    if steady is root:
+        lowest = held = _heights(feet[..., 2], fps, leg).min(axis=1)
+    else:
         feet = feet + (steady - root)
-    heights = _heights(feet[..., 2], fps, leg)
-    lift = (root[:, 0, 2] - steady[:, 0, 2]) / scale
-    lowest = heights.min(axis=1) + lift  # the raw root's feet on the steady floor
-    if steady is not root:  # the steady floor is off by the low-pass of the motion: stance feet put it back
+        heights = _heights(feet[..., 2], fps, leg)
+        lift = (root[:, 0, 2] - steady[:, 0, 2]) / scale
+        lowest = heights.min(axis=1) + lift  # the raw root's feet on the steady floor
+        # the steady floor is off by the low-pass of the motion: stance feet put it back
         stance = _stance(*_conditions(feet, heights, fps, leg)).any(axis=1)
-        lowest = lowest - (float(np.median(lowest[stance])) if stance.any() else 0.0)
-    low, high, held = lowest, pelvis, lowest - lift
-    if len(low) > 1:
-        low, high = (gaussian_filter1d(x, smooth * fps, mode="nearest") for x in (lowest, pelvis))
+        lowest = lowest - (_median(lowest[stance]) if stance.any() else 0.0)
+        held = lowest - lift
+    low, high = lowest, pelvis
+    if len(low) > 1:  # both tracks in one filter pass
+        low, high = gaussian_filter1d(np.stack([lowest, pelvis]), smooth * fps, axis=-1, mode="nearest")
     left = noise / np.sqrt(2.0 * np.sqrt(np.pi) * max(smooth * fps, 1.0))  # white noise after the low-pass
     flight = _flights(low, high, fps, NOISE_MARGIN * left)
     aloft = np.maximum(held - FLIGHT_HEIGHT[0], 0.0)
@@ -171,7 +174,15 @@ def root_noise(z: np.ndarray) -> float:
     if len(z) < 4:
         return 0.0
     d3 = np.diff(z, 3)
-    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0))
+    return float(1.4826 * _median(np.abs(d3 - _median(d3))) / np.sqrt(20.0))
+
+
+def _median(x: np.ndarray) -> float:
+    """``np.median`` of finite values (n,), n > 0, by one partition: the middle value, or the mean of the
+    middle two."""
+    lo, hi = (len(x) - 1) // 2, len(x) // 2
+    part = np.partition(x, [lo, hi])
+    return float((part[lo] + part[hi]) / 2)
 
 
 def motion_contacts(motion: HumanMotion) -> np.ndarray:
@@ -212,46 +223,42 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = N
     Each run's target is blended in, one run after the other, with its weight: 1 inside the run, falling
     linearly to 0 over ``RAMP_S`` on each side. A frame within reach of several runs' ramps (runs closer
     than two ramps) gets them in the runs' order: a frame's k-th blend is its k-th run's, for all frames
-    at once."""
-    lowest = ankle_pos[..., 2].min(axis=0)
+    of both feet at once."""
+    ramp = max(1, int(round(RAMP_S * fps)))
+    n, feet = ankle_pos.shape[:2]
+    row = n + ramp + 1  # a foot's frames in a line, then free frames that no ramp crosses
+    line = np.zeros((feet, row, 3), ankle_pos.dtype)
+    line[:, :n] = ankle_pos.transpose(1, 0, 2)
+    lowest = line[:, :n, 2].min(axis=1)
     if contact is None:
         contact = foot_contact(ankle_pos[..., 2] - lowest, fps)
-    out = ankle_pos.copy()
-    ramp = max(1, int(round(RAMP_S * fps)))
-    # Both feet's frames in one line, each foot's after a gap of free frames that no ramp crosses.
-    n, feet = contact.shape
-    row = n + ramp + 1
-    line = np.zeros((feet, row), bool)
-    line[:, :n] = contact.T
-    runs = np.array(contact_runs(line.ravel()), dtype=np.int64).reshape(-1, 2)
-    if not len(runs):
-        out[..., 2] = np.maximum(out[..., 2], lowest)
-        return out, contact
-    start, stop = runs.T
-    foot = start // row
-    held = np.empty((len(runs), 3), dtype=ankle_pos.dtype)
-    held[:, :2] = _run_means(ankle_pos[..., :2], start - foot * row, stop - foot * row, foot)
-    held[:, 2] = lowest[foot]
-    q = np.arange(feet * row)
-    first = np.searchsorted(stop + ramp, q, side="right")  # the runs whose ramps reach each frame
-    count = np.searchsorted(start - ramp, q, side="right") - first
-    count[q % row >= n] = 0  # the gaps' frames
-    for k in range(int(count.max())):
-        at = np.flatnonzero(count > k)
-        run = first[at] + k
-        gap = np.maximum(start[run] - at, at - (stop[run] - 1)).clip(min=0)
-        w = np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)[:, None]
-        t, f = at % row, at // row
-        out[t, f] = w * held[run] + (1.0 - w) * out[t, f]
-    out[..., 2] = np.maximum(out[..., 2], lowest)
-    return out, contact
+    down = np.zeros((feet, row), bool)
+    down[:, :n] = contact.T
+    start, stop = run_bounds(down.ravel())
+    flat = line.reshape(-1, 3)
+    if len(start):
+        held = np.empty((len(start), 3), ankle_pos.dtype)
+        held[:, :2] = _run_means(flat[:, :2], start, stop, zero=row - 1)
+        held[:, 2] = lowest[start // row]
+        q = np.arange(feet * row)
+        first = np.searchsorted(stop + ramp, q, side="right")  # the runs whose ramps reach each frame
+        count = np.searchsorted(start - ramp, q, side="right") - first
+        count[q % row >= n] = 0  # the free frames
+        for k in range(int(count.max())):
+            at = np.flatnonzero(count > k)
+            run = first[at] + k
+            gap = np.maximum(np.maximum(start[run] - at, at - (stop[run] - 1)), 0)
+            w = (1.0 - gap / (ramp + 1))[:, None]  # in (0, 1]: frames beyond a ramp are out of reach
+            flat[at] = w * held[run] + (1.0 - w) * flat[at]
+    z = line[:, :n, 2]
+    np.maximum(z, lowest[:, None], out=z)
+    return line[:, :n].transpose(1, 0, 2).copy(), contact
 
 
-def _run_means(x: np.ndarray, start: np.ndarray, stop: np.ndarray, foot: np.ndarray) -> np.ndarray:
-    """Means (R, D) of ``x`` (T, F, D) over the frame ranges ``[start, stop)`` of feet ``foot`` (R,), in
-    ``x``'s dtype, summed frame after frame (as ``np.mean`` over axis 0 adds them)."""
+def _run_means(x: np.ndarray, start: np.ndarray, stop: np.ndarray, zero: int) -> np.ndarray:
+    """Means (R, D) of ``x`` (N, D) over the ranges ``[start, stop)`` (R,), in ``x``'s dtype, summed row
+    after row as ``np.mean`` over axis 0 adds them; ``x[zero]`` is a row of zeros (the padding)."""
     length = stop - start
     k = np.arange(length.max())
-    inside = k < length[:, None]
-    rows = np.where(inside[..., None], x[np.minimum(start[:, None] + k, len(x) - 1), foot[:, None]], 0.0)
+    rows = x[np.where(k < length[:, None], start[:, None] + k, zero)]
     return (rows.sum(axis=1) / length[:, None]).astype(x.dtype, copy=False)
