@@ -6,7 +6,8 @@ import numpy as np
 
 from ikmr_cli.human import canonical
 from ikmr_cli.io.readers import read_motion
-from ikmr_cli.teacher.contact import contact_runs, hysteresis, plant_feet, source_contacts
+from ikmr_cli.robot.flight import run_bounds
+from ikmr_cli.teacher.contact import RAMP_S, _median, contact_runs, hysteresis, plant_feet, source_contacts
 
 FPS = 30.0
 
@@ -23,6 +24,47 @@ def _stepping_foot() -> np.ndarray:
 def test_contact_runs():
     assert contact_runs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 3), (4, 5)]
     assert contact_runs(np.zeros(3, bool)) == []
+    start, stop = run_bounds(np.array([1, 1, 0, 1], bool))
+    assert start.tolist() == [0, 3] and stop.tolist() == [2, 4]
+
+
+def _planted_run_by_run(ankles: np.ndarray, contact: np.ndarray, ramp: int) -> np.ndarray:
+    """``plant_feet``'s definition, one run at a time: each run's held target blended in with a weight of
+    1 inside the run falling linearly to 0 over ``ramp`` frames, then nothing below the lowest height."""
+    lowest = ankles[..., 2].min(axis=0)
+    out = ankles.copy()
+    t = np.arange(len(ankles))
+    for f in range(ankles.shape[1]):
+        for start, stop in contact_runs(contact[:, f]):
+            gap = np.maximum(np.maximum(start - t, t - (stop - 1)), 0)
+            w = np.clip(1.0 - gap / (ramp + 1), 0.0, 1.0)[:, None]
+            held = np.append(ankles[start:stop, f, :2].mean(axis=0), lowest[f])
+            near = w[:, 0] > 0
+            out[near, f] = (w * held + (1.0 - w) * out[:, f])[near]
+    out[..., 2] = np.maximum(out[..., 2], lowest)
+    return out
+
+
+def test_plant_feet_blends_close_runs_in_their_order_on_both_feet() -> None:
+    """Runs closer than two ramps (their ramps share frames), runs at the clip's ends, a foot never down
+    and a foot always down: the same targets, to the bit, as the run-by-run definition."""
+    rng = np.random.default_rng(3)
+    ankles = np.cumsum(rng.normal(0.0, 0.01, (80, 4, 3)), axis=0) + [0.0, 0.0, 0.1]
+    contact = np.zeros((80, 4), bool)
+    contact[[0, 1, 3, 7, 8, 9, 40, 42, 44, 79], 0] = True
+    contact[10:30, 1] = contact[33:60, 1] = contact[61:80, 1] = True
+    contact[:, 3] = True
+    out, mask = plant_feet(ankles, FPS, contact)
+    assert mask is contact
+    np.testing.assert_array_equal(out, _planted_run_by_run(ankles, contact, round(RAMP_S * FPS)))
+    np.testing.assert_array_equal(out[:, 2], ankles[:, 2])  # never down: untouched
+
+
+def test_median_is_numpys() -> None:
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 5, 6, 101):
+        x = rng.normal(size=n)
+        assert _median(x) == np.median(x)
 
 
 def test_planted_foot_holds_still_and_never_sinks():
