@@ -29,8 +29,10 @@ def contact_runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def run_bounds(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``contact_runs`` as two arrays (R,): the runs' first frames and the frames after their last."""
-    edges = np.diff(mask.astype(np.int8), prepend=0, append=0)
-    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    padded = np.zeros(len(mask) + 2, bool)
+    padded[1:-1] = mask
+    changes = np.flatnonzero(padded[1:] != padded[:-1])  # a start, then its stop, and so on
+    return changes[::2], changes[1::2]
 
 
 def ballistic_arc(start: float, stop: float, frames: int, fps: float, gravity: float = GRAVITY) -> np.ndarray:

@@ -72,7 +72,8 @@ def stance_and_heel(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
     speed computed once."""
     feet = joint_pos[:, _FEET]
     enter, stay = _conditions(feet, _heights(feet[..., 2], fps, leg), fps, leg)
-    return _stance(enter, stay), hysteresis(enter[:, :2], stay[:, :2])
+    both = hysteresis(*(np.concatenate([c[:, :2] | c[:, 2:], c[:, :2]], axis=1) for c in (enter, stay)))
+    return both[:, :2].copy(), both[:, 2:].copy()
 
 
 def _stance(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
