@@ -260,6 +260,6 @@ def _run_means(x: np.ndarray, start: np.ndarray, stop: np.ndarray, zero: int) ->
     """Means (R, D) of ``x`` (N, D) over the ranges ``[start, stop)`` (R,), in ``x``'s dtype, summed row
     after row as ``np.mean`` over axis 0 adds them; ``x[zero]`` is a row of zeros (the padding)."""
     length = stop - start
-    k = np.arange(length.max())
-    rows = x[np.where(k < length[:, None], start[:, None] + k, zero)]
-    return (rows.sum(axis=1) / length[:, None]).astype(x.dtype, copy=False)
+    k = np.arange(length.max())[:, None]
+    rows = x[np.where(k < length, start + k, zero)]  # (L, R, D): the runs' k-th rows, then zeros
+    return (rows.sum(axis=0) / length[:, None]).astype(x.dtype, copy=False)
