@@ -21,6 +21,7 @@ processes, pickling, waiting.
 
 from __future__ import annotations
 
+import gc
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -93,9 +94,12 @@ def stage_breakdown(files: Sequence[Path], checkpoint: Path, out_dir: Path, *, b
                    float(card["window"]["fps"]), feature_kind(card), ft.FeatureNorm.from_dict(card["normalisation"]),
                    G1Kinematics(), batch, workers, refinement)
         _timed(run, files[:1], out_dir, _Clock(dict.fromkeys(STAGES, 0.0)))
+        gc.collect()
+        gc.freeze()  # as a converter worker does (``work.configure``): no full collection lands in a stage
         clock = _Clock(dict.fromkeys(STAGES, 0.0))
         frames = _timed(run, files, out_dir, clock)
     finally:
+        gc.unfreeze()
         torch.set_num_threads(threads)
     return {name: 1e6 * sec / frames for name, sec in clock.seconds.items()} | {"frames": frames}
 

@@ -19,6 +19,7 @@ alone writes the manifest.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import signal
@@ -198,6 +199,10 @@ def configure(settings: ClipSettings, kin: G1Kinematics, model: torch.nn.Module 
     global _settings, _kin, _model
     _settings, _kin, _model = settings, kin, model
     torch.set_num_threads(1)
+    # What the process holds now (torch, mujoco, numba, the network: millions of objects) lives as long as
+    # it does: the cycle collector leaves it alone. Each full collection walked it for ~0.4 s, about 5 % of
+    # a worker's time over the benchmark's 440 clips.
+    gc.freeze()
 
 
 def _start_worker(settings: ClipSettings, kin: G1Kinematics, model: torch.nn.Module | None,
