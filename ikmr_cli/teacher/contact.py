@@ -17,7 +17,7 @@ from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.metrics import foot_contact
 from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift, run_bounds
-from ikmr_cli.teacher.scaling import FLOOR_BAND, floor_line
+from ikmr_cli.teacher.scaling import FLOOR_BAND, floor_lines
 
 RAMP_S = 0.1  # blend time on each side of a contact run
 
@@ -95,9 +95,9 @@ def _heights(z: np.ndarray, fps: float, leg: float) -> np.ndarray:
     by side, each above its part's floor line (the line of the pair's lower joint; for the ankles
     ``scaling.source_floor``)."""
     scale = leg / canonical.MEAN_LEG_M
-    pairs = (z[:, i:i + 2] for i in range(0, z.shape[1], 2))
-    return np.concatenate([(p - floor_line(p.min(axis=1), fps, band=FLOOR_BAND * scale)[:, None]) / scale
-                           for p in pairs], axis=1)
+    pairs = z.reshape(len(z), -1, 2)
+    floors = floor_lines(pairs.min(axis=2), fps, band=FLOOR_BAND * scale)  # (T, P): all parts in one pass
+    return ((pairs - floors[:, :, None]) / scale).reshape(z.shape)
 
 
 def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M

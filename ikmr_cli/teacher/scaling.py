@@ -134,20 +134,36 @@ def source_floor(human_pos: np.ndarray, fps: float, band: float = FLOOR_BAND) ->
 
 def floor_line(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.ndarray:
     """``source_floor`` of any lowest-point height track (T,): the line through its 1 s window minima."""
-    window, n = max(1, int(round(fps))), len(lower)
-    rows = np.full((-(-n // window), window), np.inf)  # one row a window, the last one padded
-    rows.flat[:n] = lower
-    at = rows.argmin(axis=1)
-    minima = rows[np.arange(len(rows)), at]
-    on_floor = minima <= minima.min() + band
-    if on_floor.sum() < 3:  # too few floor windows to tell a slope from the motion
-        return np.full(n, minima.min())
-    # the least-squares line through the floor windows' minima, at the frames they fall on
-    x = (np.arange(len(rows)) * window + at)[on_floor].astype(np.float64)
-    y = minima[on_floor]
-    dx = x - x.mean()
-    slope = np.dot(dx, y - y.mean()) / np.dot(dx, dx)
-    return y.mean() + slope * (np.arange(n) - x.mean())
+    return floor_lines(np.asarray(lower)[:, None], fps, band)[:, 0]
+
+
+def floor_lines(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.ndarray:
+    """``floor_line`` of each column of ``lower`` (T, M), M tracks' lines (T, M) from one pass over
+    their windows; each column's line is the one ``floor_line`` gives it alone."""
+    window, (n, tracks) = max(1, int(round(fps))), lower.shape
+    count = -(-n // window)
+    rows = np.full((count * window, tracks), np.inf)  # one block of rows a window, the last one padded
+    rows[:n] = lower
+    rows = rows.reshape(count, window, tracks)
+    at = rows.argmin(axis=1)  # (count, M)
+    # each track's minima and their frames (M, count), a contiguous row a track as floor_line's own
+    minima = rows[np.arange(count)[:, None], at, np.arange(tracks)].T.copy()
+    at = (at + np.arange(count)[:, None] * window).T.astype(np.float64)
+    out = np.empty((n, tracks))
+    for m in range(tracks):
+        lowest = minima[m].min()
+        floor = minima[m] <= lowest + band
+        if np.count_nonzero(floor) < 3:  # too few floor windows to tell a slope from the motion
+            out[:, m] = lowest
+            continue
+        # the least-squares line through the floor windows' minima, at the frames they fall on; np.mean's
+        # sum and division, in Python floats (the same IEEE operations without numpy's scalar overhead)
+        x, y = at[m, floor], minima[m, floor]
+        x_mean, y_mean = float(x.sum()) / len(x), float(y.sum()) / len(y)
+        dx = x - x_mean
+        slope = float(np.dot(dx, y - y_mean)) / float(np.dot(dx, dx))
+        out[:, m] = y_mean + slope * (np.arange(n) - x_mean)
+    return out
 
 
 def ground_shift(human_pos: np.ndarray, fps: float, scaling: Scaling, model: mujoco.MjModel) -> np.ndarray:

@@ -12,6 +12,8 @@ from ikmr_cli.teacher.scaling import (
     KEY_NAMES,
     KEY_PARENTS,
     compute_scaling,
+    floor_line,
+    floor_lines,
     g1_rest_positions,
     human_rest_positions,
     scale_positions,
@@ -68,3 +70,22 @@ def test_source_floor_follows_a_drifting_floor_and_ignores_climbing():
     pos[:, right, 2] = floor + swing
     pos[150:180, [left, right], 2] += 0.5  # standing on a 0.5 m box for one second
     np.testing.assert_allclose(source_floor(pos, fps), floor, atol=0.005)
+
+
+def test_floor_lines_fits_each_track_as_alone():
+    fps, frames = 30.0, 317  # the last window is short
+    t = np.arange(frames)
+    rng = np.random.default_rng(3)
+    drifting = 0.08 + 0.05 * t / frames + 0.1 * (np.sin(t / 3.0) > 0) * rng.random(frames)
+    flat = np.full(frames, 0.02)
+    flat[::30] = 0.0  # every window has the same lowest point: a level line
+    jumping = 0.05 + np.abs(np.sin(t / 20.0))
+    jumping[:60] = -0.5  # only two windows on the floor: no slope is fitted, the floor is the lowest point
+    tracks = np.stack([drifting, flat, jumping], axis=1)
+    lines = floor_lines(tracks, fps, band=0.1)
+    assert lines.shape == tracks.shape
+    for m in range(tracks.shape[1]):
+        assert np.array_equal(lines[:, m], floor_line(np.ascontiguousarray(tracks[:, m]), fps, band=0.1))
+    np.testing.assert_allclose(lines[:, 0], 0.08 + 0.05 * t / frames, atol=0.01)
+    np.testing.assert_allclose(lines[:, 1], 0.0, atol=1e-12)
+    assert np.all(lines[:, 2] == -0.5)
