@@ -23,8 +23,11 @@ the sole); the feet's rows then bend the legs to keep the feet where they were.
 Temporal smoothness: the key targets are low-passed over ``goal_smooth`` frames (mocap jitter becomes
 acceleration the floor cannot supply), and each step's update is low-passed over neighbouring frames (a Gaussian of
 ``smooth_frames``) before it is applied, so a correction is never a per-frame jitter; those smoothed
-steps are solved on every ``coarse_stride``-th frame only and interpolated between (``_Coarse``). Joint limits:
-every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
+steps are solved on every ``coarse_stride``-th frame only and interpolated between (``_Coarse``). The
+last ``sharp_iterations`` steps are solved on every frame and partly low-passed (``sharp_smooth_frames``;
+``refine_setup.sharp_share`` says how much of each is kept as solved): a hand passing through the hip for a
+frame is still pushed out, and a standing foot stays put, while jittery targets make the joints jerk less.
+Joint limits: every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
 Last, where the correction would make a joint or the root's rotation step by more than ``max_joint_step``
 between frames (a hand pushed out of the hip in the one frame it passes it), it is low-passed there.
 
@@ -56,10 +59,11 @@ from ikmr_cli.robot.refine_setup import (
     Structure,
     arm_reach,
     problem,
+    sharp_share,
     step_prior,
     structure,
 )
-from ikmr_cli.robot.temporal import coarse_grid, smooth_clips, steady_joints, steady_turn
+from ikmr_cli.robot.temporal import coarse_grid, kept_sharp, smooth_clips, steady_joints, steady_turn
 
 
 @dataclass(frozen=True)
@@ -167,7 +171,7 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
             smoothed = it < cfg.iterations - cfg.sharp_iterations
             sub = coarse if smoothed else None
             pick = sub.pick if sub is not None else (lambda x: x)
-            hess, grad = _normal_equations(pick(root), (pick(fk[0]), pick(fk[1])), pick(goal), pick(stance),
+            hess, grad, deepest = _normal_equations(pick(root), (pick(fk[0]), pick(fk[1])), pick(goal), pick(stance),
                                            pick(lifted), weight, key_body, groups, s, cfg)
             hess = hess + torch.diag_embed(prior + cfg.damping)
             grad = grad + prior * pick(total)
@@ -178,6 +182,9 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
             step = torch.maximum(torch.minimum(step, reach), -reach)
             if smoothed:
                 step = t(smooth_clips(step.cpu().numpy(), lengths, cfg.smooth_frames))
+            else:
+                keep = sharp_share(deepest.cpu().numpy(), clips.stance, lengths, cfg)
+                step = t(kept_sharp(step.cpu().numpy(), keep, lengths, cfg.sharp_smooth_frames))
             total = total + step
             root = root + step[:, :3]
             quat = tf.quaternion_multiply(tf.axis_angle_to_quaternion(step[:, 3:6]), quat)
@@ -204,8 +211,10 @@ def _balanced(root, quat, dof, goal, clips: Problem, share, kin, cfg: BalanceCon
 
 
 def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups: list[_Group], s: Structure,
-                      cfg: RefineConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """J^T J (N, V, V) and J^T r (N, V) of the weighted residuals at the current pose (V = NUM_VARS). Key
+                      cfg: RefineConfig) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """J^T J (N, V, V) and J^T r (N, V) of the weighted residuals at the current pose (V = NUM_VARS), and
+    per frame and variable (N, V) the deepest interpenetration (the clearance not counted) of the live capsule
+    pairs whose separation that joint changes (-inf: none). Key
     and sole rows are formed per ``_Group`` on its own columns; the live capsule pairs (any columns) are
     packed into as many dense rows per frame as the busiest frame has, the rest zero."""
     pos, bq = fk  # FK of the pose (positions (N, B, 3), wxyz quaternions)
@@ -248,8 +257,13 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     # A row is live slightly outside the clearance too, with a zero residual: there it only resists
     # motion along the normal, so the prior cannot pull a pair just pushed apart straight back in (a
     # hinge that switched off outside would make the steps oscillate).
-    f, k = torch.nonzero(overlap > -cfg.activation, as_tuple=True)  # sorted by frame
+    live = overlap > -cfg.activation
+    f, k = torch.nonzero(live, as_tuple=True)  # sorted by frame
+    deepest = overlap.new_full((n, NUM_VARS), -torch.inf)
     if len(f):
+        apart = s.moves[body[a[k]]] != s.moves[body[b[k]]]  # (L, J): the joints moving one body of the pair
+        depth = torch.where(apart, overlap[f, k, None] - cfg.clearance, -torch.inf)
+        deepest[:, 6:].scatter_reduce_(0, f[:, None].expand_as(depth), depth, "amax")
         normal = gap[f, k] / dist[f, k, None]
         rows = separation_jacobian(c1[f, k], c2[f, k], body[a[k]], body[b[k]], normal, root.index_select(0, f),
                                    axes.index_select(0, f), moment.index_select(0, f), s.moves)
@@ -263,4 +277,4 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
         jac_t = jac.transpose(1, 2)
         hess = hess + jac_t @ jac
         grad = grad + (jac_t @ res[..., None])[..., 0]
-    return hess, grad
+    return hess, grad, deepest

@@ -19,8 +19,8 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.robot import g1, kernels, step_kernel
 from ikmr_cli.robot.balance import root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure, arm_reach, step_prior
-from ikmr_cli.robot.temporal import coarse_grid, smooth_clips
+from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure, arm_reach, sharp_share, step_prior
+from ikmr_cli.robot.temporal import coarse_grid, kept_sharp, smooth_clips
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
         fk = forward(kin, s, root, quat, dof) if fk is None else fk
         smoothed = it < cfg.iterations - cfg.sharp_iterations
         sub = grid if smoothed else None
-        step = step_kernel.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total,
+        step, deepest = step_kernel.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total,
                                  prior, *chain, problem.key_body, problem.weight, *soles, *capsules, weights)
         if sub is not None:
             step = sub.spread(step)
@@ -104,6 +104,8 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
         step = np.clip(step, -reach, reach)
         if smoothed:
             step = smooth_clips(step, lengths, cfg.smooth_frames)
+        else:
+            step = kept_sharp(step, sharp_share(deepest, stance, lengths, cfg), lengths, cfg.sharp_smooth_frames)
         total += step
         root = root + step[:, :3]
         quat = (Rotation.from_rotvec(step[:, 3:6]) * Rotation.from_quat(quat, scalar_first=True)).as_quat(

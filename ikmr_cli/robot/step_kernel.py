@@ -191,17 +191,20 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
           key_body: np.ndarray, key_weight: np.ndarray, sole_body: np.ndarray, sole_side: np.ndarray,
           sole_local: np.ndarray, sole_radius: np.ndarray, geom_body: np.ndarray, geom_ends: np.ndarray,
           geom_radius: np.ndarray, pairs: np.ndarray, pair_cols: np.ndarray, pair_one: np.ndarray,
-          pair_two: np.ndarray, pair_count: np.ndarray, weights: np.ndarray) -> np.ndarray:
+          pair_two: np.ndarray, pair_count: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gauss-Newton steps (M, V) on the ``frames`` (M,) of the pose (root (N, 3), FK ``pos``, ``rot``), in
     ``refine``'s variable order: the normal equations of ``refine._normal_equations`` plus the prior
     (``prior`` per variable times the change ``total`` so far, and ``prior`` + damping on the diagonal),
-    solved per frame. ``geom_ends`` (2 G, 3): both ends of each capsule's segment in its body's frame.
+    solved per frame, and per frame and variable (M, V) the deepest interpenetration (m; the clearance not
+    counted) of the live capsule pairs whose separation that joint changes (it moves one of the two bodies;
+    -inf: none). ``geom_ends`` (2 G, 3): both ends of each capsule's segment in its body's frame.
 
     ``weights``: sole, swing, clearance_swing, sqrt(collision), clearance, activation, damping."""
     sole_w, swing_w, clear_swing, scale, clearance, activation, damping = (
         weights[0], weights[1], weights[2], weights[3], weights[4], weights[5], weights[6])
     nj, nv = joint_body.shape[0], prior.shape[0]
     out = np.empty((frames.shape[0], nv))
+    deepest = np.full((frames.shape[0], nv), -np.inf)
     hess, grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))  # four frames' lanes
     axes = np.empty((nj, 3))
     moment = np.empty((nj, 3))
@@ -315,6 +318,8 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 nm = n[0] * moment[jj, 0] + n[1] * moment[jj, 1] + n[2] * moment[jj, 2]
                 cols[c] = jj
                 vals[c] = -scale * (arm - nm * (one - two))
+                if one != two:
+                    deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap - clearance)
             _accumulate(hess, grad, lane, cols, vals, m + 3, scale * max(overlap, 0.0))
         for c in range(nv):
             x = _external(c, nj)
@@ -331,4 +336,4 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             for done in range(lane + 1):
                 for c in range(nv):
                     out[row - lane + done, _external(c, nj)] = -solved[c, done]
-    return out
+    return out, deepest

@@ -29,6 +29,23 @@ def smooth_clips(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndar
     return out
 
 
+def spread_share(near: np.ndarray, lengths: Sequence[int], spread: float) -> np.ndarray:
+    """1 where ``near`` (N, ...) bool, and on the frames around it falling off as a Gaussian of std ``spread``
+    frames (an isolated frame's neighbours at d frames keep exp(-d^2 / 2 spread^2))."""
+    keep = near.astype(np.float64)
+    if spread > 0 and near.any():
+        keep = np.maximum(np.minimum(smooth_clips(keep, lengths, spread) * (np.sqrt(2.0 * np.pi) * spread), 1.0),
+                          keep)
+    return keep
+
+
+def kept_sharp(step: np.ndarray, keep: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndarray:
+    """``step`` (N, V) with the share ``1 - keep`` (N, V) of it low-passed over ``sigma`` frames."""
+    if sigma <= 0:
+        return step
+    return keep * step + (1.0 - keep) * smooth_clips(step, lengths, sigma)
+
+
 @dataclass(frozen=True)
 class CoarseGrid:
     """Every ``stride``-th frame of each clip (and its last): where the refinement's smoothed steps are
