@@ -196,17 +196,15 @@ def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     the mean of its edges' moves; the sweeps stop once every edge is within ``STEADY_TOL_M`` of its length
     (clean positions: at once). Per-frame length noise is taken out where it is, instead of being carried
     down the chain by stacking measured bone directions."""
-    out = np.array(np.asarray(pos, dtype=np.float64).transpose(1, 0, 2))  # (22, T, 3): a sweep is one product
-    target = np.asarray(target)[:, None]
+    out = np.array(pos, dtype=np.float64)
     for _ in range(PROJECTION_SWEEPS):
-        d = out[_EDGE_B] - out[_EDGE_A]  # (E, T, 3)
-        n = np.sqrt(np.einsum("etk,etk->et", d, d))
+        d = out[:, _EDGE_B] - out[:, _EDGE_A]
+        n = np.sqrt(np.einsum("tek,tek->te", d, d))
         excess = n - target
         if np.abs(excess).max() < STEADY_TOL_M:
             break
-        d *= (excess / np.maximum(n, 1e-12))[..., None]
-        out += (_SHARE @ d.reshape(len(_EDGE_A), -1)).reshape(out.shape)
-    return np.ascontiguousarray(out.transpose(1, 0, 2))
+        out += _SHARE @ ((excess / np.maximum(n, 1e-12))[..., None] * d)
+    return out
 
 
 def skeleton(lengths: np.ndarray) -> np.ndarray:
