@@ -27,7 +27,7 @@ from ikmr_cli.model.checkpoint import feature_kind
 from ikmr_cli.model.ikmr import CPU_CHUNK
 from ikmr_cli.pipeline.guard import GuardConfig, GuardReport, assess
 from ikmr_cli.pipeline.stitch import stitch
-from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec
+from ikmr_cli.pipeline.windows import Batch, WindowPacker, WindowSpec, cut_windows
 from ikmr_cli.robot import flight, g1
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
@@ -143,6 +143,20 @@ def transfer_batch(model: torch.nn.Module, batch: Batch) -> np.ndarray:
     return out
 
 
+def transfer_clips(model: torch.nn.Module, clips: Sequence[tuple[np.ndarray, np.ndarray]], spec: WindowSpec,
+                   batch: int) -> list[np.ndarray]:
+    """Each clip's windows (cut already: ``cut_windows``) and skeleton through the network, packed across
+    the clips into calls of up to ``batch`` windows (``transfer_batch``); each clip's output windows."""
+    packer = WindowPacker(batch=batch, spec=spec)
+    outs = [np.empty((packer.add_windows(i, wins, sa), spec.length, ft.ROBOT_DIM), np.float32)
+            for i, (wins, sa) in enumerate(clips)]
+    for b in packer.flush():
+        yb = transfer_batch(model, b)
+        for key, rows in b.parts():
+            outs[key][b.index[rows]] = yb[rows]
+    return outs
+
+
 def _padded(a: np.ndarray, rows: int) -> np.ndarray:
     """``a`` with its last row repeated up to ``rows`` rows."""
     if a.shape[0] == rows:
@@ -202,15 +216,7 @@ def retarget_clips(model: torch.nn.Module, card: dict, motions: Sequence[HumanMo
     spec = WindowSpec(int(card["window"]["length"]), int(card["window"]["overlap"]))
     kind = feature_kind(card)
     clips = [prepare_clip(m, kind) for m in motions]
-    packer = WindowPacker(batch=batch, spec=spec)
-    outs = [np.empty((packer.add(i, c.xa, c.root.static), spec.length, ft.ROBOT_DIM), np.float32)
-            for i, c in enumerate(clips)]
-    for b in packer.flush():
-        yb = transfer_batch(model, b)
-        keys = np.asarray(b.keys)
-        for k in np.unique(keys):
-            sel = keys == k
-            outs[k][b.index[sel]] = yb[sel]
+    outs = transfer_clips(model, [(cut_windows(c.xa, spec), c.root.static) for c in clips], spec, batch)
     robots = [decode_clip(w, c, spec, kin) for w, c in zip(outs, clips, strict=True)]
     norm = ft.FeatureNorm.from_dict(card["normalisation"])
     return finish_clips(robots, clips, norm, kin, guard, refinement)

@@ -10,7 +10,7 @@ the network serves the CPU tasks from GPU actors:
   the clip's windows (``windows.cut_windows``); it returns a small head (window and frame counts, or
   why the file cannot be used) for the driver, and leaves the clip and its windows in the object store;
 - ``ModelActor``s hold the network (one per GPU with ``--device cuda``): a call packs a group of clips'
-  windows into batches of ``--batch`` (``work.transfer_clips``) and returns
+  windows into batches of ``--batch`` (``infer.transfer_clips``) and returns
   each clip's output windows as its own object;
 - CPU task ``_finish``: ``work.finish_windows`` over a group of clips (stitch, decode, limits,
   refinement, ground, guard and IK fallback, checks, every format, atomically) on the nodes, onto the
@@ -51,6 +51,7 @@ from ikmr_cli.pipeline.engine import (
     file_size,
     teacher_clip,
 )
+from ikmr_cli.pipeline.infer import transfer_clips
 from ikmr_cli.pipeline.manifest import Record
 from ikmr_cli.pipeline.runstate import RunState
 from ikmr_cli.pipeline.windows import WindowSpec, cut_windows
@@ -143,7 +144,7 @@ class ModelActor:
     def transfer(self, *clips: tuple[np.ndarray, np.ndarray]) -> np.ndarray | tuple[np.ndarray, ...]:
         """Each clip's (windows, skeleton) in, each clip's output windows out (one object per clip)."""
         self.start()
-        outs = work.transfer_clips(self.model, clips, self.spec, self.batch)
+        outs = transfer_clips(self.model, clips, self.spec, self.batch)
         return outs[0] if len(outs) == 1 else tuple(outs)
 
 

@@ -5,7 +5,7 @@ on the model thread of a 2-core machine), over the same clips, with the converte
 
 - ``read``: read the file and resample it to the model rate (``ReadOptions.read``);
 - ``features``: features, root track, targets and contacts (``infer.prepare_clip``);
-- ``model``: windows packed into batches and through the network (``work.transfer_clips``);
+- ``model``: windows packed into batches and through the network (``infer.transfer_clips``);
 - ``decode``: stitch, decode, limits (``infer.decode_clip``);
 - ``refine``: ``robot.refine`` on the clips of one finish group (as a worker refines them);
 - ``post``: the guard's grounded view, grounding, FK, velocities and the guard's verdict: what
@@ -34,10 +34,10 @@ from ikmr_cli import __version__
 from ikmr_cli.io.readers import ReadOptions
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import feature_kind, load_checkpoint
-from ikmr_cli.pipeline.infer import decode_clip, finish_clips, prepare_clip
+from ikmr_cli.pipeline.infer import decode_clip, finish_clips, prepare_clip, transfer_clips
 from ikmr_cli.pipeline.outputs import ClipWriter
 from ikmr_cli.pipeline.windows import WindowSpec, cut_windows
-from ikmr_cli.pipeline.work import finish_groups, transfer_clips
+from ikmr_cli.pipeline.work import finish_groups
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.teacher.scaling import KEY_NAMES

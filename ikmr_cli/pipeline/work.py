@@ -52,11 +52,11 @@ from ikmr_cli.pipeline.infer import (
     decode_clip,
     finish_clips,
     prepare_clip,
-    transfer_batch,
+    transfer_clips,
 )
 from ikmr_cli.pipeline.manifest import Record
 from ikmr_cli.pipeline.outputs import ClipWriter
-from ikmr_cli.pipeline.windows import WindowPacker, WindowSpec, cut_windows
+from ikmr_cli.pipeline.windows import WindowSpec, cut_windows
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import check_motion, clamp_to_limits, ground_aligned_arrays
@@ -65,8 +65,8 @@ from ikmr_cli.teacher import retarget_ik
 from ikmr_cli.teacher.contact import motion_contacts
 
 FALLBACKS = ("ik", "none")
-# Most frames of finished clips a worker takes per call: their FK and velocities run as one pass
-# (per-call overhead dominates those at a few hundred frames per clip).
+# Most frames of finished clips a worker takes per call: their refinement runs as one call (its fixed
+# per-call cost dominates at a few hundred frames per clip); grounding, FK and velocities run clip by clip.
 FINISH_FRAMES = 2048
 T = TypeVar("T")
 
@@ -261,20 +261,6 @@ def finish_groups(items: Sequence[T], frames: Sequence[int], workers: int) -> It
 
 
 Finished = tuple[Job, ClipInput, np.ndarray]  # a clip, its inputs, its output windows
-
-
-def transfer_clips(model: torch.nn.Module, clips: Sequence[tuple[np.ndarray, np.ndarray]], spec: WindowSpec,
-                   batch: int) -> list[np.ndarray]:
-    """Each clip's windows (cut already: ``cut_windows``) and skeleton through the network, packed across
-    the clips into calls of up to ``batch`` windows (``infer.transfer_batch``); each clip's output windows."""
-    packer = WindowPacker(batch=batch, spec=spec)
-    outs = [np.empty((packer.add_windows(i, wins, sa), spec.length, ft.ROBOT_DIM), np.float32)
-            for i, (wins, sa) in enumerate(clips)]
-    for b in packer.flush():
-        yb = transfer_batch(model, b)
-        for key, rows in b.parts():
-            outs[key][b.index[rows]] = yb[rows]
-    return outs
 
 
 def convert_files(jobs: Sequence[Job], spec: WindowSpec, batch: int) -> list[Record | ClipFailure]:
