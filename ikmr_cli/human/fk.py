@@ -49,13 +49,32 @@ def human_fk(quats: Array, root_pos: Array, offsets: Array) -> tuple[Array, Arra
     return torch.stack(pos, dim=-2), torch.stack(rots, dim=-3)
 
 
-def _levels() -> list[tuple[np.ndarray, np.ndarray]]:
-    """The joints at each depth below the pelvis and their parents, parents' levels first."""
+def _span(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice where it is a run of consecutive indices, or one index repeated (a view that
+    broadcasts over the run), instead of a gathered copy; else the index itself."""
+    if np.all(np.diff(index) == 1):
+        return slice(int(index[0]), int(index[-1]) + 1)
+    if np.all(index == index[0]):
+        return slice(int(index[0]), int(index[0]) + 1)
+    return index
+
+
+def _levels() -> list[tuple[slice, slice | np.ndarray, slice]]:
+    """Per depth below the pelvis, parents' depths first: the joints there (consecutive in SMPL's
+    order), their parents (``_span``) and, of the joints there, those other joints hang from (also
+    consecutive: positions below need only their rotations)."""
     depth = [0] * NUM_JOINTS
     for j in range(1, NUM_JOINTS):
         depth[j] = depth[SMPL_PARENTS[j]] + 1
-    levels = [np.flatnonzero(np.array(depth) == d) for d in range(1, max(depth) + 1)]
-    return [(joints, np.array([SMPL_PARENTS[j] for j in joints])) for joints in levels]
+    levels = []
+    for d in range(1, max(depth) + 1):
+        joints = np.flatnonzero(np.array(depth) == d)
+        inner = joints[np.isin(joints, SMPL_PARENTS)]
+        if not (np.all(np.diff(joints) == 1) and np.all(np.diff(inner) == 1)):
+            raise AssertionError("the joints of a depth, and the parents among them, must be consecutive")
+        levels.append((slice(int(joints[0]), int(joints[-1]) + 1), _span(np.array([SMPL_PARENTS[j] for j in joints])),
+                       slice(int(inner[0]), int(inner[-1]) + 1) if len(inner) else slice(0, 0)))
+    return levels
 
 
 _LEVELS = _levels()
@@ -63,8 +82,8 @@ _LEVELS = _levels()
 
 def joint_positions(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """The joint world positions of ``human_fk`` (numpy in, numpy out), without forming its rotations'
-    output array."""
-    pos, _, batch, dtype = _chain_numpy(quats, root_pos, offsets)
+    output array (nor the rotations of the joints no other joint hangs from)."""
+    pos, _, batch, dtype = _chain_numpy(quats, root_pos, offsets, every_rotation=False)
     return np.ascontiguousarray(pos.transpose(2, 0, 1), dtype=dtype).reshape(*batch, NUM_JOINTS, 3)
 
 
@@ -75,12 +94,13 @@ def _human_fk_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray
     return pos, np.ascontiguousarray(rots.transpose(3, 0, 1, 2), dtype=dtype).reshape(*batch, NUM_JOINTS, 3, 3)
 
 
-def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray):
+def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray, every_rotation: bool = True):
     """The chain in float64, component-major: positions (22, 3, N) and rotations (22, 3, 3, N) of the
-    N = prod(batch) poses, the batch shape and the output dtype (the quaternions' float dtype). The
-    joints of one depth of the tree are composed together, each 3x3 product as three element-wise
-    products of whole component rows, not a loop over frames of tiny matrix products (8 levels instead
-    of 21 joints)."""
+    N = prod(batch) poses (``every_rotation`` False: only the rotations of joints that have children are
+    filled), the batch shape and the output dtype (the quaternions' float dtype). The joints of one
+    depth of the tree are composed together, each 3x3 product as three element-wise products of whole
+    component rows summed in place, not a loop over frames of tiny matrix products (7 levels instead of
+    21 joints; a level's joints and parents are views where they are consecutive)."""
     dtype = quats.dtype if np.issubdtype(quats.dtype, np.floating) else np.float64
     q = np.asarray(quats, dtype=np.float64)
     if q.shape[-2:] != (NUM_JOINTS, 4):
@@ -99,8 +119,19 @@ def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray):
     rots[0] = local[0]
     pos = np.empty((NUM_JOINTS, 3, n))
     pos[0] = np.broadcast_to(np.asarray(root_pos, dtype=np.float64), (*batch, 3)).reshape(n, 3).T
-    for joints, parents in _LEVELS:  # a joint sits at parent_pos + G_parent @ offset, turns by G_parent @ R_local
-        g, r, o = rots[parents], local[joints], off[joints]
-        rots[joints] = g[:, :, 0, None] * r[:, None, 0] + g[:, :, 1, None] * r[:, None, 1] + g[:, :, 2, None] * r[:, None, 2]
-        pos[joints] = pos[parents] + g[:, :, 0] * o[:, None, 0] + g[:, :, 1] * o[:, None, 1] + g[:, :, 2] * o[:, None, 2]
+    scratch = np.empty((max(lv[0].stop - lv[0].start for lv in _LEVELS), 3, 3, n))
+    for joints, parents, inner in _LEVELS:  # a joint sits at parent_pos + G_parent @ offset, turns by G_parent @ R_local
+        g, o, at = rots[parents], off[joints], pos[joints]
+        np.add(pos[parents], g[:, :, 0] * o[:, None, 0], out=at)
+        at += g[:, :, 1] * o[:, None, 1]
+        at += g[:, :, 2] * o[:, None, 2]
+        if not every_rotation:
+            if len(g) > 1:
+                g = g[inner.start - joints.start:inner.stop - joints.start]
+            joints = inner
+        r, out = local[joints], rots[joints]
+        tmp = scratch[: len(r)]
+        np.multiply(g[:, :, 0, None], r[:, None, 0], out=out)
+        out += np.multiply(g[:, :, 1, None], r[:, None, 1], out=tmp)
+        out += np.multiply(g[:, :, 2, None], r[:, None, 2], out=tmp)
     return pos, rots, batch, dtype

@@ -124,7 +124,9 @@ class PairClip:
 
 
 def _rot6d(mat: np.ndarray) -> np.ndarray:
-    return tf.matrix_to_rotation_6d(torch.from_numpy(np.ascontiguousarray(mat))).numpy()
+    """``tf.matrix_to_rotation_6d`` of matrices (..., 3, 3) on the array itself: their first two rows,
+    copied (no tensor round trip for a slice)."""
+    return np.ascontiguousarray(mat[..., :2, :]).reshape(*mat.shape[:-2], 6)
 
 
 def _from_rot6d(d6: np.ndarray) -> np.ndarray:
@@ -173,8 +175,9 @@ def _check_rate(fps: float) -> None:
 
 
 def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """(T, HUMAN_DIM) float32 features and the pelvis frame (T, 3, 3) of joint world positions
-    (T, 22, 3) at the model rate; ``offsets`` (22, 3) only give the leg length (bone lengths)."""
+    """(T, HUMAN_DIM) float32 features and the pelvis frame's unwrapped heading yaw (T,) (``heading_yaw``)
+    of joint world positions (T, 22, 3) at the model rate; ``offsets`` (22, 3) only give the leg length
+    (bone lengths)."""
     _check_rate(fps)
     pos = np.asarray(pos, dtype=np.float64)
     t = len(pos)
@@ -197,7 +200,7 @@ def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) ->
     floor = source_floor(pos[:, KEY_JOINTS] / unit, fps, band=FLOOR_BAND / canonical.MEAN_LEG_M)
     out[:, H_HEIGHT] = height / unit - floor
     out[:, H_VEL], out[:, H_YAW_RATE] = vel / unit, yaw_rate
-    return out.astype(np.float32), pelvis
+    return out.astype(np.float32), heading[0]
 
 
 def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | None = None
@@ -211,10 +214,10 @@ def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | N
     if kind != POSITIONS:
         raise InputError(f"unknown human feature kind {kind!r} (this ikmr has {', '.join(FEATURE_KINDS)})")
     pos = canonical.joint_positions(motion) if pos is None else pos
-    xa, pelvis = features_from_positions(pos, motion.offsets, motion.fps)
+    xa, heading = features_from_positions(pos, motion.offsets, motion.fps)
     offsets = canonical.canonical_offsets(motion.offsets)
-    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), heading_yaw(pelvis, HUMAN_FORWARD_AXIS),
-                     offsets, skeleton_input(offsets), motion.source)
+    root = HumanRoot(np.asarray(motion.root_pos, dtype=np.float64), heading, offsets, skeleton_input(offsets),
+                     motion.source)
     return root, xa
 
 
