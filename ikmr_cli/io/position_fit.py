@@ -106,6 +106,8 @@ def complete_joints(pos: np.ndarray, present: np.ndarray) -> np.ndarray:
     """World positions (T, 22, 3) with every joint not ``present`` placed from the others (module doc):
     needs the pelvis, hips, knees, ankles, shoulders, elbows, wrists and one joint above the pelvis."""
     out, rest = np.array(pos, dtype=np.float64), rest_world()
+    if present.all():
+        return out
     height = lambda p: p[..., 2]  # noqa: E731
     top = height(rest[_J["neck"]])
     hips, shoulders = _lines(out, "hip"), _lines(out, "shoulder")
@@ -161,12 +163,12 @@ def jitter(pos: np.ndarray) -> float:
     return float(np.median(np.abs(np.diff(pos, 2, axis=0))) / (0.6745 * np.sqrt(6.0)))
 
 
-def smooth_jitter(pos: np.ndarray, fps: float) -> tuple[np.ndarray, float]:
-    """Positions with a Savitzky-Golay filter (quadratic, ``SMOOTH_WINDOW_S``) over time where their
-    ``jitter`` is above ``JITTER_FLOOR_M`` (video keypoints), as they are otherwise; and the window (s, 0:
-    not filtered)."""
+def smooth_jitter(pos: np.ndarray, fps: float, noise: float) -> tuple[np.ndarray, float]:
+    """Positions with a Savitzky-Golay filter (quadratic, ``SMOOTH_WINDOW_S``) over time where ``noise``,
+    the ``jitter`` of their keypoints, is above ``JITTER_FLOOR_M`` (video keypoints), as they are
+    otherwise; and the window (s, 0: not filtered)."""
     window = int(round(SMOOTH_WINDOW_S * fps)) | 1
-    if jitter(pos) < JITTER_FLOOR_M or window < 5 or len(pos) <= window:
+    if noise < JITTER_FLOOR_M or window < 5 or len(pos) <= window:
         return pos, 0.0
     return savgol_filter(pos, window, 2, axis=0, mode="interp"), window / fps
 
@@ -182,6 +184,8 @@ _EDGE_A, _EDGE_B = (np.array(x) for x in zip(*EDGES, strict=True))
 _INCIDENCE = np.zeros((NUM_JOINTS, len(EDGES)))
 _INCIDENCE[_EDGE_A, np.arange(len(EDGES))], _INCIDENCE[_EDGE_B, np.arange(len(EDGES))] = 0.5, -0.5
 _SHARE = _INCIDENCE / np.abs(_INCIDENCE).sum(axis=1, keepdims=True) * 0.5  # a joint: the mean of its edges' moves
+# An edge vector's change (row) per unit of the edges' moves (rows of (E,)): the edges' ends moved by ``_SHARE``.
+_EDGE_STEP = (_SHARE[_EDGE_B] - _SHARE[_EDGE_A]).T
 
 
 def edge_lengths(pos: np.ndarray) -> np.ndarray:
@@ -195,15 +199,26 @@ def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     ``PROJECTION_SWEEPS`` sweeps moves both joints of every edge halfway to its length at once, a joint by
     the mean of its edges' moves; the sweeps stop once every edge is within ``STEADY_TOL_M`` of its length
     (clean positions: at once). Per-frame length noise is taken out where it is, instead of being carried
-    down the chain by stacking measured bone directions."""
+    down the chain by stacking measured bone directions.
+
+    The sweeps run on the edge vectors alone (a sweep's joint moves change them by ``_EDGE_STEP``), laid
+    out (3 T, E) so that a sweep is a few whole-array operations and one matrix product; the joints take
+    the sum of their moves once, at the end."""
     out = np.array(pos, dtype=np.float64)
+    t, e = len(out), len(EDGES)
+    d = (out[:, _EDGE_B] - out[:, _EDGE_A]).transpose(2, 0, 1).reshape(3 * t, e)  # rows: x, y, z of each frame
+    moved = None
     for _ in range(PROJECTION_SWEEPS):
-        d = out[:, _EDGE_B] - out[:, _EDGE_A]
-        n = np.sqrt(np.einsum("tek,tek->te", d, d))
+        x, y, z = d[:t], d[t:2 * t], d[2 * t:]
+        n = np.sqrt(x * x + y * y + z * z)
         excess = n - target
-        if np.abs(excess).max() < STEADY_TOL_M:
+        if max(excess.max(), -excess.min()) < STEADY_TOL_M:
             break
-        out += _SHARE @ ((excess / np.maximum(n, 1e-12))[..., None] * d)
+        v = (d.reshape(3, t, e) * (excess / np.maximum(n, 1e-12))).reshape(3 * t, e)
+        moved = v if moved is None else moved + v
+        d = d + v @ _EDGE_STEP
+    if moved is not None:
+        out += (moved @ _SHARE.T).reshape(3, t, NUM_JOINTS).transpose(1, 2, 0)
     return out
 
 
@@ -213,14 +228,13 @@ def skeleton(lengths: np.ndarray) -> np.ndarray:
     return offsets_at_lengths(np.r_[0.0, lengths[:NUM_JOINTS - 1]])
 
 
-def _solve(primary: np.ndarray, secondary: np.ndarray, rest_primary: np.ndarray,
-           rest_secondary: np.ndarray) -> np.ndarray:
-    """Global rotations (T, 3, 3), SMPL body -> world, turning the rest pair onto the measured pair."""
-    rest = orthonormal_frame(rest_primary, rest_secondary)
-    return orthonormal_frame(primary, secondary) @ (np.swapaxes(rest, -1, -2) @ R0)
-
-
 _TORSO = tuple(_J[n] for n in ("pelvis", "spine1", "spine2", "spine3", "neck", "left_collar", "right_collar"))
+# The torso's measured directions: its bones (spine1-spine2, spine2-spine3, spine3-neck, neck-head, the collars'
+# to the shoulders), then the right-to-left lines (hips, shoulders, collars).
+_TORSO_A, _TORSO_B = (np.array([_J[pair[i]] for pair in (
+    ("spine1", "spine2"), ("spine2", "spine3"), ("spine3", "neck"), ("neck", "head"), ("left_collar", "left_shoulder"),
+    ("right_collar", "right_shoulder"), ("right_hip", "left_hip"), ("right_shoulder", "left_shoulder"),
+    ("right_collar", "left_collar"))]) for i in range(2))
 # The limbs: (top, middle, end, tip (None: the hand, if given), the hinge axis at rest (world), the top's parent).
 _LIMBS = tuple((f"{s}_hip", f"{s}_knee", f"{s}_ankle", f"{s}_foot", (0.0, 1.0, 0.0)) for s in SIDES) + tuple(
     (f"{s}_shoulder", f"{s}_elbow", f"{s}_wrist", None, (0.0, 0.0, -1.0 if s == "left" else 1.0)) for s in SIDES)
@@ -232,40 +246,58 @@ _WRISTS = _END[2:]
 
 def _torso_pairs(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The (primary, secondary) directions (..., 7, 3) that turn the ``_TORSO`` joints (module doc)."""
-    bone = lambda a, b: p[..., _J[b], :] - p[..., _J[a], :]  # noqa: E731
-    hips, shoulders, collars = _lines(p, "hip"), _lines(p, "shoulder"), _lines(p, "collar")
+    d = p[..., _TORSO_B, :] - p[..., _TORSO_A, :]
+    bones, (hips, shoulders, collars) = d[..., :6, :], np.moveaxis(unit(d[..., 6:, :]), -2, 0)
     mid = 0.5 * (p[..., _J["left_hip"], :] + p[..., _J["right_hip"], :])
-    torso = bone("spine3", "neck")
-    primary = (hips, bone("spine1", "spine2"), bone("spine2", "spine3"), torso, bone("neck", "head"),
-               bone("left_collar", "left_shoulder"), bone("right_collar", "right_shoulder"))
-    secondary = (p[..., _J["spine1"], :] - mid, hips, hips + shoulders, collars, collars, torso, torso)
-    return np.stack(primary, axis=-2), np.stack(secondary, axis=-2)
+    torso = bones[..., 2, :]
+    primary = np.concatenate([hips[..., None, :], bones], axis=-2)
+    secondary = np.stack((p[..., _J["spine1"], :] - mid, hips, hips + shoulders, collars, collars, torso, torso),
+                         axis=-2)
+    return primary, secondary
+
+
+def _rest_turn(rest_primary: np.ndarray, rest_secondary: np.ndarray) -> np.ndarray:
+    """(J, 3, 3): what a measured frame (primary, secondary) is multiplied by to give the global rotation,
+    SMPL body -> world, that turns the rest pair onto the measured pair."""
+    return np.swapaxes(orthonormal_frame(rest_primary, rest_secondary), -1, -2) @ R0
+
+
+@cache
+def _rest_terms(hands: bool) -> dict[str, np.ndarray]:
+    """What ``global_rotations`` takes from the rest skeleton (the same for every clip), with or without
+    the hands: the torso's and the limbs' ``_rest_turn``, the limbs' rest upper bones and hinge axes in
+    the SMPL body frame."""
+    rest = rest_world()
+    upper, lower = rest[_MID] - rest[_TOP], rest[_END] - rest[_MID]
+    ends = [rest[_LEG_TIP] - rest[_END[:2]]] + ([HAND_OFFSETS @ R0.T] if hands else [])
+    count = len(ends) * 2
+    out = {"torso": _rest_turn(*_torso_pairs(rest)),
+           "limbs": _rest_turn(np.concatenate([upper, lower, *ends]),
+                               np.concatenate([_LIMB_AXIS, _LIMB_AXIS, _LIMB_AXIS[:count]])),
+           "axis": _LIMB_AXIS @ R0, "upper": upper @ R0}
+    for value in out.values():
+        value.flags.writeable = False
+    return out
 
 
 def global_rotations(pos: np.ndarray, hands: np.ndarray | None = None) -> np.ndarray:
     """Global rotations (T, 22, 3, 3) posing the SMPL skeleton along complete joint positions (T, 22, 3);
     ``hands`` (T, 2, 3), left and right, give the wrists' rotations (module doc). Two batched solves: the
     torso's joints, then the four limbs, whose hinge axes start from their parents' rotations."""
-    rest, t = rest_world(), len(pos)
+    t, rest = len(pos), _rest_terms(hands is not None)
     g = np.empty(pos.shape[:2] + (3, 3))
-    g[:, _TORSO] = _solve(*_torso_pairs(pos), *_torso_pairs(rest))
+    g[:, _TORSO] = orthonormal_frame(*_torso_pairs(pos)) @ rest["torso"]
     upper, lower = pos[:, _MID] - pos[:, _TOP], pos[:, _END] - pos[:, _MID]
-    rest_upper, rest_lower = rest[_MID] - rest[_TOP], rest[_END] - rest[_MID]
     parent = g[:, PARENTS[_TOP]]  # (T, 4, 3, 3)
-    carried = np.einsum("tlij,lj->tli", parent, _LIMB_AXIS @ R0)
-    along = unit(np.einsum("tlij,lj->tli", parent, rest_upper @ R0))
+    carried = np.einsum("tlij,lj->tli", parent, rest["axis"])
+    along = unit(np.einsum("tlij,lj->tli", parent, rest["upper"]))
     turn = shortest_rotations(along.reshape(-1, 3), unit(upper).reshape(-1, 3)).reshape(t, -1, 3, 3)
     axis = _hinge(upper, lower, np.einsum("tlij,tlj->tli", turn, carried))
-    ends = [pos[:, _LEG_TIP] - pos[:, _END[:2]]]
-    rest_ends = [rest[_LEG_TIP] - rest[_END[:2]]]
-    if hands is not None:
-        ends.append(hands - pos[:, _WRISTS])
-        rest_ends.append(HAND_OFFSETS @ R0.T)
-    joints = np.concatenate([_TOP, _MID, _END[:len(ends) * 2]])
-    g[:, joints] = _solve(np.concatenate([upper, lower, *ends], axis=1),
-                          np.concatenate([axis, axis, axis[:, :len(ends) * 2]], axis=1),
-                          np.concatenate([rest_upper, rest_lower, *rest_ends]),
-                          np.concatenate([_LIMB_AXIS, _LIMB_AXIS, _LIMB_AXIS[:len(ends) * 2]]))
+    ends = [pos[:, _LEG_TIP] - pos[:, _END[:2]]] + ([hands - pos[:, _WRISTS]] if hands is not None else [])
+    count = len(ends) * 2
+    joints = np.concatenate([_TOP, _MID, _END[:count]])
+    g[:, joints] = orthonormal_frame(np.concatenate([upper, lower, *ends], axis=1),
+                                     np.concatenate([axis, axis, axis[:, :count]], axis=1)) @ rest["limbs"]
     if hands is None:
         g[:, _WRISTS] = g[:, _MID[2:]]  # wrists without hands turn with the forearm
     for leaf in ("left_foot", "right_foot", "head"):
@@ -274,9 +306,11 @@ def global_rotations(pos: np.ndarray, hands: np.ndarray | None = None) -> np.nda
 
 
 def local_quaternions(glob: np.ndarray) -> np.ndarray:
-    """Local rotations (T, 22, 4) wxyz from global ones (T, 22, 3, 3); joint 0 keeps its global rotation."""
+    """Local rotations (T, 22, 4) wxyz from global ones (T, 22, 3, 3); joint 0 keeps its global rotation.
+    The globals are products of orthonormal frames, so the locals are rotations to rounding and are
+    converted as they are (``assume_valid``: no re-orthonormalisation, the same quaternions 10x faster)."""
     local = np.empty_like(glob)
     local[:, 0] = glob[:, 0]
     local[:, 1:] = np.swapaxes(glob[:, PARENTS[1:]], -1, -2) @ glob[:, 1:]
-    quats = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat(scalar_first=True)
-    return quats.reshape(-1, NUM_JOINTS, 4)
+    quats = Rotation.from_matrix(local.reshape(-1, 3, 3), assume_valid=True).as_quat()
+    return quats[:, [3, 0, 1, 2]].reshape(-1, NUM_JOINTS, 4)  # xyzw -> wxyz

@@ -217,7 +217,7 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), 
 
     spread, worst = _spread(path, smpl(world), present)
     noise = jitter(world[:, sources])
-    world, window = smooth_jitter(world, float(fps)) if opts.denoise else (world, 0.0)
+    world, window = smooth_jitter(world, float(fps), noise) if opts.denoise else (world, 0.0)
     pos = smpl(world)
     hands = np.stack([world[:, columns[h]] for h in HANDS], axis=1) if all(h in columns for h in HANDS) else None
     full = complete_joints(pos, present)
