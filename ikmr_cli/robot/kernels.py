@@ -132,3 +132,39 @@ def lerp_rows(x: np.ndarray, left: np.ndarray, right: np.ndarray, frac: np.ndarr
         for c in range(x.shape[1]):
             out[t, c] = x[lo, c] + w * (x[hi, c] - x[lo, c])
     return out
+
+
+@njit(**JIT)
+def clip_rows(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> None:
+    """In place: every row of ``x`` (N, C) clipped into [``low``, ``high``] (C,) (as ``np.clip``)."""
+    for t in range(x.shape[0]):
+        for c in range(x.shape[1]):
+            v = x[t, c]
+            v = low[c] if v < low[c] else v
+            x[t, c] = high[c] if v > high[c] else v
+
+
+@njit(**JIT)
+def advance(root: np.ndarray, dof: np.ndarray, step: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    """In place: the root translation (N, 3) and the joints (N, J) moved by a step (N, 6 + J) (root
+    translation, root rotation, joints), the joints clipped into [``lower``, ``upper``]."""
+    for t in range(root.shape[0]):
+        for i in range(3):
+            root[t, i] += step[t, i]
+        for j in range(dof.shape[1]):
+            v = dof[t, j] + step[t, 6 + j]
+            v = lower[j] if v < lower[j] else v
+            dof[t, j] = upper[j] if v > upper[j] else v
+
+
+@njit(**JIT)
+def shift_pose(root: np.ndarray, pos: np.ndarray, goal: np.ndarray, share: np.ndarray, shift: np.ndarray) -> None:
+    """In place: the root (N, 3) and every body (N, B, 3) moved horizontally by ``shift`` (N, 2), every key
+    goal (N, K, 3) by its ``share`` (K,) of it."""
+    for t in range(root.shape[0]):
+        for i in range(2):
+            root[t, i] += shift[t, i]
+            for b in range(pos.shape[1]):
+                pos[t, b, i] += shift[t, i]
+            for k in range(goal.shape[1]):
+                goal[t, k, i] += share[k] * shift[t, i]

@@ -101,23 +101,20 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
         if sub is not None:
             step = sub.spread(step)
         # The arms' trust region (``refine._iterate``).
-        step = np.clip(step, -reach, reach)
+        kernels.clip_rows(step, -reach, reach)
         if smoothed:
             step = smooth_clips(step, lengths, cfg.smooth_frames)
         else:
             step = kept_sharp(step, sharp_share(deepest, stance, lengths, cfg), lengths, cfg.sharp_smooth_frames)
         total += step
-        root = root + step[:, :3]
+        kernels.advance(root, dof, step, lower, upper)
         quat = (Rotation.from_rotvec(step[:, 3:6]) * Rotation.from_quat(quat, scalar_first=True)).as_quat(
             canonical=True, scalar_first=True)
-        dof = np.clip(dof + step[:, 6:], lower, upper)
         # Balance only where a step follows: its leg rows are what bring the feet back.
         if cfg.balance is not None and it < min(cfg.balance_passes, cfg.iterations - 1):
             pos, rot = forward(kin, s, root, quat, dof)
             shift = root_shifts(pos, rot, problem.planted, lengths, problem.fps, kin, cfg.balance)
-            root[:, :2] += shift
-            goal[..., :2] += problem.share[None, :, None] * shift[:, None]
-            pos[..., :2] += shift[:, None]
+            kernels.shift_pose(root, pos, goal, problem.share, shift)
             fk = (pos, rot)
         else:
             fk = None

@@ -40,47 +40,62 @@ def _accumulate(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray,
 
 
 @njit(**INLINE)
-def _add_rows(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, rows: np.ndarray,
-              right: np.ndarray, res: np.ndarray, m: int) -> None:
-    """rows^T right (upper triangle) and rows^T res into one lane of the normal equations, on the ascending
-    columns ``cols`` (``rows``, ``right`` (3, m), ``res`` (3,)): J^T J and J^T r of a key body's three rows
-    (``right`` = ``rows``), one update of each entry for the three."""
+def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.ndarray, right: np.ndarray,
+              res: np.ndarray, m: int) -> None:
+    """rows^T right (upper triangle) and rows^T res into the normal equations of the four lanes, on the
+    ascending columns ``cols`` (``rows``, ``right`` (3, m, 4), ``res`` (3, 4)): J^T J and J^T r of a key
+    body's three rows (``right`` = ``rows``), one update of each entry for the three. The lanes are written
+    out so that the vectoriser puts them in one register; each lane's sums are those it would have alone."""
     for a in range(m):
         ca = cols[a]
-        r0, r1, r2 = rows[0, a], rows[1, a], rows[2, a]
-        grad[ca, lane] += r0 * res[0] + r1 * res[1] + r2 * res[2]
+        p0, p1, p2, p3 = rows[0, a, 0], rows[0, a, 1], rows[0, a, 2], rows[0, a, 3]
+        q0, q1, q2, q3 = rows[1, a, 0], rows[1, a, 1], rows[1, a, 2], rows[1, a, 3]
+        r0, r1, r2, r3 = rows[2, a, 0], rows[2, a, 1], rows[2, a, 2], rows[2, a, 3]
+        grad[ca, 0] += p0 * res[0, 0] + q0 * res[1, 0] + r0 * res[2, 0]
+        grad[ca, 1] += p1 * res[0, 1] + q1 * res[1, 1] + r1 * res[2, 1]
+        grad[ca, 2] += p2 * res[0, 2] + q2 * res[1, 2] + r2 * res[2, 2]
+        grad[ca, 3] += p3 * res[0, 3] + q3 * res[1, 3] + r3 * res[2, 3]
         for b in range(a, m):
-            hess[ca, cols[b], lane] += r0 * right[0, b] + r1 * right[1, b] + r2 * right[2, b]
+            cb = cols[b]
+            hess[ca, cb, 0] += p0 * right[0, b, 0] + q0 * right[1, b, 0] + r0 * right[2, b, 0]
+            hess[ca, cb, 1] += p1 * right[0, b, 1] + q1 * right[1, b, 1] + r1 * right[2, b, 1]
+            hess[ca, cb, 2] += p2 * right[0, b, 2] + q2 * right[1, b, 2] + r2 * right[2, b, 2]
+            hess[ca, cb, 3] += p3 * right[0, b, 3] + q3 * right[1, b, 3] + r3 * right[2, b, 3]
 
 
 @njit(**INLINE)
-def _height_basis(root: np.ndarray, f: int, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int,
-                  count: int, cols: np.ndarray, basis: np.ndarray) -> int:
+def _height_basis(root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray,
+                  b: int, count: int, cols: np.ndarray, basis: np.ndarray) -> int:
     """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_point_row`` with i = 2):
-    ``basis`` (3, m) = u0, u1, u2 on the columns ``cols``; returns m."""
+    ``basis[:, :m, lane]`` = u0, u1, u2 on the columns ``cols``; returns m."""
     for c in range(count):
         jj = chain[b, c]
         cols[c] = jj
-        basis[0, c], basis[1, c], basis[2, c] = -moment[jj, 2], -axes[jj, 1], axes[jj, 0]
+        basis[0, c, lane] = -moment[jj, 2, lane]
+        basis[1, c, lane] = -axes[jj, 1, lane]
+        basis[2, c, lane] = axes[jj, 0, lane]
     nj = axes.shape[0]
     for c in range(6):
         cols[count + c] = nj + c
-        basis[0, count + c] = basis[1, count + c] = basis[2, count + c] = 0.0
-    basis[0, count + 2] = 1.0  # the root's height
-    basis[0, count + 3], basis[2, count + 3] = -root[f, 1], 1.0  # about x: y - root y
-    basis[0, count + 4], basis[1, count + 4] = root[f, 0], -1.0  # about y: -(x - root x)
+        basis[0, count + c, lane] = basis[1, count + c, lane] = basis[2, count + c, lane] = 0.0
+    basis[0, count + 2, lane] = 1.0  # the root's height
+    basis[0, count + 3, lane], basis[2, count + 3, lane] = -root[f, 1], 1.0  # about x: y - root y
+    basis[0, count + 4, lane], basis[1, count + 4, lane] = root[f, 0], -1.0  # about y: -(x - root x)
     return count + 6
 
 
 @njit(**INLINE)
-def _add_moments(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, basis: np.ndarray,
-                 mom: np.ndarray, part: np.ndarray, m: int, spread: np.ndarray) -> None:
-    """basis^T mom basis (upper triangle) and basis^T part into one lane of the normal equations on ``cols``
-    (``basis`` (3, m), ``mom`` (3, 3) symmetric, ``part`` (3,); ``spread`` is scratch (3, m))."""
+def _add_moments(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, basis: np.ndarray, mom: np.ndarray,
+                 part: np.ndarray, m: int, spread: np.ndarray) -> None:
+    """basis^T mom basis (upper triangle) and basis^T part into the four lanes' normal equations on
+    ``cols`` (``basis`` (3, m, 4), ``mom`` (3, 3, 4) symmetric, ``part`` (3, 4); ``spread`` is scratch
+    (3, m, 4))."""
     for i in range(3):
         for b in range(m):
-            spread[i, b] = mom[i, 0] * basis[0, b] + mom[i, 1] * basis[1, b] + mom[i, 2] * basis[2, b]
-    _add_rows(hess, grad, lane, cols, basis, spread, part, m)
+            for lane in range(4):
+                spread[i, b, lane] = (mom[i, 0, lane] * basis[0, b, lane] + mom[i, 1, lane] * basis[1, b, lane]
+                                      + mom[i, 2, lane] * basis[2, b, lane])
+    _add_rows(hess, grad, cols, basis, spread, part, m)
 
 
 @njit(**INLINE)
@@ -92,27 +107,35 @@ def _external(c: int, nj: int) -> int:
 
 
 @njit(**INLINE)
-def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray) -> None:
+def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.ndarray,
+                    count: np.ndarray) -> None:
     """x = hess^-1 grad (V, 4) for four symmetric positive definite matrices ``hess`` (V, V, 4), the frames
     side by side in the last axis, given by their upper triangles (overwritten by the factors U, hess =
-    U^T U). Right-looking, so every update is a contiguous row; the lanes are written out so that the
-    vectoriser puts them in one register. Each lane's arithmetic is that of its matrix alone."""
+    U^T U). Right-looking, so every update is a row of four lanes; the lanes are written out so that the
+    vectoriser puts them in one register. Each lane's arithmetic is that of its matrix alone. Every row of
+    U is used on the columns where one of its lanes is nonzero only (``live`` (V, V), ``count`` (V,):
+    scratch), the chains that no row couples keeping their zeros: skipping an entry that is zero in all
+    four lanes leaves every sum as it is."""
     v = grad.shape[0]
     for k in range(v):
         d0, d1 = math.sqrt(hess[k, k, 0]), math.sqrt(hess[k, k, 1])
         d2, d3 = math.sqrt(hess[k, k, 2]), math.sqrt(hess[k, k, 3])
         hess[k, k, 0], hess[k, k, 1], hess[k, k, 2], hess[k, k, 3] = d0, d1, d2, d3
         i0, i1, i2, i3 = 1.0 / d0, 1.0 / d1, 1.0 / d2, 1.0 / d3
+        m = 0
         for j in range(k + 1, v):
-            hess[k, j, 0] *= i0
-            hess[k, j, 1] *= i1
-            hess[k, j, 2] *= i2
-            hess[k, j, 3] *= i3
-        for j in range(k + 1, v):
+            a0, a1 = hess[k, j, 0] * i0, hess[k, j, 1] * i1
+            a2, a3 = hess[k, j, 2] * i2, hess[k, j, 3] * i3
+            hess[k, j, 0], hess[k, j, 1], hess[k, j, 2], hess[k, j, 3] = a0, a1, a2, a3
+            if a0 != 0.0 or a1 != 0.0 or a2 != 0.0 or a3 != 0.0:
+                live[k, m] = j
+                m += 1
+        count[k] = m
+        for p in range(m):
+            j = live[k, p]
             a0, a1, a2, a3 = hess[k, j, 0], hess[k, j, 1], hess[k, j, 2], hess[k, j, 3]
-            if a0 == 0.0 and a1 == 0.0 and a2 == 0.0 and a3 == 0.0:
-                continue
-            for i in range(j, v):
+            for q in range(p, m):
+                i = live[k, q]
                 b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
                 hess[j, i, 0] -= a0 * b0
                 hess[j, i, 1] -= a1 * b1
@@ -122,7 +145,8 @@ def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray) -> None:
         y0, y1 = grad[k, 0] / hess[k, k, 0], grad[k, 1] / hess[k, k, 1]
         y2, y3 = grad[k, 2] / hess[k, k, 2], grad[k, 3] / hess[k, k, 3]
         x[k, 0], x[k, 1], x[k, 2], x[k, 3] = y0, y1, y2, y3
-        for i in range(k + 1, v):
+        for q in range(count[k]):
+            i = live[k, q]
             b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
             grad[i, 0] -= y0 * b0
             grad[i, 1] -= y1 * b1
@@ -130,7 +154,8 @@ def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray) -> None:
             grad[i, 3] -= y3 * b3
     for k in range(v - 1, -1, -1):  # U x = y
         s0, s1, s2, s3 = x[k, 0], x[k, 1], x[k, 2], x[k, 3]
-        for i in range(k + 1, v):
+        for q in range(count[k]):
+            i = live[k, q]
             b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
             s0 -= b0 * x[i, 0]
             s1 -= b1 * x[i, 1]
@@ -163,24 +188,23 @@ def _closest(ends: np.ndarray, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray)
 
 
 @njit(**INLINE)
-def _point_row(i: int, p: np.ndarray, root: np.ndarray, f: int, axes: np.ndarray, moment: np.ndarray,
-               chain: np.ndarray, b: int, count: int, scale: float, cols: np.ndarray,
-               vals: np.ndarray) -> int:
+def _point_row(i: int, p: np.ndarray, root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray,
+               chain: np.ndarray, b: int, count: int, scale: float, cols: np.ndarray, vals: np.ndarray) -> int:
     """Row of d p_i / dx times ``scale`` for a point p (3,) on body b (moved by the ``count`` joints
-    ``chain[b]``), root ``root[f]``, in the kernel's variable order: a x p - a x o of each joint, then the
-    root's columns; returns the number of columns."""
+    ``chain[b]``), root ``root[f]``, in the kernel's variable order, into ``vals[:, lane]``: a x p - a x o
+    of each joint, then the root's columns; returns the number of columns."""
     j, k = (i + 1) % 3, (i + 2) % 3
     for c in range(count):
         jj = chain[b, c]
         cols[c] = jj
-        vals[c] = (axes[jj, j] * p[k] - axes[jj, k] * p[j] - moment[jj, i]) * scale
+        vals[c, lane] = (axes[jj, j, lane] * p[k] - axes[jj, k, lane] * p[j] - moment[jj, i, lane]) * scale
     nj = axes.shape[0]
     for c in range(6):
         cols[count + c] = nj + c
-        vals[count + c] = 0.0
-    vals[count + i] = scale
-    vals[count + 3 + j] = (p[k] - root[f, k]) * scale
-    vals[count + 3 + k] = -(p[j] - root[f, j]) * scale
+        vals[count + c, lane] = 0.0
+    vals[count + i, lane] = scale
+    vals[count + 3 + j, lane] = (p[k] - root[f, k]) * scale
+    vals[count + 3 + k, lane] = -(p[j] - root[f, j]) * scale
     return 6 + count
 
 
@@ -202,138 +226,146 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     ``weights``: sole, swing, clearance_swing, sqrt(collision), clearance, activation, damping."""
     sole_w, swing_w, clear_swing, scale, clearance, activation, damping = (
         weights[0], weights[1], weights[2], weights[3], weights[4], weights[5], weights[6])
-    nj, nv = joint_body.shape[0], prior.shape[0]
-    out = np.empty((frames.shape[0], nv))
-    deepest = np.full((frames.shape[0], nv), -np.inf)
-    hess, grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))  # four frames' lanes
-    axes = np.empty((nj, 3))
-    moment = np.empty((nj, 3))
-    cols = np.empty(nv, dtype=np.int64)
-    vals = np.empty(nv)
-    rows, res3 = np.empty((3, nv)), np.empty(3)
-    mom, phi, spread = np.empty((3, 3)), np.empty(3), np.empty((3, nv))
-    ends = np.empty((geom_body.shape[0], 2, 3))
-    centre, half = np.empty((geom_body.shape[0], 3)), np.empty(geom_body.shape[0])
-    point = np.empty(3)
-    c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
+    nj, nv, ng = joint_body.shape[0], prior.shape[0], geom_body.shape[0]
     count = frames.shape[0]
-    for row in range(count):
-        f = frames[row]
-        lane = row % 4  # the frames are solved four at a time
-        if lane == 0:
-            hess[:] = 0.0
-            grad[:] = 0.0
-        for jj in range(nj):
-            b = joint_body[jj]
-            for i in range(3):
-                axes[jj, i] = turned(rot, f, b, i, axis, jj)
-            ox, oy, oz = pos[f, b, 0], pos[f, b, 1], pos[f, b, 2]
-            moment[jj, 0] = axes[jj, 1] * oz - axes[jj, 2] * oy
-            moment[jj, 1] = axes[jj, 2] * ox - axes[jj, 0] * oz
-            moment[jj, 2] = axes[jj, 0] * oy - axes[jj, 1] * ox
+    out = np.empty((count, nv))
+    deepest = np.full((count, nv), -np.inf)
+    # Four frames at a time, side by side in the last axis of every per-frame array (a short last group
+    # repeats its last frame).
+    hess, grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))
+    axes, moment = np.empty((nj, 3, 4)), np.empty((nj, 3, 4))
+    cols, vals = np.empty(nv, dtype=np.int64), np.empty(nv)
+    rows, res3 = np.empty((3, nv, 4)), np.empty((3, 4))
+    mom, spread = np.empty((3, 3, 4)), np.empty((3, nv, 4))
+    live_cols, live_count = np.empty((nv, nv), dtype=np.int64), np.empty(nv, dtype=np.int64)
+    ends, centre, half = np.empty((ng, 2, 3)), np.empty((ng, 3)), np.empty(ng)
+    point, phi = np.empty(3), np.empty(3)
+    c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
+    for first in range(0, count, 4):
+        hess[:] = 0.0
+        grad[:] = 0.0
+        for lane in range(4):
+            f = frames[min(first + lane, count - 1)]
+            for jj in range(nj):
+                b = joint_body[jj]
+                for i in range(3):
+                    axes[jj, i, lane] = turned(rot, f, b, i, axis, jj)
+                ox, oy, oz = pos[f, b, 0], pos[f, b, 1], pos[f, b, 2]
+                moment[jj, 0, lane] = axes[jj, 1, lane] * oz - axes[jj, 2, lane] * oy
+                moment[jj, 1, lane] = axes[jj, 2, lane] * ox - axes[jj, 0, lane] * oz
+                moment[jj, 2, lane] = axes[jj, 0, lane] * oy - axes[jj, 1, lane] * ox
         # Key bodies toward their targets: a body's three rows in one update.
         for k in range(key_body.shape[0]):
             b = key_body[k]
-            for i in range(3):
-                point[i] = pos[f, b, i]
-            for i in range(3):
-                w = key_weight[k, i]
-                m = _point_row(i, point, root, f, axes, moment, chain, b, chain_count[b], w, cols, rows[i])
-                res3[i] = w * (pos[f, b, i] - goal[f, k, i])
-            _add_rows(hess, grad, lane, cols, rows, rows, res3, m)
+            m = 0
+            for lane in range(4):
+                f = frames[min(first + lane, count - 1)]
+                for i in range(3):
+                    point[i] = pos[f, b, i]
+                for i in range(3):
+                    w = key_weight[k, i]
+                    m = _point_row(i, point, root, f, lane, axes, moment, chain, b, chain_count[b], w, cols,
+                                   rows[i])
+                    res3[i, lane] = w * (pos[f, b, i] - goal[f, k, i])
+            _add_rows(hess, grad, cols, rows, rows, res3, m)
         # Stance soles flat on the floor, swing soles above the clearance (their heights only). A height
         # row is affine in its point's x and y, w (u0 + x u1 + y u2) on the foot's columns, so a foot's rows
-        # sum to U^T M U with the moments M = sum w^2 (1, x, y)(1, x, y)^T: one update per foot.
-        live = False
+        # sum to U^T M U with the moments M = sum w^2 (1, x, y)(1, x, y)^T: one update per foot (a lane
+        # whose foot has no live row adds zeros).
         nsole = sole_body.shape[0]
-        for s in range(nsole):
-            b = sole_body[s]
-            if s == 0 or b != sole_body[s - 1]:  # a foot's points are listed together
-                mom[:] = 0.0
-                res3[:] = 0.0
-                live = False
-            for i in range(3):
-                point[i] = pos[f, b, i] + turned(rot, f, b, i, sole_local, s)
-            height = point[2] - sole_radius[s]
-            st = stance[f, sole_side[s]]
-            sw = swing_w * (1.0 - st) * lifted[f, sole_side[s]] * (1.0 if height < clear_swing else 0.0)
-            w = math.sqrt(sole_w * st + sw)
-            if w != 0.0:
-                res = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
-                phi[0], phi[1], phi[2] = 1.0, point[0], point[1]
-                for a in range(3):
-                    res3[a] += w * res * phi[a]
-                    for c in range(3):
-                        mom[a, c] += w * w * phi[a] * phi[c]
-                live = True
-            if live and (s + 1 == nsole or sole_body[s + 1] != b):
-                m = _height_basis(root, f, axes, moment, chain, b, chain_count[b], cols, rows)
-                _add_moments(hess, grad, lane, cols, rows, mom, res3, m, spread)
-        # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there).
-        for g in range(geom_body.shape[0]):
-            b = geom_body[g]
-            for e in range(2):
+        start = 0
+        while start < nsole:
+            b = sole_body[start]
+            stop = start + 1
+            while stop < nsole and sole_body[stop] == b:  # a foot's points are listed together
+                stop += 1
+            live = False
+            m = 0
+            for lane in range(4):
+                f = frames[min(first + lane, count - 1)]
+                mom[:, :, lane] = 0.0
+                res3[:, lane] = 0.0
+                for s in range(start, stop):
+                    for i in range(3):
+                        point[i] = pos[f, b, i] + turned(rot, f, b, i, sole_local, s)
+                    height = point[2] - sole_radius[s]
+                    st = stance[f, sole_side[s]]
+                    sw = swing_w * (1.0 - st) * lifted[f, sole_side[s]] * (1.0 if height < clear_swing else 0.0)
+                    w = math.sqrt(sole_w * st + sw)
+                    if w != 0.0:
+                        res = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
+                        phi[0], phi[1], phi[2] = 1.0, point[0], point[1]
+                        for a in range(3):
+                            res3[a, lane] += w * res * phi[a]
+                            for c in range(3):
+                                mom[a, c, lane] += w * w * phi[a] * phi[c]
+                        live = True
+                m = _height_basis(root, f, lane, axes, moment, chain, b, chain_count[b], cols, rows)
+            if live:
+                _add_moments(hess, grad, cols, rows, mom, res3, m, spread)
+            start = stop
+        # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there), frame by
+        # frame: which pairs are live is each frame's own.
+        for lane in range(4):
+            row = min(first + lane, count - 1)
+            f = frames[row]
+            for g in range(ng):
+                b = geom_body[g]
+                for e in range(2):
+                    for i in range(3):
+                        ends[g, e, i] = pos[f, b, i] + turned(rot, f, b, i, geom_ends, 2 * g + e)
+            for g in range(ng):  # each capsule's centre and half length
+                span = 0.0
                 for i in range(3):
-                    ends[g, e, i] = pos[f, b, i] + turned(rot, f, b, i, geom_ends, 2 * g + e)
-        for g in range(geom_body.shape[0]):  # each capsule's centre and half length
-            span = 0.0
-            for i in range(3):
-                centre[g, i] = 0.5 * (ends[g, 0, i] + ends[g, 1, i])
-                span += (ends[g, 1, i] - ends[g, 0, i]) ** 2
-            half[g] = 0.5 * math.sqrt(span)
-        for p in range(pairs.shape[0]):
-            ga, gb = pairs[p, 0], pairs[p, 1]
-            # Far apart (centres further than both half lengths and the live band): no row, and no
-            # closest points to find (the margin keeps every pair the exact test would take).
-            reach = half[ga] + half[gb] + geom_radius[ga] + geom_radius[gb] + clearance + activation + 1e-6
-            far = 0.0
-            for i in range(3):
-                far += (centre[ga, i] - centre[gb, i]) ** 2
-            if far > reach * reach:
-                continue
-            _closest(ends, ga, gb, c1, c2)
-            dist = math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
-            dist = max(dist, 1e-9)
-            overlap = geom_radius[ga] + geom_radius[gb] + clearance - dist
-            if not overlap > -activation:
-                continue
-            for i in range(3):
-                n[i] = (c1[i] - c2[i]) / dist
-            d0, d1, d2 = c1[0] - c2[0], c1[1] - c2[1], c1[2] - c2[2]
-            # Joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two); rotation columns:
-            # (p1 - p2) x n.
-            m = pair_count[p]
-            cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
-            vals[m] = -scale * (d1 * n[2] - d2 * n[1])
-            vals[m + 1] = -scale * (d2 * n[0] - d0 * n[2])
-            vals[m + 2] = -scale * (d0 * n[1] - d1 * n[0])
-            x1 = (c1[1] * n[2] - c1[2] * n[1], c1[2] * n[0] - c1[0] * n[2], c1[0] * n[1] - c1[1] * n[0])
-            x2 = (c2[1] * n[2] - c2[2] * n[1], c2[2] * n[0] - c2[0] * n[2], c2[0] * n[1] - c2[1] * n[0])
-            for c in range(pair_count[p]):
-                jj = pair_cols[p, c]
-                one, two = pair_one[p, c], pair_two[p, c]
-                arm = 0.0
+                    centre[g, i] = 0.5 * (ends[g, 0, i] + ends[g, 1, i])
+                    span += (ends[g, 1, i] - ends[g, 0, i]) ** 2
+                half[g] = 0.5 * math.sqrt(span)
+            for p in range(pairs.shape[0]):
+                ga, gb = pairs[p, 0], pairs[p, 1]
+                # Far apart (centres further than both half lengths and the live band): no row, and no
+                # closest points to find (the margin keeps every pair the exact test would take).
+                reach = half[ga] + half[gb] + geom_radius[ga] + geom_radius[gb] + clearance + activation + 1e-6
+                far = 0.0
                 for i in range(3):
-                    arm += axes[jj, i] * (x1[i] * one - x2[i] * two)
-                nm = n[0] * moment[jj, 0] + n[1] * moment[jj, 1] + n[2] * moment[jj, 2]
-                cols[c] = jj
-                vals[c] = -scale * (arm - nm * (one - two))
-                if one != two:
-                    deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap - clearance)
-            _accumulate(hess, grad, lane, cols, vals, m + 3, scale * max(overlap, 0.0))
-        for c in range(nv):
-            x = _external(c, nj)
-            hess[c, c, lane] += prior[x] + damping
-            grad[c, lane] += prior[x] * total[f, x]
-        if row + 1 == count:  # a short last group repeats its last frame
-            for fill in range(lane + 1, 4):
-                for a in range(nv):
-                    grad[a, fill] = grad[a, lane]
-                    for b in range(a, nv):
-                        hess[a, b, fill] = hess[a, b, lane]
-        if lane == 3 or row + 1 == count:
-            _cholesky_solve(hess, grad, solved)
-            for done in range(lane + 1):
-                for c in range(nv):
-                    out[row - lane + done, _external(c, nj)] = -solved[c, done]
+                    far += (centre[ga, i] - centre[gb, i]) ** 2
+                if far > reach * reach:
+                    continue
+                _closest(ends, ga, gb, c1, c2)
+                dist = math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
+                dist = max(dist, 1e-9)
+                overlap = geom_radius[ga] + geom_radius[gb] + clearance - dist
+                if not overlap > -activation:
+                    continue
+                for i in range(3):
+                    n[i] = (c1[i] - c2[i]) / dist
+                d0, d1, d2 = c1[0] - c2[0], c1[1] - c2[1], c1[2] - c2[2]
+                # Joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two); rotation columns:
+                # (p1 - p2) x n.
+                m = pair_count[p]
+                cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
+                vals[m] = -scale * (d1 * n[2] - d2 * n[1])
+                vals[m + 1] = -scale * (d2 * n[0] - d0 * n[2])
+                vals[m + 2] = -scale * (d0 * n[1] - d1 * n[0])
+                x1 = (c1[1] * n[2] - c1[2] * n[1], c1[2] * n[0] - c1[0] * n[2], c1[0] * n[1] - c1[1] * n[0])
+                x2 = (c2[1] * n[2] - c2[2] * n[1], c2[2] * n[0] - c2[0] * n[2], c2[0] * n[1] - c2[1] * n[0])
+                for c in range(pair_count[p]):
+                    jj = pair_cols[p, c]
+                    one, two = pair_one[p, c], pair_two[p, c]
+                    arm = 0.0
+                    for i in range(3):
+                        arm += axes[jj, i, lane] * (x1[i] * one - x2[i] * two)
+                    nm = n[0] * moment[jj, 0, lane] + n[1] * moment[jj, 1, lane] + n[2] * moment[jj, 2, lane]
+                    cols[c] = jj
+                    vals[c] = -scale * (arm - nm * (one - two))
+                    if one != two:
+                        deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap - clearance)
+                _accumulate(hess, grad, lane, cols, vals, m + 3, scale * max(overlap, 0.0))
+            for c in range(nv):
+                x = _external(c, nj)
+                hess[c, c, lane] += prior[x] + damping
+                grad[c, lane] += prior[x] * total[f, x]
+        _cholesky_solve(hess, grad, solved, live_cols, live_count)
+        for done in range(min(4, count - first)):
+            for c in range(nv):
+                out[first + done, _external(c, nj)] = -solved[c, done]
     return out, deepest
