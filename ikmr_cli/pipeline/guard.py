@@ -61,15 +61,18 @@ class GuardReport:
 
 def outlier_share(xa: np.ndarray, norm: FeatureNorm, z_limit: float) -> float:
     """Share of the input values (T, HUMAN_DIM) more than ``z_limit`` training stds from the mean."""
-    z = (np.asarray(xa, dtype=np.float64) - norm.mean_a) / norm.std_a
-    return float(np.mean(np.abs(z) > z_limit)) if z.size else 0.0
+    z = np.asarray(xa, dtype=np.float64) - norm.mean_a
+    z /= norm.std_a
+    return np.count_nonzero(np.abs(z, out=z) > z_limit) / z.size if z.size else 0.0
 
 
 def key_body_distance(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list[str], targets: np.ndarray) -> float:
     """Mean distance (m) between the key bodies of a G1 trajectory (body positions (T, B, 3)) and the
     scaled human keypoints (T, K, 3, ``teacher.scaling.keypoint_targets``)."""
     index = [list(body_names).index(b) for b in KEY_LINKS]
-    return float(np.linalg.norm(body_pos_w[:, index] - targets, axis=-1).mean())
+    d = body_pos_w[:, index] - targets
+    d *= d  # np.linalg.norm's sum over the last axis, as whole-array products
+    return float(np.sqrt(d[..., 0] + d[..., 1] + d[..., 2]).mean())
 
 
 def height_range(z: np.ndarray) -> float:
