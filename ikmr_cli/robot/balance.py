@@ -23,14 +23,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
 from scipy.linalg import solveh_banded
 
 from ikmr_cli.robot import g1, kernels
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.flight import GRAVITY
-
-BANDS = 2  # the shift's normal matrix reaches this many frames off the diagonal (the second difference's rows)
 
 
 @dataclass(frozen=True)
@@ -51,30 +48,6 @@ def _clips(lengths: int | Sequence[int]) -> np.ndarray:
     return np.atleast_1d(np.asarray(lengths, dtype=int))
 
 
-def _second_difference(lengths: int | Sequence[int], dt: float) -> sparse.csr_matrix:
-    """Block-diagonal (N, N) second difference of clips of ``lengths`` frames laid end to end; each clip's end
-    rows copy their neighbours' (no acceleration invented at the ends), a clip under 3 frames has none."""
-    lengths = _clips(lengths)
-    n = int(lengths.sum())
-    start = np.r_[0, np.cumsum(lengths)[:-1]]
-    ok = lengths >= 3
-    first, last = start[ok], (start + lengths - 1)[ok]
-    main, upper, lower = np.full(n, -2.0), np.ones(max(n - 1, 0)), np.ones(max(n - 1, 0))
-    far_up, far_down = np.zeros(max(n - 2, 0)), np.zeros(max(n - 2, 0))
-    short = np.repeat(~ok, lengths)
-    main[short] = 0.0
-    upper[short[:-1]], lower[short[1:]] = 0.0, 0.0
-    main[first], main[last] = 1.0, 1.0
-    upper[first], lower[last - 1] = -2.0, -2.0
-    far_up[first], far_down[last - 2] = 1.0, 1.0  # the end rows reach two columns in
-    boundary = np.cumsum(lengths)[:-1]  # no row reaches into the next clip
-    upper[boundary - 1], lower[boundary - 1] = 0.0, 0.0
-    if n < 3:
-        return sparse.csr_matrix((n, n))
-    d2 = sparse.diags([far_down, lower, main, upper, far_up], [-2, -1, 0, 1, 2], shape=(n, n), format="csr")
-    return d2 / dt**2
-
-
 def body_centres(pos: np.ndarray, rot: np.ndarray, kin: G1Kinematics) -> np.ndarray:
     """World centres of mass (N, B, 3) of every body from FK positions (N, B, 3) and rotation matrices
     (N, B, 3, 3)."""
@@ -89,33 +62,16 @@ def zmp(centres: np.ndarray, mass: np.ndarray, fps: float, lengths: Sequence[int
                        float(fps), _clips(len(centres) if lengths is None else lengths).astype(np.int64), GRAVITY)
 
 
-def _local(v: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """World vectors (T, ..., 2) in frames of yaw cos ``c``, sin ``s`` (T,)."""
-    c, s = c.reshape(-1, *[1] * (v.ndim - 2)), s.reshape(-1, *[1] * (v.ndim - 2))
-    return np.stack([c * v[..., 0] + s * v[..., 1], c * v[..., 1] - s * v[..., 0]], axis=-1)
-
-
 def zmp_error(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance: np.ndarray,
               cfg: BalanceConfig) -> tuple[np.ndarray, np.ndarray]:
     """Way (T, 2) from the ZMP p (T, 2) into the support (0 where there is none), and each frame's weight
     (T,): 1 on one foot, ``cfg.double`` on both, 0 without support. On one foot the support is that foot's
     safe box; on both the box spanning both feet in their mean heading (the hull of two parallel soles;
     lenient for staggered ones). ``foot_pos`` (T, 2, 2) and ``foot_yaw`` (T, 2): left/right foot frames."""
-    count = stance.sum(1)
-    single, double = count == 1, (count == 2) & (cfg.double > 0)
-    side = np.argmax(stance, axis=1)
-    yaw = np.where(single, foot_yaw[np.arange(len(p)), side],
-                   np.arctan2(np.sin(foot_yaw).sum(1), np.cos(foot_yaw).sum(1)))
-    c, s = np.cos(yaw), np.sin(yaw)
-    feet = _local(foot_pos, c, s)  # (T, 2, 2): both feet in the support's frame
-    use = np.where(single[:, None], np.eye(2, dtype=bool)[side], True)  # the feet the support spans
-    low = np.where(use[..., None], feet, np.inf).min(1) + np.array([cfg.box_x[0], cfg.box_y[0]])
-    high = np.where(use[..., None], feet, -np.inf).max(1) + np.array([cfg.box_x[1], cfg.box_y[1]])
-    local = _local(p, c, s)
-    way = np.clip(local, low, high) - local
-    world = _local(way, c, -s)  # back to the world frame
-    weight = np.where(single, 1.0, np.where(double, cfg.double, 0.0))
-    return np.where(weight[:, None] > 0, world, 0.0), weight
+    box = np.array([cfg.box_x[0], cfg.box_y[0], cfg.box_x[1], cfg.box_y[1]], dtype=np.float64)
+    return kernels.zmp_way(np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(foot_pos, dtype=np.float64),
+                           np.ascontiguousarray(foot_yaw, dtype=np.float64), np.ascontiguousarray(stance, dtype=bool),
+                           box, float(cfg.double))
 
 
 def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndarray, fps: float,
@@ -124,25 +80,17 @@ def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndar
     (``hold`` elsewhere; module doc): one clip, or clips of ``lengths`` (``height`` per frame or one). The
     system is pentadiagonal and block-diagonal by clip: it is formed for all clips at once and solved clip by
     clip (banded Cholesky), so a clip's shift never depends on the clips beside it."""
-    lengths = _clips(len(error) if lengths is None else lengths)
+    lengths = _clips(len(error) if lengths is None else lengths).astype(np.int64)
     n = len(error)
-    dt = 1.0 / fps
-    k = sparse.diags(np.broadcast_to(np.asarray(height, dtype=float), (n,)) / GRAVITY)
-    a = sparse.identity(n, format="csr") - k @ _second_difference(lengths, dt)
-    w = sparse.diags(np.where(weight > 0, weight, cfg.hold).astype(float))
-    step = np.ones(max(n - 1, 0))
-    step[np.cumsum(lengths)[:-1] - 1] = 0.0  # no velocity across a clip boundary
-    d1 = sparse.diags([-step, step], [0, 1], shape=(n - 1, n)) / dt
-    lhs = (a.T @ w @ a + cfg.smooth * (d1.T @ d1) + cfg.size * sparse.identity(n)).tocsr()
-    rhs = a.T @ (w @ error)
-    bands = np.zeros((BANDS + 1, n))  # lower banded form: bands[k, j] = lhs[j + k, j]
-    for d in range(min(BANDS + 1, n)):
-        bands[d, :n - d] = lhs.diagonal(-d)
+    weight = np.asarray(weight, dtype=np.float64)
+    bands, rhs = kernels.balance_bands(np.ascontiguousarray(error, dtype=np.float64), weight,
+                                       np.ascontiguousarray(np.broadcast_to(np.asarray(height, dtype=np.float64), (n,))),
+                                       lengths, float(fps), GRAVITY, cfg.hold, cfg.smooth, cfg.size)
     shift = np.zeros((n, 2))
     start = 0
     for m in lengths:
         if (weight[start:start + m] > 0).any():
-            shift[start:start + m] = solveh_banded(bands[:min(BANDS + 1, m), start:start + m], rhs[start:start + m],
+            shift[start:start + m] = solveh_banded(bands[:min(3, m), start:start + m], rhs[start:start + m],
                                                    lower=True)
         start += m
     return np.clip(shift, -cfg.max_shift, cfg.max_shift)

@@ -168,3 +168,87 @@ def shift_pose(root: np.ndarray, pos: np.ndarray, goal: np.ndarray, share: np.nd
                 pos[t, b, i] += shift[t, i]
             for k in range(goal.shape[1]):
                 goal[t, k, i] += share[k] * shift[t, i]
+
+
+@njit(**INLINE)
+def _difference_row(r: int, start: int, length: int, cols: np.ndarray, vals: np.ndarray, scale: float) -> int:
+    """Row r of a clip's second difference (``zmp``'s: the end rows take their neighbours') times
+    ``scale``: its columns and values; returns their number (0 in a clip under 3 frames)."""
+    if length < 3:
+        return 0
+    mid = min(max(r, start + 1), start + length - 2)
+    for c in range(3):
+        cols[c] = mid - 1 + c
+    vals[0], vals[1], vals[2] = scale, -2.0 * scale, scale
+    return 3
+
+
+@njit(**JIT)
+def balance_bands(error: np.ndarray, weight: np.ndarray, height: np.ndarray, lengths: np.ndarray, fps: float,
+                  gravity: float, hold: float, smooth: float, size: float) -> tuple[np.ndarray, np.ndarray]:
+    """The normal equations of ``balance.balance_shift`` for clips of ``lengths`` end to end, with A = 1 -
+    (``height`` / g) d^2/dt^2 and W the ``weight`` (``hold`` where 0): lower bands (3, N) (``bands[k, j]``
+    = ``lhs[j + k, j]``) of A^T W A + ``smooth`` D1^T D1 + ``size``, and A^T W ``error`` (N, 2); formed row
+    by row of A and D1, never across a clip's ends."""
+    n = error.shape[0]
+    bands, rhs = np.zeros((3, n)), np.zeros((n, 2))
+    cols, vals = np.empty(3, dtype=np.int64), np.empty(3)
+    rate = fps * fps
+    start = 0
+    for length in lengths:
+        for r in range(start, start + length):
+            w = weight[r] if weight[r] > 0 else hold
+            m = _difference_row(r, start, length, cols, vals, -height[r] / gravity * rate)
+            for c in range(m):  # A's row: the identity's 1 joins the second difference's entry on r
+                if cols[c] == r:
+                    vals[c] += 1.0
+            if m == 0:
+                cols[0], vals[0], m = r, 1.0, 1
+            for p in range(m):
+                wp = w * vals[p]
+                rhs[cols[p], 0] += wp * error[r, 0]
+                rhs[cols[p], 1] += wp * error[r, 1]
+                for q in range(m):
+                    if cols[q] >= cols[p]:
+                        bands[cols[q] - cols[p], cols[p]] += wp * vals[q]
+            bands[0, r] += size
+            if r + 1 < start + length:  # the shift's velocity into the next frame
+                bands[0, r] += smooth * rate
+                bands[0, r + 1] += smooth * rate
+                bands[1, r] -= smooth * rate
+        start += length
+    return bands, rhs
+
+
+@njit(**JIT)
+def zmp_way(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance: np.ndarray, box: np.ndarray,
+            double: float) -> tuple[np.ndarray, np.ndarray]:
+    """``balance.zmp_error`` frame by frame (``box``: x low, y low, x high, y high)."""
+    n = p.shape[0]
+    way, weight = np.zeros((n, 2)), np.zeros(n)
+    for t in range(n):
+        left, right = stance[t, 0], stance[t, 1]
+        count = int(left) + int(right)
+        if count == 0 or (count == 2 and not double > 0):
+            continue
+        side = 0 if left >= right else 1
+        if count == 1:
+            yaw = foot_yaw[t, side]
+        else:
+            yaw = math.atan2(math.sin(foot_yaw[t, 0]) + math.sin(foot_yaw[t, 1]),
+                             math.cos(foot_yaw[t, 0]) + math.cos(foot_yaw[t, 1]))
+        c, s = math.cos(yaw), math.sin(yaw)
+        lo_x = lo_y = np.inf
+        hi_x = hi_y = -np.inf
+        for foot in range(2):
+            if count == 1 and foot != side:
+                continue
+            x = c * foot_pos[t, foot, 0] + s * foot_pos[t, foot, 1]
+            y = c * foot_pos[t, foot, 1] - s * foot_pos[t, foot, 0]
+            lo_x, lo_y, hi_x, hi_y = min(lo_x, x), min(lo_y, y), max(hi_x, x), max(hi_y, y)
+        lx, ly = c * p[t, 0] + s * p[t, 1], c * p[t, 1] - s * p[t, 0]
+        wx = min(max(lx, lo_x + box[0]), hi_x + box[2]) - lx
+        wy = min(max(ly, lo_y + box[1]), hi_y + box[3]) - ly
+        way[t, 0], way[t, 1] = c * wx - s * wy, c * wy + s * wx
+        weight[t] = 1.0 if count == 1 else double
+    return way, weight

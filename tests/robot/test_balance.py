@@ -9,7 +9,7 @@ import torch
 from pytorch_kinematics import transforms as tf
 from scipy.linalg import block_diag
 
-from ikmr_cli.robot import balance, g1, refine
+from ikmr_cli.robot import balance, g1, kernels, refine
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
@@ -17,6 +17,19 @@ from ikmr_cli.robot.post import body_poses
 KIN = G1Kinematics(dtype=torch.float64)
 NAMES = tuple(g1.KEY_BODIES)
 CFG = balance.BalanceConfig()
+
+
+def _second_difference(lengths: list[int], dt: float) -> np.ndarray:
+    """The definition: per clip of ``lengths`` end to end, the second difference (N, N), each clip's end
+    rows copying their neighbours' (no acceleration invented at the ends), none in a clip under 3 frames."""
+    blocks = []
+    for m in lengths:
+        d2 = np.zeros((m, m))
+        for r in range(m if m >= 3 else 0):
+            mid = min(max(r, 1), m - 2)
+            d2[r, mid - 1:mid + 2] = [1.0, -2.0, 1.0]
+        blocks.append(d2 / dt**2)
+    return block_diag(*blocks)
 
 
 def _home(frames: int = 30) -> RobotMotion:
@@ -90,7 +103,7 @@ def test_the_shift_moves_the_zmp_by_what_was_asked_and_is_smooth() -> None:
     single = np.zeros(n, bool)
     single[30:60] = True
     shift = balance.balance_shift(error, single, 0.7, fps, CFG)
-    d2 = balance._second_difference(n, 1.0 / fps)
+    d2 = _second_difference([n], 1.0 / fps)
     moved = shift[:, 1] - 0.7 / balance.GRAVITY * (d2 @ shift[:, 1])
     assert abs(moved[30:60].mean() - 0.05) < 0.01
     assert np.abs(np.diff(shift[:, 1])).max() < 0.01  # under 1 cm a frame
@@ -131,8 +144,27 @@ def test_clips_solved_together_get_each_their_own_shift() -> None:
     alone = [balance.balance_shift(error[a:a + m], single[a:a + m], h, 30.0, CFG)
              for a, m, h in zip(starts, lengths, heights, strict=True)]
     np.testing.assert_allclose(joint, np.concatenate(alone), atol=1e-12)
-    blocks = [balance._second_difference(m, 0.1).toarray() for m in lengths]
-    np.testing.assert_allclose(balance._second_difference(lengths, 0.1).toarray(), block_diag(*blocks), atol=1e-9)
+
+
+def test_the_banded_normal_equations_are_those_of_the_definition() -> None:
+    """``kernels.balance_bands`` against A^T W A + smooth D1^T D1 + size I and A^T W e formed densely, A = 1 -
+    (height / g) d^2/dt^2, over clips of 40, 2, 1, 3 and 60 frames (no row across a clip's ends)."""
+    rng = np.random.default_rng(2)
+    lengths, fps = [40, 2, 1, 3, 60], 30.0
+    n = sum(lengths)
+    error, weight = rng.normal(0.0, 0.02, (n, 2)), np.where(rng.random(n) > 0.5, rng.uniform(0.5, 1.0, n), 0.0)
+    height = rng.uniform(0.5, 0.8, n)
+    a = np.eye(n) - height[:, None] / balance.GRAVITY * _second_difference(lengths, 1.0 / fps)
+    w = np.diag(np.where(weight > 0, weight, CFG.hold))
+    d1 = (np.eye(n, k=1) - np.eye(n))[:-1] * fps
+    d1 = d1[np.setdiff1d(np.arange(n - 1), np.cumsum(lengths)[:-1] - 1)]  # no velocity across a clip's end
+    lhs = a.T @ w @ a + CFG.smooth * d1.T @ d1 + CFG.size * np.eye(n)
+    bands, rhs = kernels.balance_bands(error, weight, height, np.array(lengths), fps, balance.GRAVITY, CFG.hold,
+                                       CFG.smooth, CFG.size)
+    for k in range(3):
+        np.testing.assert_allclose(bands[k, :n - k], np.diagonal(lhs, -k), rtol=1e-12, atol=1e-9)
+    assert not np.tril(lhs, -3).any()  # nothing beyond the bands
+    np.testing.assert_allclose(rhs, a.T @ w @ error, rtol=1e-12, atol=1e-12)
 
 
 def test_the_zmp_of_clips_end_to_end_is_that_of_the_second_difference() -> None:
@@ -143,7 +175,7 @@ def test_the_zmp_of_clips_end_to_end_is_that_of_the_second_difference() -> None:
     centres = rng.normal(size=(sum(lengths), 30, 3)) + [0.0, 0.0, 1.0]
     mass = rng.uniform(0.5, 3.0, 30)
     n = len(centres)
-    acc = (balance._second_difference(lengths, 1 / 30) @ centres.reshape(n, -1)).reshape(centres.shape)
+    acc = (_second_difference(lengths, 1 / 30) @ centres.reshape(n, -1)).reshape(centres.shape)
     lift = mass * (balance.GRAVITY + acc[..., 2])
     num = (lift[..., None] * centres[..., :2] - (mass * centres[..., 2])[..., None] * acc[..., :2]).sum(1)
     np.testing.assert_allclose(balance.zmp(centres, mass, 30.0, lengths), num / lift.sum(1, keepdims=True),
@@ -160,7 +192,7 @@ def test_a_clips_shift_is_the_same_bytes_alone_and_beside_others() -> None:
     joint = balance.balance_shift(error, single, height, 30.0, CFG, lengths)
     alone = balance.balance_shift(error[50:83], single[50:83], height[50:83], 30.0, CFG)
     assert joint[50:83].tobytes() == alone.tobytes()
-    dense = balance._second_difference(33, 1 / 30).toarray()
+    dense = _second_difference([33], 1 / 30)
     a = np.eye(33) - 0.7 / balance.GRAVITY * dense
     w = np.diag(np.where(single[50:83], 1.0, CFG.hold))
     d1 = (np.eye(33, k=1) - np.eye(33))[:-1] * 30.0
