@@ -337,6 +337,8 @@ def decode_robot(yb: np.ndarray, human: HumanRoot, spec: g1.G1Spec, fps: float =
     tilt = _from_rot6d(yb[:, R_ROT])  # the network's heading-frame orientation: any residual yaw is dropped
     root_rot = _yaw_matrix(yaw - heading_yaw(tilt, ROBOT_FORWARD_AXIS)) @ tilt
     dof = np.clip(spec.lower + 0.5 * (yb[:, R_DOF] + 1.0) * (spec.upper - spec.lower), spec.lower, spec.upper)
-    quat = Rotation.from_matrix(root_rot).as_quat(scalar_first=True)
+    # root_rot is a rotation by construction (a yaw rotation times a Gram-Schmidt frame): scipy's checks
+    # and orthogonalisation of arbitrary matrices (most of the decode's time) have nothing to do
+    quat = Rotation.from_matrix(root_rot, assume_valid=True).as_quat(scalar_first=True)
     quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
     return RobotMotion(fps=fps, root_pos=root_pos, root_quat=quat, dof_pos=dof, source=human.source)
