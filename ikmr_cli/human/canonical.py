@@ -128,7 +128,7 @@ def pelvis_frame(pos: np.ndarray) -> np.ndarray:
 def bone_directions(pos: np.ndarray) -> np.ndarray:
     """Unit vectors (T, 21, 3) from each non-root joint's parent to the joint, world frame (0 where a
     bone has no length)."""
-    bones = pos[:, 1:] - pos[:, PARENTS[1:]]
+    bones = pos[:, 1:] - np.take(pos, PARENTS[1:], axis=1)  # take: half the time of indexing a middle axis
     length = norm(bones)
     return np.divide(bones, length, out=np.zeros_like(bones), where=length > 1e-6)
 

@@ -107,9 +107,8 @@ def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray, e
         raise ValueError(f"quats must be (..., {NUM_JOINTS}, 4), got {q.shape}")
     batch = q.shape[:-2]
     n = int(np.prod(batch))
-    by_joint = np.moveaxis(q.reshape(n, NUM_JOINTS, 4), 1, 0).reshape(-1, 4)
-    local = Rotation.from_quat(by_joint, scalar_first=True).as_matrix().reshape(NUM_JOINTS, n, 3, 3)
-    local = np.ascontiguousarray(local.transpose(0, 2, 3, 1))  # (22, 3, 3, N)
+    local = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(n, NUM_JOINTS, 3, 3)
+    local = np.ascontiguousarray(local.transpose(1, 2, 3, 0))  # (22, 3, 3, N)
     off = np.asarray(offsets, dtype=np.float64)
     if off.shape == (NUM_JOINTS, 3):
         off = off[..., None]  # (22, 3, 1): one skeleton for every frame

@@ -70,7 +70,7 @@ def source_contacts(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
 def stance_and_heel(joint_pos: np.ndarray, fps: float, leg: float = canonical.MEAN_LEG_M) -> tuple[np.ndarray, np.ndarray]:
     """``source_contacts`` of both feet with every part and with the heel alone, each part's floor and
     speed computed once."""
-    feet = joint_pos[:, _FEET]
+    feet = np.take(joint_pos, _FEET, axis=1)
     enter, stay = _conditions(feet, _heights(feet[..., 2], fps, leg), fps, leg)
     both = hysteresis(*(np.concatenate([c[:, :2] | c[:, 2:], c[:, :2]], axis=1) for c in (enter, stay)))
     return both[:, :2].copy(), both[:, 2:].copy()
@@ -132,7 +132,7 @@ def source_vertical(joint_pos: np.ndarray, fps: float, leg: float = canonical.ME
     if noise > NOISY_ROOT_M:
         steady = gaussian_filter1d(root, STEADY_S * fps, axis=0, mode="nearest")
         smooth = NOISY_SMOOTH_S
-    feet = joint_pos[:, _FEET]
+    feet = np.take(joint_pos, _FEET, axis=1)
     if steady is root:
         lowest = held = _heights(feet[..., 2], fps, leg).min(axis=1)
     else:
