@@ -144,13 +144,43 @@ def clip_rows(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> None:
             x[t, c] = high[c] if v > high[c] else v
 
 
+@njit(**INLINE)
+def _turn(quat: np.ndarray, t: int, vx: float, vy: float, vz: float) -> None:
+    """``quat[t]`` (wxyz) turned by the world rotation vector v: scipy's ``(Rotation.from_rotvec(v) *
+    Rotation.from_quat(quat[t], scalar_first=True)).as_quat(canonical=True, scalar_first=True)``, its
+    operations in its order (the same bits: ``tests/robot/test_kernels.py``)."""
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if angle <= 1e-3:  # scipy's Taylor series of sin(angle / 2) / angle
+        a2 = angle * angle
+        scale = 0.5 - a2 / 48 + a2 * a2 / 3840
+    else:
+        scale = math.sin(angle / 2) / angle
+    px, py, pz, pw = vx * scale, vy * scale, vz * scale, math.cos(angle / 2)
+    qw, qx, qy, qz = quat[t, 0], quat[t, 1], quat[t, 2], quat[t, 3]
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    cx, cy, cz = py * qz - pz * qy, pz * qx - px * qz, px * qy - py * qx
+    rx = pw * qx + qw * px + cx
+    ry = pw * qy + qw * py + cy
+    rz = pw * qz + qw * pz + cz
+    rw = pw * qw - px * qx - py * qy - pz * qz
+    norm = math.sqrt(rx * rx + ry * ry + rz * rz + rw * rw)
+    rx, ry, rz, rw = rx / norm, ry / norm, rz / norm, rw / norm
+    flip = rw < 0 or (rw == 0 and (rx < 0 or (rx == 0 and (ry < 0 or (ry == 0 and rz < 0)))))  # canonical
+    sign = -1.0 if flip else 1.0
+    quat[t, 0], quat[t, 1], quat[t, 2], quat[t, 3] = sign * rw, sign * rx, sign * ry, sign * rz
+
+
 @njit(**JIT)
-def advance(root: np.ndarray, dof: np.ndarray, step: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-    """In place: the root translation (N, 3) and the joints (N, J) moved by a step (N, 6 + J) (root
-    translation, root rotation, joints), the joints clipped into [``lower``, ``upper``]."""
+def advance(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, step: np.ndarray, lower: np.ndarray,
+            upper: np.ndarray) -> None:
+    """In place: the root (N, 3), its wxyz rotation (N, 4) and the joints (N, J) moved by a step (N, 6 + J)
+    (root translation, root rotation as a world rotation vector, joints), the joints clipped into
+    [``lower``, ``upper``]."""
     for t in range(root.shape[0]):
         for i in range(3):
             root[t, i] += step[t, i]
+        _turn(quat, t, step[t, 3], step[t, 4], step[t, 5])
         for j in range(dof.shape[1]):
             v = dof[t, j] + step[t, 6 + j]
             v = lower[j] if v < lower[j] else v

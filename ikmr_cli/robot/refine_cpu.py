@@ -14,7 +14,6 @@ from functools import lru_cache
 import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
-from scipy.spatial.transform import Rotation
 
 from ikmr_cli.robot import g1, kernels, step_kernel
 from ikmr_cli.robot.balance import root_shifts
@@ -107,9 +106,7 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
         else:
             step = kept_sharp(step, sharp_share(deepest, stance, lengths, cfg), lengths, cfg.sharp_smooth_frames)
         total += step
-        kernels.advance(root, dof, step, lower, upper)
-        quat = (Rotation.from_rotvec(step[:, 3:6]) * Rotation.from_quat(quat, scalar_first=True)).as_quat(
-            canonical=True, scalar_first=True)
+        kernels.advance(root, quat, dof, step, lower, upper)
         # Balance only where a step follows: its leg rows are what bring the feet back.
         if cfg.balance is not None and it < min(cfg.balance_passes, cfg.iterations - 1):
             pos, rot = forward(kin, s, root, quat, dof)
