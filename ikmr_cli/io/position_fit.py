@@ -180,6 +180,7 @@ _RIGID = tuple((_J[a], _J[b]) for a, b in (
 EDGES = tuple((int(PARENTS[j]), j) for j in range(1, NUM_JOINTS)) + _RIGID
 PROJECTION_SWEEPS = 24
 STEADY_TOL_M = 5e-4  # an edge this near its length is on the skeleton
+PRODUCT_ROWS = 256  # rows of one matrix product of the sweeps (256 x 27 x 27: below BLAS's threading size)
 _EDGE_A, _EDGE_B = (np.array(x) for x in zip(*EDGES, strict=True))
 _INCIDENCE = np.zeros((NUM_JOINTS, len(EDGES)))
 _INCIDENCE[_EDGE_A, np.arange(len(EDGES))], _INCIDENCE[_EDGE_B, np.arange(len(EDGES))] = 0.5, -0.5
@@ -193,6 +194,13 @@ def edge_lengths(pos: np.ndarray) -> np.ndarray:
     return np.linalg.norm(pos[:, _EDGE_B] - pos[:, _EDGE_A], axis=-1)
 
 
+def _blocked_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a (R, K) @ b (K, N), R a multiple of ``PRODUCT_ROWS``, as one product per block of rows: a BLAS
+    runs a product that small on the calling thread, where one over all rows may start threads, which
+    on a busy host cost many times the product."""
+    return (a.reshape(-1, PRODUCT_ROWS, a.shape[1]) @ b).reshape(len(a), b.shape[1])
+
+
 def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Positions (T, 22, 3) moved as little as they can be onto one skeleton: each bone (and the pelvis's
     and chest's cross distances) at ``target`` (E,), the clip's median lengths. Each of up to
@@ -202,23 +210,28 @@ def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     down the chain by stacking measured bone directions.
 
     The sweeps run on the edge vectors alone (a sweep's joint moves change them by ``_EDGE_STEP``), laid
-    out (3 T, E) so that a sweep is a few whole-array operations and one matrix product; the joints take
-    the sum of their moves once, at the end."""
+    out (3 T, E) (the x rows of every frame, then y, then z; zero rows up to a whole block) so that a sweep
+    is a few whole-array operations and one matrix product; the joints take the sum of their moves once,
+    at the end."""
     out = np.array(pos, dtype=np.float64)
-    t, e = len(out), len(EDGES)
-    d = (out[:, _EDGE_B] - out[:, _EDGE_A]).transpose(2, 0, 1).reshape(3 * t, e)  # rows: x, y, z of each frame
-    moved = None
+    t, e, rows = len(out), len(EDGES), 3 * len(out)
+    d = np.zeros((-(-rows // PRODUCT_ROWS) * PRODUCT_ROWS, e))
+    d[:rows] = (out[:, _EDGE_B] - out[:, _EDGE_A]).transpose(2, 0, 1).reshape(rows, e)
+    v, moved = np.zeros_like(d), np.zeros_like(d)
+    d3, v3 = d[:rows].reshape(3, t, e), v[:rows].reshape(3, t, e)  # views of the frames' rows
+    swept = False
     for _ in range(PROJECTION_SWEEPS):
-        x, y, z = d[:t], d[t:2 * t], d[2 * t:]
+        x, y, z = d3
         n = np.sqrt(x * x + y * y + z * z)
         excess = n - target
         if max(excess.max(), -excess.min()) < STEADY_TOL_M:
             break
-        v = (d.reshape(3, t, e) * (excess / np.maximum(n, 1e-12))).reshape(3 * t, e)
-        moved = v if moved is None else moved + v
-        d = d + v @ _EDGE_STEP
-    if moved is not None:
-        out += (moved @ _SHARE.T).reshape(3, t, NUM_JOINTS).transpose(1, 2, 0)
+        np.multiply(d3, excess / np.maximum(n, 1e-12), out=v3)
+        moved += v
+        d += _blocked_product(v, _EDGE_STEP)
+        swept = True
+    if swept:
+        out += _blocked_product(moved, _SHARE.T)[:rows].reshape(3, t, NUM_JOINTS).transpose(1, 2, 0)
     return out
 
 
