@@ -11,12 +11,14 @@ batched pass rounds a frame by where it falls in the batch. On the CPU the FK is
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 import torch
+from numba import njit
 from pytorch_kinematics import transforms as tf
 
 from ikmr_cli.robot.fk import G1Kinematics, rotation_quadratic
@@ -178,17 +180,46 @@ def linear_velocity(x: np.ndarray, fps: float, lengths: Sequence[int] | None = N
 def angular_velocity(quat: np.ndarray, fps: float) -> np.ndarray:
     """World-frame angular velocity (T,…,3) of wxyz orientations (T,…,4), same stencil as
     ``linear_velocity``: rotation vector of q[t+1] q[t-1]^-1 over the time between them."""
+    return _angular_velocity(np.asarray(quat, dtype=np.float64), fps)
+
+
+def _angular_velocity(quat: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
+    """``angular_velocity`` in the quaternions' float dtype (the relative rotation is standardised to
+    w >= 0, so the rotation vector is the short way round); ``lengths`` as in ``linear_velocity``. The
+    relative rotations come from one compiled pass (``_relative_turns``), their rotation vectors from
+    ``pytorch_kinematics.transforms``."""
+    nxt, prv, span = _neighbours(lengths if lengths is not None else [len(quat)], fps)
+    quat = np.ascontiguousarray(quat)
+    rel = _relative_turns(quat.reshape(len(quat), -1, 4), nxt, prv).reshape(quat.shape)
     with torch.no_grad():
-        return _angular_velocity(torch.from_numpy(np.asarray(quat, dtype=np.float64)), fps).numpy()
+        turn = tf.quaternion_to_axis_angle(torch.from_numpy(rel)).numpy()
+    return turn / span.astype(quat.dtype).reshape((-1,) + (1,) * (quat.ndim - 1))
 
 
-def _angular_velocity(quat: torch.Tensor, fps: float, lengths: Sequence[int] | None = None) -> torch.Tensor:
-    """``angular_velocity`` on a tensor, in its dtype (the relative rotation is standardised to w >= 0,
-    so the rotation vector is the short way round); ``lengths`` as in ``linear_velocity``."""
-    nxt, prv, span = (torch.from_numpy(a) for a in _neighbours(lengths if lengths is not None else [len(quat)], fps))
-    unit = quat / torch.linalg.vector_norm(quat, dim=-1, keepdim=True)
-    rel = tf.quaternion_multiply(unit[nxt], tf.quaternion_invert(unit[prv]))
-    return tf.quaternion_to_axis_angle(rel) / span.to(quat).reshape((-1,) + (1,) * (quat.ndim - 1))
+@njit(cache=True, nogil=True, error_model="numpy")
+def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> np.ndarray:
+    """Unit q[nxt[t]] times the inverse of unit q[prv[t]], standardised to w >= 0, of quaternions (T, B, 4)
+    in their dtype: ``tf.quaternion_multiply(unit[nxt], tf.quaternion_invert(unit[prv]))`` with
+    ``unit = q / torch.linalg.vector_norm(q)``, the same operations in the same order in one pass (torch
+    spent most of a clip's velocities on the sixteen products' strided components and their copies)."""
+    out = np.empty_like(quat)
+    for t in range(quat.shape[0]):
+        a, b = nxt[t], prv[t]
+        for k in range(quat.shape[1]):
+            aw, ax, ay, az = quat[a, k, 0], quat[a, k, 1], quat[a, k, 2], quat[a, k, 3]
+            na = math.sqrt(aw * aw + ax * ax + ay * ay + az * az)
+            aw, ax, ay, az = aw / na, ax / na, ay / na, az / na
+            bw, bx, by, bz = quat[b, k, 0], quat[b, k, 1], quat[b, k, 2], quat[b, k, 3]
+            nb = math.sqrt(bw * bw + bx * bx + by * by + bz * bz)
+            bw, bx, by, bz = bw / nb, -(bx / nb), -(by / nb), -(bz / nb)
+            ow = aw * bw - ax * bx - ay * by - az * bz
+            ox = aw * bx + ax * bw + ay * bz - az * by
+            oy = aw * by - ax * bz + ay * bw + az * bx
+            oz = aw * bz + ax * by - ay * bx + az * bw
+            if ow < 0:
+                ow, ox, oy, oz = -ow, -ox, -oy, -oz
+            out[t, k, 0], out[t, k, 1], out[t, k, 2], out[t, k, 3] = ow, ox, oy, oz
+    return out
 
 
 def trajectory_arrays(
@@ -209,8 +240,7 @@ def _native_arrays(
 ) -> dict[str, np.ndarray]:
     """``trajectory_arrays`` from FK output, of clips of ``lengths`` frames one after another in
     ``motion`` (body velocities in the FK dtype; the root's are the pelvis body's, the first body)."""
-    with torch.no_grad():
-        body_ang_vel = _angular_velocity(torch.from_numpy(body_quat), motion.fps, lengths).numpy()
+    body_ang_vel = _angular_velocity(body_quat, motion.fps, lengths)
     body_lin_vel = linear_velocity(body_pos, motion.fps, lengths)
     arrays = {
         "dof_pos": motion.dof_pos,

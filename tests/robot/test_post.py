@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 import pytest
 import torch
+from pytorch_kinematics import transforms as tf
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.robot import post
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
@@ -161,6 +163,23 @@ def test_finite_differences_are_central() -> None:
     np.testing.assert_allclose(dof_vel[1:-1], 2 * time[1:-1], atol=1e-12)
     np.testing.assert_allclose(dof_vel[[0, -1]], [0.1, 0.7], atol=1e-12)
     assert not angular_velocity(np.array([[1.0, 0, 0, 0]]), fps).any()  # one frame: no rotation
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_angular_velocity_is_pytorch_kinematics_bit_for_bit(dtype) -> None:
+    """The compiled relative rotations give what ``pytorch_kinematics.transforms`` gives on the same
+    quaternions (unnormalised, either sign, still frames, two clips end to end), to the last bit."""
+    rng = np.random.default_rng(3)
+    quat = (rng.normal(size=(50, 7, 4)) * rng.choice([1e-3, 1.0, 30.0], size=(50, 7, 1))).astype(dtype)
+    quat[10:14] = quat[10]  # no rotation between these frames
+    lengths, fps = [20, 30], 30.0
+    nxt, prv, span = (torch.from_numpy(a) for a in post._neighbours(lengths, fps))
+    q = torch.from_numpy(quat)
+    unit = q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)
+    rel = tf.quaternion_multiply(unit[nxt], tf.quaternion_invert(unit[prv]))
+    want = (tf.quaternion_to_axis_angle(rel) / span.to(q).reshape(-1, 1, 1)).numpy()
+    got = post._angular_velocity(quat, fps, lengths)
+    assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
 
 
 def test_trajectory_arrays_hold_the_native_contract(kin: G1Kinematics) -> None:
