@@ -9,6 +9,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.human import fk
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, SMPL_PARENTS
 from ikmr_cli.human.skeleton import rest_offsets
@@ -110,3 +111,23 @@ def test_amass_clip_stands_on_the_ground(motions_dir):
     assert np.all(head[:, 2] - pelvis[:, 2] > 0.4)  # z-up world, upright walk
     assert -0.05 < toes.min() < 0.1  # the toes were put near z = 0
     np.testing.assert_allclose(pelvis, motion.root_pos)
+
+
+def test_joint_positions_are_the_chains_own_positions_to_the_bit() -> None:
+    """``joint_positions`` (which skips the rotations of end joints) gives ``human_fk``'s positions bit for
+    bit, on one skeleton and on a skeleton a frame, and these equal the chain summed term by term in
+    index order from scipy's matrices."""
+    rng = np.random.default_rng(5)
+    quats, root = rng.normal(size=(4, 6, NUM_JOINTS, 4)), rng.normal(size=(4, 6, 3))
+    for offsets in (rng.normal(size=(NUM_JOINTS, 3)), rng.normal(size=(4, 6, NUM_JOINTS, 3))):
+        pos, rots = human_fk(quats, root, offsets)
+        assert fk.joint_positions(quats, root, offsets).tobytes() == pos.tobytes()
+    local = Rotation.from_quat(quats[1, 2], scalar_first=True).as_matrix()
+    off = offsets[1, 2]
+    want_pos, want_rot = [root[1, 2]], [local[0]]
+    for j in range(1, NUM_JOINTS):
+        g = want_rot[SMPL_PARENTS[j]]
+        want_pos.append(want_pos[SMPL_PARENTS[j]] + g[:, 0] * off[j, 0] + g[:, 1] * off[j, 1] + g[:, 2] * off[j, 2])
+        want_rot.append(g[:, :1] * local[j][0] + g[:, 1:2] * local[j][1] + g[:, 2:] * local[j][2])
+    assert np.stack(want_pos).tobytes() == pos[1, 2].tobytes()
+    assert np.stack(want_rot).tobytes() == rots[1, 2].tobytes()
