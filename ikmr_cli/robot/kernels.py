@@ -44,17 +44,19 @@ def turned(rot: np.ndarray, f: int, b: int, i: int, v: np.ndarray, r: int) -> fl
 
 
 @njit(**JIT)
-def forward(root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndarray, dof_of: np.ndarray,
-            off_pos: np.ndarray, off_quat: np.ndarray, off_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def forward(frames: np.ndarray, root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndarray,
+            dof_of: np.ndarray, off_pos: np.ndarray, off_quat: np.ndarray,
+            off_axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Body positions (N, B, 3) and rotation matrices (N, B, 3, 3) of root poses (N, 3), (N, 4) wxyz and
-    joints (N, J): body b hangs on ``parent[b]`` at ``off_pos[b]``, turned by ``off_quat[b]`` and then by
-    its hinge (``dof_of[b]``, -1: fixed) about its axis a: ``off ⊗ (cos θ/2, sin θ/2 a)`` =
-    ``cos θ/2 off + sin θ/2 off_axis`` with ``off_axis[b]`` = off ⊗ (0, a) (body 0 is the root)."""
+    joints (N, J), on the rows of ``frames`` (the others are left unset): body b hangs on ``parent[b]`` at
+    ``off_pos[b]``, turned by ``off_quat[b]`` and then by its hinge (``dof_of[b]``, -1: fixed) about its
+    axis a: ``off ⊗ (cos θ/2, sin θ/2 a)`` = ``cos θ/2 off + sin θ/2 off_axis`` with ``off_axis[b]`` =
+    off ⊗ (0, a) (body 0 is the root)."""
     n, nb = root.shape[0], parent.shape[0]
     pos = np.empty((n, nb, 3))
     rot = np.empty((n, nb, 3, 3))
     q = np.empty((nb, 4))
-    for f in range(n):
+    for f in frames:
         norm = math.sqrt(quat[f, 0] ** 2 + quat[f, 1] ** 2 + quat[f, 2] ** 2 + quat[f, 3] ** 2)
         for i in range(4):
             q[0, i] = quat[f, i] / norm

@@ -68,10 +68,12 @@ def _arrays(kin: G1Kinematics, s: Structure) -> _Arrays:
     return _Arrays(fk, (step, soles, capsules))
 
 
-def forward(kin: G1Kinematics, s: Structure, root: np.ndarray, quat: np.ndarray,
-            dof: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """FK (``kernels.forward``): body positions (N, B, 3) and rotation matrices (N, B, 3, 3)."""
-    return kernels.forward(root, quat, dof, *_arrays(kin, s).fk)
+def forward(kin: G1Kinematics, s: Structure, root: np.ndarray, quat: np.ndarray, dof: np.ndarray,
+            frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """FK (``kernels.forward``): body positions (N, B, 3) and rotation matrices (N, B, 3, 3), on the rows of
+    ``frames`` only (None: all; the other rows are left unset)."""
+    frames = np.arange(len(root), dtype=np.int64) if frames is None else frames
+    return kernels.forward(frames, root, quat, dof, *_arrays(kin, s).fk)
 
 
 def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
@@ -92,11 +94,12 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
     every = np.arange(n, dtype=np.int64)
     fk = None  # FK of the current pose, when already known
     for it in range(cfg.iterations):
-        fk = forward(kin, s, root, quat, dof) if fk is None else fk
         smoothed = it < cfg.iterations - cfg.sharp_iterations
         sub = grid if smoothed else None
-        step, deepest = step_kernel.steps(every if sub is None else sub.frames, root, *fk, goal, stance, lifted, total,
-                                 prior, *chain, problem.key_body, problem.weight, *soles, *capsules, weights)
+        frames = every if sub is None else sub.frames  # the frames solved
+        fk = forward(kin, s, root, quat, dof, frames) if fk is None else fk
+        step, deepest = step_kernel.steps(frames, root, *fk, goal, stance, lifted, total, prior, *chain,
+                                          problem.key_body, problem.weight, *soles, *capsules, weights)
         if sub is not None:
             step = sub.spread(step)
         # The arms' trust region (``refine._iterate``).
