@@ -23,9 +23,11 @@ Positions carry no rotations; what the rest of the pipeline needs is derived fro
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
+from numba import njit
 from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
@@ -180,25 +182,16 @@ _RIGID = tuple((_J[a], _J[b]) for a, b in (
 EDGES = tuple((int(PARENTS[j]), j) for j in range(1, NUM_JOINTS)) + _RIGID
 PROJECTION_SWEEPS = 24
 STEADY_TOL_M = 5e-4  # an edge this near its length is on the skeleton
-PRODUCT_ROWS = 256  # rows of one matrix product of the sweeps (256 x 27 x 27: below BLAS's threading size)
 _EDGE_A, _EDGE_B = (np.array(x) for x in zip(*EDGES, strict=True))
 _INCIDENCE = np.zeros((NUM_JOINTS, len(EDGES)))
 _INCIDENCE[_EDGE_A, np.arange(len(EDGES))], _INCIDENCE[_EDGE_B, np.arange(len(EDGES))] = 0.5, -0.5
 _SHARE = _INCIDENCE / np.abs(_INCIDENCE).sum(axis=1, keepdims=True) * 0.5  # a joint: the mean of its edges' moves
-# An edge vector's change (row) per unit of the edges' moves (rows of (E,)): the edges' ends moved by ``_SHARE``.
-_EDGE_STEP = (_SHARE[_EDGE_B] - _SHARE[_EDGE_A]).T
+_SHARE_A, _SHARE_B = _SHARE[_EDGE_A, np.arange(len(EDGES))], _SHARE[_EDGE_B, np.arange(len(EDGES))]
 
 
 def edge_lengths(pos: np.ndarray) -> np.ndarray:
     """The ``EDGES``' lengths (T, E) in every frame of positions (T, 22, 3)."""
     return np.linalg.norm(pos[:, _EDGE_B] - pos[:, _EDGE_A], axis=-1)
-
-
-def _blocked_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a (R, K) @ b (K, N), R a multiple of ``PRODUCT_ROWS``, as one product per block of rows: a BLAS
-    runs a product that small on the calling thread, where one over all rows may start threads, which
-    on a busy host cost many times the product."""
-    return (a.reshape(-1, PRODUCT_ROWS, a.shape[1]) @ b).reshape(len(a), b.shape[1])
 
 
 def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -207,32 +200,45 @@ def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     ``PROJECTION_SWEEPS`` sweeps moves both joints of every edge halfway to its length at once, a joint by
     the mean of its edges' moves; the sweeps stop once every edge is within ``STEADY_TOL_M`` of its length
     (clean positions: at once). Per-frame length noise is taken out where it is, instead of being carried
-    down the chain by stacking measured bone directions.
+    down the chain by stacking measured bone directions."""
+    joints = np.ascontiguousarray(np.transpose(pos, (1, 2, 0)), dtype=np.float64)  # (22, 3, T): frames innermost
+    _sweeps(joints, _EDGE_A, _EDGE_B, _SHARE_A, _SHARE_B, np.asarray(target, dtype=np.float64), PROJECTION_SWEEPS,
+            STEADY_TOL_M)
+    return np.ascontiguousarray(np.transpose(joints, (2, 0, 1)))
 
-    The sweeps run on the edge vectors alone (a sweep's joint moves change them by ``_EDGE_STEP``), laid
-    out (3 T, E) (the x rows of every frame, then y, then z; zero rows up to a whole block) so that a sweep
-    is a few whole-array operations and one matrix product; the joints take the sum of their moves once,
-    at the end."""
-    out = np.array(pos, dtype=np.float64)
-    t, e, rows = len(out), len(EDGES), 3 * len(out)
-    d = np.zeros((-(-rows // PRODUCT_ROWS) * PRODUCT_ROWS, e))
-    d[:rows] = (out[:, _EDGE_B] - out[:, _EDGE_A]).transpose(2, 0, 1).reshape(rows, e)
-    v, moved = np.zeros_like(d), np.zeros_like(d)
-    d3, v3 = d[:rows].reshape(3, t, e), v[:rows].reshape(3, t, e)  # views of the frames' rows
-    swept = False
-    for _ in range(PROJECTION_SWEEPS):
-        x, y, z = d3
-        n = np.sqrt(x * x + y * y + z * z)
-        excess = n - target
-        if max(excess.max(), -excess.min()) < STEADY_TOL_M:
-            break
-        np.multiply(d3, excess / np.maximum(n, 1e-12), out=v3)
-        moved += v
-        d += _blocked_product(v, _EDGE_STEP)
-        swept = True
-    if swept:
-        out += _blocked_product(moved, _SHARE.T)[:rows].reshape(3, t, NUM_JOINTS).transpose(1, 2, 0)
-    return out
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _sweeps(p: np.ndarray, a: np.ndarray, b: np.ndarray, share_a: np.ndarray, share_b: np.ndarray,
+            target: np.ndarray, sweeps: int, tol: float) -> None:
+    """``steady_lengths``' sweeps on joints ``p`` (22, 3, T) in place, compiled: each edge e (joints a[e]
+    to b[e]) is measured and its move shared out to its joints (``_SHARE``'s entries share_a, share_b) in
+    one loop over the frames, which LLVM runs several frames to a vector; a frame's arithmetic is its
+    own (the clip's largest excess is the only reduction across frames)."""
+    frames = p.shape[2]
+    move = np.empty_like(p)
+    excess = np.empty(frames)
+    for _ in range(sweeps):
+        move[:] = 0.0
+        worst = 0.0
+        for e in range(len(a)):
+            i, k, goal, wa, wb = a[e], b[e], target[e], share_a[e], share_b[e]
+            for t in range(frames):
+                dx, dy, dz = p[k, 0, t] - p[i, 0, t], p[k, 1, t] - p[i, 1, t], p[k, 2, t] - p[i, 2, t]
+                n = math.sqrt(dx * dx + dy * dy + dz * dz)
+                off = n - goal
+                excess[t] = abs(off)
+                c = off / max(n, 1e-12)
+                vx, vy, vz = c * dx, c * dy, c * dz
+                move[i, 0, t] += wa * vx
+                move[i, 1, t] += wa * vy
+                move[i, 2, t] += wa * vz
+                move[k, 0, t] += wb * vx
+                move[k, 1, t] += wb * vy
+                move[k, 2, t] += wb * vz
+            worst = max(worst, excess.max())
+        if worst < tol:
+            return
+        p += move
 
 
 def skeleton(lengths: np.ndarray) -> np.ndarray:

@@ -35,6 +35,24 @@ def test_length_noise_is_taken_out_where_it_is(joints):
     assert np.linalg.norm(out - noisy, axis=-1).mean() < 0.01  # moved about as far as the noise, no further
 
 
+def test_compiled_sweeps_are_the_whole_array_sweeps(joints):
+    """The compiled sweeps against the sweeps written as whole-array numpy: every edge's move at once, a
+    joint by ``_SHARE`` of them, until every edge is within the tolerance."""
+    rng = np.random.default_rng(1)
+    target = np.median(fit.edge_lengths(joints), axis=0)
+    noisy = joints + rng.normal(0.0, 0.001, joints.shape)
+    expected, sweeps = noisy.copy(), 0
+    while sweeps < fit.PROJECTION_SWEEPS:
+        d = expected[:, fit._EDGE_B] - expected[:, fit._EDGE_A]
+        n = np.linalg.norm(d, axis=-1)
+        if np.abs(n - target).max() < fit.STEADY_TOL_M:
+            break
+        expected += fit._SHARE @ (((n - target) / n)[..., None] * d)
+        sweeps += 1
+    assert 1 < sweeps < fit.PROJECTION_SWEEPS  # stopped by the tolerance after several sweeps
+    assert np.abs(fit.steady_lengths(noisy, target) - expected).max() < 1e-12
+
+
 def test_reading_at_another_rate_keeps_the_files_skeleton(tmp_path, motions_dir):
     clip = read_motion(motions_dir / "amass_like/cmu_02_01_walk_poses.npz", fps=20.0)
     np.save(tmp_path / "walk.npy", positions_array(clip, "smpl22").astype(np.float32))
