@@ -81,7 +81,9 @@ def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray, t
         raise ValueError(f"quats must be (..., {NUM_JOINTS}, 4), got {q.shape}")
     batch = q.shape[:-2]
     n = int(np.prod(batch))
-    local = Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(n, NUM_JOINTS, 3, 3)
+    # scipy's x, y, z, w order taken here (its scalar_first roll is a slower copy)
+    xyzw = np.take(q.reshape(-1, 4), [1, 2, 3, 0], axis=1)
+    local = Rotation(xyzw, normalize=True, copy=False).as_matrix().reshape(n, NUM_JOINTS, 3, 3)
     off = np.asarray(offsets, dtype=np.float64)
     off = off[None] if off.shape == (NUM_JOINTS, 3) else np.broadcast_to(off, (*batch, NUM_JOINTS, 3)).reshape(n, NUM_JOINTS, 3)
     root = np.broadcast_to(np.asarray(root_pos, dtype=np.float64), (*batch, 3)).reshape(n, 3)
