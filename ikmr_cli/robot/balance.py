@@ -101,13 +101,10 @@ def root_shifts(pos: np.ndarray, rot: np.ndarray, stance: np.ndarray, lengths: S
     """Horizontal root shifts (N, 2) that balance clips (``lengths``) posed by FK positions (N, B, 3) and
     rotation matrices (N, B, 3, 3), stance (N, 2)."""
     mass = g1.mass_properties(kin.spec.xml)[0]
+    pos, rot = (np.ascontiguousarray(x, dtype=np.float64) for x in (pos, rot))
     centres = body_centres(pos, rot, kin)
-    feet = [kin.body_index(b) for b in g1.FOOT_BODIES.values()]
-    foot_xy = pos[:, feet, :2]
-    foot = rot[:, feet]  # (N, 2, 3, 3)
-    yaw = np.arctan2(foot[..., 1, 0], foot[..., 0, 0])
-    com_z = (centres[..., 2] * mass).sum(1) / mass.sum()
-    clip = np.repeat(np.arange(len(lengths)), lengths)
-    height = (np.bincount(clip, com_z) / np.asarray(lengths))[clip]  # each clip's mean CoM height
+    feet = np.array([kin.body_index(b) for b in g1.FOOT_BODIES.values()], dtype=np.int64)
+    lengths = _clips(lengths).astype(np.int64)
+    foot_xy, yaw, height = kernels.support(pos, rot, centres, mass, feet, lengths)  # height: each clip's mean
     error, weight = zmp_error(zmp(centres, mass, fps, lengths), foot_xy, yaw, stance, cfg)
     return balance_shift(error, weight, height, fps, cfg, lengths) / cfg.com_gain

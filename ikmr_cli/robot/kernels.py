@@ -284,3 +284,33 @@ def zmp_way(p: np.ndarray, foot_pos: np.ndarray, foot_yaw: np.ndarray, stance: n
         way[t, 0], way[t, 1] = c * wx - s * wy, c * wy + s * wx
         weight[t] = 1.0 if count == 1 else double
     return way, weight
+
+
+@njit(**JIT)
+def support(pos: np.ndarray, rot: np.ndarray, centres: np.ndarray, mass: np.ndarray, feet: np.ndarray,
+            lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What balance needs of a pose besides the ZMP, from FK positions (N, B, 3), rotation matrices (N, B,
+    3, 3) and body centres of mass (N, B, 3) of clips of ``lengths`` end to end: the horizontal positions
+    (N, 2, 2) and headings (N, 2) of the ``feet`` (2,) (yaw of their x axes), and per frame its clip's mean
+    centre-of-mass height (N,)."""
+    n, nb = pos.shape[0], pos.shape[1]
+    foot_xy, yaw, height = np.empty((n, 2, 2)), np.empty((n, 2)), np.empty(n)
+    total = 0.0
+    for b in range(nb):
+        total += mass[b]
+    start = 0
+    for length in lengths:
+        level = 0.0
+        for t in range(start, start + length):
+            for k in range(2):
+                foot = feet[k]
+                foot_xy[t, k, 0], foot_xy[t, k, 1] = pos[t, foot, 0], pos[t, foot, 1]
+                yaw[t, k] = math.atan2(rot[t, foot, 1, 0], rot[t, foot, 0, 0])
+            com = 0.0
+            for b in range(nb):
+                com += centres[t, b, 2] * mass[b]
+            level += com / total
+        for t in range(start, start + length):
+            height[t] = level / length
+        start += length
+    return foot_xy, yaw, height
