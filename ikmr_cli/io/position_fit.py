@@ -31,7 +31,7 @@ from numba import njit
 from scipy.signal import savgol_filter
 from scipy.spatial.transform import Rotation
 
-from ikmr_cli.human.canonical import mean_offsets, offsets_at_lengths, orthonormal_frame, unit
+from ikmr_cli.human.canonical import dot, mean_offsets, norm, offsets_at_lengths, orthonormal_frame, unit
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
 from ikmr_cli.human.skeleton import rest_joints
 from ikmr_cli.io.naming import JOINT_INDEX
@@ -71,6 +71,12 @@ def _lengths(pos: np.ndarray) -> np.ndarray:
     return out
 
 
+def frame_median(x: np.ndarray) -> np.ndarray:
+    """``np.median(x, axis=0)`` of (T, N): the median over the frames, taken along the rows of the
+    transpose (the same values, twice as fast as partitioning down the columns)."""
+    return np.median(x.T, axis=1)
+
+
 def _attach(anchor: np.ndarray, primary: np.ndarray, secondary: np.ndarray, rest: tuple[np.ndarray, np.ndarray,
             np.ndarray, np.ndarray], scale: float) -> np.ndarray:
     """A point held at its rest place in the frame (primary, secondary) about ``anchor``, lengths times
@@ -82,7 +88,7 @@ def _attach(anchor: np.ndarray, primary: np.ndarray, secondary: np.ndarray, rest
 
 def _leg_scale(pos: np.ndarray) -> float:
     """The clip's median hip-to-ankle length along the bones over the mean SMPL skeleton's."""
-    lengths, rest = np.median(_lengths(pos), axis=0), _lengths(rest_world()[None])[0]
+    lengths, rest = frame_median(_lengths(pos)), _lengths(rest_world()[None])[0]
     legs = [(_J[f"{s}_knee"], _J[f"{s}_ankle"]) for s in SIDES]
     return float(sum(lengths[a] + lengths[b] for a, b in legs) / sum(rest[a] + rest[b] for a, b in legs))
 
@@ -91,11 +97,10 @@ def _hinge(upper: np.ndarray, lower: np.ndarray, carried: np.ndarray) -> np.ndar
     """A limb's hinge axis (T, 3): normal to the plane of its two bones, on the side of ``carried`` (the
     axis it would have unbent), blended into ``carried`` where the limb is nearly straight."""
     normal = np.cross(upper, lower)
-    sin = np.linalg.norm(normal, axis=-1) / np.maximum(np.linalg.norm(upper, axis=-1)
-                                                       * np.linalg.norm(lower, axis=-1), 1e-12)
+    sin = norm(normal) / np.maximum(norm(upper) * norm(lower), 1e-12)
     normal = unit(normal)
-    normal *= np.where(np.sum(normal * carried, axis=-1) < 0, -1.0, 1.0)[..., None]
-    weight = np.clip(sin / STRAIGHT_SIN, 0.0, 1.0)[..., None]
+    normal *= np.where(dot(normal, carried) < 0, -1.0, 1.0)
+    weight = np.clip(sin / STRAIGHT_SIN, 0.0, 1.0)
     return unit(weight * normal + (1.0 - weight) * carried)
 
 

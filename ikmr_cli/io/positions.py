@@ -29,6 +29,7 @@ from ikmr_cli.io.position_fit import (
     PARENTS,
     complete_joints,
     edge_lengths,
+    frame_median,
     global_rotations,
     jitter,
     local_quaternions,
@@ -157,7 +158,7 @@ def _spread(path: Path, pos: np.ndarray, present: np.ndarray) -> tuple[float, st
     """The largest per-bone std of measured bone lengths (m) and that bone; a zero-length bone is an error."""
     measured = [j for j in range(1, NUM_JOINTS) if present[j] and present[PARENTS[j]]]
     lengths = np.linalg.norm(pos[:, measured] - pos[:, PARENTS[measured]], axis=-1)
-    median = np.median(lengths, axis=0)
+    median = frame_median(lengths)
     if (median < ZERO_BONE_M).any():
         j = measured[int(np.argmin(median))]
         raise MotionReadError(f"{path}: the bone {SMPL_JOINTS[PARENTS[j]]}-{SMPL_JOINTS[j]} has zero length "
@@ -203,7 +204,7 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), 
                      f"given; assumed HumanML3D's: {', '.join(assumed)} (--input-fps and --up-axis, or the npz keys "
                      "fps and up_axis, set them)")
     scale = meta.get("unit_scale") or (joint_map.unit_scale if joint_map is not None else None) or 1.0
-    world = arr @ file_axes(path, str(up)).T * float(scale)
+    world = (arr.reshape(-1, 3) @ file_axes(path, str(up)).T).reshape(arr.shape) * float(scale)
     index = {joint: JOINT_INDEX[joint] for joint in columns if joint in JOINT_INDEX}
     present = np.zeros(NUM_JOINTS, dtype=bool)
     present[list(index.values())] = True
@@ -221,7 +222,7 @@ def read_positions(path: str | Path, opts: PositionOptions = PositionOptions(), 
     pos = smpl(world)
     hands = np.stack([world[:, columns[h]] for h in HANDS], axis=1) if all(h in columns for h in HANDS) else None
     full = complete_joints(pos, present)
-    lengths = np.median(edge_lengths(full), axis=0)  # the skeleton of the file's own frames
+    lengths = frame_median(edge_lengths(full))  # the skeleton of the file's own frames
     if rate is not None and rate != fps:
         full, hands = (None if x is None else _at_rate(x, float(fps), rate) for x in (full, hands))
         fps = rate
