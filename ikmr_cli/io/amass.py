@@ -7,11 +7,13 @@ orientation maps SMPL's y-up body into the world, and SMPL places the pelvis at 
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import torch
-from pytorch_kinematics import transforms as tf
+from numba import njit
+from numba.extending import intrinsic
 
 from ikmr_cli.files import NpzArrays, open_npz
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
@@ -132,6 +134,51 @@ def read_amass(path: str | Path, *, body_model: str | Path | None = None, fps: f
         raise MotionReadError(f"{path}: {err}") from err
     if picked is not None:
         trans, source_fps = trans[picked], float(fps)
-    quats = tf.axis_angle_to_quaternion(torch.from_numpy(pose.reshape(-1, NUM_JOINTS, 3))).numpy()
+    quats = axis_angle_quaternions(pose.reshape(-1, NUM_JOINTS, 3))
     return HumanMotion(fps=source_fps, root_pos=trans + offsets[0], quats=quats, offsets=offsets, source=str(path),
                        format=fmt, gender=gender, betas=betas, joints_present=SMPL_JOINTS)
+
+
+def axis_angle_quaternions(axis_angle: np.ndarray) -> np.ndarray:
+    """wxyz quaternions (..., 4) float64 of axis-angle vectors (..., 3): what
+    ``pytorch_kinematics.transforms.axis_angle_to_quaternion`` gives, bit for bit, with its norms,
+    products and selection compiled (numba; torch's norm fuses its multiply-adds, so these do too) and
+    its sines and cosines still torch's, on one contiguous row as there (torch's per-op overhead and the
+    concatenation were most of a clip's conversion)."""
+    vec = np.ascontiguousarray(axis_angle, dtype=np.float64).reshape(-1, 3)
+    angle = _norms(vec)
+    half = 0.5 * angle
+    with torch.no_grad():
+        sin, cos = (f(torch.from_numpy(half)).numpy() for f in (torch.sin, torch.cos))
+    return _assemble(vec, angle, sin, cos).reshape(*np.shape(axis_angle)[:-1], 4)
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (LLVM's fma), as torch's vector norm computes its sums of squares."""
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+    return a(a, b, c), codegen
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _norms(vec: np.ndarray) -> np.ndarray:
+    """Lengths (N,) of vectors (N, 3): ``torch.linalg.vector_norm``'s sqrt(fma(z, z, fma(y, y, x x)))."""
+    out = np.empty(vec.shape[0])
+    for i in range(vec.shape[0]):
+        out[i] = math.sqrt(_fma(vec[i, 2], vec[i, 2], _fma(vec[i, 1], vec[i, 1], vec[i, 0] * vec[i, 0])))
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _assemble(vec: np.ndarray, angle: np.ndarray, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
+    """(cos, vec sin / angle) (N, 4) from the half angles' sines and cosines; under an angle of 1e-6 the
+    series 1/2 - angle^2 / 48 stands for sin(angle / 2) / angle."""
+    out = np.empty((vec.shape[0], 4))
+    for i in range(vec.shape[0]):
+        a = angle[i]
+        s = 0.5 - (a * a) / 48 if abs(a) < 1e-6 else sin[i] / a
+        out[i, 0] = cos[i]
+        for k in range(3):
+            out[i, k + 1] = vec[i, k] * s
+    return out

@@ -7,11 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+from pytorch_kinematics import transforms as tf
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS
 from ikmr_cli.human.skeleton import rest_offsets
-from ikmr_cli.io.amass import read_amass
+from ikmr_cli.io.amass import axis_angle_quaternions, read_amass
 from ikmr_cli.io.readers import MotionReadError, NotAMotion
 
 
@@ -200,3 +202,14 @@ def test_hand_poses_are_not_read(tmp_path, walk):
     np.savez(path, **(walk | {"poses": poses}))
     motion = read_amass(path)
     assert np.isfinite(motion.quats).all() and motion.num_frames == len(poses)
+
+
+def test_axis_angle_quaternions_are_pytorch_kinematics_bit_for_bit(walk):
+    """The reader's compiled conversion gives ``axis_angle_to_quaternion``'s quaternions to the last bit,
+    on a real clip's poses and on tiny, zero and large rotations (the small-angle series included)."""
+    rng = np.random.default_rng(2)
+    scale = rng.choice([0.0, 1e-9, 1e-6, 1e-3, 1.0, 10.0], size=(400, NUM_JOINTS, 1))
+    for pose in (walk["poses"][:, :3 * NUM_JOINTS].reshape(-1, NUM_JOINTS, 3).astype(np.float64),
+                 rng.normal(size=(400, NUM_JOINTS, 3)) * scale):
+        want = tf.axis_angle_to_quaternion(torch.from_numpy(pose)).numpy()
+        assert axis_angle_quaternions(pose).tobytes() == want.tobytes()
