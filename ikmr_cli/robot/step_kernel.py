@@ -66,7 +66,7 @@ def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.nda
 @njit(**INLINE)
 def _height_basis(root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray,
                   b: int, count: int, cols: np.ndarray, basis: np.ndarray) -> int:
-    """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_point_row`` with i = 2):
+    """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_key_rows``' third row):
     ``basis[:, :m, lane]`` = u0, u1, u2 on the columns ``cols``; returns m."""
     for c in range(count):
         jj = chain[b, c]
@@ -188,23 +188,30 @@ def _closest(ends: np.ndarray, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray)
 
 
 @njit(**INLINE)
-def _point_row(i: int, p: np.ndarray, root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray,
-               chain: np.ndarray, b: int, count: int, scale: float, cols: np.ndarray, vals: np.ndarray) -> int:
-    """Row of d p_i / dx times ``scale`` for a point p (3,) on body b (moved by the ``count`` joints
-    ``chain[b]``), root ``root[f]``, in the kernel's variable order, into ``vals[:, lane]``: a x p - a x o
-    of each joint, then the root's columns; returns the number of columns."""
-    j, k = (i + 1) % 3, (i + 2) % 3
+def _key_rows(pos: np.ndarray, root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray,
+              chain: np.ndarray, b: int, count: int, weight: np.ndarray, k: int, cols: np.ndarray,
+              rows: np.ndarray) -> int:
+    """The three rows d p_i / dx of body b's origin p (moved by the ``count`` joints ``chain[b]``), root
+    ``root[f]``, row i times ``weight[k, i]``, in the kernel's variable order, into ``rows[i, :, lane]``:
+    a x p - a x o of each joint, then the root's columns; returns the number of columns."""
+    p0, p1, p2 = pos[f, b, 0], pos[f, b, 1], pos[f, b, 2]
+    w0, w1, w2 = weight[k, 0], weight[k, 1], weight[k, 2]
     for c in range(count):
         jj = chain[b, c]
         cols[c] = jj
-        vals[c, lane] = (axes[jj, j, lane] * p[k] - axes[jj, k, lane] * p[j] - moment[jj, i, lane]) * scale
+        a0, a1, a2 = axes[jj, 0, lane], axes[jj, 1, lane], axes[jj, 2, lane]
+        rows[0, c, lane] = (a1 * p2 - a2 * p1 - moment[jj, 0, lane]) * w0
+        rows[1, c, lane] = (a2 * p0 - a0 * p2 - moment[jj, 1, lane]) * w1
+        rows[2, c, lane] = (a0 * p1 - a1 * p0 - moment[jj, 2, lane]) * w2
     nj = axes.shape[0]
     for c in range(6):
         cols[count + c] = nj + c
-        vals[count + c, lane] = 0.0
-    vals[count + i, lane] = scale
-    vals[count + 3 + j, lane] = (p[k] - root[f, k]) * scale
-    vals[count + 3 + k, lane] = -(p[j] - root[f, j]) * scale
+        rows[0, count + c, lane] = rows[1, count + c, lane] = rows[2, count + c, lane] = 0.0
+    d0, d1, d2 = p0 - root[f, 0], p1 - root[f, 1], p2 - root[f, 2]
+    rows[0, count, lane], rows[1, count + 1, lane], rows[2, count + 2, lane] = w0, w1, w2  # translation
+    rows[0, count + 4, lane], rows[0, count + 5, lane] = d2 * w0, -d1 * w0  # rotation: (p - root) x
+    rows[1, count + 5, lane], rows[1, count + 3, lane] = d0 * w1, -d2 * w1
+    rows[2, count + 3, lane], rows[2, count + 4, lane] = d1 * w2, -d0 * w2
     return 6 + count
 
 
@@ -260,13 +267,9 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             m = 0
             for lane in range(4):
                 f = frames[min(first + lane, count - 1)]
+                m = _key_rows(pos, root, f, lane, axes, moment, chain, b, chain_count[b], key_weight, k, cols, rows)
                 for i in range(3):
-                    point[i] = pos[f, b, i]
-                for i in range(3):
-                    w = key_weight[k, i]
-                    m = _point_row(i, point, root, f, lane, axes, moment, chain, b, chain_count[b], w, cols,
-                                   rows[i])
-                    res3[i, lane] = w * (pos[f, b, i] - goal[f, k, i])
+                    res3[i, lane] = key_weight[k, i] * (pos[f, b, i] - goal[f, k, i])
             _add_rows(hess, grad, cols, rows, rows, res3, m)
         # Stance soles flat on the floor, swing soles above the clearance (their heights only). A height
         # row is affine in its point's x and y, w (u0 + x u1 + y u2) on the foot's columns, so a foot's rows
@@ -283,8 +286,10 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             m = 0
             for lane in range(4):
                 f = frames[min(first + lane, count - 1)]
-                mom[:, :, lane] = 0.0
-                res3[:, lane] = 0.0
+                for a in range(3):  # (no views: each would cost a reference count)
+                    res3[a, lane] = 0.0
+                    for c in range(3):
+                        mom[a, c, lane] = 0.0
                 for s in range(start, stop):
                     for i in range(3):
                         point[i] = pos[f, b, i] + turned(rot, f, b, i, sole_local, s)
