@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import torch
 from numba import njit
-from numba.extending import intrinsic
 
 from ikmr_cli.files import NpzArrays, open_npz
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.resample import exact_frames
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
 from ikmr_cli.io.read_errors import MotionReadError, NotAMotion, is_shape_file
+from ikmr_cli.jit import fma
 
 MAX_FPS = 1000.0
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate", "fps")
@@ -153,20 +153,12 @@ def axis_angle_quaternions(axis_angle: np.ndarray) -> np.ndarray:
     return _assemble(vec, angle, sin, cos).reshape(*np.shape(axis_angle)[:-1], 4)
 
 
-@intrinsic
-def _fma(typingctx, a, b, c):
-    """a * b + c rounded once (LLVM's fma), as torch's vector norm computes its sums of squares."""
-    def codegen(context, builder, signature, args):
-        return builder.fma(*args)
-    return a(a, b, c), codegen
-
-
 @njit(cache=True, nogil=True, error_model="numpy")
 def _norms(vec: np.ndarray) -> np.ndarray:
     """Lengths (N,) of vectors (N, 3): ``torch.linalg.vector_norm``'s sqrt(fma(z, z, fma(y, y, x x)))."""
     out = np.empty(vec.shape[0])
     for i in range(vec.shape[0]):
-        out[i] = math.sqrt(_fma(vec[i, 2], vec[i, 2], _fma(vec[i, 1], vec[i, 1], vec[i, 0] * vec[i, 0])))
+        out[i] = math.sqrt(fma(vec[i, 2], vec[i, 2], fma(vec[i, 1], vec[i, 1], vec[i, 0] * vec[i, 0])))
     return out
 
 

@@ -19,8 +19,8 @@ from functools import lru_cache
 import numpy as np
 import torch
 from numba import njit
-from pytorch_kinematics import transforms as tf
 
+from ikmr_cli.jit import fma
 from ikmr_cli.robot.fk import G1Kinematics, rotation_quadratic
 from ikmr_cli.robot.flight import grounding_shift
 from ikmr_cli.robot.g1 import NUM_DOF, G1Spec
@@ -185,24 +185,28 @@ def angular_velocity(quat: np.ndarray, fps: float) -> np.ndarray:
 
 def _angular_velocity(quat: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
     """``angular_velocity`` in the quaternions' float dtype (the relative rotation is standardised to
-    w >= 0, so the rotation vector is the short way round); ``lengths`` as in ``linear_velocity``. The
-    relative rotations come from one compiled pass (``_relative_turns``), their rotation vectors from
-    ``pytorch_kinematics.transforms``."""
+    w >= 0, so the rotation vector is the short way round); ``lengths`` as in ``linear_velocity``.
+
+    What ``pytorch_kinematics.transforms`` gives (``quaternion_multiply(unit[nxt],
+    quaternion_invert(unit[prv]))``, then ``quaternion_to_axis_angle``) bit for bit, in two compiled
+    passes (numba; torch's per-op overhead and strided copies were most of a clip's velocities) around
+    torch's sine of the half angles: the same operations in the same order, torch's norms' fused
+    multiply-adds, the C library's arc tangent as torch's strided one."""
     nxt, prv, span = _neighbours(lengths if lengths is not None else [len(quat)], fps)
     quat = np.ascontiguousarray(quat)
-    rel = _relative_turns(quat.reshape(len(quat), -1, 4), nxt, prv).reshape(quat.shape)
+    rel, half = _relative_turns(quat.reshape(len(quat), -1, 4), nxt, prv)
     with torch.no_grad():
-        turn = tf.quaternion_to_axis_angle(torch.from_numpy(rel)).numpy()
-    return turn / span.astype(quat.dtype).reshape((-1,) + (1,) * (quat.ndim - 1))
+        sin = torch.sin(torch.from_numpy(half)).numpy()
+    consts = np.array([0.5, 48.0, 1e-6], dtype=quat.dtype)  # torch's Python scalars, in the tensor's dtype
+    return _rotation_vectors(rel, half, sin, span.astype(quat.dtype), consts).reshape(*quat.shape[:-1], 3)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> np.ndarray:
+def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit q[nxt[t]] times the inverse of unit q[prv[t]], standardised to w >= 0, of quaternions (T, B, 4)
-    in their dtype: ``tf.quaternion_multiply(unit[nxt], tf.quaternion_invert(unit[prv]))`` with
-    ``unit = q / torch.linalg.vector_norm(q)``, the same operations in the same order in one pass (torch
-    spent most of a clip's velocities on the sixteen products' strided components and their copies)."""
+    in their dtype, and its half angle (T * B,): atan2 of the vector part's norm and w."""
     out = np.empty_like(quat)
+    half = np.empty(quat.shape[0] * quat.shape[1], quat.dtype)
     for t in range(quat.shape[0]):
         a, b = nxt[t], prv[t]
         for k in range(quat.shape[1]):
@@ -219,6 +223,24 @@ def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> np.nd
             if ow < 0:
                 ow, ox, oy, oz = -ow, -ox, -oy, -oz
             out[t, k, 0], out[t, k, 1], out[t, k, 2], out[t, k, 3] = ow, ox, oy, oz
+            half[t * quat.shape[1] + k] = math.atan2(math.sqrt(fma(oz, oz, fma(oy, oy, ox * ox))), ow)
+    return out, half
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _rotation_vectors(rel: np.ndarray, half: np.ndarray, sin: np.ndarray, span: np.ndarray, consts: np.ndarray
+                      ) -> np.ndarray:
+    """Rotation vectors over ``span`` (T,) of relative rotations (T, B, 4) from their half angles and
+    the sines of those (T * B,): the vector part over sin(angle / 2) / angle (its series
+    ``consts[0] - angle^2 / consts[1]`` under ``consts[2]``)."""
+    out = np.empty((rel.shape[0], rel.shape[1], 3), rel.dtype)
+    for t in range(rel.shape[0]):
+        for k in range(rel.shape[1]):
+            i = t * rel.shape[1] + k
+            angle = half[i] + half[i]
+            s = consts[0] - (angle * angle) / consts[1] if abs(angle) < consts[2] else sin[i] / angle
+            for c in range(3):
+                out[t, k, c] = rel[t, k, c + 1] / s / span[t]
     return out
 
 
