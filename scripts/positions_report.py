@@ -19,7 +19,8 @@ beside):
   its last unsmoothed step, and without its capsule rows, on the clean and the jittered positions;
 - speed: reading the held-out AMASS npz and the SMPL-22 positions of the same motion at the model
   rate, and ``ikmr convert`` (network, 2 workers) on ``--copies`` links to each, in ``--repeats`` rounds
-  of both forms one after the other (order alternating): per round the ratio, and the median round.
+  of both forms one after the other (order alternating): per round the ratio of frames per second of wall
+  time and of the convert's CPU time, and the median round.
 
     python scripts/positions_report.py [--save OUT.json] [--parts quality,sources,speed] [--copies 8] [--repeats 4]
 """
@@ -86,14 +87,23 @@ def read_seconds(files: list[Path]) -> float:
     return time.perf_counter() - start
 
 
-def convert_rate(folder: Path, out: Path) -> float:
-    """``ikmr convert`` (network, 2 workers, the process start included) on a folder: frames/s."""
-    start = time.perf_counter()
+def convert_rate(folder: Path, out: Path) -> tuple[float, float]:
+    """``ikmr convert`` (network, 2 workers, the process start included) on a folder: frames per second
+    of wall time, and per second of CPU time of its processes (user + system; on a shared host less
+    sensitive than the wall time to what else runs)."""
+    start, cpu = time.perf_counter(), children_cpu_s()
     subprocess.run([str(Path(sys.executable).parent / "ikmr"), "convert", str(folder), str(out), "--no-progress",
                     "--workers", "2"], check=True, capture_output=True)
-    seconds = time.perf_counter() - start
+    seconds, cpu_seconds = time.perf_counter() - start, children_cpu_s() - cpu
     rows = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines() if line.strip()]
-    return sum(r["frames"] for r in rows if r.get("status") == "ok") / seconds
+    frames = sum(r["frames"] for r in rows if r.get("status") == "ok")
+    return frames / seconds, frames / cpu_seconds
+
+
+def children_cpu_s() -> float:
+    """CPU seconds (user + system) of this process's finished child processes."""
+    times = os.times()
+    return times.children_user + times.children_system
 
 
 def speed(amass: list[Path], positions: list[Path], work: Path, copies: int, repeats: int) -> dict:
@@ -115,13 +125,15 @@ def speed(amass: list[Path], positions: list[Path], work: Path, copies: int, rep
         for name in order:
             row[f"read_{name}_s"] = read_seconds(amass if name == "amass" else positions)
         for name in order:
-            row[name] = convert_rate(work / name, work / f"out_{name}_{run}")
+            row[name], row[f"{name}_cpu"] = convert_rate(work / name, work / f"out_{name}_{run}")
         row["read_ratio"] = row["read_amass_s"] / row["read_positions_s"]
         row["ratio"] = row["positions"] / row["amass"]
+        row["cpu_ratio"] = row["positions_cpu"] / row["amass_cpu"]
         rounds.append(row)
         print(f"  round {run + 1}: read AMASS {row['read_amass_s']:.3f} s, positions {row['read_positions_s']:.3f} s; "
               f"convert AMASS {row['amass']:.0f}, positions {row['positions']:.0f} frames/s "
-              f"(ratio {row['ratio']:.2f})", flush=True)
+              f"(ratio {row['ratio']:.2f}); per CPU second AMASS {row['amass_cpu']:.0f}, positions "
+              f"{row['positions_cpu']:.0f} (ratio {row['cpu_ratio']:.2f})", flush=True)
     median = lambda k: float(np.median([r[k] for r in rounds]))  # noqa: E731
     return {"rounds": rounds, **{k: median(k) for k in rounds[0]}}
 
@@ -236,9 +248,12 @@ def report(work: Path) -> int:
               f"{s['read_amass_s']:.3f} s, SMPL-22 positions {s['read_positions_s']:.3f} s (AMASS / positions "
               f"{s['read_ratio']:.2f})")
         each = ", ".join(f"{r['ratio']:.2f}" for r in s["rounds"])
+        each_cpu = ", ".join(f"{r['cpu_ratio']:.2f}" for r in s["rounds"])
         print(f"convert end to end ({args.copies} links to each of {len(amass_files)} clips, median round): AMASS npz "
               f"{s['amass']:.0f} frames/s, SMPL-22 positions {s['positions']:.0f} frames/s (positions / AMASS "
               f"{s['ratio']:.2f}; the rounds: {each}; load average {os.getloadavg()[0]:.1f})")
+        print(f"convert per CPU second of its processes: AMASS npz {s['amass_cpu']:.0f} frames, SMPL-22 positions "
+              f"{s['positions_cpu']:.0f} (positions / AMASS {s['cpu_ratio']:.2f}; the rounds: {each_cpu})")
     if args.save:
         args.save.write_text(json.dumps(report, indent=1))
     return 0
