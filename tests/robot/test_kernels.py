@@ -48,3 +48,18 @@ def test_clipped_rows_and_shifted_poses_are_numpys_to_the_bit() -> None:
     kernels.shift_pose(root, pos, goal, share, shift)
     for got, w in zip((root, pos, goal), want, strict=True):
         assert got.tobytes() == w.tobytes()
+
+
+def test_the_support_of_a_pose_is_its_feet_and_each_clips_mean_centre_of_mass_height() -> None:
+    rng = np.random.default_rng(2)
+    lengths = np.array([7, 1, 12])
+    n, bodies = int(lengths.sum()), 5
+    pos, centres = rng.normal(size=(n, bodies, 3)), rng.normal(size=(n, bodies, 3))
+    rot = Rotation.random(n * bodies, random_state=3).as_matrix().reshape(n, bodies, 3, 3)
+    mass, feet = rng.uniform(0.5, 3.0, bodies), np.array([1, 3])
+    foot_xy, yaw, height = kernels.support(pos, rot, centres, mass, feet, lengths)
+    assert foot_xy.tobytes() == np.ascontiguousarray(pos[:, feet, :2]).tobytes()
+    np.testing.assert_allclose(yaw, np.arctan2(rot[:, feet, 1, 0], rot[:, feet, 0, 0]), rtol=0, atol=1e-15)
+    com = (centres[..., 2] * mass).sum(1) / mass.sum()
+    clip = np.repeat(np.arange(len(lengths)), lengths)
+    np.testing.assert_allclose(height, (np.bincount(clip, com) / lengths)[clip], rtol=1e-14)
