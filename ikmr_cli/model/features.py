@@ -18,13 +18,13 @@ frequencies from the source, high frequencies from the network) so that it canno
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cache
 
 import mujoco
 import numpy as np
-import pytorch_kinematics.transforms as tf
-import torch
+from numba import njit
 from scipy.ndimage import gaussian_filter1d
 from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
@@ -32,6 +32,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.errors import InputError
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
+from ikmr_cli.jit import fma
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, compute_scaling, source_floor
@@ -130,7 +131,34 @@ def _rot6d(mat: np.ndarray) -> np.ndarray:
 
 
 def _from_rot6d(d6: np.ndarray) -> np.ndarray:
-    return tf.rotation_6d_to_matrix(torch.from_numpy(np.asarray(d6, dtype=np.float64))).numpy()
+    """``tf.rotation_6d_to_matrix`` of 6D rotations (T, 6) as float64 matrices (T, 3, 3), bit for bit
+    (``_gram_schmidt``)."""
+    return _gram_schmidt(np.asarray(d6, dtype=np.float64), 1e-12)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _gram_schmidt(d6: np.ndarray, eps: float) -> np.ndarray:
+    """Rows (b1, b2, b1 x b2) of each 6D rotation (a1, a2): b1 = a1 / |a1|, b2 = the part of a2 normal to
+    b1, normalised (norms floored at ``eps``), compiled with torch's operations in torch's order
+    (``F.normalize``'s norm and torch.cross fuse their multiply-adds; the dot product is a sum of
+    rounded products), on a clip's few hundred rows without its per-op overhead."""
+    out = np.empty((d6.shape[0], 3, 3))
+    for t in range(d6.shape[0]):
+        x0, x1, x2, y0, y1, y2 = d6[t, 0], d6[t, 1], d6[t, 2], d6[t, 3], d6[t, 4], d6[t, 5]
+        n = math.sqrt(fma(x2, x2, fma(x1, x1, x0 * x0)))
+        n = eps if n < eps else n
+        x0, x1, x2 = x0 / n, x1 / n, x2 / n
+        dot = 0.0 + x0 * y0 + x1 * y1 + x2 * y2  # torch's sum starts from +0 (the sign of a zero dot)
+        y0, y1, y2 = y0 - dot * x0, y1 - dot * x1, y2 - dot * x2
+        n = math.sqrt(fma(y2, y2, fma(y1, y1, y0 * y0)))
+        n = eps if n < eps else n
+        y0, y1, y2 = y0 / n, y1 / n, y2 / n
+        out[t, 0, 0], out[t, 0, 1], out[t, 0, 2] = x0, x1, x2
+        out[t, 1, 0], out[t, 1, 1], out[t, 1, 2] = y0, y1, y2
+        out[t, 2, 0] = fma(x1, y2, -(x2 * y1))
+        out[t, 2, 1] = fma(x2, y0, -(x0 * y2))
+        out[t, 2, 2] = fma(x0, y1, -(x1 * y0))
+    return out
 
 
 def heading_yaw(rot: np.ndarray, forward_axis: int) -> np.ndarray:

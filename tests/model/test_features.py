@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
+from pytorch_kinematics import transforms as tf
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human import canonical
@@ -111,3 +113,13 @@ def test_decode_smoothing_removes_the_frame_rate_ripple():
     jerk = lambda q: np.abs(np.diff(q, 3, axis=0)).mean()  # noqa: E731
     assert jerk(clean) < 0.1 * jerk(raw)
     assert np.abs(clean - slow)[5:-5].max() < 0.05
+
+
+def test_6d_rotations_decode_as_pytorch_kinematics_bit_for_bit():
+    """The decode's compiled Gram-Schmidt gives ``rotation_6d_to_matrix``'s matrices to the last bit (network
+    outputs' columns of a wider array, tiny and zero vectors with either sign of zero)."""
+    rng = np.random.default_rng(4)
+    for d6 in (rng.normal(size=(500, 40))[:, 30:36],
+               rng.normal(size=(500, 6)) * rng.choice([0.0, -0.0, 1e-13, 1e-6, 1.0, 100.0], size=(500, 6))):
+        want = tf.rotation_6d_to_matrix(torch.from_numpy(np.asarray(d6, dtype=np.float64))).numpy()
+        assert ft._from_rot6d(d6).tobytes() == want.tobytes()
