@@ -79,12 +79,12 @@ def pooled(values: list[float], frames: list[int]) -> tuple[float, float]:
     return float(np.average(values, weights=frames)), float(np.max(values))
 
 
-def read_seconds(files: list[Path]) -> float:
-    """Seconds to read every file at the model rate."""
-    start = time.perf_counter()
+def read_seconds(files: list[Path]) -> tuple[float, float]:
+    """Seconds to read every file at the model rate: wall time, and CPU time of this process."""
+    start, cpu = time.perf_counter(), time.process_time()
     for f in files:
         read_motion(f, fps=MODEL_FPS)
-    return time.perf_counter() - start
+    return time.perf_counter() - start, time.process_time() - cpu
 
 
 def convert_rate(folder: Path, out: Path) -> tuple[float, float]:
@@ -123,14 +123,16 @@ def speed(amass: list[Path], positions: list[Path], work: Path, copies: int, rep
         order = ("amass", "positions") if run % 2 == 0 else ("positions", "amass")
         row = {}
         for name in order:
-            row[f"read_{name}_s"] = read_seconds(amass if name == "amass" else positions)
+            row[f"read_{name}_s"], row[f"read_{name}_cpu_s"] = read_seconds(amass if name == "amass" else positions)
         for name in order:
             row[name], row[f"{name}_cpu"] = convert_rate(work / name, work / f"out_{name}_{run}")
         row["read_ratio"] = row["read_amass_s"] / row["read_positions_s"]
+        row["read_cpu_ratio"] = row["read_amass_cpu_s"] / row["read_positions_cpu_s"]
         row["ratio"] = row["positions"] / row["amass"]
         row["cpu_ratio"] = row["positions_cpu"] / row["amass_cpu"]
         rounds.append(row)
-        print(f"  round {run + 1}: read AMASS {row['read_amass_s']:.3f} s, positions {row['read_positions_s']:.3f} s; "
+        print(f"  round {run + 1}: read AMASS {row['read_amass_s']:.3f} s, positions {row['read_positions_s']:.3f} s "
+              f"(CPU {row['read_amass_cpu_s']:.3f}, {row['read_positions_cpu_s']:.3f}); "
               f"convert AMASS {row['amass']:.0f}, positions {row['positions']:.0f} frames/s "
               f"(ratio {row['ratio']:.2f}); per CPU second AMASS {row['amass_cpu']:.0f}, positions "
               f"{row['positions_cpu']:.0f} (ratio {row['cpu_ratio']:.2f})", flush=True)
@@ -246,7 +248,8 @@ def report(work: Path) -> int:
         report["speed"] = s = speed(amass_files, position_files, work, args.copies, args.repeats)
         print(f"reading at {MODEL_FPS:g} fps ({len(amass_files)} clips, median of {args.repeats} rounds): AMASS npz "
               f"{s['read_amass_s']:.3f} s, SMPL-22 positions {s['read_positions_s']:.3f} s (AMASS / positions "
-              f"{s['read_ratio']:.2f})")
+              f"{s['read_ratio']:.2f}); CPU time AMASS {s['read_amass_cpu_s']:.3f} s, positions "
+              f"{s['read_positions_cpu_s']:.3f} s (AMASS / positions {s['read_cpu_ratio']:.2f})")
         each = ", ".join(f"{r['ratio']:.2f}" for r in s["rounds"])
         each_cpu = ", ".join(f"{r['cpu_ratio']:.2f}" for r in s["rounds"])
         print(f"convert end to end ({args.copies} links to each of {len(amass_files)} clips, median round): AMASS npz "
