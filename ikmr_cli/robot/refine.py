@@ -27,6 +27,8 @@ steps are solved on every ``coarse_stride``-th frame only and interpolated betwe
 last ``sharp_iterations`` steps are solved on every frame and partly low-passed (``sharp_smooth_frames``;
 ``refine_setup.sharp_share`` says how much of each is kept as solved): a hand passing through the hip for a
 frame is still pushed out, and a standing foot stays put, while jittery targets make the joints jerk less.
+Their normal equations also damp the joints' own step (``sharp_damping`` on the diagonal, the prior's pull
+unchanged): per frame, the cheapest joints (wrists, waist) would otherwise follow the targets' jitter.
 Joint limits: every step is clipped into them (projected Gauss-Newton). Jacobians are geometric (``robot.jacobians``).
 Last, where the correction would make a joint or the root's rotation step by more than ``max_joint_step``
 between frames (a hand pushed out of the hip in the one frame it passes it), it is low-passed there.
@@ -59,6 +61,7 @@ from ikmr_cli.robot.refine_setup import (
     Structure,
     arm_reach,
     problem,
+    sharp_diagonal,
     sharp_share,
     step_prior,
     structure,
@@ -162,6 +165,7 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
     coarse = _Coarse.of(lengths, cfg.coarse_stride, kin.device) if cfg.coarse_stride > 1 else None
     lower, upper = t(kin.spec.lower), t(kin.spec.upper)
     prior = t(step_prior(kin, cfg))
+    sharp_extra = t(sharp_diagonal(kin, cfg))
     total = torch.zeros(len(dof), NUM_VARS, dtype=kin.dtype, device=kin.device)  # change from the network
     reach = t(arm_reach(kin, cfg))
     fk = None  # FK of the current pose, when already known
@@ -173,7 +177,7 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
             pick = sub.pick if sub is not None else (lambda x: x)
             hess, grad, deepest = _normal_equations(pick(root), (pick(fk[0]), pick(fk[1])), pick(goal), pick(stance),
                                            pick(lifted), weight, key_body, groups, s, cfg)
-            hess = hess + torch.diag_embed(prior + cfg.damping)
+            hess = hess + torch.diag_embed(prior + cfg.damping + (0.0 if smoothed else sharp_extra))
             grad = grad + prior * pick(total)
             step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky_ex(hess)[0])[..., 0]
             step = sub.spread(step) if sub is not None else step

@@ -18,7 +18,15 @@ from pytorch_kinematics import transforms as tf
 from ikmr_cli.robot import g1, kernels, step_kernel
 from ikmr_cli.robot.balance import root_shifts
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.refine_setup import Problem, RefineConfig, Structure, arm_reach, sharp_share, step_prior
+from ikmr_cli.robot.refine_setup import (
+    Problem,
+    RefineConfig,
+    Structure,
+    arm_reach,
+    sharp_diagonal,
+    sharp_share,
+    step_prior,
+)
 from ikmr_cli.robot.temporal import coarse_grid, kept_sharp, smooth_clips
 
 
@@ -88,6 +96,7 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
     grid = coarse_grid(lengths, cfg.coarse_stride) if cfg.coarse_stride > 1 else None
     lower, upper = kin.spec.lower, kin.spec.upper
     prior, reach = step_prior(kin, cfg), arm_reach(kin, cfg)
+    damped = prior + sharp_diagonal(kin, cfg)  # a last step's prior on the kernel's diagonal
     weights = np.array([cfg.sole, cfg.swing, cfg.clearance_swing, np.sqrt(cfg.collision), cfg.clearance,
                         cfg.activation, cfg.damping])
     total = np.zeros((n, len(prior)))  # change from the network
@@ -98,7 +107,10 @@ def iterate(problem: Problem, kin: G1Kinematics, cfg: RefineConfig,
         sub = grid if smoothed else None
         frames = every if sub is None else sub.frames  # the frames solved
         fk = forward(kin, s, root, quat, dof, frames) if fk is None else fk
-        step, deepest = step_kernel.steps(frames, root, *fk, goal, stance, lifted, total, prior, *chain,
+        # The kernel adds prior + damping to the diagonal and prior times the change to the gradient: a last
+        # step's ``sharp_diagonal`` joins the diagonal alone (the change scaled so that the pull stays).
+        diag, change = (prior, total) if smoothed else (damped, total * (prior / damped))
+        step, deepest = step_kernel.steps(frames, root, *fk, goal, stance, lifted, change, diag, *chain,
                                           problem.key_body, problem.weight, *soles, *capsules, weights)
         if sub is not None:
             step = sub.spread(step)

@@ -21,10 +21,13 @@ from ikmr_cli.robot.temporal import smooth_clips, spread_share
 
 NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-angle), joints
 
-# Key-body weights (per m^2 of error), those of the IK teacher's position tasks (teacher/ik.py).
+# Key-body weights (per m^2 of error), those of the IK teacher's position tasks (teacher/ik.py) but for
+# the ankles, twice the teacher's: they hold a standing foot where it is planted against the joints'
+# damping in the last step (``RefineConfig.sharp_damping``; held-out clips at 4: stance sliding 2.42
+# cm/s, ``foot_skating`` passing 32 %; at 8: 2.18 cm/s and 40 %).
 KEY_WEIGHTS: dict[str, float] = {
     "pelvis": 1.0, "left_shoulder": 1.0, "right_shoulder": 1.0, "left_knee": 0.1, "right_knee": 0.1,
-    "left_ankle": 4.0, "right_ankle": 4.0, "left_elbow": 0.5, "right_elbow": 0.5, "left_wrist": 1.0,
+    "left_ankle": 8.0, "right_ankle": 8.0, "left_elbow": 0.5, "right_elbow": 0.5, "left_wrist": 1.0,
     "right_wrist": 1.0,
 }  # fmt: skip
 # Key bodies whose horizontal and height rows weigh other than ``KEY_WEIGHTS`` says: (horizontal, height)
@@ -66,6 +69,9 @@ class RefineConfig:
     sharp_smooth_frames: float = 0.7  # Gaussian std (frames) of the last steps' smoothed share; 0: off
     sharp_spread_frames: float = 1.0  # Gaussian std (frames) of the sharp share's fall-off around a collision
     sharp_stance_root: float = 0.9  # share of the root's horizontal step kept sharp while a foot stands
+    sharp_damping: float = 0.1  # per rad^2 of a joint's own last step (not of its change from the network: the
+    # prior's pull stays): the frame-by-frame step pushes capsules apart and plants the feet with less of the
+    # small, cheap joint turns (wrists, waist) that follow the targets' jitter frame to frame (``sharp_diagonal``)
     coarse_stride: int = 2  # the smoothed steps are solved on every n-th frame and interpolated; 1: all
     damping: float = 1e-4
     balance: BalanceConfig | None = field(default_factory=BalanceConfig)  # ``robot.balance``; None: off
@@ -201,6 +207,12 @@ def _axis_weights(cfg: RefineConfig, key: str) -> list[float]:
 def step_prior(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:
     """The prior's weight per variable (V,): root translation, root rotation, joints."""
     return np.r_[np.full(3, cfg.root_prior), np.full(3, cfg.tilt_prior), np.full(len(kin.spec.lower), cfg.dof_prior)]
+
+
+def sharp_diagonal(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:
+    """What a last step adds to its normal equations' diagonal (V,) beyond the prior and ``damping``:
+    ``sharp_damping`` on the joints. It damps the step alone; the prior's pull on the change so far stays."""
+    return np.r_[np.zeros(6), np.full(len(kin.spec.lower), cfg.sharp_damping)]
 
 
 def arm_reach(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:

@@ -109,14 +109,15 @@ def test_no_iterations_is_the_identity(iterations: int) -> None:
 
 def test_a_correction_that_jumps_between_frames_is_steadied() -> None:
     """Unsmoothed steps toward a wrist target that jumps in one frame (the elbow 0.6 rad): the correction
-    is low-passed around the jump, so the refined arm steps less than 0.1 rad a frame (without that, 0.14)."""
+    is low-passed around the jump, so the refined arm steps less than 0.1 rad a frame (without that, 0.14;
+    the last steps' damping is off so that the steps reach the target as far as the prior lets them)."""
     motion = _home()
     other = replace(motion, dof_pos=motion.dof_pos.copy())
     other.dof_pos[T // 2:, J["left_elbow_joint"]] += 0.6
     steps = {}
     for limit in (0.1, 10.0):
         cfg = refine.RefineConfig(key_weights={"left_wrist": 1.0}, collision=0.0, sole=0.0, max_arm_step=1.0,
-                                  sharp_iterations=3, max_change_step=limit, goal_smooth=0.0)
+                                  sharp_iterations=3, max_change_step=limit, goal_smooth=0.0, sharp_damping=0.0)
         out = refine.refine([motion], [_key_positions(other)], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
         steps[limit] = np.abs(np.diff(out.dof_pos, axis=0)).max()
     assert steps[0.1] < 0.1 < steps[10.0]

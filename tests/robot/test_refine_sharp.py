@@ -73,3 +73,20 @@ def test_the_last_step_is_smoother_but_still_pushes_a_short_collision_out() -> N
     mid = slice(29, 32)
     shoulder = {s: m.dof_pos[mid, J["left_shoulder_roll_joint"]] for s, m in out.items()}
     np.testing.assert_allclose(shoulder[0.7], shoulder[0.0], atol=0.02)
+
+
+def test_the_last_steps_damping_steadies_the_joints_and_both_paths_agree() -> None:
+    """Jittered targets: with ``sharp_damping`` the last step follows them frame by frame with less of the
+    joints (jerk about half of undamped), the hand that passes the hip is still pushed out of it, and the
+    compiled kernels (which take the damping folded into their prior) agree with the torch path."""
+    motion, keys = _jittered_reach(60)
+    out = {}
+    for damping in (0.0, 0.1):
+        cfg = refine.RefineConfig(sharp_damping=damping, sole=0.0, goal_smooth=0.0)
+        args = ([motion], [keys], [np.zeros((60, 2), bool)], NAMES, KIN, cfg)
+        out[damping] = refine.refine(*args, compiled=True)[0]
+        np.testing.assert_allclose(out[damping].dof_pos, refine.refine(*args, compiled=False)[0].dof_pos, atol=1e-4)
+    jerk = {d: np.abs(np.diff(m.dof_pos, 3, axis=0)).mean() for d, m in out.items()}
+    assert jerk[0.1] < 0.7 * jerk[0.0]
+    shoulder = out[0.1].dof_pos[29:32, J["left_shoulder_roll_joint"]]
+    assert (shoulder > motion.dof_pos[29:32, J["left_shoulder_roll_joint"]] + 0.1).all()  # out from -0.35 rad
