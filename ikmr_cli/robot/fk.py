@@ -24,16 +24,19 @@ per body on (N, 4) arrays.
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import torch
+from numba import njit
 from pytorch_kinematics import transforms as tf
 
 from ikmr_cli import paths
 from ikmr_cli.errors import InputError
+from ikmr_cli.jit import fma
 from ikmr_cli.robot.g1 import G1Spec, load_mj_model, spec_from_model
 
 
@@ -100,8 +103,7 @@ class G1Kinematics:
             self.device, self.dtype
         )
         # The same constants as numpy arrays for ``poses`` (on the CPU, in this dtype).
-        self._np = {"levels": [(m.cpu().numpy(), r.cpu().numpy()) for m, r in self._levels],
-                    "order": self._order.cpu().numpy(), "dof": self._dof.cpu().numpy(),
+        self._np = {"parent": np.array(parents), "dof": self._dof.cpu().numpy(),
                     "compose": self._compose.cpu().numpy(), "rotate": self._rotate.cpu().numpy()}
 
     def body_index(self, name: str) -> int:
@@ -134,22 +136,63 @@ class G1Kinematics:
         return pos, quat
 
     def poses(self, root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``forward`` on numpy arrays, in this dtype on the CPU (not differentiable): the same chain, at
-        a clip's few hundred frames about twice as fast (torch's per-op overhead is most of its time)."""
+        """``forward`` on numpy arrays, in this dtype on the CPU (not differentiable): the same chain in
+        one compiled pass over the frames (``_poses``; at a clip's few hundred frames torch's and numpy's
+        per-op overhead was most of the time), the half angles' sines and cosines numpy's."""
         c = self._np
         dtype = c["compose"].dtype
         lead, ndof = dof_pos.shape[:-1], len(self.spec.joint_names)
         n = int(np.prod(lead))
         dof = np.asarray(dof_pos, dtype=dtype).reshape(n, ndof)
         half = 0.5 * np.pad(dof, ((0, 0), (0, 1))).T[c["dof"]]  # (J,N)
-        q_root = np.asarray(root_quat, dtype=dtype).reshape(n, 4).T
-        quat = (q_root / np.sqrt((q_root * q_root).sum(axis=0)))[None]
-        pos = np.asarray(root_pos, dtype=dtype).reshape(n, 3).T[None]
-        poss, quats = _chain(pos, quat, np.cos(half), np.sin(half), c["levels"], c["compose"], c["rotate"])
+        root_quat = np.ascontiguousarray(np.asarray(root_quat, dtype=dtype).reshape(n, 4).T)
+        root_pos = np.ascontiguousarray(np.asarray(root_pos, dtype=dtype).reshape(n, 3).T)
+        pos, quat = _poses(root_pos, root_quat, np.cos(half), np.sin(half), c["parent"], c["compose"], c["rotate"])
         bodies = len(self.body_names)
-        pos = np.ascontiguousarray(np.concatenate(poss)[c["order"]].transpose(2, 0, 1)).reshape(*lead, bodies, 3)
-        quat = np.ascontiguousarray(np.concatenate(quats)[c["order"]].transpose(2, 0, 1)).reshape(*lead, bodies, 4)
-        return pos, quat
+        return (np.ascontiguousarray(pos.transpose(2, 0, 1)).reshape(*lead, bodies, 3),
+                np.ascontiguousarray(quat.transpose(2, 0, 1)).reshape(*lead, bodies, 4))
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _poses(root_pos: np.ndarray, root_quat: np.ndarray, cos: np.ndarray, sin: np.ndarray, parent: np.ndarray,
+           compose: np.ndarray, rotate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body positions (B, 3, N) and wxyz orientations (B, 4, N) of root poses (3, N), (4, N) and the
+    hinges' half-angle cosines and sines (J, N), body j + 1 on ``parent[j]`` (parents first), with
+    ``forward``'s constant maps: ``_chain``'s arithmetic body by body over all frames (the frames in
+    vector lanes), its matrix products summed as the BLAS kernels that numpy calls sum them (one fused
+    multiply-add after another), so that a frame comes out as numpy's chain gave it."""
+    n, joints = root_pos.shape[1], parent.shape[0]
+    pos = np.empty((joints + 1, 3, n), root_pos.dtype)
+    quat = np.empty((joints + 1, 4, n), root_pos.dtype)
+    for f in range(n):
+        w, x, y, z = root_quat[0, f], root_quat[1, f], root_quat[2, f], root_quat[3, f]
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        quat[0, 0, f], quat[0, 1, f], quat[0, 2, f], quat[0, 3, f] = w / norm, x / norm, y / norm, z / norm
+        pos[0, 0, f], pos[0, 1, f], pos[0, 2, f] = root_pos[0, f], root_pos[1, f], root_pos[2, f]
+    for j in range(joints):
+        p, c, r = parent[j], compose[j], rotate[j]
+        for f in range(n):
+            q0, q1, q2, q3 = quat[p, 0, f], quat[p, 1, f], quat[p, 2, f], quat[p, 3, f]
+            t = (fma(c[0, 3], q3, fma(c[0, 2], q2, fma(c[0, 1], q1, c[0, 0] * q0))),
+                 fma(c[1, 3], q3, fma(c[1, 2], q2, fma(c[1, 1], q1, c[1, 0] * q0))),
+                 fma(c[2, 3], q3, fma(c[2, 2], q2, fma(c[2, 1], q1, c[2, 0] * q0))),
+                 fma(c[3, 3], q3, fma(c[3, 2], q2, fma(c[3, 1], q1, c[3, 0] * q0))),
+                 fma(c[4, 3], q3, fma(c[4, 2], q2, fma(c[4, 1], q1, c[4, 0] * q0))),
+                 fma(c[5, 3], q3, fma(c[5, 2], q2, fma(c[5, 1], q1, c[5, 0] * q0))),
+                 fma(c[6, 3], q3, fma(c[6, 2], q2, fma(c[6, 1], q1, c[6, 0] * q0))),
+                 fma(c[7, 3], q3, fma(c[7, 2], q2, fma(c[7, 1], q1, c[7, 0] * q0))))
+            pairs = (q0 * q0, q0 * q1, q0 * q2, q0 * q3, q1 * q0, q1 * q1, q1 * q2, q1 * q3,
+                     q2 * q0, q2 * q1, q2 * q2, q2 * q3, q3 * q0, q3 * q1, q3 * q2, q3 * q3)
+            for i in range(3):
+                acc = r[i, 0] * pairs[0]
+                for k in range(1, 16):
+                    acc = fma(r[i, k], pairs[k], acc)
+                pos[j + 1, i, f] = pos[p, i, f] + acc
+            quat[j + 1, 0, f] = cos[j, f] * t[0] + sin[j, f] * t[4]
+            quat[j + 1, 1, f] = cos[j, f] * t[1] + sin[j, f] * t[5]
+            quat[j + 1, 2, f] = cos[j, f] * t[2] + sin[j, f] * t[6]
+            quat[j + 1, 3, f] = cos[j, f] * t[3] + sin[j, f] * t[7]
+    return pos, quat
 
 
 def _chain(pos, quat, cos, sin, levels, compose, rotate) -> tuple[list, list]:

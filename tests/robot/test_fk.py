@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from ikmr_cli import paths
+from ikmr_cli.robot import fk
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import load_mj_model
 
@@ -139,3 +140,23 @@ def test_fixed_bodies_of_another_mjcf(tmp_path: Path) -> None:
     pos, quat = kin.forward(kin.tensor(root_pos), kin.tensor(root_quat), kin.tensor(dof_pos))
     assert np.abs(pos.numpy() - ref_pos).max() < 1e-9
     assert _quat_error(quat.numpy(), ref_quat) < 1e-9
+
+
+@pytest.mark.parametrize("frames", [2, 17, 300])
+def test_compiled_poses_are_the_numpy_chain_to_the_bit(frames: int) -> None:
+    """``poses`` (compiled, frame by frame) gives what the level-by-level chain on numpy arrays gives
+    (numpy's matrix products) to the last bit, in the converter's float32, for any clip length."""
+    kin = G1Kinematics()
+    rng = np.random.default_rng(frames)
+    root_pos, root_quat = rng.normal(size=(frames, 3)), rng.normal(size=(frames, 4))
+    dof = rng.uniform(-2, 2, size=(frames, 29))
+    c = kin._np
+    half = 0.5 * np.pad(dof.astype(np.float32), ((0, 0), (0, 1))).T[c["dof"]]
+    q = root_quat.astype(np.float32).T
+    levels = [(m.numpy(), r.numpy()) for m, r in kin._levels]
+    poss, quats = fk._chain(root_pos.astype(np.float32).T[None], (q / np.sqrt((q * q).sum(axis=0)))[None],
+                            np.cos(half), np.sin(half), levels, c["compose"], c["rotate"])
+    order = kin._order.numpy()
+    pos, quat = kin.poses(root_pos, root_quat, dof)
+    assert np.ascontiguousarray(np.concatenate(poss)[order].transpose(2, 0, 1)).tobytes() == pos.tobytes()
+    assert np.ascontiguousarray(np.concatenate(quats)[order].transpose(2, 0, 1)).tobytes() == quat.tobytes()
