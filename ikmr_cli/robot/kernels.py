@@ -1,5 +1,6 @@
-"""Compiled kernels of the refinement on CPU (numba): forward kinematics, points fixed on bodies, the ZMP,
-rows interpolated between solved frames (the Gauss-Newton step itself: ``robot.step_kernel``).
+"""Compiled kernels of the refinement on CPU (numba): forward kinematics, points fixed on bodies, the ZMP
+and the rest of balance's per-frame work and banded normal equations, rows interpolated between solved
+frames, and the pose update of a step (the Gauss-Newton step itself: ``robot.step_kernel``).
 
 Loops in float64 in which every frame's arithmetic is its own (no reductions across frames, no
 vector-width tails), so a clip's result never depends on the clips beside it.
@@ -12,8 +13,8 @@ import math
 import numpy as np
 from numba import config, njit
 
-# numba leaves LLVM's SLP vectoriser off by default; the step kernel's four Cholesky lanes need it to
-# share a vector register (3x faster). It is read at each compilation, and nothing else here uses numba.
+# numba leaves LLVM's SLP vectoriser off by default; the step kernel's four lanes (its row updates and
+# Cholesky) need it to share a vector register (3x faster). It is read at each compilation, and nothing else here uses numba.
 config.SLP_VECTORIZE = 1
 
 JIT = {"cache": True, "nogil": True, "error_model": "numpy"}

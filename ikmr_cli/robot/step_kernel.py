@@ -2,14 +2,15 @@
 their solve.
 
 The mathematics is that of the torch path (``refine._normal_equations``, ``robot.jacobians``), in float64,
-every frame's arithmetic its own (the Cholesky runs four frames side by side in vector lanes, each lane as
-it would alone), so a clip refined alone or beside others gives the same bytes. The structure is used
+every frame's arithmetic its own (four frames side by side in vector lanes for the key-body and sole rows'
+updates and the Cholesky, each lane as it would alone; the capsule rows frame by frame), so a clip
+refined alone or beside others gives the same bytes. The structure is used
 instead of padding: each row of the Jacobian is formed on its nonzero columns only (the root's and those
 of the joints that move its body), a key body's three rows and a foot's sole rows (through their
 moments) go in as one update, only the capsule pairs within their activation distance make rows (far
 ones are skipped on their centres before any closest point), and J^T W J is accumulated on the upper
 triangle with the joints ordered before the root (the factor keeps the zeros between uncoupled chains),
-factorised in place by a right-looking Cholesky and solved.
+factorised in place by a right-looking Cholesky on each row's nonzero columns and solved.
 
 Variables per frame, outside the kernel: root translation (3), root rotation (world axis-angle, 3), the
 joints (J).
