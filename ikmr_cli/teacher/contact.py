@@ -11,6 +11,7 @@ target is lower than the clip's lowest planted height, so a foot is never asked 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.ndimage import gaussian_filter1d
 
 from ikmr_cli.human import canonical
@@ -241,19 +242,32 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = N
         held = np.empty((len(start), 3), ankle_pos.dtype)
         held[:, :2] = _run_means(flat[:, :2], start, stop, zero=row - 1)
         held[:, 2] = lowest[start // row]
-        q = np.arange(feet * row)
-        first = np.searchsorted(stop + ramp, q, side="right")  # the runs whose ramps reach each frame
-        count = np.searchsorted(start - ramp, q, side="right") - first
-        count[q % row >= n] = 0  # the free frames
-        for k in range(int(count.max())):
-            at = np.flatnonzero(count > k)
-            run = first[at] + k
-            gap = np.maximum(np.maximum(start[run] - at, at - (stop[run] - 1)), 0)
-            w = (1.0 - gap / (ramp + 1))[:, None]  # in (0, 1]: frames beyond a ramp are out of reach
-            flat[at] = w * held[run] + (1.0 - w) * flat[at]
+        _blend(flat, start, stop, held, ramp, n, row)
     z = line[:, :n, 2]
     np.maximum(z, lowest[:, None], out=z)
     return line[:, :n].transpose(1, 0, 2).copy(), contact
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _blend(flat: np.ndarray, start: np.ndarray, stop: np.ndarray, held: np.ndarray, ramp: int, n: int,
+           row: int) -> None:
+    """``plant_feet``'s blends in place: each frame of each foot's line (``row`` frames a foot, the first
+    ``n`` real) takes the held targets (R, 3) of the runs ``[start, stop)`` (R,) whose ramps reach it,
+    one after the other in the runs' order, with weight 1 - gap / (ramp + 1) (in (0, 1]: frames beyond
+    a ramp are out of reach); one compiled pass over the frames."""
+    first = 0  # the first run whose ramp reaches this frame or a later one
+    for q in range(flat.shape[0]):
+        while first < len(stop) and stop[first] + ramp <= q:
+            first += 1
+        if q % row >= n:
+            continue  # the free frames
+        run = first
+        while run < len(start) and start[run] - ramp <= q:
+            gap = max(max(start[run] - q, q - (stop[run] - 1)), 0)
+            w = 1.0 - gap / (ramp + 1)
+            for c in range(3):
+                flat[q, c] = w * held[run, c] + (1.0 - w) * flat[q, c]
+            run += 1
 
 
 def _run_means(x: np.ndarray, start: np.ndarray, stop: np.ndarray, zero: int) -> np.ndarray:
