@@ -5,8 +5,8 @@ frame, from the relative rotation between neighbouring frames (exact for a const
 Forward kinematics runs once per clip: ``ground_aligned_arrays`` takes the ground offset from the same
 FK pass as the body poses (a vertical shift of the root shifts every body by the same amount). It can
 run that pass over the frames of several clips at once; the converter calls it clip by clip, since a
-batched pass rounds a frame by where it falls in the batch. On the CPU the FK is numpy's
-(``G1Kinematics.poses``: at a few hundred frames torch's per-op overhead would double its time).
+batched pass rounds a frame by where it falls in the batch. On the CPU the FK is the compiled chain
+of ``G1Kinematics.poses`` (at a few hundred frames torch's per-op overhead would double its time).
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ def _fk(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]
 
 def _poses(root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray,
            kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:
-    """FK as numpy arrays: on the CPU numpy's chain (``G1Kinematics.poses``: at a clip's length torch's
-    per-op overhead would double the time), elsewhere torch's, copied back."""
+    """FK as numpy arrays: on the CPU the compiled chain (``G1Kinematics.poses``: at a clip's length
+    torch's per-op overhead would double the time), elsewhere torch's, copied back."""
     if kin.device.type == "cpu":
         return kin.poses(root_pos, root_quat, dof_pos)
     with torch.no_grad():
