@@ -16,7 +16,8 @@ beside):
   both (``metrics``; key joints ``metrics.KEY_JOINT_BODIES``);
 - the jumps and hops: the robot pelvis's height range from positions over its range from the file;
 - where the network's jerk comes from (``JERK_SOURCES``): unrefined, refined, the refinement without
-  its last unsmoothed step, and without its capsule rows, on the clean and the jittered positions;
+  its last unsmoothed step, without that step's joint damping, and without its capsule rows, on the
+  clean and the jittered positions;
 - speed: reading the held-out AMASS npz and the SMPL-22 positions of the same motion at the model
   rate, and ``ikmr convert`` (network, 2 workers) on ``--copies`` links to each, in ``--repeats`` rounds
   of both forms one after the other (order alternating): per round the ratio of frames per second of wall
@@ -141,8 +142,10 @@ def speed(amass: list[Path], positions: list[Path], work: Path, copies: int, rep
 
 
 # Where the network path's jerk comes from: its output unrefined, the refinement without its last (unsmoothed)
-# Gauss-Newton step, and without the capsule rows that step resolves collisions with.
+# Gauss-Newton step, without that step's damping of the joints, and without the capsule rows that step resolves
+# collisions with.
 JERK_SOURCES = {"unrefined": None, "refined": RefineConfig(), "no sharp step": RefineConfig(sharp_iterations=0),
+                "undamped sharp step": RefineConfig(sharp_damping=0.0),
                 "no capsule rows": RefineConfig(collision=0.0)}
 
 
