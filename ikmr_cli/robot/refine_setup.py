@@ -235,7 +235,7 @@ def sharp_share(deepest: np.ndarray, stance: np.ndarray, lengths: Sequence[int],
     it on the joints that separate an interpenetrating capsule pair (``deepest`` > 0, (N, V)), on its frames
     and partly around them; on a standing foot's leg (the ramped ``stance`` (N, 2)) and the root's rotation;
     and ``sharp_stance_root`` of the root's horizontal step while a foot stands. Held-out clips (53), sharp
-    everywhere -> this: joint jerk 377 -> 295 rad/s^3, stance sliding 2.49 -> 2.46 cm/s, self-collision
+    everywhere -> this, without the last step's joint damping and with the ankles at 4: joint jerk 377 -> 295 rad/s^3, stance sliding 2.49 -> 2.46 cm/s, self-collision
     frames 1.44 -> 1.42 %, residual 0.0166 -> 0.0164 BW. The root's horizontal step is the trade: low-passed
     too, sliding 2.93 cm/s and residual 0.0144 BW; all sharp, 2.47 and 0.0169 (stance taken as > 0.5)."""
     keep = spread_share(deepest > 0.0, lengths, cfg.sharp_spread_frames)
