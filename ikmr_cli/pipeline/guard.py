@@ -15,7 +15,8 @@ Three measures per clip, all recorded in the manifest:
   keep it small; its height range cannot. Only too small a range fails: the teacher itself crouches
   deeper than the scaled source (up to 1.7x its range), and where the robot cannot follow a deep
   duck or bend (the teacher's track departs 10-18 cm from the source's there) a height-track error
-  would reject clips that IK does no better.
+  would reject clips that IK does no better. It is judged on the written (refined) output, the other
+  two on the network's own.
 
 A clip fails when any exceeds its limit. The limits were set from the held-out real clips of
 docs/evaluation (see docs/model.md, "The guard").
@@ -91,11 +92,16 @@ def height_range_ratio(body_pos_w: np.ndarray, body_names: tuple[str, ...] | lis
 
 
 def assess(xa: np.ndarray, norm: FeatureNorm, body_pos_w: np.ndarray, body_names: tuple[str, ...] | list[str],
-           targets: np.ndarray, cfg: GuardConfig = GuardConfig()) -> GuardReport:
-    """The measures of one clip and the verdict."""
+           targets: np.ndarray, cfg: GuardConfig = GuardConfig(), written_pos_w: np.ndarray | None = None
+           ) -> GuardReport:
+    """The measures of one clip and the verdict. ``written_pos_w``: the body positions of what is
+    written (default ``body_pos_w``), on which the height range is judged: a clip is flattened when its
+    output is, and the refinement's pelvis rows restore rises the network alone leaves low (synthetic
+    squats: 0.38-0.49x unrefined, 0.74-0.79x written)."""
     share = outlier_share(xa, norm, cfg.z_limit)
     dist = key_body_distance(body_pos_w, body_names, targets)
-    ratio = height_range_ratio(body_pos_w, body_names, targets, cfg.min_source_range_m)
+    ratio = height_range_ratio(body_pos_w if written_pos_w is None else written_pos_w, body_names, targets,
+                               cfg.min_source_range_m)
     reasons = []
     if share > cfg.max_outlier_share:
         reasons.append(f"{100 * share:.1f} % of the inputs lie beyond {cfg.z_limit:g} sigma of the training data "

@@ -179,9 +179,10 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
     frame by where it falls in the batch (vectorised kernels end in a scalar tail), and a clip's output
     must not depend on its batch-mates.
 
-    The guard judges the network's own output, grounded the same way: the refinement pulls key bodies
-    toward the very keypoints the guard measures against, and would hide a clip the network got wrong
-    (arms swapped: 34 cm from the keypoints unrefined, 11 cm refined)."""
+    The guard's key-body distance judges the network's own output, grounded the same way: the
+    refinement pulls key bodies toward the very keypoints the guard measures against, and would hide a
+    clip the network got wrong (arms swapped: 34 cm from the keypoints unrefined, 11 cm refined). Its
+    height range judges what is written (``guard.assess``)."""
     judged = None
     if refinement is not None:
         judged = [grounded_body_positions([r], kin, CONTACT_BAND_M, [c.flight])[0]
@@ -194,7 +195,7 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
                 for r, c in zip(robots, clips, strict=True)]
     for i, ((motion, arrays), clip) in enumerate(zip(grounded, clips, strict=True)):
         body_pos = arrays["body_pos_w"] if judged is None else judged[i]
-        report = assess(clip.xa, norm, body_pos, kin.body_names, clip.targets, guard)
+        report = assess(clip.xa, norm, body_pos, kin.body_names, clip.targets, guard, arrays["body_pos_w"])
         out.append(Retargeted(motion, arrays, report))
     return out
 

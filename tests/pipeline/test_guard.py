@@ -20,13 +20,19 @@ def _hop(height: float, frames: int = 90) -> np.ndarray:
     return 0.75 + height * np.clip(np.sin(np.pi * (t - 1.25) / 0.5), 0.0, None) * ((t > 1.25) & (t < 1.75))
 
 
-def _assess(source_z: np.ndarray, pelvis_z: np.ndarray) -> guard.GuardReport:
+def _bodies(pelvis_z: np.ndarray) -> np.ndarray:
+    bodies = np.zeros((len(pelvis_z), len(KIN.body_names), 3))
+    bodies[:, PELVIS, 2] = pelvis_z
+    return bodies
+
+
+def _assess(source_z: np.ndarray, pelvis_z: np.ndarray, written_z: np.ndarray | None = None) -> guard.GuardReport:
     targets = np.zeros((len(source_z), len(KEY_LINKS), 3))
     targets[:, 0, 2] = source_z
-    bodies = np.zeros((len(source_z), len(KIN.body_names), 3))
-    bodies[:, PELVIS, 2] = pelvis_z
     norm = ft.FeatureNorm.identity()
-    return guard.assess(np.zeros((len(source_z), ft.HUMAN_DIM)), norm, bodies, KIN.body_names, targets)
+    written = None if written_z is None else _bodies(written_z)
+    return guard.assess(np.zeros((len(source_z), ft.HUMAN_DIM)), norm, _bodies(pelvis_z), KIN.body_names, targets,
+                        written_pos_w=written)
 
 
 def test_height_range_ignores_a_glitch_frame():
@@ -45,6 +51,16 @@ def test_a_flattened_hop_fails_and_a_kept_one_passes():
     assert not flat.ok and flat.height_range_ratio == pytest.approx(0.25, abs=0.01)
     assert "pelvis height range 0.25x the scaled source's" in flat.reason
     assert flat.to_dict()["height_range_ratio"] == round(flat.height_range_ratio, 5)
+
+
+def test_the_height_range_is_judged_on_what_is_written():
+    """The network's own pelvis flattened, the written (refined) one keeping the rise: the clip passes;
+    the other way round it fails."""
+    source = _hop(0.4)
+    restored = _assess(source, _hop(0.1), written_z=_hop(0.35))
+    assert restored.ok and restored.height_range_ratio == pytest.approx(guard.height_range(_hop(0.35)) /
+                                                                        guard.height_range(source))
+    assert not _assess(source, _hop(0.35), written_z=_hop(0.1)).ok
 
 
 def test_calm_clips_are_not_judged_by_their_height_range():
