@@ -23,8 +23,8 @@ NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-
 
 # Key-body weights (per m^2 of error), those of the IK teacher's position tasks (teacher/ik.py) but for
 # the ankles, 1.5x the teacher's: they hold a standing foot where it is planted against the joints'
-# damping in the last step (``RefineConfig.sharp_damping``; held-out clips at 4: stance sliding 2.40
-# cm/s, ``foot_skating`` passing 32 %; at 6: 2.24 cm/s and 40 %).
+# damping in the last step (``RefineConfig.sharp_damping``; held-out clips with 0.05 on every joint, the
+# ankles at 4: stance sliding 2.40 cm/s, ``foot_skating`` passing 32 %; at 6: 2.24 cm/s and 40 %).
 KEY_WEIGHTS: dict[str, float] = {
     "pelvis": 1.0, "left_shoulder": 1.0, "right_shoulder": 1.0, "left_knee": 0.1, "right_knee": 0.1,
     "left_ankle": 6.0, "right_ankle": 6.0, "left_elbow": 0.5, "right_elbow": 0.5, "left_wrist": 1.0,
@@ -69,11 +69,12 @@ class RefineConfig:
     sharp_smooth_frames: float = 0.7  # Gaussian std (frames) of the last steps' smoothed share; 0: off
     sharp_spread_frames: float = 1.0  # Gaussian std (frames) of the sharp share's fall-off around a collision
     sharp_stance_root: float = 0.9  # share of the root's horizontal step kept sharp while a foot stands
-    sharp_damping: float = 0.05  # per rad^2 of a joint's own last step (not of its change from the network: the
+    sharp_damping: float = 0.15  # per rad^2 of a joint's own last step (not of its change from the network: the
     # prior's pull stays): the frame-by-frame step pushes capsules apart and plants the feet with less of the
     # small, cheap joint turns (wrists, waist) that follow the targets' jitter frame to frame (``sharp_diagonal``)
-    # More steadies more but leaves more walks beyond the tracker's curation thresholds (0.1, ankles at 8: 66 %
-    # of the held-out clips within them; 0.05: 74 %; undamped, ankles at 4: 77 %)
+    sharp_leg_damping: float = 0.01  # the same on the hips, knees and ankles, which plant the standing feet and
+    # carry the balance: damped like the others (0.05) they left 6.4-7.5 % of generated walks' frames beyond
+    # what the floor can support (2.4-3.7 % undamped); 0.01 with 0.15 elsewhere keeps both
     coarse_stride: int = 2  # the smoothed steps are solved on every n-th frame and interpolated; 1: all
     damping: float = 1e-4
     balance: BalanceConfig | None = field(default_factory=BalanceConfig)  # ``robot.balance``; None: off
@@ -213,8 +214,11 @@ def step_prior(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:
 
 def sharp_diagonal(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:
     """What a last step adds to its normal equations' diagonal (V,) beyond the prior and ``damping``:
-    ``sharp_damping`` on the joints. It damps the step alone; the prior's pull on the change so far stays."""
-    return np.r_[np.zeros(6), np.full(len(kin.spec.lower), cfg.sharp_damping)]
+    ``sharp_damping`` on the joints, ``sharp_leg_damping`` on the legs'. It damps the step alone; the
+    prior's pull on the change so far stays."""
+    diag = np.r_[np.zeros(6), np.full(len(kin.spec.lower), cfg.sharp_damping)]
+    diag[np.concatenate(LEG_COLUMNS)] = cfg.sharp_leg_damping
+    return diag
 
 
 def arm_reach(kin: G1Kinematics, cfg: RefineConfig) -> np.ndarray:

@@ -117,7 +117,8 @@ def test_a_correction_that_jumps_between_frames_is_steadied() -> None:
     steps = {}
     for limit in (0.1, 10.0):
         cfg = refine.RefineConfig(key_weights={"left_wrist": 1.0}, collision=0.0, sole=0.0, max_arm_step=1.0,
-                                  sharp_iterations=3, max_change_step=limit, goal_smooth=0.0, sharp_damping=0.0)
+                                  sharp_iterations=3, max_change_step=limit, goal_smooth=0.0, sharp_damping=0.0,
+                                  sharp_leg_damping=0.0)
         out = refine.refine([motion], [_key_positions(other)], [np.zeros((T, 2), bool)], NAMES, KIN, cfg)[0]
         steps[limit] = np.abs(np.diff(out.dof_pos, axis=0)).max()
     assert steps[0.1] < 0.1 < steps[10.0]

@@ -9,7 +9,7 @@ from ikmr_cli.robot import g1, refine
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
-from ikmr_cli.robot.refine_setup import LEG_COLUMNS, sharp_share
+from ikmr_cli.robot.refine_setup import LEG_COLUMNS, sharp_diagonal, sharp_share
 from ikmr_cli.robot.temporal import kept_sharp, smooth_clips, spread_share
 
 KIN = G1Kinematics()
@@ -66,7 +66,8 @@ def test_the_last_step_is_smoother_but_still_pushes_a_short_collision_out() -> N
     motion, keys = _jittered_reach(60)
     out = {}
     for sigma in (0.0, 0.7):
-        cfg = refine.RefineConfig(sharp_smooth_frames=sigma, sole=0.0, goal_smooth=0.0)
+        cfg = refine.RefineConfig(sharp_smooth_frames=sigma, sole=0.0, goal_smooth=0.0, sharp_damping=0.0,
+                                  sharp_leg_damping=0.0)  # the low-pass alone
         out[sigma] = refine.refine([motion], [keys], [np.zeros((60, 2), bool)], NAMES, KIN, cfg)[0]
     jerk = {s: np.abs(np.diff(m.dof_pos, 3, axis=0)).mean() for s, m in out.items()}
     assert jerk[0.7] < 0.8 * jerk[0.0]
@@ -77,16 +78,29 @@ def test_the_last_step_is_smoother_but_still_pushes_a_short_collision_out() -> N
 
 def test_the_last_steps_damping_steadies_the_joints_and_both_paths_agree() -> None:
     """Jittered targets: with ``sharp_damping`` the last step follows them frame by frame with less of the
-    joints (jerk about half of undamped), the hand that passes the hip is still pushed out of it, and the
-    compiled kernels (which take the damping folded into their prior) agree with the torch path."""
+    joints (jerk about three quarters of undamped here, the legs spared), the hand that passes the hip is
+    still pushed out of it, and the compiled kernels (which take the damping folded into their prior)
+    agree with the torch path."""
     motion, keys = _jittered_reach(60)
     out = {}
-    for damping in (0.0, 0.1):
-        cfg = refine.RefineConfig(sharp_damping=damping, sole=0.0, goal_smooth=0.0)
+    for damping in (0.0, 0.15):  # undamped, and the default (the legs at ``sharp_leg_damping``)
+        legs = {"sharp_leg_damping": 0.0} if damping == 0.0 else {}
+        cfg = refine.RefineConfig(sharp_damping=damping, sole=0.0, goal_smooth=0.0, **legs)
         args = ([motion], [keys], [np.zeros((60, 2), bool)], NAMES, KIN, cfg)
         out[damping] = refine.refine(*args, compiled=True)[0]
         np.testing.assert_allclose(out[damping].dof_pos, refine.refine(*args, compiled=False)[0].dof_pos, atol=1e-4)
     jerk = {d: np.abs(np.diff(m.dof_pos, 3, axis=0)).mean() for d, m in out.items()}
-    assert jerk[0.1] < 0.7 * jerk[0.0]
-    shoulder = out[0.1].dof_pos[29:32, J["left_shoulder_roll_joint"]]
+    assert jerk[0.15] < 0.8 * jerk[0.0]  # 0.74: the legs, spared, carry most of this reach's jerk
+    shoulder = out[0.15].dof_pos[29:32, J["left_shoulder_roll_joint"]]
     assert (shoulder > motion.dof_pos[29:32, J["left_shoulder_roll_joint"]] + 0.1).all()  # out from -0.35 rad
+
+
+def test_the_last_steps_damping_spares_the_legs() -> None:
+    """``sharp_diagonal``: nothing on the root, ``sharp_leg_damping`` on the hips, knees and ankles (they
+    plant the standing feet and carry the balance), ``sharp_damping`` on every other joint."""
+    cfg = refine.RefineConfig(sharp_damping=0.15, sharp_leg_damping=0.01)
+    diag = sharp_diagonal(KIN, cfg)
+    assert diag.shape == (6 + len(KIN.spec.joint_names),) and not diag[:6].any()
+    for j, name in enumerate(KIN.spec.joint_names):
+        leg = any(p in name for p in ("hip", "knee", "ankle"))
+        assert diag[6 + j] == (0.01 if leg else 0.15), name
