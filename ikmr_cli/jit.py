@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+from numba import njit
 from numba.extending import intrinsic
 
 
@@ -12,3 +15,9 @@ def fma(typingctx, a, b, c):
     def codegen(context, builder, signature, args):
         return builder.fma(*args)
     return a(a, b, c), codegen
+
+
+@njit(inline="always")
+def fma_norm(x: float, y: float, z: float) -> float:
+    """The length of (x, y, z) as torch's vector norm sums it: sqrt(fma(z, z, fma(y, y, x x)))."""
+    return math.sqrt(fma(z, z, fma(y, y, x * x)))

@@ -7,7 +7,6 @@ orientation maps SMPL's y-up body into the world, and SMPL places the pelvis at 
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +18,7 @@ from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.resample import exact_frames
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
 from ikmr_cli.io.read_errors import MotionReadError, NotAMotion, is_shape_file
-from ikmr_cli.jit import fma
+from ikmr_cli.jit import fma_norm
 
 MAX_FPS = 1000.0
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate", "fps")
@@ -158,7 +157,7 @@ def _norms(vec: np.ndarray) -> np.ndarray:
     """Lengths (N,) of vectors (N, 3): ``torch.linalg.vector_norm``'s sqrt(fma(z, z, fma(y, y, x x)))."""
     out = np.empty(vec.shape[0])
     for i in range(vec.shape[0]):
-        out[i] = math.sqrt(fma(vec[i, 2], vec[i, 2], fma(vec[i, 1], vec[i, 1], vec[i, 0] * vec[i, 0])))
+        out[i] = fma_norm(vec[i, 0], vec[i, 1], vec[i, 2])
     return out
 
 

@@ -18,7 +18,6 @@ frequencies from the source, high frequencies from the network) so that it canno
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cache
 
@@ -32,7 +31,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.errors import InputError
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
-from ikmr_cli.jit import fma
+from ikmr_cli.jit import fma, fma_norm
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, compute_scaling, source_floor
@@ -145,12 +144,12 @@ def _gram_schmidt(d6: np.ndarray, eps: float) -> np.ndarray:
     out = np.empty((d6.shape[0], 3, 3))
     for t in range(d6.shape[0]):
         x0, x1, x2, y0, y1, y2 = d6[t, 0], d6[t, 1], d6[t, 2], d6[t, 3], d6[t, 4], d6[t, 5]
-        n = math.sqrt(fma(x2, x2, fma(x1, x1, x0 * x0)))
+        n = fma_norm(x0, x1, x2)
         n = eps if n < eps else n
         x0, x1, x2 = x0 / n, x1 / n, x2 / n
         dot = 0.0 + x0 * y0 + x1 * y1 + x2 * y2  # torch's sum starts from +0 (the sign of a zero dot)
         y0, y1, y2 = y0 - dot * x0, y1 - dot * x1, y2 - dot * x2
-        n = math.sqrt(fma(y2, y2, fma(y1, y1, y0 * y0)))
+        n = fma_norm(y0, y1, y2)
         n = eps if n < eps else n
         y0, y1, y2 = y0 / n, y1 / n, y2 / n
         out[t, 0, 0], out[t, 0, 1], out[t, 0, 2] = x0, x1, x2

@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ikmr_cli.human import canonical
 from ikmr_cli.model.features import FeatureNorm
 from ikmr_cli.teacher.scaling import KEY_LINKS
 
@@ -71,9 +72,7 @@ def key_body_distance(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list
     """Mean distance (m) between the key bodies of a G1 trajectory (body positions (T, B, 3)) and the
     scaled human keypoints (T, K, 3, ``teacher.scaling.keypoint_targets``)."""
     index = [list(body_names).index(b) for b in KEY_LINKS]
-    d = body_pos_w[:, index] - targets
-    d *= d  # np.linalg.norm's sum over the last axis, as whole-array products
-    return float(np.sqrt(d[..., 0] + d[..., 1] + d[..., 2]).mean())
+    return float(canonical.norm(body_pos_w[:, index] - targets).mean())
 
 
 def height_range(z: np.ndarray) -> float:

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from numba import njit
 
-from ikmr_cli.jit import fma
+from ikmr_cli.jit import fma_norm
 from ikmr_cli.robot.fk import G1Kinematics, rotation_quadratic
 from ikmr_cli.robot.flight import grounding_shift
 from ikmr_cli.robot.g1 import NUM_DOF, G1Spec
@@ -223,7 +223,7 @@ def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> tuple
             if ow < 0:
                 ow, ox, oy, oz = -ow, -ox, -oy, -oz
             out[t, k, 0], out[t, k, 1], out[t, k, 2], out[t, k, 3] = ow, ox, oy, oz
-            half[t * quat.shape[1] + k] = math.atan2(math.sqrt(fma(oz, oz, fma(oy, oy, ox * ox))), ow)
+            half[t * quat.shape[1] + k] = math.atan2(fma_norm(ox, oy, oz), ow)
     return out, half
 
 
