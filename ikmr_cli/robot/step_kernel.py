@@ -2,13 +2,18 @@
 their solve.
 
 The mathematics is that of the torch path (``refine._normal_equations``, ``robot.jacobians``), in float64,
-every frame's arithmetic its own (four frames side by side in vector lanes for the key-body and sole rows'
-updates and the Cholesky, each lane as it would alone; the capsule rows frame by frame), so a clip
-refined alone or beside others gives the same bytes. The structure is used
-instead of padding: each row of the Jacobian is formed on its nonzero columns only (the root's and those
-of the joints that move its body), a key body's three rows and a foot's sole rows (through their
-moments) go in as one update, only the capsule pairs within their activation distance make rows (far
-ones are skipped on their centres before any closest point), and J^T W J is accumulated on the upper
+every frame's arithmetic its own: eight frames side by side in the last axis of the per-frame arrays
+(``robot.lanes``: one vector register), each lane computing what it would alone, so a clip refined alone
+or beside others gives the same bytes. A frame's rows are formed in its lane; the updates of J^T W J,
+the Cholesky and the solve run on all eight lanes at once. Which entries are skipped as zero is decided
+on all eight (an entry is skipped where it is zero in every lane; where a lane's entry is zero and
+another's is not, the lane adds a zero, which leaves its sums as they are).
+
+The structure is used instead of padding: each row of the Jacobian is formed on its nonzero columns only
+(the root's and those of the joints that move its body), a key body's three rows and a foot's sole rows
+(through their moments) go in as one update, only the capsule pairs within their activation distance
+make rows (far ones are skipped on their centres before any closest point; a pair's columns are the same
+in every frame, so one update takes the eight lanes' rows), and J^T W J is accumulated on the upper
 triangle with the joints ordered before the root (the factor keeps the zeros between uncoupled chains),
 factorised in place by a right-looking Cholesky on each row's nonzero columns and solved.
 
@@ -23,45 +28,46 @@ import math
 import numpy as np
 from numba import njit
 
+from ikmr_cli.robot import lanes as ln
 from ikmr_cli.robot.kernels import INLINE, JIT, turned
+
+L = ln.LANES
 
 
 @njit(**INLINE)
-def _accumulate(hess: np.ndarray, grad: np.ndarray, lane: int, cols: np.ndarray, vals: np.ndarray, m: int,
-                res: float) -> None:
-    """J^T J and J^T r of one row (``vals`` on the ascending columns ``cols``, m of them): upper triangle."""
+def _accumulate(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, vals: np.ndarray, m: int,
+                res: np.ndarray) -> None:
+    """J^T J and J^T r of one row in each lane (``vals`` (m, L) on the ascending columns ``cols``, residuals
+    ``res`` (L,)): upper triangle."""
+    r = ln.load(res, ())
     for a in range(m):
-        va = vals[a]
-        if va == 0.0:
+        va = ln.load(vals, a)
+        if not ln.nonzero(va):
             continue
         ca = cols[a]
-        grad[ca, lane] += va * res
+        ln.store(grad, ca, ln.add(ln.load(grad, ca), ln.mul(va, r)))
         for b in range(a, m):
-            hess[ca, cols[b], lane] += va * vals[b]
+            cb = cols[b]
+            ln.store(hess, (ca, cb), ln.add(ln.load(hess, (ca, cb)), ln.mul(va, ln.load(vals, b))))
 
 
 @njit(**INLINE)
 def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.ndarray, right: np.ndarray,
               res: np.ndarray, m: int) -> None:
-    """rows^T right (upper triangle) and rows^T res into the normal equations of the four lanes, on the
-    ascending columns ``cols`` (``rows``, ``right`` (3, m, 4), ``res`` (3, 4)): J^T J and J^T r of a key
-    body's three rows (``right`` = ``rows``), one update of each entry for the three. The lanes are written
-    out so that the vectoriser puts them in one register; each lane's sums are those it would have alone."""
+    """rows^T right (upper triangle) and rows^T res into the normal equations of the lanes, on the
+    ascending columns ``cols`` (``rows``, ``right`` (3, m, L), ``res`` (3, L)): J^T J and J^T r of a key
+    body's three rows (``right`` = ``rows``), one update of each entry for the three."""
+    r0, r1, r2 = ln.load(res, 0), ln.load(res, 1), ln.load(res, 2)
     for a in range(m):
         ca = cols[a]
-        p0, p1, p2, p3 = rows[0, a, 0], rows[0, a, 1], rows[0, a, 2], rows[0, a, 3]
-        q0, q1, q2, q3 = rows[1, a, 0], rows[1, a, 1], rows[1, a, 2], rows[1, a, 3]
-        r0, r1, r2, r3 = rows[2, a, 0], rows[2, a, 1], rows[2, a, 2], rows[2, a, 3]
-        grad[ca, 0] += p0 * res[0, 0] + q0 * res[1, 0] + r0 * res[2, 0]
-        grad[ca, 1] += p1 * res[0, 1] + q1 * res[1, 1] + r1 * res[2, 1]
-        grad[ca, 2] += p2 * res[0, 2] + q2 * res[1, 2] + r2 * res[2, 2]
-        grad[ca, 3] += p3 * res[0, 3] + q3 * res[1, 3] + r3 * res[2, 3]
+        p, q, r = ln.load(rows, (0, a)), ln.load(rows, (1, a)), ln.load(rows, (2, a))
+        g = ln.add(ln.add(ln.mul(p, r0), ln.mul(q, r1)), ln.mul(r, r2))
+        ln.store(grad, ca, ln.add(ln.load(grad, ca), g))
         for b in range(a, m):
             cb = cols[b]
-            hess[ca, cb, 0] += p0 * right[0, b, 0] + q0 * right[1, b, 0] + r0 * right[2, b, 0]
-            hess[ca, cb, 1] += p1 * right[0, b, 1] + q1 * right[1, b, 1] + r1 * right[2, b, 1]
-            hess[ca, cb, 2] += p2 * right[0, b, 2] + q2 * right[1, b, 2] + r2 * right[2, b, 2]
-            hess[ca, cb, 3] += p3 * right[0, b, 3] + q3 * right[1, b, 3] + r3 * right[2, b, 3]
+            h = ln.add(ln.add(ln.mul(p, ln.load(right, (0, b))), ln.mul(q, ln.load(right, (1, b)))),
+                       ln.mul(r, ln.load(right, (2, b))))
+            ln.store(hess, (ca, cb), ln.add(ln.load(hess, (ca, cb)), h))
 
 
 @njit(**INLINE)
@@ -88,14 +94,13 @@ def _height_basis(root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment:
 @njit(**INLINE)
 def _add_moments(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, basis: np.ndarray, mom: np.ndarray,
                  part: np.ndarray, m: int, spread: np.ndarray) -> None:
-    """basis^T mom basis (upper triangle) and basis^T part into the four lanes' normal equations on
-    ``cols`` (``basis`` (3, m, 4), ``mom`` (3, 3, 4) symmetric, ``part`` (3, 4); ``spread`` is scratch
-    (3, m, 4))."""
+    """basis^T mom basis (upper triangle) and basis^T part into the lanes' normal equations on ``cols``
+    (``basis`` (3, m, L), ``mom`` (3, 3, L) symmetric, ``part`` (3, L); ``spread`` is scratch (3, m, L))."""
     for i in range(3):
+        m0, m1, m2 = ln.load(mom, (i, 0)), ln.load(mom, (i, 1)), ln.load(mom, (i, 2))
         for b in range(m):
-            for lane in range(4):
-                spread[i, b, lane] = (mom[i, 0, lane] * basis[0, b, lane] + mom[i, 1, lane] * basis[1, b, lane]
-                                      + mom[i, 2, lane] * basis[2, b, lane])
+            u = ln.add(ln.mul(m0, ln.load(basis, (0, b))), ln.mul(m1, ln.load(basis, (1, b))))
+            ln.store(spread, (i, b), ln.add(u, ln.mul(m2, ln.load(basis, (2, b)))))
     _add_rows(hess, grad, cols, basis, spread, part, m)
 
 
@@ -110,70 +115,54 @@ def _external(c: int, nj: int) -> int:
 @njit(**INLINE)
 def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.ndarray,
                     count: np.ndarray) -> None:
-    """x = hess^-1 grad (V, 4) for four symmetric positive definite matrices ``hess`` (V, V, 4), the frames
+    """x = hess^-1 grad (V, L) for L symmetric positive definite matrices ``hess`` (V, V, L), the frames
     side by side in the last axis, given by their upper triangles (overwritten by the factors U, hess =
-    U^T U). Right-looking, so every update is a row of four lanes; the lanes are written out so that the
-    vectoriser puts them in one register. Each lane's arithmetic is that of its matrix alone. Every row of
-    U is used on the columns where one of its lanes is nonzero only (``live`` (V, V), ``count`` (V,):
-    scratch), the chains that no row couples keeping their zeros: skipping an entry that is zero in all
-    four lanes leaves every sum as it is."""
+    U^T U). Right-looking, so every update is one vector of the L lanes, each lane's arithmetic that of its
+    matrix alone. Every row of U is used on the columns where one of its lanes is nonzero only (``live``
+    (V, V), ``count`` (V,): scratch), the chains that no row couples keeping their zeros: skipping an entry
+    that is zero in every lane leaves every sum as it is."""
     v = grad.shape[0]
+    one = ln.splat(1.0)
     for k in range(v):
-        d0, d1 = math.sqrt(hess[k, k, 0]), math.sqrt(hess[k, k, 1])
-        d2, d3 = math.sqrt(hess[k, k, 2]), math.sqrt(hess[k, k, 3])
-        hess[k, k, 0], hess[k, k, 1], hess[k, k, 2], hess[k, k, 3] = d0, d1, d2, d3
-        i0, i1, i2, i3 = 1.0 / d0, 1.0 / d1, 1.0 / d2, 1.0 / d3
+        d = ln.sqrt(ln.load(hess, (k, k)))
+        ln.store(hess, (k, k), d)
+        inv = ln.div(one, d)
         m = 0
         for j in range(k + 1, v):
-            a0, a1 = hess[k, j, 0] * i0, hess[k, j, 1] * i1
-            a2, a3 = hess[k, j, 2] * i2, hess[k, j, 3] * i3
-            hess[k, j, 0], hess[k, j, 1], hess[k, j, 2], hess[k, j, 3] = a0, a1, a2, a3
-            if a0 != 0.0 or a1 != 0.0 or a2 != 0.0 or a3 != 0.0:
+            a = ln.mul(ln.load(hess, (k, j)), inv)
+            ln.store(hess, (k, j), a)
+            if ln.nonzero(a):
                 live[k, m] = j
                 m += 1
         count[k] = m
         for p in range(m):
             j = live[k, p]
-            a0, a1, a2, a3 = hess[k, j, 0], hess[k, j, 1], hess[k, j, 2], hess[k, j, 3]
+            a = ln.load(hess, (k, j))
             for q in range(p, m):
                 i = live[k, q]
-                b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
-                hess[j, i, 0] -= a0 * b0
-                hess[j, i, 1] -= a1 * b1
-                hess[j, i, 2] -= a2 * b2
-                hess[j, i, 3] -= a3 * b3
+                ln.store(hess, (j, i), ln.sub(ln.load(hess, (j, i)), ln.mul(a, ln.load(hess, (k, i)))))
     for k in range(v):  # U^T y = grad
-        y0, y1 = grad[k, 0] / hess[k, k, 0], grad[k, 1] / hess[k, k, 1]
-        y2, y3 = grad[k, 2] / hess[k, k, 2], grad[k, 3] / hess[k, k, 3]
-        x[k, 0], x[k, 1], x[k, 2], x[k, 3] = y0, y1, y2, y3
+        y = ln.div(ln.load(grad, k), ln.load(hess, (k, k)))
+        ln.store(x, k, y)
         for q in range(count[k]):
             i = live[k, q]
-            b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
-            grad[i, 0] -= y0 * b0
-            grad[i, 1] -= y1 * b1
-            grad[i, 2] -= y2 * b2
-            grad[i, 3] -= y3 * b3
+            ln.store(grad, i, ln.sub(ln.load(grad, i), ln.mul(y, ln.load(hess, (k, i)))))
     for k in range(v - 1, -1, -1):  # U x = y
-        s0, s1, s2, s3 = x[k, 0], x[k, 1], x[k, 2], x[k, 3]
+        s = ln.load(x, k)
         for q in range(count[k]):
             i = live[k, q]
-            b0, b1, b2, b3 = hess[k, i, 0], hess[k, i, 1], hess[k, i, 2], hess[k, i, 3]
-            s0 -= b0 * x[i, 0]
-            s1 -= b1 * x[i, 1]
-            s2 -= b2 * x[i, 2]
-            s3 -= b3 * x[i, 3]
-        x[k, 0], x[k, 1] = s0 / hess[k, k, 0], s1 / hess[k, k, 1]
-        x[k, 2], x[k, 3] = s2 / hess[k, k, 2], s3 / hess[k, k, 3]
+            s = ln.sub(s, ln.mul(ln.load(hess, (k, i)), ln.load(x, i)))
+        ln.store(x, k, ln.div(s, ln.load(hess, (k, k))))
 
 
 @njit(**INLINE)
-def _closest(ends: np.ndarray, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray) -> None:
-    """Closest points c1, c2 (3,) of the segments ``ends[g1]`` and ``ends[g2]`` (as
+def _closest(ends: np.ndarray, lane: int, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray) -> None:
+    """Closest points c1, c2 (3,) of the segments ``ends[lane, g1]`` and ``ends[lane, g2]`` (as
     ``jacobians.closest_points``)."""
     a = e = b = c = f = 0.0
     for i in range(3):
-        d1, d2 = ends[g1, 1, i] - ends[g1, 0, i], ends[g2, 1, i] - ends[g2, 0, i]
-        r = ends[g1, 0, i] - ends[g2, 0, i]
+        d1, d2 = ends[lane, g1, 1, i] - ends[lane, g1, 0, i], ends[lane, g2, 1, i] - ends[lane, g2, 0, i]
+        r = ends[lane, g1, 0, i] - ends[lane, g2, 0, i]
         a += d1 * d1
         e += d2 * d2
         b += d1 * d2
@@ -184,8 +173,8 @@ def _closest(ends: np.ndarray, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray)
     t = min(max((b * s + f) / e, 0.0), 1.0)
     s = min(max((b * t - c) / a, 0.0), 1.0)
     for i in range(3):
-        c1[i] = ends[g1, 0, i] + s * (ends[g1, 1, i] - ends[g1, 0, i])
-        c2[i] = ends[g2, 0, i] + t * (ends[g2, 1, i] - ends[g2, 0, i])
+        c1[i] = ends[lane, g1, 0, i] + s * (ends[lane, g1, 1, i] - ends[lane, g1, 0, i])
+        c2[i] = ends[lane, g2, 0, i] + t * (ends[lane, g2, 1, i] - ends[lane, g2, 0, i])
 
 
 @njit(**INLINE)
@@ -238,21 +227,24 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     count = frames.shape[0]
     out = np.empty((count, nv))
     deepest = np.full((count, nv), -np.inf)
-    # Four frames at a time, side by side in the last axis of every per-frame array (a short last group
+    # L frames at a time, side by side in the last axis of every per-frame array (a short last group
     # repeats its last frame).
-    hess, grad, solved = np.empty((nv, nv, 4)), np.empty((nv, 4)), np.empty((nv, 4))
-    axes, moment = np.empty((nj, 3, 4)), np.empty((nj, 3, 4))
-    cols, vals = np.empty(nv, dtype=np.int64), np.empty(nv)
-    rows, res3 = np.empty((3, nv, 4)), np.empty((3, 4))
-    mom, spread = np.empty((3, 3, 4)), np.empty((3, nv, 4))
+    hess, grad, solved = np.empty((nv, nv, L)), np.empty((nv, L)), np.empty((nv, L))
+    axes, moment = np.empty((nj, 3, L)), np.empty((nj, 3, L))
+    cols, vals, resid = np.empty(nv, dtype=np.int64), np.empty((nv, L)), np.empty(L)
+    rows, res3 = np.empty((3, nv, L)), np.empty((3, L))
+    mom, spread = np.empty((3, 3, L)), np.empty((3, nv, L))
     live_cols, live_count = np.empty((nv, nv), dtype=np.int64), np.empty(nv, dtype=np.int64)
-    ends, centre, half = np.empty((ng, 2, 3)), np.empty((ng, 3)), np.empty(ng)
+    ends, centre, half = np.empty((L, ng, 2, 3)), np.empty((ng, 3, L)), np.empty((ng, L))
     point, phi = np.empty(3), np.empty(3)
     c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
-    for first in range(0, count, 4):
-        hess[:] = 0.0
-        grad[:] = 0.0
-        for lane in range(4):
+    zero = ln.splat(0.0)
+    for first in range(0, count, L):
+        for c in range(nv):  # the upper triangles
+            ln.store(grad, c, zero)
+            for e in range(c, nv):
+                ln.store(hess, (c, e), zero)
+        for lane in range(L):
             f = frames[min(first + lane, count - 1)]
             for jj in range(nj):
                 b = joint_body[jj]
@@ -266,7 +258,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
         for k in range(key_body.shape[0]):
             b = key_body[k]
             m = 0
-            for lane in range(4):
+            for lane in range(L):
                 f = frames[min(first + lane, count - 1)]
                 m = _key_rows(pos, root, f, lane, axes, moment, chain, b, chain_count[b], key_weight, k, cols, rows)
                 for i in range(3):
@@ -285,7 +277,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 stop += 1
             live = False
             m = 0
-            for lane in range(4):
+            for lane in range(L):
                 f = frames[min(first + lane, count - 1)]
                 for a in range(3):  # (no views: each would cost a reference count)
                     res3[a, lane] = 0.0
@@ -310,68 +302,84 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             if live:
                 _add_moments(hess, grad, cols, rows, mom, res3, m, spread)
             start = stop
-        # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there), frame by
-        # frame: which pairs are live is each frame's own.
-        for lane in range(4):
-            row = min(first + lane, count - 1)
-            f = frames[row]
+        # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there): which
+        # pairs are live is each frame's own; a pair's row is on the same columns in every frame, so the
+        # lanes where it is live go in as one update (the others add zeros).
+        for lane in range(L):
+            f = frames[min(first + lane, count - 1)]
             for g in range(ng):
                 b = geom_body[g]
+                span = 0.0
                 for e in range(2):
                     for i in range(3):
-                        ends[g, e, i] = pos[f, b, i] + turned(rot, f, b, i, geom_ends, 2 * g + e)
-            for g in range(ng):  # each capsule's centre and half length
-                span = 0.0
-                for i in range(3):
-                    centre[g, i] = 0.5 * (ends[g, 0, i] + ends[g, 1, i])
-                    span += (ends[g, 1, i] - ends[g, 0, i]) ** 2
-                half[g] = 0.5 * math.sqrt(span)
-            for p in range(pairs.shape[0]):
-                ga, gb = pairs[p, 0], pairs[p, 1]
-                # Far apart (centres further than both half lengths and the live band): no row, and no
-                # closest points to find (the margin keeps every pair the exact test would take).
-                reach = half[ga] + half[gb] + geom_radius[ga] + geom_radius[gb] + clearance + activation + 1e-6
-                far = 0.0
-                for i in range(3):
-                    far += (centre[ga, i] - centre[gb, i]) ** 2
-                if far > reach * reach:
-                    continue
-                _closest(ends, ga, gb, c1, c2)
-                dist = math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
-                dist = max(dist, 1e-9)
-                overlap = geom_radius[ga] + geom_radius[gb] + clearance - dist
+                        ends[lane, g, e, i] = pos[f, b, i] + turned(rot, f, b, i, geom_ends, 2 * g + e)
+                for i in range(3):  # each capsule's centre and half length
+                    centre[g, i, lane] = 0.5 * (ends[lane, g, 0, i] + ends[lane, g, 1, i])
+                    span += (ends[lane, g, 1, i] - ends[lane, g, 0, i]) ** 2
+                half[g, lane] = 0.5 * math.sqrt(span)
+        for p in range(pairs.shape[0]):
+            ga, gb = pairs[p, 0], pairs[p, 1]
+            # Far apart (centres further than both half lengths and the live band): no row, and no
+            # closest points to find (the margin keeps every pair the exact test would take).
+            reach = ln.add(ln.add(ln.load(half, ga), ln.load(half, gb)), ln.splat(geom_radius[ga]))
+            reach = ln.add(ln.add(reach, ln.splat(geom_radius[gb])), ln.splat(clearance))
+            reach = ln.add(ln.add(reach, ln.splat(activation)), ln.splat(1e-6))
+            far = zero
+            for i in range(3):
+                gap = ln.sub(ln.load(centre, (ga, i)), ln.load(centre, (gb, i)))
+                far = ln.add(far, ln.mul(gap, gap))
+            if not ln.any_le(far, ln.mul(reach, reach)):
+                continue
+            m = pair_count[p]
+            hit = False
+            for lane in range(L):
+                row = min(first + lane, count - 1)
+                overlap = -np.inf
+                if far[lane] <= reach[lane] * reach[lane]:
+                    _closest(ends, lane, ga, gb, c1, c2)
+                    dist = math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
+                    dist = max(dist, 1e-9)
+                    overlap = geom_radius[ga] + geom_radius[gb] + clearance - dist
                 if not overlap > -activation:
+                    for c in range(m + 3):
+                        vals[c, lane] = 0.0
+                    resid[lane] = 0.0
                     continue
+                hit = True
                 for i in range(3):
                     n[i] = (c1[i] - c2[i]) / dist
                 d0, d1, d2 = c1[0] - c2[0], c1[1] - c2[1], c1[2] - c2[2]
                 # Joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two); rotation columns:
                 # (p1 - p2) x n.
-                m = pair_count[p]
-                cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
-                vals[m] = -scale * (d1 * n[2] - d2 * n[1])
-                vals[m + 1] = -scale * (d2 * n[0] - d0 * n[2])
-                vals[m + 2] = -scale * (d0 * n[1] - d1 * n[0])
+                vals[m, lane] = -scale * (d1 * n[2] - d2 * n[1])
+                vals[m + 1, lane] = -scale * (d2 * n[0] - d0 * n[2])
+                vals[m + 2, lane] = -scale * (d0 * n[1] - d1 * n[0])
                 x1 = (c1[1] * n[2] - c1[2] * n[1], c1[2] * n[0] - c1[0] * n[2], c1[0] * n[1] - c1[1] * n[0])
                 x2 = (c2[1] * n[2] - c2[2] * n[1], c2[2] * n[0] - c2[0] * n[2], c2[0] * n[1] - c2[1] * n[0])
-                for c in range(pair_count[p]):
+                for c in range(m):
                     jj = pair_cols[p, c]
                     one, two = pair_one[p, c], pair_two[p, c]
                     arm = 0.0
                     for i in range(3):
                         arm += axes[jj, i, lane] * (x1[i] * one - x2[i] * two)
                     nm = n[0] * moment[jj, 0, lane] + n[1] * moment[jj, 1, lane] + n[2] * moment[jj, 2, lane]
-                    cols[c] = jj
-                    vals[c] = -scale * (arm - nm * (one - two))
+                    vals[c, lane] = -scale * (arm - nm * (one - two))
                     if one != two:
                         deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap - clearance)
-                _accumulate(hess, grad, lane, cols, vals, m + 3, scale * max(overlap, 0.0))
+                resid[lane] = scale * max(overlap, 0.0)
+            if hit:
+                for c in range(m):
+                    cols[c] = pair_cols[p, c]
+                cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
+                _accumulate(hess, grad, cols, vals, m + 3, resid)
+        for lane in range(L):
+            f = frames[min(first + lane, count - 1)]
             for c in range(nv):
                 x = _external(c, nj)
                 hess[c, c, lane] += prior[x] + damping
                 grad[c, lane] += prior[x] * total[f, x]
         _cholesky_solve(hess, grad, solved, live_cols, live_count)
-        for done in range(min(4, count - first)):
+        for done in range(min(L, count - first)):
             for c in range(nv):
                 out[first + done, _external(c, nj)] = -solved[c, done]
     return out, deepest
