@@ -50,7 +50,7 @@ def _pointer(context, builder: ir.IRBuilder, aryty, ary, idxty, idx) -> ir.Value
     wraparound, no bounds check)."""
     arr = context.make_array(aryty)(context, builder, ary)
     if isinstance(idxty, types.BaseTuple):
-        pairs = zip(cgutils.unpack_tuple(builder, idx, len(idxty.types)), idxty.types)
+        pairs = zip(cgutils.unpack_tuple(builder, idx, len(idxty.types)), idxty.types, strict=True)
     else:
         pairs = [(idx, idxty)]
     inds = [context.cast(builder, v, t, types.intp) for v, t in pairs] + [context.get_constant(types.intp, 0)]
@@ -138,3 +138,30 @@ def any_le(typingctx, a, b):
         bits = builder.bitcast(mask, ir.IntType(LANES))
         return builder.icmp_unsigned("!=", bits, ir.Constant(ir.IntType(LANES), 0))
     return types.boolean(Lanes, Lanes), codegen
+
+
+@intrinsic
+def neg(typingctx, a):
+    """-a (the sign flipped, zeros too)."""
+    def codegen(context, builder, sig, args):
+        return _tuple(context, builder, builder.fneg(_vector(builder, args[0])))
+    return Lanes(Lanes), codegen
+
+
+@intrinsic
+def maximum(typingctx, a, b):
+    """The larger of a and b in every lane (a where a > b, else b)."""
+    def codegen(context, builder, sig, args):
+        va, vb = _vector(builder, args[0]), _vector(builder, args[1])
+        return _tuple(context, builder, builder.select(builder.fcmp_ordered(">", va, vb), va, vb))
+    return Lanes(Lanes, Lanes), codegen
+
+
+@intrinsic
+def where_less(typingctx, a, b, x, y):
+    """x where a < b, else y, in every lane."""
+    def codegen(context, builder, sig, args):
+        mask = builder.fcmp_ordered("<", _vector(builder, args[0]), _vector(builder, args[1]))
+        return _tuple(context, builder, builder.select(mask, _vector(builder, args[2]), _vector(builder, args[3])))
+    return Lanes(Lanes, Lanes, Lanes, Lanes), codegen
+

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ikmr_cli.robot import lanes as ln
-from ikmr_cli.robot.kernels import INLINE, JIT, turned
+from ikmr_cli.robot.kernels import INLINE, JIT
 
 L = ln.LANES
 
@@ -71,23 +71,34 @@ def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.nda
 
 
 @njit(**INLINE)
-def _height_basis(root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray,
-                  b: int, count: int, cols: np.ndarray, basis: np.ndarray) -> int:
+def _turned(rot: np.ndarray, b: int, i: int, v: np.ndarray, r: int) -> tuple[float, ...]:
+    """Component i of ``rot[b] @ v[r]`` in every lane (``rot`` (B, 3, 3, L)), as ``kernels.turned``."""
+    return ln.add(ln.add(ln.mul(ln.load(rot, (b, i, 0)), ln.splat(v[r, 0])),
+                         ln.mul(ln.load(rot, (b, i, 1)), ln.splat(v[r, 1]))),
+                  ln.mul(ln.load(rot, (b, i, 2)), ln.splat(v[r, 2])))
+
+
+@njit(**INLINE)
+def _height_basis(root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int, count: int,
+                  cols: np.ndarray, basis: np.ndarray) -> int:
     """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_key_rows``' third row):
-    ``basis[:, :m, lane]`` = u0, u1, u2 on the columns ``cols``; returns m."""
+    ``basis[:, :m]`` = u0, u1, u2 on the columns ``cols`` (root ``root`` (3, L)); returns m."""
     for c in range(count):
         jj = chain[b, c]
         cols[c] = jj
-        basis[0, c, lane] = -moment[jj, 2, lane]
-        basis[1, c, lane] = -axes[jj, 1, lane]
-        basis[2, c, lane] = axes[jj, 0, lane]
-    nj = axes.shape[0]
+        ln.store(basis, (0, c), ln.neg(ln.load(moment, (jj, 2))))
+        ln.store(basis, (1, c), ln.neg(ln.load(axes, (jj, 1))))
+        ln.store(basis, (2, c), ln.load(axes, (jj, 0)))
+    nj, zero, one = axes.shape[0], ln.splat(0.0), ln.splat(1.0)
     for c in range(6):
         cols[count + c] = nj + c
-        basis[0, count + c, lane] = basis[1, count + c, lane] = basis[2, count + c, lane] = 0.0
-    basis[0, count + 2, lane] = 1.0  # the root's height
-    basis[0, count + 3, lane], basis[2, count + 3, lane] = -root[f, 1], 1.0  # about x: y - root y
-    basis[0, count + 4, lane], basis[1, count + 4, lane] = root[f, 0], -1.0  # about y: -(x - root x)
+        for i in range(3):
+            ln.store(basis, (i, count + c), zero)
+    ln.store(basis, (0, count + 2), one)  # the root's height
+    ln.store(basis, (0, count + 3), ln.neg(ln.load(root, 1)))  # about x: y - root y
+    ln.store(basis, (2, count + 3), one)
+    ln.store(basis, (0, count + 4), ln.load(root, 0))  # about y: -(x - root x)
+    ln.store(basis, (1, count + 4), ln.neg(one))
     return count + 6
 
 
@@ -157,12 +168,12 @@ def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.
 
 @njit(**INLINE)
 def _closest(ends: np.ndarray, lane: int, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray) -> None:
-    """Closest points c1, c2 (3,) of the segments ``ends[lane, g1]`` and ``ends[lane, g2]`` (as
+    """Closest points c1, c2 (3,) of the segments ``ends[g1, :, :, lane]`` and ``ends[g2, :, :, lane]`` (as
     ``jacobians.closest_points``)."""
     a = e = b = c = f = 0.0
     for i in range(3):
-        d1, d2 = ends[lane, g1, 1, i] - ends[lane, g1, 0, i], ends[lane, g2, 1, i] - ends[lane, g2, 0, i]
-        r = ends[lane, g1, 0, i] - ends[lane, g2, 0, i]
+        d1, d2 = ends[g1, 1, i, lane] - ends[g1, 0, i, lane], ends[g2, 1, i, lane] - ends[g2, 0, i, lane]
+        r = ends[g1, 0, i, lane] - ends[g2, 0, i, lane]
         a += d1 * d1
         e += d2 * d2
         b += d1 * d2
@@ -173,35 +184,40 @@ def _closest(ends: np.ndarray, lane: int, g1: int, g2: int, c1: np.ndarray, c2: 
     t = min(max((b * s + f) / e, 0.0), 1.0)
     s = min(max((b * t - c) / a, 0.0), 1.0)
     for i in range(3):
-        c1[i] = ends[lane, g1, 0, i] + s * (ends[lane, g1, 1, i] - ends[lane, g1, 0, i])
-        c2[i] = ends[lane, g2, 0, i] + t * (ends[lane, g2, 1, i] - ends[lane, g2, 0, i])
+        c1[i] = ends[g1, 0, i, lane] + s * (ends[g1, 1, i, lane] - ends[g1, 0, i, lane])
+        c2[i] = ends[g2, 0, i, lane] + t * (ends[g2, 1, i, lane] - ends[g2, 0, i, lane])
 
 
 @njit(**INLINE)
-def _key_rows(pos: np.ndarray, root: np.ndarray, f: int, lane: int, axes: np.ndarray, moment: np.ndarray,
-              chain: np.ndarray, b: int, count: int, weight: np.ndarray, k: int, cols: np.ndarray,
-              rows: np.ndarray) -> int:
-    """The three rows d p_i / dx of body b's origin p (moved by the ``count`` joints ``chain[b]``), root
-    ``root[f]``, row i times ``weight[k, i]``, in the kernel's variable order, into ``rows[i, :, lane]``:
-    a x p - a x o of each joint, then the root's columns; returns the number of columns."""
-    p0, p1, p2 = pos[f, b, 0], pos[f, b, 1], pos[f, b, 2]
-    w0, w1, w2 = weight[k, 0], weight[k, 1], weight[k, 2]
+def _key_rows(pos: np.ndarray, root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int,
+              count: int, weight: np.ndarray, k: int, cols: np.ndarray, rows: np.ndarray) -> int:
+    """The three rows d p_i / dx of body b's origin p (``pos`` (B, 3, L), moved by the ``count`` joints
+    ``chain[b]``), root ``root`` (3, L), row i times ``weight[k, i]``, in the kernel's variable order, into
+    ``rows[i]``: a x p - a x o of each joint, then the root's columns; returns the number of columns."""
+    p0, p1, p2 = ln.load(pos, (b, 0)), ln.load(pos, (b, 1)), ln.load(pos, (b, 2))
+    w0, w1, w2 = ln.splat(weight[k, 0]), ln.splat(weight[k, 1]), ln.splat(weight[k, 2])
     for c in range(count):
         jj = chain[b, c]
         cols[c] = jj
-        a0, a1, a2 = axes[jj, 0, lane], axes[jj, 1, lane], axes[jj, 2, lane]
-        rows[0, c, lane] = (a1 * p2 - a2 * p1 - moment[jj, 0, lane]) * w0
-        rows[1, c, lane] = (a2 * p0 - a0 * p2 - moment[jj, 1, lane]) * w1
-        rows[2, c, lane] = (a0 * p1 - a1 * p0 - moment[jj, 2, lane]) * w2
-    nj = axes.shape[0]
+        a0, a1, a2 = ln.load(axes, (jj, 0)), ln.load(axes, (jj, 1)), ln.load(axes, (jj, 2))
+        ln.store(rows, (0, c), ln.mul(ln.sub(ln.sub(ln.mul(a1, p2), ln.mul(a2, p1)), ln.load(moment, (jj, 0))), w0))
+        ln.store(rows, (1, c), ln.mul(ln.sub(ln.sub(ln.mul(a2, p0), ln.mul(a0, p2)), ln.load(moment, (jj, 1))), w1))
+        ln.store(rows, (2, c), ln.mul(ln.sub(ln.sub(ln.mul(a0, p1), ln.mul(a1, p0)), ln.load(moment, (jj, 2))), w2))
+    nj, zero = axes.shape[0], ln.splat(0.0)
     for c in range(6):
         cols[count + c] = nj + c
-        rows[0, count + c, lane] = rows[1, count + c, lane] = rows[2, count + c, lane] = 0.0
-    d0, d1, d2 = p0 - root[f, 0], p1 - root[f, 1], p2 - root[f, 2]
-    rows[0, count, lane], rows[1, count + 1, lane], rows[2, count + 2, lane] = w0, w1, w2  # translation
-    rows[0, count + 4, lane], rows[0, count + 5, lane] = d2 * w0, -d1 * w0  # rotation: (p - root) x
-    rows[1, count + 5, lane], rows[1, count + 3, lane] = d0 * w1, -d2 * w1
-    rows[2, count + 3, lane], rows[2, count + 4, lane] = d1 * w2, -d0 * w2
+        for i in range(3):
+            ln.store(rows, (i, count + c), zero)
+    d0, d1, d2 = ln.sub(p0, ln.load(root, 0)), ln.sub(p1, ln.load(root, 1)), ln.sub(p2, ln.load(root, 2))
+    ln.store(rows, (0, count), w0)  # translation
+    ln.store(rows, (1, count + 1), w1)
+    ln.store(rows, (2, count + 2), w2)
+    ln.store(rows, (0, count + 4), ln.mul(d2, w0))  # rotation: (p - root) x
+    ln.store(rows, (0, count + 5), ln.mul(ln.neg(d1), w0))
+    ln.store(rows, (1, count + 5), ln.mul(d0, w1))
+    ln.store(rows, (1, count + 3), ln.mul(ln.neg(d2), w1))
+    ln.store(rows, (2, count + 3), ln.mul(d1, w2))
+    ln.store(rows, (2, count + 4), ln.mul(ln.neg(d0), w2))
     return 6 + count
 
 
@@ -223,22 +239,24 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     ``weights``: sole, swing, clearance_swing, sqrt(collision), clearance, activation, damping."""
     sole_w, swing_w, clear_swing, scale, clearance, activation, damping = (
         weights[0], weights[1], weights[2], weights[3], weights[4], weights[5], weights[6])
-    nj, nv, ng = joint_body.shape[0], prior.shape[0], geom_body.shape[0]
+    nj, nv, ng, nb, sides = joint_body.shape[0], prior.shape[0], geom_body.shape[0], pos.shape[1], stance.shape[1]
     count = frames.shape[0]
     out = np.empty((count, nv))
     deepest = np.full((count, nv), -np.inf)
     # L frames at a time, side by side in the last axis of every per-frame array (a short last group
-    # repeats its last frame).
+    # repeats its last frame): their poses (``body_pos``, ``body_rot``, ``body_root``), feet's stance and
+    # lift taken into lanes first.
+    body_pos, body_rot, body_root = np.empty((nb, 3, L)), np.empty((nb, 3, 3, L)), np.empty((3, L))
+    side_stance, side_lifted = np.empty((sides, L)), np.empty((sides, L))
     hess, grad, solved = np.empty((nv, nv, L)), np.empty((nv, L)), np.empty((nv, L))
     axes, moment = np.empty((nj, 3, L)), np.empty((nj, 3, L))
     cols, vals, resid = np.empty(nv, dtype=np.int64), np.empty((nv, L)), np.empty(L)
     rows, res3 = np.empty((3, nv, L)), np.empty((3, L))
     mom, spread = np.empty((3, 3, L)), np.empty((3, nv, L))
     live_cols, live_count = np.empty((nv, nv), dtype=np.int64), np.empty(nv, dtype=np.int64)
-    ends, centre, half = np.empty((L, ng, 2, 3)), np.empty((ng, 3, L)), np.empty((ng, L))
-    point, phi = np.empty(3), np.empty(3)
+    ends, centre, half = np.empty((ng, 2, 3, L)), np.empty((ng, 3, L)), np.empty((ng, L))
     c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
-    zero = ln.splat(0.0)
+    zero, unit = ln.splat(0.0), ln.splat(1.0)
     for first in range(0, count, L):
         for c in range(nv):  # the upper triangles
             ln.store(grad, c, zero)
@@ -246,28 +264,37 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 ln.store(hess, (c, e), zero)
         for lane in range(L):
             f = frames[min(first + lane, count - 1)]
-            for jj in range(nj):
-                b = joint_body[jj]
+            for b in range(nb):
                 for i in range(3):
-                    axes[jj, i, lane] = turned(rot, f, b, i, axis, jj)
-                ox, oy, oz = pos[f, b, 0], pos[f, b, 1], pos[f, b, 2]
-                moment[jj, 0, lane] = axes[jj, 1, lane] * oz - axes[jj, 2, lane] * oy
-                moment[jj, 1, lane] = axes[jj, 2, lane] * ox - axes[jj, 0, lane] * oz
-                moment[jj, 2, lane] = axes[jj, 0, lane] * oy - axes[jj, 1, lane] * ox
+                    body_pos[b, i, lane] = pos[f, b, i]
+                    for c in range(3):
+                        body_rot[b, i, c, lane] = rot[f, b, i, c]
+            for i in range(3):
+                body_root[i, lane] = root[f, i]
+            for side in range(sides):
+                side_stance[side, lane], side_lifted[side, lane] = stance[f, side], lifted[f, side]
+        for jj in range(nj):  # each joint's world axis a and a x o (o: its body's origin)
+            b = joint_body[jj]
+            for i in range(3):
+                ln.store(axes, (jj, i), _turned(body_rot, b, i, axis, jj))
+            a0, a1, a2 = ln.load(axes, (jj, 0)), ln.load(axes, (jj, 1)), ln.load(axes, (jj, 2))
+            o0, o1, o2 = ln.load(body_pos, (b, 0)), ln.load(body_pos, (b, 1)), ln.load(body_pos, (b, 2))
+            ln.store(moment, (jj, 0), ln.sub(ln.mul(a1, o2), ln.mul(a2, o1)))
+            ln.store(moment, (jj, 1), ln.sub(ln.mul(a2, o0), ln.mul(a0, o2)))
+            ln.store(moment, (jj, 2), ln.sub(ln.mul(a0, o1), ln.mul(a1, o0)))
         # Key bodies toward their targets: a body's three rows in one update.
         for k in range(key_body.shape[0]):
             b = key_body[k]
-            m = 0
+            m = _key_rows(body_pos, body_root, axes, moment, chain, b, chain_count[b], key_weight, k, cols, rows)
             for lane in range(L):
                 f = frames[min(first + lane, count - 1)]
-                m = _key_rows(pos, root, f, lane, axes, moment, chain, b, chain_count[b], key_weight, k, cols, rows)
                 for i in range(3):
                     res3[i, lane] = key_weight[k, i] * (pos[f, b, i] - goal[f, k, i])
             _add_rows(hess, grad, cols, rows, rows, res3, m)
         # Stance soles flat on the floor, swing soles above the clearance (their heights only). A height
         # row is affine in its point's x and y, w (u0 + x u1 + y u2) on the foot's columns, so a foot's rows
         # sum to U^T M U with the moments M = sum w^2 (1, x, y)(1, x, y)^T: one update per foot (a lane
-        # whose foot has no live row adds zeros).
+        # whose foot has no live row adds zeros, as does a point with no weight where another lane's has).
         nsole = sole_body.shape[0]
         start = 0
         while start < nsole:
@@ -276,47 +303,52 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             while stop < nsole and sole_body[stop] == b:  # a foot's points are listed together
                 stop += 1
             live = False
-            m = 0
-            for lane in range(L):
-                f = frames[min(first + lane, count - 1)]
-                for a in range(3):  # (no views: each would cost a reference count)
-                    res3[a, lane] = 0.0
+            for a in range(3):
+                ln.store(res3, a, zero)
+                for c in range(3):
+                    ln.store(mom, (a, c), zero)
+            for s in range(start, stop):
+                px = ln.add(ln.load(body_pos, (b, 0)), _turned(body_rot, b, 0, sole_local, s))
+                py = ln.add(ln.load(body_pos, (b, 1)), _turned(body_rot, b, 1, sole_local, s))
+                pz = ln.add(ln.load(body_pos, (b, 2)), _turned(body_rot, b, 2, sole_local, s))
+                height = ln.sub(pz, ln.splat(sole_radius[s]))
+                st, up = ln.load(side_stance, sole_side[s]), ln.load(side_lifted, sole_side[s])
+                below = ln.where_less(height, ln.splat(clear_swing), unit, zero)
+                sw = ln.mul(ln.mul(ln.mul(ln.splat(swing_w), ln.sub(unit, st)), up), below)
+                w = ln.sqrt(ln.add(ln.mul(ln.splat(sole_w), st), sw))
+                if not ln.nonzero(w):
+                    continue
+                res = ln.add(ln.mul(ln.mul(ln.splat(sole_w), st), height),
+                             ln.mul(sw, ln.sub(height, ln.splat(clear_swing))))
+                res = ln.div(res, ln.maximum(w, ln.splat(1e-12)))
+                wr, ww = ln.mul(w, res), ln.mul(w, w)
+                phi = (unit, px, py)
+                for a in range(3):
+                    ln.store(res3, a, ln.add(ln.load(res3, a), ln.mul(wr, phi[a])))
+                    wp = ln.mul(ww, phi[a])
                     for c in range(3):
-                        mom[a, c, lane] = 0.0
-                for s in range(start, stop):
-                    for i in range(3):
-                        point[i] = pos[f, b, i] + turned(rot, f, b, i, sole_local, s)
-                    height = point[2] - sole_radius[s]
-                    st = stance[f, sole_side[s]]
-                    sw = swing_w * (1.0 - st) * lifted[f, sole_side[s]] * (1.0 if height < clear_swing else 0.0)
-                    w = math.sqrt(sole_w * st + sw)
-                    if w != 0.0:
-                        res = (sole_w * st * height + sw * (height - clear_swing)) / max(w, 1e-12)
-                        phi[0], phi[1], phi[2] = 1.0, point[0], point[1]
-                        for a in range(3):
-                            res3[a, lane] += w * res * phi[a]
-                            for c in range(3):
-                                mom[a, c, lane] += w * w * phi[a] * phi[c]
-                        live = True
-                m = _height_basis(root, f, lane, axes, moment, chain, b, chain_count[b], cols, rows)
+                        ln.store(mom, (a, c), ln.add(ln.load(mom, (a, c)), ln.mul(wp, phi[c])))
+                live = True
             if live:
+                m = _height_basis(body_root, axes, moment, chain, b, chain_count[b], cols, rows)
                 _add_moments(hess, grad, cols, rows, mom, res3, m, spread)
             start = stop
         # Capsule pairs apart (live from ``activation`` outside the clearance, zero residual there): which
         # pairs are live is each frame's own; a pair's row is on the same columns in every frame, so the
         # lanes where it is live go in as one update (the others add zeros).
-        for lane in range(L):
-            f = frames[min(first + lane, count - 1)]
-            for g in range(ng):
-                b = geom_body[g]
-                span = 0.0
-                for e in range(2):
-                    for i in range(3):
-                        ends[lane, g, e, i] = pos[f, b, i] + turned(rot, f, b, i, geom_ends, 2 * g + e)
-                for i in range(3):  # each capsule's centre and half length
-                    centre[g, i, lane] = 0.5 * (ends[lane, g, 0, i] + ends[lane, g, 1, i])
-                    span += (ends[lane, g, 1, i] - ends[lane, g, 0, i]) ** 2
-                half[g, lane] = 0.5 * math.sqrt(span)
+        for g in range(ng):
+            b = geom_body[g]
+            for e in range(2):
+                for i in range(3):
+                    end = ln.add(ln.load(body_pos, (b, i)), _turned(body_rot, b, i, geom_ends, 2 * g + e))
+                    ln.store(ends, (g, e, i), end)
+            span = zero
+            for i in range(3):  # each capsule's centre and half length
+                e0, e1 = ln.load(ends, (g, 0, i)), ln.load(ends, (g, 1, i))
+                ln.store(centre, (g, i), ln.mul(ln.splat(0.5), ln.add(e0, e1)))
+                d = ln.sub(e1, e0)
+                span = ln.add(span, ln.mul(d, d))
+            ln.store(half, g, ln.mul(ln.splat(0.5), ln.sqrt(span)))
         for p in range(pairs.shape[0]):
             ga, gb = pairs[p, 0], pairs[p, 1]
             # Far apart (centres further than both half lengths and the live band): no row, and no
