@@ -148,13 +148,19 @@ def neg(typingctx, a):
     return Lanes(Lanes), codegen
 
 
-@intrinsic
-def maximum(typingctx, a, b):
-    """The larger of a and b in every lane (a where a > b, else b)."""
-    def codegen(context, builder, sig, args):
-        va, vb = _vector(builder, args[0]), _vector(builder, args[1])
-        return _tuple(context, builder, builder.select(builder.fcmp_ordered(">", va, vb), va, vb))
-    return Lanes(Lanes, Lanes), codegen
+def _pick(op: str, doc: str):
+    @intrinsic
+    def pick(typingctx, a, b):
+        def codegen(context, builder, sig, args):
+            va, vb = _vector(builder, args[0]), _vector(builder, args[1])
+            return _tuple(context, builder, builder.select(builder.fcmp_ordered(op, vb, va), vb, va))
+        return Lanes(Lanes, Lanes), codegen
+    pick.__doc__ = doc
+    return pick
+
+
+maximum = _pick(">", "max(a, b) in every lane as numba's: b where b > a, else a.")
+minimum = _pick("<", "min(a, b) in every lane as numba's: b where b < a, else a.")
 
 
 @intrinsic
@@ -162,6 +168,7 @@ def where_less(typingctx, a, b, x, y):
     """x where a < b, else y, in every lane."""
     def codegen(context, builder, sig, args):
         mask = builder.fcmp_ordered("<", _vector(builder, args[0]), _vector(builder, args[1]))
-        return _tuple(context, builder, builder.select(mask, _vector(builder, args[2]), _vector(builder, args[3])))
+        picked = builder.select(mask, _vector(builder, args[2]), _vector(builder, args[3]))
+        return _tuple(context, builder, picked)
     return Lanes(Lanes, Lanes, Lanes, Lanes), codegen
 

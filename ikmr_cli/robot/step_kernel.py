@@ -23,8 +23,6 @@ joints (J).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -79,8 +77,8 @@ def _turned(rot: np.ndarray, b: int, i: int, v: np.ndarray, r: int) -> tuple[flo
 
 
 @njit(**INLINE)
-def _height_basis(root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int, count: int,
-                  cols: np.ndarray, basis: np.ndarray) -> int:
+def _height_basis(root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int,
+                  count: int, cols: np.ndarray, basis: np.ndarray) -> int:
     """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_key_rows``' third row):
     ``basis[:, :m]`` = u0, u1, u2 on the columns ``cols`` (root ``root`` (3, L)); returns m."""
     for c in range(count):
@@ -124,34 +122,74 @@ def _external(c: int, nj: int) -> int:
 
 
 @njit(**INLINE)
-def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.ndarray,
-                    count: np.ndarray) -> None:
+def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.ndarray, count: np.ndarray,
+                    above: np.ndarray, above_count: np.ndarray, reached: np.ndarray,
+                    cand: np.ndarray) -> None:
     """x = hess^-1 grad (V, L) for L symmetric positive definite matrices ``hess`` (V, V, L), the frames
     side by side in the last axis, given by their upper triangles (overwritten by the factors U, hess =
-    U^T U). Right-looking, so every update is one vector of the L lanes, each lane's arithmetic that of its
-    matrix alone. Every row of U is used on the columns where one of its lanes is nonzero only (``live``
-    (V, V), ``count`` (V,): scratch), the chains that no row couples keeping their zeros: skipping an entry
-    that is zero in every lane leaves every sum as it is."""
+    U^T U), every operation one vector of the L lanes, each lane's arithmetic that of its matrix alone.
+
+    Row by row: row j of U is its row of hess less U[k, j] U[k, :] of the rows k above whose entry j is
+    nonzero (ascending k, the order in which a right-looking factorisation subtracts them), summed in
+    registers four columns at a time, on the columns that those rows reach only, and then scaled by
+    1 / U[j, j]. Every row is used on the columns where one of its lanes is nonzero only (``live`` (V, V),
+    ``count`` (V,); ``above`` (V, V), ``above_count`` (V,): the rows above with a nonzero at each column;
+    ``cand`` (V,), ``mark`` (V,): scratch), the chains that no row couples keeping their zeros: skipping a
+    term that is zero in every lane leaves every sum as it is."""
     v = grad.shape[0]
     one = ln.splat(1.0)
-    for k in range(v):
-        d = ln.sqrt(ln.load(hess, (k, k)))
-        ln.store(hess, (k, k), d)
+    for j in range(v):
+        above_count[j], reached[j] = 0, 0
+    for j in range(v):
+        nk = above_count[j]
+        nc = 0
+        for i in range(j + 1, v):  # the columns that the rows above reach
+            if reached[j] & reached[i]:
+                cand[nc] = i
+                nc += 1
+        d = ln.load(hess, (j, j))
+        for t in range(nk):
+            u = ln.load(hess, (above[j, t], j))
+            d = ln.sub(d, ln.mul(u, u))
+        d = ln.sqrt(d)
+        ln.store(hess, (j, j), d)
         inv = ln.div(one, d)
+        c = 0
+        while c + 4 <= nc:
+            i0, i1, i2, i3 = cand[c], cand[c + 1], cand[c + 2], cand[c + 3]
+            s0, s1 = ln.load(hess, (j, i0)), ln.load(hess, (j, i1))
+            s2, s3 = ln.load(hess, (j, i2)), ln.load(hess, (j, i3))
+            for t in range(nk):
+                k = above[j, t]
+                u = ln.load(hess, (k, j))
+                s0 = ln.sub(s0, ln.mul(u, ln.load(hess, (k, i0))))
+                s1 = ln.sub(s1, ln.mul(u, ln.load(hess, (k, i1))))
+                s2 = ln.sub(s2, ln.mul(u, ln.load(hess, (k, i2))))
+                s3 = ln.sub(s3, ln.mul(u, ln.load(hess, (k, i3))))
+            ln.store(hess, (j, i0), s0)
+            ln.store(hess, (j, i1), s1)
+            ln.store(hess, (j, i2), s2)
+            ln.store(hess, (j, i3), s3)
+            c += 4
+        while c < nc:
+            i0 = cand[c]
+            s0 = ln.load(hess, (j, i0))
+            for t in range(nk):
+                k = above[j, t]
+                s0 = ln.sub(s0, ln.mul(ln.load(hess, (k, j)), ln.load(hess, (k, i0))))
+            ln.store(hess, (j, i0), s0)
+            c += 1
         m = 0
-        for j in range(k + 1, v):
-            a = ln.mul(ln.load(hess, (k, j)), inv)
-            ln.store(hess, (k, j), a)
+        for i in range(j + 1, v):
+            a = ln.mul(ln.load(hess, (j, i)), inv)
+            ln.store(hess, (j, i), a)
             if ln.nonzero(a):
-                live[k, m] = j
+                live[j, m] = i
                 m += 1
-        count[k] = m
-        for p in range(m):
-            j = live[k, p]
-            a = ln.load(hess, (k, j))
-            for q in range(p, m):
-                i = live[k, q]
-                ln.store(hess, (j, i), ln.sub(ln.load(hess, (j, i)), ln.mul(a, ln.load(hess, (k, i)))))
+                above[i, above_count[i]] = j
+                above_count[i] += 1
+                reached[i] |= 1 << j
+        count[j] = m
     for k in range(v):  # U^T y = grad
         y = ln.div(ln.load(grad, k), ln.load(hess, (k, k)))
         ln.store(x, k, y)
@@ -167,30 +205,37 @@ def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.
 
 
 @njit(**INLINE)
-def _closest(ends: np.ndarray, lane: int, g1: int, g2: int, c1: np.ndarray, c2: np.ndarray) -> None:
-    """Closest points c1, c2 (3,) of the segments ``ends[g1, :, :, lane]`` and ``ends[g2, :, :, lane]`` (as
-    ``jacobians.closest_points``)."""
-    a = e = b = c = f = 0.0
+def _closest(ends: np.ndarray, g1: int, g2: int) -> tuple:
+    """Closest points c1, c2 (3 vectors each) of the segments ``ends[g1]`` and ``ends[g2]`` (``ends`` (G, 2,
+    3, L)) in every lane (as ``jacobians.closest_points``)."""
+    zero, unit, tiny = ln.splat(0.0), ln.splat(1.0), ln.splat(1e-12)
+    a = e = b = c = f = zero
     for i in range(3):
-        d1, d2 = ends[g1, 1, i, lane] - ends[g1, 0, i, lane], ends[g2, 1, i, lane] - ends[g2, 0, i, lane]
-        r = ends[g1, 0, i, lane] - ends[g2, 0, i, lane]
-        a += d1 * d1
-        e += d2 * d2
-        b += d1 * d2
-        c += d1 * r
-        f += d2 * r
-    a, e = max(a, 1e-12), max(e, 1e-12)
-    s = min(max((b * f - c * e) / max(a * e - b * b, 1e-12), 0.0), 1.0)
-    t = min(max((b * s + f) / e, 0.0), 1.0)
-    s = min(max((b * t - c) / a, 0.0), 1.0)
-    for i in range(3):
-        c1[i] = ends[g1, 0, i, lane] + s * (ends[g1, 1, i, lane] - ends[g1, 0, i, lane])
-        c2[i] = ends[g2, 0, i, lane] + t * (ends[g2, 1, i, lane] - ends[g2, 0, i, lane])
+        d1 = ln.sub(ln.load(ends, (g1, 1, i)), ln.load(ends, (g1, 0, i)))
+        d2 = ln.sub(ln.load(ends, (g2, 1, i)), ln.load(ends, (g2, 0, i)))
+        r = ln.sub(ln.load(ends, (g1, 0, i)), ln.load(ends, (g2, 0, i)))
+        a, e, b = ln.add(a, ln.mul(d1, d1)), ln.add(e, ln.mul(d2, d2)), ln.add(b, ln.mul(d1, d2))
+        c, f = ln.add(c, ln.mul(d1, r)), ln.add(f, ln.mul(d2, r))
+    a, e = ln.maximum(a, tiny), ln.maximum(e, tiny)
+    s = ln.div(ln.sub(ln.mul(b, f), ln.mul(c, e)), ln.maximum(ln.sub(ln.mul(a, e), ln.mul(b, b)), tiny))
+    s = ln.minimum(ln.maximum(s, zero), unit)
+    t = ln.minimum(ln.maximum(ln.div(ln.add(ln.mul(b, s), f), e), zero), unit)
+    s = ln.minimum(ln.maximum(ln.div(ln.sub(ln.mul(b, t), c), a), zero), unit)
+    return _along(ends, g1, s), _along(ends, g2, t)
 
 
 @njit(**INLINE)
-def _key_rows(pos: np.ndarray, root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int,
-              count: int, weight: np.ndarray, k: int, cols: np.ndarray, rows: np.ndarray) -> int:
+def _along(ends: np.ndarray, g: int, s: tuple[float, ...]) -> tuple:
+    """The points s of the way along the segments ``ends[g]`` in every lane (3 vectors)."""
+    e0, e1, e2 = ln.load(ends, (g, 0, 0)), ln.load(ends, (g, 0, 1)), ln.load(ends, (g, 0, 2))
+    return (ln.add(e0, ln.mul(s, ln.sub(ln.load(ends, (g, 1, 0)), e0))),
+            ln.add(e1, ln.mul(s, ln.sub(ln.load(ends, (g, 1, 1)), e1))),
+            ln.add(e2, ln.mul(s, ln.sub(ln.load(ends, (g, 1, 2)), e2))))
+
+
+@njit(**INLINE)
+def _key_rows(pos: np.ndarray, root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray,
+              b: int, count: int, weight: np.ndarray, k: int, cols: np.ndarray, rows: np.ndarray) -> int:
     """The three rows d p_i / dx of body b's origin p (``pos`` (B, 3, L), moved by the ``count`` joints
     ``chain[b]``), root ``root`` (3, L), row i times ``weight[k, i]``, in the kernel's variable order, into
     ``rows[i]``: a x p - a x o of each joint, then the root's columns; returns the number of columns."""
@@ -200,9 +245,10 @@ def _key_rows(pos: np.ndarray, root: np.ndarray, axes: np.ndarray, moment: np.nd
         jj = chain[b, c]
         cols[c] = jj
         a0, a1, a2 = ln.load(axes, (jj, 0)), ln.load(axes, (jj, 1)), ln.load(axes, (jj, 2))
-        ln.store(rows, (0, c), ln.mul(ln.sub(ln.sub(ln.mul(a1, p2), ln.mul(a2, p1)), ln.load(moment, (jj, 0))), w0))
-        ln.store(rows, (1, c), ln.mul(ln.sub(ln.sub(ln.mul(a2, p0), ln.mul(a0, p2)), ln.load(moment, (jj, 1))), w1))
-        ln.store(rows, (2, c), ln.mul(ln.sub(ln.sub(ln.mul(a0, p1), ln.mul(a1, p0)), ln.load(moment, (jj, 2))), w2))
+        m0, m1, m2 = ln.load(moment, (jj, 0)), ln.load(moment, (jj, 1)), ln.load(moment, (jj, 2))
+        ln.store(rows, (0, c), ln.mul(ln.sub(ln.sub(ln.mul(a1, p2), ln.mul(a2, p1)), m0), w0))
+        ln.store(rows, (1, c), ln.mul(ln.sub(ln.sub(ln.mul(a2, p0), ln.mul(a0, p2)), m1), w1))
+        ln.store(rows, (2, c), ln.mul(ln.sub(ln.sub(ln.mul(a0, p1), ln.mul(a1, p0)), m2), w2))
     nj, zero = axes.shape[0], ln.splat(0.0)
     for c in range(6):
         cols[count + c] = nj + c
@@ -239,7 +285,8 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     ``weights``: sole, swing, clearance_swing, sqrt(collision), clearance, activation, damping."""
     sole_w, swing_w, clear_swing, scale, clearance, activation, damping = (
         weights[0], weights[1], weights[2], weights[3], weights[4], weights[5], weights[6])
-    nj, nv, ng, nb, sides = joint_body.shape[0], prior.shape[0], geom_body.shape[0], pos.shape[1], stance.shape[1]
+    nj, nv, ng = joint_body.shape[0], prior.shape[0], geom_body.shape[0]
+    nb, sides = pos.shape[1], stance.shape[1]
     count = frames.shape[0]
     out = np.empty((count, nv))
     deepest = np.full((count, nv), -np.inf)
@@ -254,8 +301,9 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     rows, res3 = np.empty((3, nv, L)), np.empty((3, L))
     mom, spread = np.empty((3, 3, L)), np.empty((3, nv, L))
     live_cols, live_count = np.empty((nv, nv), dtype=np.int64), np.empty(nv, dtype=np.int64)
+    above, above_count = np.empty((nv, nv), dtype=np.int64), np.empty(nv, dtype=np.int64)
+    reached, cand = np.empty(nv, dtype=np.int64), np.empty(nv, dtype=np.int64)
     ends, centre, half = np.empty((ng, 2, 3, L)), np.empty((ng, 3, L)), np.empty((ng, L))
-    c1, c2, n = np.empty(3), np.empty(3), np.empty(3)
     zero, unit = ln.splat(0.0), ln.splat(1.0)
     for first in range(0, count, L):
         for c in range(nv):  # the upper triangles
@@ -285,7 +333,8 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
         # Key bodies toward their targets: a body's three rows in one update.
         for k in range(key_body.shape[0]):
             b = key_body[k]
-            m = _key_rows(body_pos, body_root, axes, moment, chain, b, chain_count[b], key_weight, k, cols, rows)
+            m = _key_rows(body_pos, body_root, axes, moment, chain, b, chain_count[b], key_weight, k, cols,
+                          rows)
             for lane in range(L):
                 f = frames[min(first + lane, count - 1)]
                 for i in range(3):
@@ -362,55 +411,59 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 far = ln.add(far, ln.mul(gap, gap))
             if not ln.any_le(far, ln.mul(reach, reach)):
                 continue
+            (c10, c11, c12), (c20, c21, c22) = _closest(ends, ga, gb)
+            d0, d1, d2 = ln.sub(c10, c20), ln.sub(c11, c21), ln.sub(c12, c22)
+            dist = ln.maximum(ln.sqrt(ln.add(ln.add(ln.mul(d0, d0), ln.mul(d1, d1)), ln.mul(d2, d2))),
+                              ln.splat(1e-9))
+            overlap = ln.sub(ln.splat(geom_radius[ga] + geom_radius[gb] + clearance), dist)
+            # 1 in the lanes where the pair is near and live, else 0
+            gate = ln.where_less(ln.mul(reach, reach), far, zero,
+                                 ln.where_less(ln.splat(-activation), overlap, unit, zero))
+            if not ln.nonzero(gate):
+                continue
+            n0, n1, n2 = ln.div(d0, dist), ln.div(d1, dist), ln.div(d2, dist)
+            # Joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two); rotation columns:
+            # (p1 - p2) x n.
             m = pair_count[p]
-            hit = False
-            for lane in range(L):
-                row = min(first + lane, count - 1)
-                overlap = -np.inf
-                if far[lane] <= reach[lane] * reach[lane]:
-                    _closest(ends, lane, ga, gb, c1, c2)
-                    dist = math.sqrt((c1[0] - c2[0]) ** 2 + (c1[1] - c2[1]) ** 2 + (c1[2] - c2[2]) ** 2)
-                    dist = max(dist, 1e-9)
-                    overlap = geom_radius[ga] + geom_radius[gb] + clearance - dist
-                if not overlap > -activation:
-                    for c in range(m + 3):
-                        vals[c, lane] = 0.0
-                    resid[lane] = 0.0
-                    continue
-                hit = True
+            lever = ln.splat(-scale)
+            turn = (ln.sub(ln.mul(d1, n2), ln.mul(d2, n1)), ln.sub(ln.mul(d2, n0), ln.mul(d0, n2)),
+                    ln.sub(ln.mul(d0, n1), ln.mul(d1, n0)))
+            for i in range(3):
+                ln.store(vals, m + i, ln.where_less(zero, gate, ln.mul(lever, turn[i]), zero))
+            x1 = (ln.sub(ln.mul(c11, n2), ln.mul(c12, n1)), ln.sub(ln.mul(c12, n0), ln.mul(c10, n2)),
+                  ln.sub(ln.mul(c10, n1), ln.mul(c11, n0)))
+            x2 = (ln.sub(ln.mul(c21, n2), ln.mul(c22, n1)), ln.sub(ln.mul(c22, n0), ln.mul(c20, n2)),
+                  ln.sub(ln.mul(c20, n1), ln.mul(c21, n0)))
+            for c in range(m):
+                jj = pair_cols[p, c]
+                one, two = ln.splat(pair_one[p, c]), ln.splat(pair_two[p, c])
+                arm = zero
                 for i in range(3):
-                    n[i] = (c1[i] - c2[i]) / dist
-                d0, d1, d2 = c1[0] - c2[0], c1[1] - c2[1], c1[2] - c2[2]
-                # Joint columns: a . (one p1 x n - two p2 x n) - n . (a x o) (one - two); rotation columns:
-                # (p1 - p2) x n.
-                vals[m, lane] = -scale * (d1 * n[2] - d2 * n[1])
-                vals[m + 1, lane] = -scale * (d2 * n[0] - d0 * n[2])
-                vals[m + 2, lane] = -scale * (d0 * n[1] - d1 * n[0])
-                x1 = (c1[1] * n[2] - c1[2] * n[1], c1[2] * n[0] - c1[0] * n[2], c1[0] * n[1] - c1[1] * n[0])
-                x2 = (c2[1] * n[2] - c2[2] * n[1], c2[2] * n[0] - c2[0] * n[2], c2[0] * n[1] - c2[1] * n[0])
-                for c in range(m):
-                    jj = pair_cols[p, c]
-                    one, two = pair_one[p, c], pair_two[p, c]
-                    arm = 0.0
-                    for i in range(3):
-                        arm += axes[jj, i, lane] * (x1[i] * one - x2[i] * two)
-                    nm = n[0] * moment[jj, 0, lane] + n[1] * moment[jj, 1, lane] + n[2] * moment[jj, 2, lane]
-                    vals[c, lane] = -scale * (arm - nm * (one - two))
-                    if one != two:
-                        deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap - clearance)
-                resid[lane] = scale * max(overlap, 0.0)
-            if hit:
-                for c in range(m):
-                    cols[c] = pair_cols[p, c]
-                cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
-                _accumulate(hess, grad, cols, vals, m + 3, resid)
+                    arm = ln.add(arm, ln.mul(ln.load(axes, (jj, i)),
+                                             ln.sub(ln.mul(x1[i], one), ln.mul(x2[i], two))))
+                nm = ln.add(ln.mul(n0, ln.load(moment, (jj, 0))), ln.mul(n1, ln.load(moment, (jj, 1))))
+                nm = ln.add(nm, ln.mul(n2, ln.load(moment, (jj, 2))))
+                entry = ln.mul(lever, ln.sub(arm, ln.mul(nm, ln.splat(pair_one[p, c] - pair_two[p, c]))))
+                ln.store(vals, c, ln.where_less(zero, gate, entry, zero))
+                cols[c] = jj
+            res = ln.mul(ln.splat(scale), ln.maximum(overlap, zero))
+            ln.store(resid, (), ln.where_less(zero, gate, res, zero))
+            for lane in range(L):  # the deepest overlap of each joint's live pairs
+                if gate[lane] > 0.0:
+                    row = min(first + lane, count - 1)
+                    for c in range(m):
+                        if pair_one[p, c] != pair_two[p, c]:
+                            jj = pair_cols[p, c]
+                            deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap[lane] - clearance)
+            cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
+            _accumulate(hess, grad, cols, vals, m + 3, resid)
         for lane in range(L):
             f = frames[min(first + lane, count - 1)]
             for c in range(nv):
                 x = _external(c, nj)
                 hess[c, c, lane] += prior[x] + damping
                 grad[c, lane] += prior[x] * total[f, x]
-        _cholesky_solve(hess, grad, solved, live_cols, live_count)
+        _cholesky_solve(hess, grad, solved, live_cols, live_count, above, above_count, reached, cand)
         for done in range(min(L, count - first)):
             for c in range(nv):
                 out[first + done, _external(c, nj)] = -solved[c, done]
