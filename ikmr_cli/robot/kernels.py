@@ -3,7 +3,8 @@ and the rest of balance's per-frame work and banded normal equations, rows inter
 frames, and the pose update of a step (the Gauss-Newton step itself: ``robot.step_kernel``).
 
 Loops in float64 in which every frame's arithmetic is its own (no reductions across frames, no
-vector-width tails), so a clip's result never depends on the clips beside it.
+vector-width tails; the forward kinematics runs frames side by side in vector lanes, ``robot.lanes``, each
+lane as it would alone), so a clip's result never depends on the clips beside it.
 """
 
 from __future__ import annotations
@@ -13,29 +14,39 @@ import math
 import numpy as np
 from numba import config, njit
 
-# numba leaves LLVM's SLP vectoriser off by default; the step kernel's four lanes (its row updates and
-# Cholesky) need it to share a vector register (3x faster). It is read at each compilation, and nothing else here uses numba.
+from ikmr_cli.robot import lanes as ln
+
+# numba leaves LLVM's SLP vectoriser off by default; it packs the straight-line float work of the kernels
+# here and elsewhere in the package (read at each compilation; the lane kernels, ``robot.lanes``, are
+# vectors without it).
 config.SLP_VECTORIZE = 1
 
 JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 # Helpers are inlined and take whole arrays with indices: a call or an array view per row would cost a
 # reference count update each (more than the row's arithmetic).
 INLINE = {**JIT, "inline": "always"}
+L = ln.LANES
 
 
 @njit(**INLINE)
-def _quat_matrix(w: float, x: float, y: float, z: float, out: np.ndarray, f: int, b: int) -> None:
-    """The rotation matrix of the quaternion (w, x, y, z), scaled to unit length, into ``out[f, b]``."""
-    two = 2.0 / (w * w + x * x + y * y + z * z)
-    out[f, b, 0, 0] = 1.0 - two * (y * y + z * z)
-    out[f, b, 0, 1] = two * (x * y - z * w)
-    out[f, b, 0, 2] = two * (x * z + y * w)
-    out[f, b, 1, 0] = two * (x * y + z * w)
-    out[f, b, 1, 1] = 1.0 - two * (x * x + z * z)
-    out[f, b, 1, 2] = two * (y * z - x * w)
-    out[f, b, 2, 0] = two * (x * z - y * w)
-    out[f, b, 2, 1] = two * (y * z + x * w)
-    out[f, b, 2, 2] = 1.0 - two * (x * x + y * y)
+def _quat_matrix(q: np.ndarray, b: int, out: np.ndarray) -> None:
+    """The rotation matrix of the quaternion ``q[b]`` (wxyz, (B, 4, L)), scaled to unit length, into
+    ``out[b]`` ((B, 3, 3, L)), in every lane."""
+    w, x, y, z = ln.load(q, (b, 0)), ln.load(q, (b, 1)), ln.load(q, (b, 2)), ln.load(q, (b, 3))
+    one = ln.splat(1.0)
+    xx, yy, zz = ln.mul(x, x), ln.mul(y, y), ln.mul(z, z)
+    two = ln.div(ln.splat(2.0), ln.add(ln.add(ln.add(ln.mul(w, w), xx), yy), zz))
+    xy, xz, yz = ln.mul(x, y), ln.mul(x, z), ln.mul(y, z)
+    xw, yw, zw = ln.mul(x, w), ln.mul(y, w), ln.mul(z, w)
+    ln.store(out, (b, 0, 0), ln.sub(one, ln.mul(two, ln.add(yy, zz))))
+    ln.store(out, (b, 0, 1), ln.mul(two, ln.sub(xy, zw)))
+    ln.store(out, (b, 0, 2), ln.mul(two, ln.add(xz, yw)))
+    ln.store(out, (b, 1, 0), ln.mul(two, ln.add(xy, zw)))
+    ln.store(out, (b, 1, 1), ln.sub(one, ln.mul(two, ln.add(xx, zz))))
+    ln.store(out, (b, 1, 2), ln.mul(two, ln.sub(yz, xw)))
+    ln.store(out, (b, 2, 0), ln.mul(two, ln.sub(xz, yw)))
+    ln.store(out, (b, 2, 1), ln.mul(two, ln.add(yz, xw)))
+    ln.store(out, (b, 2, 2), ln.sub(one, ln.mul(two, ln.add(xx, yy))))
 
 
 @njit(**INLINE)
@@ -52,36 +63,60 @@ def forward(frames: np.ndarray, root: np.ndarray, quat: np.ndarray, dof: np.ndar
     joints (N, J), on the rows of ``frames`` (the others are left unset): body b hangs on ``parent[b]`` at
     ``off_pos[b]``, turned by ``off_quat[b]`` and then by its hinge (``dof_of[b]``, -1: fixed) about its
     axis a: ``off ⊗ (cos θ/2, sin θ/2 a)`` = ``cos θ/2 off + sin θ/2 off_axis`` with ``off_axis[b]`` =
-    off ⊗ (0, a) (body 0 is the root)."""
-    n, nb = root.shape[0], parent.shape[0]
+    off ⊗ (0, a) (body 0 is the root). ``robot.lanes.LANES`` frames at a time, each in its lane (a short
+    last group repeats its last frame); the cosines and sines lane by lane."""
+    n, nb, count = root.shape[0], parent.shape[0], frames.shape[0]
     pos = np.empty((n, nb, 3))
     rot = np.empty((n, nb, 3, 3))
-    q = np.empty((nb, 4))
-    for f in frames:
-        norm = math.sqrt(quat[f, 0] ** 2 + quat[f, 1] ** 2 + quat[f, 2] ** 2 + quat[f, 3] ** 2)
-        for i in range(4):
-            q[0, i] = quat[f, i] / norm
-        for i in range(3):
-            pos[f, 0, i] = root[f, i]
-        _quat_matrix(q[0, 0], q[0, 1], q[0, 2], q[0, 3], rot, f, 0)
+    q, lane_pos, lane_rot = np.empty((nb, 4, L)), np.empty((nb, 3, L)), np.empty((nb, 3, 3, L))
+    cos, sin = np.empty((nb, L)), np.empty((nb, L))
+    for first in range(0, count, L):
+        for lane in range(L):
+            f = frames[min(first + lane, count - 1)]
+            norm = math.sqrt(quat[f, 0] ** 2 + quat[f, 1] ** 2 + quat[f, 2] ** 2 + quat[f, 3] ** 2)
+            for i in range(4):
+                q[0, i, lane] = quat[f, i] / norm
+            for i in range(3):
+                lane_pos[0, i, lane] = root[f, i]
+            for b in range(1, nb):
+                if dof_of[b] >= 0:
+                    half = 0.5 * dof[f, dof_of[b]]
+                    cos[b, lane], sin[b, lane] = math.cos(half), math.sin(half)
+        _quat_matrix(q, 0, lane_rot)
         for b in range(1, nb):
             p = parent[b]
             for i in range(3):
-                pos[f, b, i] = pos[f, p, i] + turned(rot, f, p, i, off_pos, b)
-            bw, bx, by, bz = off_quat[b, 0], off_quat[b, 1], off_quat[b, 2], off_quat[b, 3]
-            d = dof_of[b]
-            if d >= 0:
-                half = 0.5 * dof[f, d]
-                c, s = math.cos(half), math.sin(half)
-                bw, bx = c * bw + s * off_axis[b, 0], c * bx + s * off_axis[b, 1]
-                by, bz = c * by + s * off_axis[b, 2], c * bz + s * off_axis[b, 3]
-            aw, ax, ay, az = q[p, 0], q[p, 1], q[p, 2], q[p, 3]
-            w = aw * bw - ax * bx - ay * by - az * bz
-            x = aw * bx + ax * bw + ay * bz - az * by
-            y = aw * by - ax * bz + ay * bw + az * bx
-            z = aw * bz + ax * by - ay * bx + az * bw
-            q[b, 0], q[b, 1], q[b, 2], q[b, 3] = w, x, y, z
-            _quat_matrix(w, x, y, z, rot, f, b)
+                turn = ln.add(ln.add(ln.mul(ln.load(lane_rot, (p, i, 0)), ln.splat(off_pos[b, 0])),
+                                     ln.mul(ln.load(lane_rot, (p, i, 1)), ln.splat(off_pos[b, 1]))),
+                              ln.mul(ln.load(lane_rot, (p, i, 2)), ln.splat(off_pos[b, 2])))
+                ln.store(lane_pos, (b, i), ln.add(ln.load(lane_pos, (p, i)), turn))
+            bw, bx = ln.splat(off_quat[b, 0]), ln.splat(off_quat[b, 1])
+            by, bz = ln.splat(off_quat[b, 2]), ln.splat(off_quat[b, 3])
+            if dof_of[b] >= 0:
+                c, s = ln.load(cos, b), ln.load(sin, b)
+                bw = ln.add(ln.mul(c, bw), ln.mul(s, ln.splat(off_axis[b, 0])))
+                bx = ln.add(ln.mul(c, bx), ln.mul(s, ln.splat(off_axis[b, 1])))
+                by = ln.add(ln.mul(c, by), ln.mul(s, ln.splat(off_axis[b, 2])))
+                bz = ln.add(ln.mul(c, bz), ln.mul(s, ln.splat(off_axis[b, 3])))
+            aw, ax = ln.load(q, (p, 0)), ln.load(q, (p, 1))
+            ay, az = ln.load(q, (p, 2)), ln.load(q, (p, 3))
+            # q[p] ⊗ (bw, bx, by, bz)
+            w = ln.sub(ln.sub(ln.sub(ln.mul(aw, bw), ln.mul(ax, bx)), ln.mul(ay, by)), ln.mul(az, bz))
+            x = ln.sub(ln.add(ln.add(ln.mul(aw, bx), ln.mul(ax, bw)), ln.mul(ay, bz)), ln.mul(az, by))
+            y = ln.add(ln.add(ln.sub(ln.mul(aw, by), ln.mul(ax, bz)), ln.mul(ay, bw)), ln.mul(az, bx))
+            z = ln.add(ln.sub(ln.add(ln.mul(aw, bz), ln.mul(ax, by)), ln.mul(ay, bx)), ln.mul(az, bw))
+            ln.store(q, (b, 0), w)
+            ln.store(q, (b, 1), x)
+            ln.store(q, (b, 2), y)
+            ln.store(q, (b, 3), z)
+            _quat_matrix(q, b, lane_rot)
+        for lane in range(min(L, count - first)):
+            f = frames[first + lane]
+            for b in range(nb):
+                for i in range(3):
+                    pos[f, b, i] = lane_pos[b, i, lane]
+                    for c in range(3):
+                        rot[f, b, i, c] = lane_rot[b, i, c, lane]
     return pos, rot
 
 
