@@ -24,11 +24,12 @@ docs/evaluation (see docs/model.md, "The guard").
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from numba import njit
 
-from ikmr_cli.human import canonical
 from ikmr_cli.model.features import FeatureNorm
 from ikmr_cli.teacher.scaling import KEY_LINKS
 
@@ -62,17 +63,45 @@ class GuardReport:
 
 
 def outlier_share(xa: np.ndarray, norm: FeatureNorm, z_limit: float) -> float:
-    """Share of the input values (T, HUMAN_DIM) more than ``z_limit`` training stds from the mean."""
-    z = np.asarray(xa, dtype=np.float64) - norm.mean_a
-    z /= norm.std_a
-    return np.count_nonzero(np.abs(z, out=z) > z_limit) / z.size if z.size else 0.0
+    """Share of the input values (T, HUMAN_DIM) more than ``z_limit`` training stds from the mean (a numpy
+    float: the report rounds it as numpy rounds)."""
+    xa = np.ascontiguousarray(xa)
+    if not xa.size:
+        return 0.0
+    return np.float64(_beyond(xa.reshape(len(xa), -1), norm.mean_a, norm.std_a, z_limit) / xa.size)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _beyond(x: np.ndarray, mean: np.ndarray, std: np.ndarray, limit: float) -> int:
+    """How many values of x (T, C) lie more than ``limit`` stds ``std`` (C,) from ``mean`` (C,), in float64."""
+    count = 0
+    for t in range(x.shape[0]):
+        for c in range(x.shape[1]):
+            count += abs((np.float64(x[t, c]) - mean[c]) / std[c]) > limit
+    return count
 
 
 def key_body_distance(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list[str], targets: np.ndarray) -> float:
     """Mean distance (m) between the key bodies of a G1 trajectory (body positions (T, B, 3)) and the
     scaled human keypoints (T, K, 3, ``teacher.scaling.keypoint_targets``)."""
-    index = [list(body_names).index(b) for b in KEY_LINKS]
-    return float(canonical.norm(body_pos_w[:, index] - targets).mean())
+    index = np.array([list(body_names).index(b) for b in KEY_LINKS], dtype=np.int64)
+    out = np.empty((len(targets), len(index)), np.result_type(body_pos_w, targets))
+    _distances(np.ascontiguousarray(body_pos_w), index, np.ascontiguousarray(targets), out)
+    return float(out.mean())
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _distances(pos: np.ndarray, index: np.ndarray, targets: np.ndarray, out: np.ndarray) -> None:
+    """Distances ``out`` (T, K) between the bodies ``index`` (K,) of ``pos`` (T, B, 3) and ``targets``
+    (T, K, 3): the length of their difference summed as ``human.canonical.norm`` sums it (x^2 + y^2 + z^2),
+    in the two dtypes' common one."""
+    for t in range(pos.shape[0]):
+        for k in range(len(index)):
+            b = index[k]
+            dx = pos[t, b, 0] - targets[t, k, 0]
+            dy = pos[t, b, 1] - targets[t, k, 1]
+            dz = pos[t, b, 2] - targets[t, k, 2]
+            out[t, k] = math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def height_range(z: np.ndarray) -> float:

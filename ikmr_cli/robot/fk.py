@@ -144,7 +144,7 @@ class G1Kinematics:
         lead, ndof = dof_pos.shape[:-1], len(self.spec.joint_names)
         n = int(np.prod(lead))
         dof = np.asarray(dof_pos, dtype=dtype).reshape(n, ndof)
-        half = 0.5 * np.pad(dof, ((0, 0), (0, 1))).T[c["dof"]]  # (J,N)
+        half = 0.5 * np.concatenate([dof, np.zeros((n, 1), dtype)], axis=1).T[c["dof"]]  # (J,N)
         root_quat = np.ascontiguousarray(np.asarray(root_quat, dtype=dtype).reshape(n, 4).T)
         root_pos = np.ascontiguousarray(np.asarray(root_pos, dtype=dtype).reshape(n, 3).T)
         pos, quat = _poses(root_pos, root_quat, np.cos(half), np.sin(half), c["parent"], c["compose"], c["rotate"])
@@ -159,8 +159,10 @@ def _poses(root_pos: np.ndarray, root_quat: np.ndarray, cos: np.ndarray, sin: np
     """Body positions (B, 3, N) and wxyz orientations (B, 4, N) of root poses (3, N), (4, N) and the
     hinges' half-angle cosines and sines (J, N), body j + 1 on ``parent[j]`` (parents first), with
     ``forward``'s constant maps: ``_chain``'s arithmetic body by body over all frames (the frames in
-    vector lanes), its matrix products summed as the BLAS kernels that numpy calls sum them (one fused
-    multiply-add after another), so that a frame comes out as numpy's chain gave it."""
+    vector lanes: each body's constants are read into scalars before its loops over the frames, which
+    then only load the parent's rows and store the body's), its matrix products summed as the BLAS
+    kernels that numpy calls sum them (one fused multiply-add after another), so that a frame comes out
+    as numpy's chain gave it."""
     n, joints = root_pos.shape[1], parent.shape[0]
     pos = np.empty((joints + 1, 3, n), root_pos.dtype)
     quat = np.empty((joints + 1, 4, n), root_pos.dtype)
@@ -170,29 +172,61 @@ def _poses(root_pos: np.ndarray, root_quat: np.ndarray, cos: np.ndarray, sin: np
         quat[0, 0, f], quat[0, 1, f], quat[0, 2, f], quat[0, 3, f] = w / norm, x / norm, y / norm, z / norm
         pos[0, 0, f], pos[0, 1, f], pos[0, 2, f] = root_pos[0, f], root_pos[1, f], root_pos[2, f]
     for j in range(joints):
-        p, c, r = parent[j], compose[j], rotate[j]
+        p = parent[j]
+        q0, q1, q2, q3 = quat[p, 0], quat[p, 1], quat[p, 2], quat[p, 3]
+        for i in range(3):
+            r, base, out = _row16(rotate[j, i]), pos[p, i], pos[j + 1, i]
+            for f in range(n):
+                out[f] = base[f] + _quadratic(r, q0[f], q1[f], q2[f], q3[f])
+        c = compose[j]
+        c0, c1, c2, c3, c4, c5, c6, c7 = (_row4(c[0]), _row4(c[1]), _row4(c[2]), _row4(c[3]), _row4(c[4]),
+                                          _row4(c[5]), _row4(c[6]), _row4(c[7]))
+        o0, o1, o2, o3, cj, sj = quat[j + 1, 0], quat[j + 1, 1], quat[j + 1, 2], quat[j + 1, 3], cos[j], sin[j]
         for f in range(n):
-            q0, q1, q2, q3 = quat[p, 0, f], quat[p, 1, f], quat[p, 2, f], quat[p, 3, f]
-            t = (fma(c[0, 3], q3, fma(c[0, 2], q2, fma(c[0, 1], q1, c[0, 0] * q0))),
-                 fma(c[1, 3], q3, fma(c[1, 2], q2, fma(c[1, 1], q1, c[1, 0] * q0))),
-                 fma(c[2, 3], q3, fma(c[2, 2], q2, fma(c[2, 1], q1, c[2, 0] * q0))),
-                 fma(c[3, 3], q3, fma(c[3, 2], q2, fma(c[3, 1], q1, c[3, 0] * q0))),
-                 fma(c[4, 3], q3, fma(c[4, 2], q2, fma(c[4, 1], q1, c[4, 0] * q0))),
-                 fma(c[5, 3], q3, fma(c[5, 2], q2, fma(c[5, 1], q1, c[5, 0] * q0))),
-                 fma(c[6, 3], q3, fma(c[6, 2], q2, fma(c[6, 1], q1, c[6, 0] * q0))),
-                 fma(c[7, 3], q3, fma(c[7, 2], q2, fma(c[7, 1], q1, c[7, 0] * q0))))
-            pairs = (q0 * q0, q0 * q1, q0 * q2, q0 * q3, q1 * q0, q1 * q1, q1 * q2, q1 * q3,
-                     q2 * q0, q2 * q1, q2 * q2, q2 * q3, q3 * q0, q3 * q1, q3 * q2, q3 * q3)
-            for i in range(3):
-                acc = r[i, 0] * pairs[0]
-                for k in range(1, 16):
-                    acc = fma(r[i, k], pairs[k], acc)
-                pos[j + 1, i, f] = pos[p, i, f] + acc
-            quat[j + 1, 0, f] = cos[j, f] * t[0] + sin[j, f] * t[4]
-            quat[j + 1, 1, f] = cos[j, f] * t[1] + sin[j, f] * t[5]
-            quat[j + 1, 2, f] = cos[j, f] * t[2] + sin[j, f] * t[6]
-            quat[j + 1, 3, f] = cos[j, f] * t[3] + sin[j, f] * t[7]
+            a0, a1, a2, a3 = q0[f], q1[f], q2[f], q3[f]
+            o0[f] = cj[f] * _linear(c0, a0, a1, a2, a3) + sj[f] * _linear(c4, a0, a1, a2, a3)
+            o1[f] = cj[f] * _linear(c1, a0, a1, a2, a3) + sj[f] * _linear(c5, a0, a1, a2, a3)
+            o2[f] = cj[f] * _linear(c2, a0, a1, a2, a3) + sj[f] * _linear(c6, a0, a1, a2, a3)
+            o3[f] = cj[f] * _linear(c3, a0, a1, a2, a3) + sj[f] * _linear(c7, a0, a1, a2, a3)
     return pos, quat
+
+
+@njit(inline="always")
+def _row4(row: np.ndarray) -> tuple:
+    return row[0], row[1], row[2], row[3]
+
+
+@njit(inline="always")
+def _row16(row: np.ndarray) -> tuple:
+    return (row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], row[9], row[10], row[11],
+            row[12], row[13], row[14], row[15])
+
+
+@njit(inline="always")
+def _linear(c: tuple, q0: float, q1: float, q2: float, q3: float) -> float:
+    """A row of 4 (``_row4``) times q, summed as BLAS sums it."""
+    return fma(c[3], q3, fma(c[2], q2, fma(c[1], q1, c[0] * q0)))
+
+
+@njit(inline="always")
+def _quadratic(r: tuple, q0: float, q1: float, q2: float, q3: float) -> float:
+    """A row of 16 (``_row16``) times q's pairwise products (q_i q_k, i-major), summed as BLAS sums it."""
+    acc = r[0] * (q0 * q0)
+    acc = fma(r[1], q0 * q1, acc)
+    acc = fma(r[2], q0 * q2, acc)
+    acc = fma(r[3], q0 * q3, acc)
+    acc = fma(r[4], q1 * q0, acc)
+    acc = fma(r[5], q1 * q1, acc)
+    acc = fma(r[6], q1 * q2, acc)
+    acc = fma(r[7], q1 * q3, acc)
+    acc = fma(r[8], q2 * q0, acc)
+    acc = fma(r[9], q2 * q1, acc)
+    acc = fma(r[10], q2 * q2, acc)
+    acc = fma(r[11], q2 * q3, acc)
+    acc = fma(r[12], q3 * q0, acc)
+    acc = fma(r[13], q3 * q1, acc)
+    acc = fma(r[14], q3 * q2, acc)
+    return fma(r[15], q3 * q3, acc)
 
 
 def _chain(pos, quat, cos, sin, levels, compose, rotate) -> tuple[list, list]:

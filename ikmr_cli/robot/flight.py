@@ -16,7 +16,8 @@ flights (a cartwheel's feet, up while the hands carry the body, do not pull it d
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+
+from ikmr_cli.robot.temporal import smooth_clips
 
 GRAVITY = 9.81  # m/s^2
 FLIGHT_MAX_S = 0.8  # s: a free fall of 0.8 s rises 0.78 m, more than a standing jump
@@ -72,6 +73,5 @@ def levelled(goal_z: np.ndarray, z: np.ndarray, flight: np.ndarray, fps: float, 
     w = (~np.asarray(flight, bool)).astype(np.float64)
     if not w.any():
         return goal_z
-    sigma = smooth_s * fps
-    diff = gaussian_filter1d((z - goal_z) * w, sigma, mode="nearest")
-    return goal_z + diff / np.maximum(gaussian_filter1d(w, sigma, mode="nearest"), 1e-9)
+    diff, weight = smooth_clips(np.stack([(z - goal_z) * w, w], axis=1), [len(w)], smooth_s * fps).T
+    return goal_z + diff / np.maximum(weight, 1e-9)

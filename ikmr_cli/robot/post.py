@@ -54,11 +54,36 @@ def _lowest_sole(pos: np.ndarray, quat: np.ndarray, kin: G1Kinematics) -> np.nda
     """Height (T,) float64 of the lowest point of either foot's collision capsules, from FK output. Only
     the points' heights are formed, each a quadratic form in its foot's quaternion
     (``fk.rotation_quadratic``): one product of the feet's pairwise quaternion products with the
-    points' height rows."""
+    points' height rows (BLAS), between two compiled passes (the products; each frame's lowest point)."""
     feet, height_rows, base, radius = _sole_points(kin)
-    q = quat[:, feet].astype(np.float64)  # (T, F, 4)
-    pairs = (q[..., :, None] * q[..., None, :]).reshape(len(q), -1)  # (T, F * 16)
-    return (pos[:, base, 2] + pairs @ height_rows - radius).min(axis=1)
+    return _lowest_point(pos, base, _pair_products(quat, feet) @ height_rows, radius)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _pair_products(quat: np.ndarray, feet: np.ndarray) -> np.ndarray:
+    """Per frame the pairwise products q_i q_k (i-major, float64) of the bodies ``feet``' quaternions
+    (T, B, 4), foot after foot: (T, F * 16)."""
+    out = np.empty((quat.shape[0], len(feet) * 16))
+    for t in range(quat.shape[0]):
+        for f in range(len(feet)):
+            for i in range(4):
+                qi = np.float64(quat[t, feet[f], i])
+                for k in range(4):
+                    out[t, f * 16 + i * 4 + k] = qi * np.float64(quat[t, feet[f], k])
+    return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _lowest_point(pos: np.ndarray, base: np.ndarray, rise: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Per frame the lowest of the points' heights: their bodies' (``base``, K) origin heights (float64)
+    plus their ``rise`` (T, K) above them, less their ``radius`` (K,)."""
+    out = np.empty(pos.shape[0])
+    for t in range(pos.shape[0]):
+        low = np.inf
+        for k in range(len(base)):
+            low = min(low, np.float64(pos[t, base[k], 2]) + rise[t, k] - radius[k])
+        out[t] = low
+    return out
 
 
 @lru_cache(maxsize=8)
@@ -116,13 +141,19 @@ def ground_aligned_arrays(
     if any(m.fps != fps for m in motions):
         raise ValueError(f"clips aligned together must share one rate, got {sorted({m.fps for m in motions})}")
     lengths, cat, pos, quat, dz = _grounded_fk(motions, kin, contact_band, flight)
-    starts = np.cumsum(lengths) - lengths
-    aligned = [_lower(m, dz[a:a + n]) for m, a, n in zip(motions, starts, lengths, strict=True)]
+    spans = _spans(lengths)
+    aligned = [_lower(m, dz[a:b]) for m, (a, b) in zip(motions, spans, strict=True)]
     whole = RobotMotion(fps, np.concatenate([m.root_pos for m in aligned]), cat["root_quat"], cat["dof_pos"])
     arrays = _native_arrays(whole, kin, kin.spec, pos, quat, lengths)
-    bounds = np.cumsum(lengths)[:-1]
-    per_frame = {k: np.split(v, bounds) for k, v in arrays.items() if v.ndim and k not in _NAMES}
-    return [(m, arrays | {k: v[i] for k, v in per_frame.items()} | _contacts(m)) for i, m in enumerate(aligned)]
+    shared = {k for k, v in arrays.items() if not v.ndim or k in _NAMES}
+    return [(m, {k: v if k in shared else v[a:b] for k, v in arrays.items()} | _contacts(m))
+            for m, (a, b) in zip(aligned, spans, strict=True)]
+
+
+def _spans(lengths: Sequence[int]) -> list[tuple[int, int]]:
+    """The [start, stop) rows of clips of ``lengths`` laid end to end."""
+    stops = np.cumsum(lengths).tolist()
+    return list(zip([0, *stops[:-1]], stops, strict=True))
 
 
 def _contacts(motion: RobotMotion) -> dict[str, np.ndarray]:
@@ -162,7 +193,7 @@ def grounded_body_positions(motions: Sequence[RobotMotion], kin: G1Kinematics,
     if not motions:
         return []
     lengths, _, pos, _, _ = _grounded_fk(motions, kin, contact_band, flight)
-    return np.split(pos, np.cumsum(lengths)[:-1])
+    return [pos[a:b] for a, b in _spans(lengths)]
 
 
 def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
@@ -172,9 +203,23 @@ def clamp_to_limits(motion: RobotMotion, spec: G1Spec) -> RobotMotion:
 
 def linear_velocity(x: np.ndarray, fps: float, lengths: Sequence[int] | None = None) -> np.ndarray:
     """Time derivative (T,…) of samples x (T,…) at ``fps``: central inside, one-sided at the ends
-    (``lengths``: x holds these clips one after another; no difference crosses from one to the next)."""
+    (``lengths``: x holds these clips one after another; no difference crosses from one to the next).
+    The differences are in x's dtype, the quotients float64 (numpy's promotion), in one compiled pass."""
     nxt, prv, span = _neighbours(lengths if lengths is not None else [len(x)], fps)
-    return (x[nxt] - x[prv]) / span.reshape((-1,) + (1,) * (x.ndim - 1))
+    x = np.ascontiguousarray(x)
+    return _differences(x.reshape(len(x), math.prod(x.shape[1:])), nxt, prv, span).reshape(x.shape)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _differences(x: np.ndarray, nxt: np.ndarray, prv: np.ndarray, span: np.ndarray) -> np.ndarray:
+    """(x[nxt[t]] - x[prv[t]]) / span[t] per row of x (T, C): the difference in x's dtype, the quotient
+    float64."""
+    out = np.empty(x.shape)
+    for t in range(x.shape[0]):
+        a, b, s = nxt[t], prv[t], span[t]
+        for c in range(x.shape[1]):
+            out[t, c] = (x[a, c] - x[b, c]) / s
+    return out
 
 
 def angular_velocity(quat: np.ndarray, fps: float) -> np.ndarray:
@@ -204,18 +249,21 @@ def _angular_velocity(quat: np.ndarray, fps: float, lengths: Sequence[int] | Non
 @njit(cache=True, nogil=True, error_model="numpy")
 def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit q[nxt[t]] times the inverse of unit q[prv[t]], standardised to w >= 0, of quaternions (T, B, 4)
-    in their dtype, and its half angle (T * B,): atan2 of the vector part's norm and w."""
+    in their dtype, and its half angle (T * B,): atan2 of the vector part's norm and w. Each quaternion is
+    made unit once (it is the next of one frame and the previous of another)."""
+    unit = np.empty_like(quat)
+    for t in range(quat.shape[0]):
+        for k in range(quat.shape[1]):
+            w, x, y, z = quat[t, k, 0], quat[t, k, 1], quat[t, k, 2], quat[t, k, 3]
+            norm = math.sqrt(w * w + x * x + y * y + z * z)
+            unit[t, k, 0], unit[t, k, 1], unit[t, k, 2], unit[t, k, 3] = w / norm, x / norm, y / norm, z / norm
     out = np.empty_like(quat)
     half = np.empty(quat.shape[0] * quat.shape[1], quat.dtype)
     for t in range(quat.shape[0]):
         a, b = nxt[t], prv[t]
         for k in range(quat.shape[1]):
-            aw, ax, ay, az = quat[a, k, 0], quat[a, k, 1], quat[a, k, 2], quat[a, k, 3]
-            na = math.sqrt(aw * aw + ax * ax + ay * ay + az * az)
-            aw, ax, ay, az = aw / na, ax / na, ay / na, az / na
-            bw, bx, by, bz = quat[b, k, 0], quat[b, k, 1], quat[b, k, 2], quat[b, k, 3]
-            nb = math.sqrt(bw * bw + bx * bx + by * by + bz * bz)
-            bw, bx, by, bz = bw / nb, -(bx / nb), -(by / nb), -(bz / nb)
+            aw, ax, ay, az = unit[a, k, 0], unit[a, k, 1], unit[a, k, 2], unit[a, k, 3]
+            bw, bx, by, bz = unit[b, k, 0], -unit[b, k, 1], -unit[b, k, 2], -unit[b, k, 3]
             ow = aw * bw - ax * bx - ay * by - az * bz
             ox = aw * bx + ax * bw + ay * bz - az * by
             oy = aw * by - ax * bz + ay * bw + az * bx

@@ -11,20 +11,57 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.robot import kernels
 
 
 def smooth_clips(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndarray:
-    """Each clip of ``x`` (N, ...) low-passed along axis 0 by a Gaussian of std ``sigma`` frames (0: as is)."""
+    """Each clip of ``x`` (N, ...) low-passed along axis 0 by a Gaussian of std ``sigma`` frames (0: as is):
+    scipy's ``gaussian_filter1d(..., mode="nearest")`` of each clip bit for bit, every clip and column in one
+    compiled pass (``_gaussian_rows``; the refinement filters hundreds of short clips a call)."""
     if sigma <= 0:
         return x
+    rows = np.ascontiguousarray(x, dtype=np.float64).reshape(len(x), -1)
+    out = _gaussian_rows(rows, np.asarray(lengths, dtype=np.int64), _gaussian_weights(sigma))
+    return out.reshape(x.shape).astype(x.dtype, copy=False)
+
+
+def _gaussian_weights(sigma: float, truncate: float = 4.0) -> np.ndarray:
+    """The centre and one side (radius + 1,) of scipy's Gaussian kernel of std ``sigma`` truncated at
+    ``truncate`` stds: ``exp(-x^2 / 2 sigma^2)`` over its sum, the same operations in the same order."""
+    radius = int(truncate * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1)
+    phi = np.exp(-0.5 / (sigma * sigma) * x**2)
+    return (phi / phi.sum())[radius:]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _gaussian_rows(x: np.ndarray, lengths: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Rows (N, C) of clips of ``lengths`` laid end to end, each column of each clip correlated with the
+    symmetric kernel of centre and side ``weights`` (R + 1,), edges held (scipy's "nearest"), summed as
+    scipy's symmetric correlation sums them: the centre's product, then the pairs from the outermost in.
+    Each line is copied into a buffer padded with its edge values, and every tap is one pass over the
+    line (the frames in vector lanes)."""
     out = np.empty_like(x)
+    r = len(weights) - 1
+    buf = np.empty((int(lengths.max()) if len(lengths) else 0) + 2 * r)
+    line = np.empty(len(buf))
     start = 0
     for n in lengths:
-        out[start:start + n] = gaussian_filter1d(x[start:start + n], sigma, axis=0, mode="nearest")
+        for c in range(x.shape[1]):
+            buf[:r] = x[start, c]
+            buf[r + n:r + n + r] = x[start + n - 1, c]
+            buf[r:r + n] = x[start:start + n, c]
+            acc, mid = line[:n], buf[r:r + n]
+            for t in range(n):
+                acc[t] = mid[t] * weights[0]
+            for j in range(r, 0, -1):
+                w, before, after = weights[j], buf[r - j:r - j + n], buf[r + j:r + j + n]
+                for t in range(n):
+                    acc[t] += (before[t] + after[t]) * w
+            out[start:start + n, c] = acc
         start += n
     return out
 
@@ -63,20 +100,21 @@ class CoarseGrid:
 
 
 def coarse_grid(lengths: Sequence[int], stride: int) -> CoarseGrid:
-    frames, left, right, frac = [], [], [], []
-    start = solved = 0  # the clip's first frame, and its first row of ``frames``
-    for n in lengths:
-        grid = np.unique(np.r_[np.arange(0, n, stride), n - 1])
-        at = np.arange(n)
-        hi = np.searchsorted(grid, at)  # the first grid frame at or after each frame
-        lo = np.where(grid[hi] == at, hi, hi - 1)
-        frames.append(start + grid)
-        left.append(solved + lo)
-        right.append(solved + hi)
-        frac.append((at - grid[lo]) / np.maximum(grid[hi] - grid[lo], 1))
-        start, solved = start + n, solved + len(grid)
-    return CoarseGrid(*(np.concatenate(x).astype(np.int64) for x in (frames, left, right)),
-                      np.concatenate(frac)[:, None])
+    lengths = np.asarray(lengths, dtype=np.int64)
+    last = lengths - 1
+    multiples = last // stride + 1  # a clip's grid: its frames at multiples of the stride, then its last if none
+    size = multiples + (last % stride != 0)
+    start, solved = np.cumsum(lengths) - lengths, np.cumsum(size) - size  # each clip's first frame and grid row
+    row = np.arange(size.sum()) - np.repeat(solved, size)
+    frames = np.repeat(start, size) + np.minimum(row * stride, np.repeat(last, size))
+    at = np.arange(lengths.sum()) - np.repeat(start, lengths)  # each frame's index in its clip
+    clip_multiples, clip_last = np.repeat(multiples, lengths), np.repeat(last, lengths)
+    hi = np.minimum(-(-at // stride), clip_multiples - (clip_last % stride == 0))  # the first grid row at or after
+    frame_of = lambda rows: np.where(rows < clip_multiples, rows * stride, clip_last)  # noqa: E731
+    lo = np.where(frame_of(hi) == at, hi, hi - 1)
+    base = np.repeat(solved, lengths)
+    return CoarseGrid(frames, base + lo, base + hi,
+                      ((at - frame_of(lo)) / np.maximum(frame_of(hi) - frame_of(lo), 1))[:, None])
 
 
 def turns(quat: np.ndarray) -> np.ndarray:
@@ -86,15 +124,13 @@ def turns(quat: np.ndarray) -> np.ndarray:
 
 def neighbour_steps(x: np.ndarray, lengths: Sequence[int],
                     steps: Callable[[np.ndarray], np.ndarray] = lambda x: np.abs(np.diff(x, axis=0))) -> np.ndarray:
-    """Per frame, the larger of the ``steps`` (absolute differences per column) into and out of that frame,
-    within each clip."""
-    jump = np.zeros((len(x), steps(x[:2]).shape[1]))
-    start = 0
-    for n in lengths:
-        step = steps(x[start:start + n])
-        jump[start:start + n - 1] = np.maximum(jump[start:start + n - 1], step)
-        jump[start + 1:start + n] = np.maximum(jump[start + 1:start + n], step)
-        start += n
+    """Per frame, the larger of the ``steps`` (absolute differences per column, a function of the rows
+    either side alone) into and out of that frame, within each clip."""
+    step = steps(x)  # (N - 1, C): the steps from each frame to the next, zero from a clip's last to the next's first
+    step[np.cumsum(lengths)[:-1] - 1] = 0.0
+    jump = np.zeros((len(x), step.shape[1]))
+    jump[:-1] = step
+    jump[1:] = np.maximum(jump[1:], step)
     return jump
 
 

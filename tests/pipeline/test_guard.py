@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ikmr_cli.human import canonical
 from ikmr_cli.model import features as ft
 from ikmr_cli.pipeline import guard
 from ikmr_cli.robot.fk import G1Kinematics
@@ -33,6 +34,23 @@ def _assess(source_z: np.ndarray, pelvis_z: np.ndarray, written_z: np.ndarray | 
     written = None if written_z is None else _bodies(written_z)
     return guard.assess(np.zeros((len(source_z), ft.HUMAN_DIM)), norm, _bodies(pelvis_z), KIN.body_names, targets,
                         written_pos_w=written)
+
+
+def test_the_compiled_measures_are_numpys_to_the_bit():
+    """The outlier share and the key-body distance give what their numpy formulas give (the share of
+    |x - mean| / std over the limit; the mean of ``canonical.norm`` of the key bodies' differences)."""
+    rng = np.random.default_rng(6)
+    xa = (rng.normal(size=(50, ft.HUMAN_DIM)) * 3.0).astype(np.float32)
+    norm = ft.FeatureNorm(rng.normal(size=ft.HUMAN_DIM), rng.uniform(0.5, 2.0, ft.HUMAN_DIM), np.zeros(ft.ROBOT_DIM),
+                          np.ones(ft.ROBOT_DIM))
+    z = (xa.astype(np.float64) - norm.mean_a) / norm.std_a
+    share = guard.outlier_share(xa, norm, 2.5)
+    assert share == np.count_nonzero(np.abs(z) > 2.5) / z.size and isinstance(share, np.float64)
+    pos = rng.normal(size=(50, len(KIN.body_names), 3)).astype(np.float32)
+    targets = rng.normal(size=(50, len(KEY_LINKS), 3))
+    index = [list(KIN.body_names).index(b) for b in KEY_LINKS]
+    want = float(canonical.norm(pos[:, index] - targets).mean())
+    assert guard.key_body_distance(pos, KIN.body_names, targets) == want
 
 
 def test_height_range_ignores_a_glitch_frame():

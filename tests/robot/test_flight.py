@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter1d
 
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.flight import FLIGHT_MAX_S, GRAVITY, ballistic_arc, grounding_shift, levelled
@@ -45,6 +46,11 @@ def test_levelled_goals_keep_their_motion_at_the_level_of_the_other_track() -> N
     out = levelled(goal, other, flight, FPS, 3.0)
     np.testing.assert_allclose(out - goal, 0.03, atol=4e-3)
     np.testing.assert_array_equal(levelled(goal, other, flight, FPS, 0.0), goal)
+    w = (~flight).astype(np.float64)
+    sigma = 3.0 * FPS
+    want = goal + gaussian_filter1d((other - goal) * w, sigma, mode="nearest") / np.maximum(
+        gaussian_filter1d(w, sigma, mode="nearest"), 1e-9)
+    assert out.tobytes() == want.tobytes()  # both low-passes are scipy's, to the bit
 
 
 def test_grounding_shift_puts_stance_on_the_floor_and_flights_on_a_free_fall() -> None:

@@ -166,6 +166,33 @@ def test_finite_differences_are_central() -> None:
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_linear_velocity_is_numpys_differences_bit_for_bit(dtype) -> None:
+    """The compiled differences give numpy's (x[next] - x[previous]) / span, in x's dtype then float64, for
+    two clips end to end and rows of any shape."""
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(50, 7, 3)).astype(dtype)
+    lengths, fps = [1, 49], 30.0
+    nxt, prv, span = post._neighbours(lengths, fps)
+    want = (x[nxt] - x[prv]) / span[:, None, None]
+    got = linear_velocity(x, fps, lengths)
+    assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+    assert linear_velocity(x[:, 0, 0], fps).shape == (50,)
+
+
+def test_lowest_sole_is_the_quadratic_forms_matrix_product_bit_for_bit(kin: G1Kinematics) -> None:
+    """The lowest sole point per frame is the feet's origin heights plus numpy's product of their pairwise
+    quaternion products with the points' height rows (zero on the other foot's), less the radii."""
+    rng = np.random.default_rng(5)
+    frames, bodies = 40, len(kin.body_names)
+    pos, quat = rng.normal(size=(frames, bodies, 3)).astype(np.float32), rng.normal(size=(frames, bodies, 4)).astype(np.float32)
+    feet, height_rows, base, radius = post._sole_points(kin)
+    q = quat[:, feet].astype(np.float64)
+    pairs = (q[..., :, None] * q[..., None, :]).reshape(frames, -1)
+    want = (pos[:, base, 2] + pairs @ height_rows - radius).min(axis=1)
+    assert post._lowest_sole(pos, quat, kin).tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_angular_velocity_is_pytorch_kinematics_bit_for_bit(dtype) -> None:
     """The compiled relative rotations give what ``pytorch_kinematics.transforms`` gives on the same
     quaternions (unnormalised, either sign, still frames, two clips end to end), to the last bit."""

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.robot import temporal
@@ -16,6 +18,41 @@ def test_filters_never_mix_two_clips() -> None:
     np.testing.assert_allclose(temporal.smooth_clips(x, [10, 10], 3.0), x)
     assert not temporal.neighbour_steps(x, [10, 10]).any()
     np.testing.assert_allclose(temporal.steady_joints(x, np.zeros_like(x), [10, 10], 0.3, 0.4), x)
+
+
+@pytest.mark.parametrize("sigma", [0.7, 2.0, 90.0])
+def test_the_low_pass_is_scipys_gaussian_of_each_clip_to_the_bit(sigma: float) -> None:
+    """Clips of 1, 2, 5, 40 and 300 frames (some shorter than the kernel's radius), rows of any shape and
+    float32 rows too: each clip comes out as scipy's ``gaussian_filter1d(mode="nearest")`` of it alone."""
+    rng = np.random.default_rng(int(sigma * 10))
+    lengths = [1, 2, 5, 40, 300]
+    for shape, dtype in [((), np.float64), ((35,), np.float64), ((11, 3), np.float64), ((2,), np.float32)]:
+        x = (rng.normal(size=(sum(lengths), *shape)) * 10.0 ** rng.uniform(-3, 2)).astype(dtype)
+        got = temporal.smooth_clips(x, lengths, sigma)
+        bounds = np.cumsum(lengths)[:-1]
+        want = np.concatenate([gaussian_filter1d(c, sigma, axis=0, mode="nearest") for c in np.split(x, bounds)])
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("stride", [2, 3])
+def test_the_coarse_grid_is_each_clips_multiples_of_the_stride_and_its_last_frame(stride: int) -> None:
+    """Clips of 1, 6, 7 and 8 frames: each clip's grid is its own (every ``stride``-th frame and its last),
+    and each frame's neighbours on it and the way between are those of the clip alone."""
+    lengths = [1, 6, 7, 8]
+    grid = temporal.coarse_grid(lengths, stride)
+    start = solved = 0
+    for n in lengths:
+        frames = np.unique(np.r_[np.arange(0, n, stride), n - 1])
+        at = np.arange(n)
+        hi = np.searchsorted(frames, at)
+        lo = np.where(frames[hi] == at, hi, hi - 1)
+        rows = slice(start, start + n)
+        np.testing.assert_array_equal(grid.frames[solved:solved + len(frames)], start + frames)
+        np.testing.assert_array_equal(grid.left[rows], solved + lo)
+        np.testing.assert_array_equal(grid.right[rows], solved + hi)
+        np.testing.assert_array_equal(grid.frac[rows, 0], (at - frames[lo]) / np.maximum(frames[hi] - frames[lo], 1))
+        start, solved = start + n, solved + len(frames)
+    assert len(grid.frames) == solved and len(grid.left) == start
 
 
 def test_a_correction_that_would_make_a_joint_jump_is_steadied() -> None:
