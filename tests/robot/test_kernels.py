@@ -63,3 +63,20 @@ def test_the_support_of_a_pose_is_its_feet_and_each_clips_mean_centre_of_mass_he
     com = (centres[..., 2] * mass).sum(1) / mass.sum()
     clip = np.repeat(np.arange(len(lengths)), lengths)
     np.testing.assert_allclose(height, (np.bincount(clip, com) / lengths)[clip], rtol=1e-14)
+
+
+def test_forward_kinematics_of_some_frames_are_those_rows_of_all_frames() -> None:
+    """Frames in vector lanes: any subset and order of frames (a short last group too) gives each frame's
+    bytes."""
+    rng = np.random.default_rng(3)
+    n, nb = 29, 6
+    parent = np.array([-1, 0, 1, 1, 3, 4])
+    dof_of = np.array([-1, 0, -1, 1, 2, 3])
+    off_pos, off_quat, off_axis = rng.normal(size=(nb, 3)), rng.normal(size=(nb, 4)), rng.normal(size=(nb, 4))
+    root, quat, dof = rng.normal(size=(n, 3)), rng.normal(size=(n, 4)), rng.normal(size=(n, 4))
+    chain = (parent, dof_of, off_pos, off_quat, off_axis)
+    pos, rot = kernels.forward(np.arange(n), root, quat, dof, *chain)
+    for frames in (np.arange(n)[::-1], np.array([7]), np.arange(3, n, 4), rng.permutation(n)[:13]):
+        some_pos, some_rot = kernels.forward(frames, root, quat, dof, *chain)
+        assert some_pos[frames].tobytes() == pos[frames].tobytes()
+        assert some_rot[frames].tobytes() == rot[frames].tobytes()
