@@ -4,18 +4,19 @@ their solve.
 The mathematics is that of the torch path (``refine._normal_equations``, ``robot.jacobians``), in float64,
 every frame's arithmetic its own: eight frames side by side in the last axis of the per-frame arrays
 (``robot.lanes``: one vector register), each lane computing what it would alone, so a clip refined alone
-or beside others gives the same bytes. A frame's rows are formed in its lane; the updates of J^T W J,
-the Cholesky and the solve run on all eight lanes at once. Which entries are skipped as zero is decided
-on all eight (an entry is skipped where it is zero in every lane; where a lane's entry is zero and
-another's is not, the lane adds a zero, which leaves its sums as they are).
+or beside others gives the same bytes. The frames' poses are taken into lanes first; the rows, their
+updates of J^T W J and the solve (``robot.cholesky``) are vector operations on all eight lanes. Which
+entries are skipped as zero is decided on all eight (an entry is skipped where it is zero in every lane;
+where a lane's entry is zero and another's is not, the lane adds a zero, which leaves its sums as they
+are).
 
 The structure is used instead of padding: each row of the Jacobian is formed on its nonzero columns only
 (the root's and those of the joints that move its body), a key body's three rows and a foot's sole rows
 (through their moments) go in as one update, only the capsule pairs within their activation distance
-make rows (far ones are skipped on their centres before any closest point; a pair's columns are the same
-in every frame, so one update takes the eight lanes' rows), and J^T W J is accumulated on the upper
-triangle with the joints ordered before the root (the factor keeps the zeros between uncoupled chains),
-factorised in place by a right-looking Cholesky on each row's nonzero columns and solved.
+make rows (a pair far apart in every lane is skipped on its centres before any closest point; a pair's
+columns are the same in every frame, so one update takes the eight lanes' rows, zero in the lanes where
+it is not live), and J^T W J is accumulated on the upper triangle with the joints ordered before the
+root (the factor keeps the zeros between uncoupled chains).
 
 Variables per frame, outside the kernel: root translation (3), root rotation (world axis-angle, 3), the
 joints (J).
@@ -26,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ikmr_cli.robot import cholesky
 from ikmr_cli.robot import lanes as ln
 from ikmr_cli.robot.kernels import INLINE, JIT
 
@@ -119,89 +121,6 @@ def _external(c: int, nj: int) -> int:
     the joints first and the root's six last, so that the factor keeps the zeros between chains that no
     row couples (the legs, the arms with the waist) and the Cholesky skips them."""
     return c + 6 if c < nj else c - nj
-
-
-@njit(**INLINE)
-def _cholesky_solve(hess: np.ndarray, grad: np.ndarray, x: np.ndarray, live: np.ndarray, count: np.ndarray,
-                    above: np.ndarray, above_count: np.ndarray, reached: np.ndarray,
-                    cand: np.ndarray) -> None:
-    """x = hess^-1 grad (V, L) for L symmetric positive definite matrices ``hess`` (V, V, L), the frames
-    side by side in the last axis, given by their upper triangles (overwritten by the factors U, hess =
-    U^T U), every operation one vector of the L lanes, each lane's arithmetic that of its matrix alone.
-
-    Row by row: row j of U is its row of hess less U[k, j] U[k, :] of the rows k above whose entry j is
-    nonzero (ascending k, the order in which a right-looking factorisation subtracts them), summed in
-    registers four columns at a time, on the columns that those rows reach only, and then scaled by
-    1 / U[j, j]. Every row is used on the columns where one of its lanes is nonzero only (``live`` (V, V),
-    ``count`` (V,); ``above`` (V, V), ``above_count`` (V,): the rows above with a nonzero at each column;
-    ``cand`` (V,), ``mark`` (V,): scratch), the chains that no row couples keeping their zeros: skipping a
-    term that is zero in every lane leaves every sum as it is."""
-    v = grad.shape[0]
-    one = ln.splat(1.0)
-    for j in range(v):
-        above_count[j], reached[j] = 0, 0
-    for j in range(v):
-        nk = above_count[j]
-        nc = 0
-        for i in range(j + 1, v):  # the columns that the rows above reach
-            if reached[j] & reached[i]:
-                cand[nc] = i
-                nc += 1
-        d = ln.load(hess, (j, j))
-        for t in range(nk):
-            u = ln.load(hess, (above[j, t], j))
-            d = ln.sub(d, ln.mul(u, u))
-        d = ln.sqrt(d)
-        ln.store(hess, (j, j), d)
-        inv = ln.div(one, d)
-        c = 0
-        while c + 4 <= nc:
-            i0, i1, i2, i3 = cand[c], cand[c + 1], cand[c + 2], cand[c + 3]
-            s0, s1 = ln.load(hess, (j, i0)), ln.load(hess, (j, i1))
-            s2, s3 = ln.load(hess, (j, i2)), ln.load(hess, (j, i3))
-            for t in range(nk):
-                k = above[j, t]
-                u = ln.load(hess, (k, j))
-                s0 = ln.sub(s0, ln.mul(u, ln.load(hess, (k, i0))))
-                s1 = ln.sub(s1, ln.mul(u, ln.load(hess, (k, i1))))
-                s2 = ln.sub(s2, ln.mul(u, ln.load(hess, (k, i2))))
-                s3 = ln.sub(s3, ln.mul(u, ln.load(hess, (k, i3))))
-            ln.store(hess, (j, i0), s0)
-            ln.store(hess, (j, i1), s1)
-            ln.store(hess, (j, i2), s2)
-            ln.store(hess, (j, i3), s3)
-            c += 4
-        while c < nc:
-            i0 = cand[c]
-            s0 = ln.load(hess, (j, i0))
-            for t in range(nk):
-                k = above[j, t]
-                s0 = ln.sub(s0, ln.mul(ln.load(hess, (k, j)), ln.load(hess, (k, i0))))
-            ln.store(hess, (j, i0), s0)
-            c += 1
-        m = 0
-        for i in range(j + 1, v):
-            a = ln.mul(ln.load(hess, (j, i)), inv)
-            ln.store(hess, (j, i), a)
-            if ln.nonzero(a):
-                live[j, m] = i
-                m += 1
-                above[i, above_count[i]] = j
-                above_count[i] += 1
-                reached[i] |= 1 << j
-        count[j] = m
-    for k in range(v):  # U^T y = grad
-        y = ln.div(ln.load(grad, k), ln.load(hess, (k, k)))
-        ln.store(x, k, y)
-        for q in range(count[k]):
-            i = live[k, q]
-            ln.store(grad, i, ln.sub(ln.load(grad, i), ln.mul(y, ln.load(hess, (k, i)))))
-    for k in range(v - 1, -1, -1):  # U x = y
-        s = ln.load(x, k)
-        for q in range(count[k]):
-            i = live[k, q]
-            s = ln.sub(s, ln.mul(ln.load(hess, (k, i)), ln.load(x, i)))
-        ln.store(x, k, ln.div(s, ln.load(hess, (k, k))))
 
 
 @njit(**INLINE)
@@ -463,7 +382,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 x = _external(c, nj)
                 hess[c, c, lane] += prior[x] + damping
                 grad[c, lane] += prior[x] * total[f, x]
-        _cholesky_solve(hess, grad, solved, live_cols, live_count, above, above_count, reached, cand)
+        cholesky.solve(hess, grad, solved, live_cols, live_count, above, above_count, reached, cand)
         for done in range(min(L, count - first)):
             for c in range(nv):
                 out[first + done, _external(c, nj)] = -solved[c, done]
