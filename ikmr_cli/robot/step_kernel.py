@@ -224,18 +224,23 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     reached, cand = np.empty(nv, dtype=np.int64), np.empty(nv, dtype=np.int64)
     ends, centre, half = np.empty((ng, 2, 3, L)), np.empty((ng, 3, L)), np.empty((ng, L))
     zero, unit = ln.splat(0.0), ln.splat(1.0)
+    lane_frame = np.empty(L, dtype=np.int64)
     for first in range(0, count, L):
         for c in range(nv):  # the upper triangles
             ln.store(grad, c, zero)
             for e in range(c, nv):
                 ln.store(hess, (c, e), zero)
         for lane in range(L):
-            f = frames[min(first + lane, count - 1)]
-            for b in range(nb):
-                for i in range(3):
-                    body_pos[b, i, lane] = pos[f, b, i]
-                    for c in range(3):
-                        body_rot[b, i, c, lane] = rot[f, b, i, c]
+            lane_frame[lane] = frames[min(first + lane, count - 1)]
+        for b in range(nb):
+            for i in range(3):
+                for lane in range(L):
+                    body_pos[b, i, lane] = pos[lane_frame[lane], b, i]
+                for c in range(3):
+                    for lane in range(L):
+                        body_rot[b, i, c, lane] = rot[lane_frame[lane], b, i, c]
+        for lane in range(L):
+            f = lane_frame[lane]
             for i in range(3):
                 body_root[i, lane] = root[f, i]
             for side in range(sides):
