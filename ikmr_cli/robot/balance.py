@@ -23,8 +23,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solveh_banded
+from numba import njit
 
+from ikmr_cli.jit import fma
 from ikmr_cli.robot import g1, kernels
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.flight import GRAVITY
@@ -79,21 +80,67 @@ def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndar
     """Smooth shift (T, 2) whose ZMP change meets ``error`` where ``weight`` (T,) is positive, by that weight
     (``hold`` elsewhere; module doc): one clip, or clips of ``lengths`` (``height`` per frame or one). The
     system is pentadiagonal and block-diagonal by clip: it is formed for all clips at once and solved clip by
-    clip (banded Cholesky), so a clip's shift never depends on the clips beside it."""
+    clip (banded Cholesky, ``_solve_clips``), so a clip's shift never depends on the clips beside it."""
     lengths = _clips(len(error) if lengths is None else lengths).astype(np.int64)
     n = len(error)
     weight = np.asarray(weight, dtype=np.float64)
     bands, rhs = kernels.balance_bands(np.ascontiguousarray(error, dtype=np.float64), weight,
                                        np.ascontiguousarray(np.broadcast_to(np.asarray(height, dtype=np.float64), (n,))),
                                        lengths, float(fps), GRAVITY, cfg.hold, cfg.smooth, cfg.size)
-    shift = np.zeros((n, 2))
-    start = 0
-    for m in lengths:
-        if (weight[start:start + m] > 0).any():
-            shift[start:start + m] = solveh_banded(bands[:min(3, m), start:start + m], rhs[start:start + m],
-                                                   lower=True)
-        start += m
+    shift = _solve_clips(bands, rhs, weight, lengths)
+    if not np.isfinite(shift).all():
+        raise np.linalg.LinAlgError("the balance system of a clip is not positive definite")
     return np.clip(shift, -cfg.max_shift, cfg.max_shift)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _solve_clips(bands: np.ndarray, rhs: np.ndarray, weight: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """Each clip's solution (N, C) of its symmetric positive definite band system (lower bands (K + 1, N):
+    ``bands[k, j]`` = ``lhs[j + k, j]``; right-hand sides ``rhs`` (N, C)), zero on clips without a positive
+    ``weight``; NaN where a pivot is not positive. LAPACK's ``pbsv`` as scipy's OpenBLAS runs it, operation
+    for operation: the columns scaled by the pivot's reciprocal and the trailing block updated by fused
+    multiply-adds, then the two triangular solves (each dot product summed from zero by fused
+    multiply-adds, each pivot divided by)."""
+    out = np.zeros_like(rhs)
+    low = bands.copy()
+    kd = bands.shape[0] - 1
+    start = 0
+    for n in lengths:
+        stop = start + n
+        solve = False
+        for j in range(start, stop):
+            solve = solve or weight[j] > 0
+        if solve:
+            for j in range(start, stop):  # factor: low = L, column by column
+                pivot = np.sqrt(low[0, j]) if low[0, j] > 0 else np.nan
+                low[0, j] = pivot
+                kn = min(kd, stop - 1 - j)
+                scale = 1.0 / pivot
+                for i in range(1, kn + 1):
+                    low[i, j] *= scale
+                for q in range(1, kn + 1):
+                    x = low[q, j]
+                    if x != 0.0:
+                        for r in range(q, kn + 1):
+                            low[r - q, j + q] = fma(-x, low[r, j], low[r - q, j + q])
+            for c in range(rhs.shape[1]):
+                for i in range(start, stop):  # L y = rhs
+                    out[i, c] = rhs[i, c]
+                for i in range(start, stop):
+                    out[i, c] /= low[0, i]
+                    y = -out[i, c]
+                    for p in range(1, min(kd, stop - 1 - i) + 1):
+                        out[i + p, c] = fma(y, low[p, i], out[i + p, c])
+                for i in range(stop - 1, start - 1, -1):  # L^T x = y
+                    kn = min(kd, stop - 1 - i)
+                    if kn > 0:
+                        dot = 0.0
+                        for p in range(1, kn + 1):
+                            dot = fma(low[p, i], out[i + p, c], dot)
+                        out[i, c] -= dot
+                    out[i, c] /= low[0, i]
+        start = stop
+    return out
 
 
 def root_shifts(pos: np.ndarray, rot: np.ndarray, stance: np.ndarray, lengths: Sequence[int], fps: float,

@@ -7,6 +7,7 @@ frames of two clips.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -23,7 +24,7 @@ def smooth_clips(x: np.ndarray, lengths: Sequence[int], sigma: float) -> np.ndar
     compiled pass (``_gaussian_rows``; the refinement filters hundreds of short clips a call)."""
     if sigma <= 0:
         return x
-    rows = np.ascontiguousarray(x, dtype=np.float64).reshape(len(x), -1)
+    rows = np.ascontiguousarray(x, dtype=np.float64).reshape(len(x), math.prod(x.shape[1:]))
     out = _gaussian_rows(rows, np.asarray(lengths, dtype=np.int64), _gaussian_weights(sigma))
     return out.reshape(x.shape).astype(x.dtype, copy=False)
 
@@ -50,7 +51,7 @@ def _gaussian_rows(x: np.ndarray, lengths: np.ndarray, weights: np.ndarray) -> n
     line = np.empty(len(buf))
     start = 0
     for n in lengths:
-        for c in range(x.shape[1]):
+        for c in range(x.shape[1] if n else 0):
             buf[:r] = x[start, c]
             buf[r + n:r + n + r] = x[start + n - 1, c]
             buf[r:r + n] = x[start:start + n, c]

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import torch
 from pytorch_kinematics import transforms as tf
-from scipy.linalg import block_diag
+from scipy.linalg import block_diag, solveh_banded
 
 from ikmr_cli.robot import balance, g1, kernels, refine
 from ikmr_cli.robot.fk import G1Kinematics
@@ -144,6 +144,25 @@ def test_clips_solved_together_get_each_their_own_shift() -> None:
     alone = [balance.balance_shift(error[a:a + m], single[a:a + m], h, 30.0, CFG)
              for a, m, h in zip(starts, lengths, heights, strict=True)]
     np.testing.assert_allclose(joint, np.concatenate(alone), atol=1e-12)
+
+
+def test_each_clips_band_solve_is_lapacks_to_the_bit() -> None:
+    """The compiled banded Cholesky gives scipy's ``solveh_banded`` (LAPACK's pbsv) of each clip's own
+    system to the last bit (clips of 1 and of 3 frames or more; scipy solves a 2-frame band as tridiagonal),
+    and zero on a clip without support."""
+    rng = np.random.default_rng(1)
+    lengths = np.array([1, 3, 40, 200, 17], dtype=np.int64)
+    n = int(lengths.sum())
+    weight = rng.random(n) + 0.1
+    weight[44:244] = 0.0  # the fourth clip has no support
+    bands = np.zeros((3, n))
+    bands[0] = rng.uniform(3.0, 6.0, n)
+    bands[1, :-1], bands[2, :-2] = rng.uniform(-1.2, 0.0, n - 1), rng.uniform(0.0, 0.4, n - 2)
+    rhs = rng.normal(size=(n, 2))
+    got = balance._solve_clips(bands, rhs, weight, lengths)
+    for a, m in zip(np.r_[0, np.cumsum(lengths)[:-1]], lengths, strict=True):
+        want = solveh_banded(bands[:min(3, m), a:a + m], rhs[a:a + m], lower=True) if (weight[a:a + m] > 0).any() else np.zeros((m, 2))
+        assert got[a:a + m].tobytes() == want.tobytes()
 
 
 def test_the_banded_normal_equations_are_those_of_the_definition() -> None:
