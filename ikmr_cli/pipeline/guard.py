@@ -106,7 +106,24 @@ def _distances(pos: np.ndarray, index: np.ndarray, targets: np.ndarray, out: np.
 
 def height_range(z: np.ndarray) -> float:
     """A height track's range (m): its 99th percentile minus its 1st (a glitch frame does not count)."""
-    return float(np.percentile(z, 99) - np.percentile(z, 1)) if np.size(z) else 0.0
+    if not np.size(z):
+        return 0.0
+    ordered = np.sort(np.ravel(z))
+    return float(_percentile(ordered, 99) - _percentile(ordered, 1))
+
+
+def _percentile(ordered: np.ndarray, q: int) -> np.floating:
+    """``np.percentile(values, q)`` (linear) of the sorted ``ordered`` (N,), in its dtype: numpy's
+    virtual index, neighbours and interpolation, the same operations on the same scalars (numpy's call
+    costs 30 us of bookkeeping a track)."""
+    if np.isnan(ordered[-1]):
+        return ordered[-1]
+    virtual = (len(ordered) - 1) * (q / 100)
+    below = math.floor(virtual)
+    below, above = (-1, -1) if virtual >= len(ordered) - 1 else (below, below + 1)
+    a, b, t = ordered[below], ordered[above], virtual - below
+    step = b - a
+    return b - step * (1 - t) if t >= 0.5 else a + step * t
 
 
 def height_range_ratio(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list[str], targets: np.ndarray,

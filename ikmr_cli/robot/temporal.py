@@ -43,26 +43,27 @@ def _gaussian_rows(x: np.ndarray, lengths: np.ndarray, weights: np.ndarray) -> n
     """Rows (N, C) of clips of ``lengths`` laid end to end, each column of each clip correlated with the
     symmetric kernel of centre and side ``weights`` (R + 1,), edges held (scipy's "nearest"), summed as
     scipy's symmetric correlation sums them: the centre's product, then the pairs from the outermost in.
-    Each line is copied into a buffer padded with its edge values, and every tap is one pass over the
-    line (the frames in vector lanes)."""
+    Each clip's rows are copied into a buffer padded with R copies of its end rows, and every tap is one
+    pass over the clip's values (rows one after another, in vector lanes)."""
     out = np.empty_like(x)
-    r = len(weights) - 1
-    buf = np.empty((int(lengths.max()) if len(lengths) else 0) + 2 * r)
-    line = np.empty(len(buf))
+    r, c = len(weights) - 1, x.shape[1]
+    buf = np.empty(((int(lengths.max()) if len(lengths) else 0) + 2 * r) * c)
+    rows, flat = x.reshape(-1), out.reshape(-1)
     start = 0
     for n in lengths:
-        for c in range(x.shape[1] if n else 0):
-            buf[:r] = x[start, c]
-            buf[r + n:r + n + r] = x[start + n - 1, c]
-            buf[r:r + n] = x[start:start + n, c]
-            acc, mid = line[:n], buf[r:r + n]
-            for t in range(n):
-                acc[t] = mid[t] * weights[0]
-            for j in range(r, 0, -1):
-                w, before, after = weights[j], buf[r - j:r - j + n], buf[r + j:r + j + n]
-                for t in range(n):
-                    acc[t] += (before[t] + after[t]) * w
-            out[start:start + n, c] = acc
+        first, size = start * c, n * c
+        if n:
+            for i in range(r):
+                buf[i * c:(i + 1) * c] = rows[first:first + c]
+                buf[(r + n + i) * c:(r + n + i + 1) * c] = rows[first + size - c:first + size]
+        buf[r * c:r * c + size] = rows[first:first + size]
+        acc, mid = flat[first:first + size], buf[r * c:r * c + size]
+        for k in range(size):
+            acc[k] = mid[k] * weights[0]
+        for j in range(r, 0, -1):
+            w, before, after = weights[j], buf[(r - j) * c:(r - j) * c + size], buf[(r + j) * c:(r + j) * c + size]
+            for k in range(size):
+                acc[k] += (before[k] + after[k]) * w
         start += n
     return out
 

@@ -37,8 +37,9 @@ def _assess(source_z: np.ndarray, pelvis_z: np.ndarray, written_z: np.ndarray | 
 
 
 def test_the_compiled_measures_are_numpys_to_the_bit():
-    """The outlier share and the key-body distance give what their numpy formulas give (the share of
-    |x - mean| / std over the limit; the mean of ``canonical.norm`` of the key bodies' differences)."""
+    """The outlier share, the key-body distance and the height range give what their numpy formulas give
+    (the share of |x - mean| / std over the limit; the mean of ``canonical.norm`` of the key bodies'
+    differences; ``np.percentile``'s 99th less its 1st, in the track's dtype)."""
     rng = np.random.default_rng(6)
     xa = (rng.normal(size=(50, ft.HUMAN_DIM)) * 3.0).astype(np.float32)
     norm = ft.FeatureNorm(rng.normal(size=ft.HUMAN_DIM), rng.uniform(0.5, 2.0, ft.HUMAN_DIM), np.zeros(ft.ROBOT_DIM),
@@ -51,6 +52,9 @@ def test_the_compiled_measures_are_numpys_to_the_bit():
     index = [list(KIN.body_names).index(b) for b in KEY_LINKS]
     want = float(canonical.norm(pos[:, index] - targets).mean())
     assert guard.key_body_distance(pos, KIN.body_names, targets) == want
+    for n, dtype in [(1, np.float32), (2, np.float64), (101, np.float32), (360, np.float64), (377, np.float32)]:
+        z = rng.normal(0.75, 0.1, n).astype(dtype)
+        assert guard.height_range(z) == float(np.percentile(z, 99) - np.percentile(z, 1))
 
 
 def test_height_range_ignores_a_glitch_frame():
