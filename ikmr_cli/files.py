@@ -69,19 +69,76 @@ def write_text(path: str | Path, text: str) -> None:
 
 # Every npz entry's timestamp (zip's earliest): the same arrays make the same bytes, whenever written.
 ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+# The zip records of ``save_npz`` (PKWARE APPNOTE 4.3.7, 4.3.12, 4.3.14-16), field for field what
+# ``zipfile`` writes for a stored entry opened with ``force_zip64`` on a Unix host: the local header
+# holds the sizes in a ZIP64 extra field; the central directory and the end record need ZIP64 only past
+# ``_ZIP64_LIMIT``.
+_LOCAL = struct.Struct("<4s2B4HL2L2H")
+_CENTRAL = struct.Struct("<4s4B4HL2L5H2L")
+_END = struct.Struct("<4s4H2LH")
+_END64 = struct.Struct("<4sQ2H2L4Q")
+_END64_LOCATOR = struct.Struct("<4sLQL")
+_ZIP64_SIZES = struct.Struct("<HHQQ")
+_ZIP64_VERSION, _UNIX, _USER_RW = 45, 3, 0o600 << 16
+_ZIP64_LIMIT, _COUNT_LIMIT = (1 << 31) - 1, (1 << 16) - 1
+_DOS_TIME = ZIP_EPOCH[3] << 11 | ZIP_EPOCH[4] << 5 | ZIP_EPOCH[5] // 2
+_DOS_DATE = (ZIP_EPOCH[0] - 1980) << 9 | ZIP_EPOCH[1] << 5 | ZIP_EPOCH[2]
+
+
+def _npy_parts(value: np.ndarray) -> tuple[bytes, np.ndarray]:
+    """The .npy file of an array as (header, data bytes (N,) uint8): what ``np.save`` writes (format 1.0,
+    2.0 for a header too long for it), without copying a contiguous array's data."""
+    arr = np.asanyarray(value)
+    if arr.dtype.hasobject:
+        raise ValueError("Object arrays cannot be saved when allow_pickle=False")
+    meta = np.lib.format.header_data_from_array_1_0(arr)
+    header = io.BytesIO()
+    try:
+        np.lib.format.write_array_header_1_0(header, meta)
+    except ValueError:
+        header = io.BytesIO()
+        np.lib.format.write_array_header_2_0(header, meta)
+    data = np.ascontiguousarray(arr.T if meta["fortran_order"] else arr)
+    return header.getvalue(), data.reshape(-1).view(np.uint8)
 
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
     """The arrays as an uncompressed npz (what ``np.savez`` writes, ``np.load`` reads) at ``path``,
-    atomically; the file's bytes are a function of the arrays alone (no write time inside). The archive
-    is built in memory and written in one call (zip's per-entry seeks and small writes stay off the disk)."""
-    buffer = io.BytesIO()
-    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
-        for name, value in arrays.items():
-            with zf.open(zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH), "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    atomically; the file's bytes are a function of the arrays alone (no write time inside). The archive's
+    records are packed here (``_LOCAL``...) and each entry's data goes to the file as it is, checksummed
+    once (``zipfile``'s writer costs more than the data's own copy on a clip's many small arrays)."""
+    chunks: list[bytes | np.ndarray] = []
+    central: list[bytes] = []
+    offset = 0
+    for key, value in arrays.items():
+        header, data = _npy_parts(value)
+        name = f"{key}.npy".encode()
+        utf8 = 0 if name.isascii() else 0x800  # zip's flag of a UTF-8 name
+        size = len(header) + data.size
+        crc = zlib.crc32(data, zlib.crc32(header))
+        local = _LOCAL.pack(ZIP_MAGIC, _ZIP64_VERSION, 0, utf8, zipfile.ZIP_STORED, _DOS_TIME, _DOS_DATE, crc,
+                            0xFFFFFFFF, 0xFFFFFFFF, len(name), _ZIP64_SIZES.size)
+        chunks += [local + name + _ZIP64_SIZES.pack(1, _ZIP64_SIZES.size - 4, size, size) + header, data]
+        stored = size if size <= _ZIP64_LIMIT else 0xFFFFFFFF
+        at = offset if offset <= _ZIP64_LIMIT else 0xFFFFFFFF
+        big = [size, size] * (stored != size) + [offset] * (at != offset)
+        extra = struct.pack(f"<HH{len(big)}Q", 1, 8 * len(big), *big) if big else b""
+        central.append(_CENTRAL.pack(b"PK\x01\x02", _ZIP64_VERSION, _UNIX, _ZIP64_VERSION, 0, utf8,
+                                     zipfile.ZIP_STORED, _DOS_TIME, _DOS_DATE, crc, stored, stored, len(name),
+                                     len(extra), 0, 0, 0, _USER_RW, at) + name + extra)
+        offset += len(chunks[-2]) + data.size
+    directory = b"".join(central)
+    count, start, end = len(central), offset, offset + len(directory)
+    if count > _COUNT_LIMIT or start > _ZIP64_LIMIT or len(directory) > _ZIP64_LIMIT:
+        directory += _END64.pack(b"PK\x06\x06", _END64.size - 12, _ZIP64_VERSION, _ZIP64_VERSION, 0, 0, count,
+                                 count, len(directory), start)
+        directory += _END64_LOCATOR.pack(b"PK\x06\x07", 0, end, 1)
+    directory += _END.pack(b"PK\x05\x06", 0, 0, min(count, 0xFFFF), min(count, 0xFFFF),
+                           min(end - start, 0xFFFFFFFF), min(start, 0xFFFFFFFF), 0)
     with atomic(path) as tmp, open(tmp, "wb") as out:
-        out.write(buffer.getbuffer())
+        for chunk in chunks:
+            out.write(chunk)
+        out.write(directory)
 
 
 def save_figure(path: str | Path, fig, dpi: int = 110) -> None:

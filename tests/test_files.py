@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import io
+import zipfile
+
 import numpy as np
 import pytest
 
-from ikmr_cli.files import NpzReadError, open_npz, save_npz
+from ikmr_cli import files
+from ikmr_cli.files import ZIP_EPOCH, NpzReadError, open_npz, save_npz
 
 
 def _arrays() -> dict[str, np.ndarray]:
@@ -22,6 +26,42 @@ def test_save_npz_bytes_depend_on_the_arrays_alone(tmp_path) -> None:
     with np.load(tmp_path / "a.npz") as npz:
         for key, value in _arrays().items():
             np.testing.assert_array_equal(npz[key], value)
+
+
+def _zipfile_npz(arrays: dict[str, np.ndarray]) -> bytes:
+    """The npz of ``zipfile`` and ``np.lib.format``: stored entries opened with ``force_zip64``."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            with zf.open(zipfile.ZipInfo(f"{name}.npy", date_time=ZIP_EPOCH), "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+    return buffer.getvalue()
+
+
+def _odd_arrays() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(1)
+    return {**_arrays(), "strided": rng.normal(size=(20, 10))[::3, ::2], "mask": rng.normal(size=(9, 2)) > 0,
+            "big_endian": np.arange(7, dtype=">i4"), "scalar": np.float64(3.0), "names": np.array(["ab", "cde"]),
+            "record": np.zeros(3, dtype=[("a", "<f4"), ("b", "<i8", (2,))]), "caf\u00e9": np.arange(3),
+            "wide": np.zeros((2,) * 30), "list": [1.0, 2.0]}
+
+
+@pytest.mark.parametrize("zip64_past", [None, 100, 3000])
+def test_save_npz_writes_the_bytes_of_zipfile_and_numpy(tmp_path, monkeypatch, zip64_past: int | None) -> None:
+    """Record for record what ``zipfile`` and ``np.lib.format`` write, also where the central directory
+    and the end record need ZIP64 (their limits lowered to reach it)."""
+    if zip64_past is not None:
+        monkeypatch.setattr(zipfile, "ZIP64_LIMIT", zip64_past)
+        monkeypatch.setattr(files, "_ZIP64_LIMIT", zip64_past)
+    for arrays in (_odd_arrays(), {}, {"one": np.arange(4.0)}):
+        save_npz(tmp_path / "a.npz", arrays)
+        assert (tmp_path / "a.npz").read_bytes() == _zipfile_npz(arrays)
+
+
+def test_save_npz_refuses_object_arrays(tmp_path) -> None:
+    with pytest.raises(ValueError, match="allow_pickle"):
+        save_npz(tmp_path / "a.npz", {"objects": np.array([None, 1])})
+    assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("compressed", [False, True])
