@@ -171,4 +171,3 @@ def where_less(typingctx, a, b, x, y):
         picked = builder.select(mask, _vector(builder, args[2]), _vector(builder, args[3]))
         return _tuple(context, builder, picked)
     return Lanes(Lanes, Lanes, Lanes, Lanes), codegen
-

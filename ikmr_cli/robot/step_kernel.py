@@ -260,7 +260,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             m = _key_rows(body_pos, body_root, axes, moment, chain, b, chain_count[b], key_weight, k, cols,
                           rows)
             for lane in range(L):
-                f = frames[min(first + lane, count - 1)]
+                f = lane_frame[lane]
                 for i in range(3):
                     res3[i, lane] = key_weight[k, i] * (pos[f, b, i] - goal[f, k, i])
             _add_rows(hess, grad, cols, rows, rows, res3, m)
@@ -324,8 +324,8 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             ln.store(half, g, ln.mul(ln.splat(0.5), ln.sqrt(span)))
         for p in range(pairs.shape[0]):
             ga, gb = pairs[p, 0], pairs[p, 1]
-            # Far apart (centres further than both half lengths and the live band): no row, and no
-            # closest points to find (the margin keeps every pair the exact test would take).
+            # Far apart in every lane (centres further than both half lengths and the live band): no row,
+            # and no closest points to find (the margin keeps every pair the exact test would take).
             reach = ln.add(ln.add(ln.load(half, ga), ln.load(half, gb)), ln.splat(geom_radius[ga]))
             reach = ln.add(ln.add(reach, ln.splat(geom_radius[gb])), ln.splat(clearance))
             reach = ln.add(ln.add(reach, ln.splat(activation)), ln.splat(1e-6))
@@ -382,7 +382,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
             _accumulate(hess, grad, cols, vals, m + 3, resid)
         for lane in range(L):
-            f = frames[min(first + lane, count - 1)]
+            f = lane_frame[lane]
             for c in range(nv):
                 x = _external(c, nj)
                 hess[c, c, lane] += prior[x] + damping
