@@ -43,8 +43,8 @@ def _gaussian_rows(x: np.ndarray, lengths: np.ndarray, weights: np.ndarray) -> n
     """Rows (N, C) of clips of ``lengths`` laid end to end, each column of each clip correlated with the
     symmetric kernel of centre and side ``weights`` (R + 1,), edges held (scipy's "nearest"), summed as
     scipy's symmetric correlation sums them: the centre's product, then the pairs from the outermost in.
-    Each clip's rows are copied into a buffer padded with R copies of its end rows, and every tap is one
-    pass over the clip's values (rows one after another, in vector lanes)."""
+    Each clip's rows are copied into a buffer padded with R copies of its end rows, and every two taps are
+    one pass over the clip's values (rows one after another, in vector lanes)."""
     out = np.empty_like(x)
     r, c = len(weights) - 1, x.shape[1]
     buf = np.empty(((int(lengths.max()) if len(lengths) else 0) + 2 * r) * c)
@@ -60,10 +60,16 @@ def _gaussian_rows(x: np.ndarray, lengths: np.ndarray, weights: np.ndarray) -> n
         acc, mid = flat[first:first + size], buf[r * c:r * c + size]
         for k in range(size):
             acc[k] = mid[k] * weights[0]
-        for j in range(r, 0, -1):
+        for j in range(r, 1, -2):  # two taps a pass, the outer first
             w, before, after = weights[j], buf[(r - j) * c:(r - j) * c + size], buf[(r + j) * c:(r + j) * c + size]
+            w2, before2, after2 = (weights[j - 1], buf[(r - j + 1) * c:(r - j + 1) * c + size],
+                                   buf[(r + j - 1) * c:(r + j - 1) * c + size])
             for k in range(size):
-                acc[k] += (before[k] + after[k]) * w
+                acc[k] = (acc[k] + (before[k] + after[k]) * w) + (before2[k] + after2[k]) * w2
+        if r % 2:
+            before, after = buf[(r - 1) * c:(r - 1) * c + size], buf[(r + 1) * c:(r + 1) * c + size]
+            for k in range(size):
+                acc[k] += (before[k] + after[k]) * weights[1]
         start += n
     return out
 
