@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import io
 import json
+import math
+import mmap
 import os
+import re
 import struct
 import tempfile
 import zipfile
@@ -152,28 +155,39 @@ class NpzReadError(InputError):
 
 
 class NpzArrays:
-    """The entries of an open npz; reading one never unpickles and fails as the reader's error."""
+    """The entries of an open npz; reading one never unpickles and fails as the reader's error.
 
-    def __init__(self, path: Path, npz: np.lib.npyio.NpzFile, error: type[IkmrError]) -> None:
-        self.path, self._npz, self.error = path, npz, error
+    A stored entry (as ``save_npz`` and ``np.savez`` write) is read from one map of the file: its bytes
+    are checked against the entry's CRC and copied out once (``zipfile``'s reader and ``np.load`` cost
+    several times the copy on a motion file's few small entries); a compressed entry is read through
+    ``zipfile``, which checks its CRC."""
+
+    def __init__(self, path: Path, zf: zipfile.ZipFile, data: mmap.mmap, error: type[IkmrError]) -> None:
+        self.path, self._zip, self._data, self.error = path, zf, data, error
+        self._entries = {info.filename.removesuffix(".npy"): info for info in zf.infolist()}
 
     @property
     def files(self) -> list[str]:
-        return self._npz.files
+        return list(self._entries)
 
     def __contains__(self, key: str) -> bool:
-        return key in self._npz.files
+        return key in self._entries
 
     def __getitem__(self, key: str) -> np.ndarray:
-        if key not in self._npz.files:
-            raise self.error(f"{self.path}: missing key '{key}'")
+        info = self._info(key)
         try:
-            return self._npz[key]
+            if not self._stored(info):
+                with self._zip.open(info) as entry:
+                    return np.lib.format.read_array(entry, allow_pickle=False)
+            data = self._entry(info)
+            if zlib.crc32(data) != info.CRC:
+                raise zipfile.BadZipFile(f"Bad CRC-32 for file {info.filename!r}")
+            return np.array(self._array(info, data), order="K")
         except ValueError as exc:
             if "allow_pickle" in str(exc):  # numpy refuses object arrays without pickle
                 raise self.error(f"{self.path}: '{key}' is an object array that would need pickle (refused)") from None
             raise self.error(f"{self.path}: unreadable .npz entry '{key}' ({first_line(exc)})") from None
-        except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        except (OSError, EOFError, zipfile.BadZipFile, zlib.error, struct.error) as exc:
             raise self.error(f"{self.path}: unreadable .npz entry '{key}' (truncated or corrupt: "
                              f"{first_line(exc)})") from None
 
@@ -182,32 +196,16 @@ class NpzArrays:
         ``save_npz`` and ``np.savez`` write): only the parts a caller reads are read, so slice it before
         copying (a clip read at a quarter of its rate reads a quarter of its poses). The zip CRC covers
         the whole entry and is not checked on this path. A compressed entry is read as ``self[key]``."""
-        if key not in self._npz.files:
-            raise self.error(f"{self.path}: missing key '{key}'")
-        info = self._npz.zip.getinfo(f"{key}.npy")
-        if info.compress_type != zipfile.ZIP_STORED:
+        info = self._info(key)
+        if not self._stored(info):
             return self[key]
         try:
-            with self._npz.zip.open(info) as entry:
-                version = np.lib.format.read_magic(entry)
-                if version not in ((1, 0), (2, 0)):
-                    return self[key]
-                read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                               else np.lib.format.read_array_header_2_0)
-                shape, fortran, dtype = read_header(entry)
-                header = entry.tell()
-            if dtype.hasobject:
+            return self._array(info, self._entry(info))
+        except ValueError as exc:
+            if "allow_pickle" in str(exc):
                 return self[key]  # refused there, with the reason
-            with self.path.open("rb") as f:  # the entry's local header: its name and extra field lengths
-                f.seek(info.header_offset + _LOCAL_NAME_LENGTHS)
-                name, extra = struct.unpack("<HH", f.read(4))
-            start = info.header_offset + _LOCAL_HEADER_SIZE + name + extra + header
-            if start + dtype.itemsize * int(np.prod(shape)) > self.path.stat().st_size:
-                raise EOFError("the entry runs past the end of the file")
-            if not np.prod(shape):
-                return np.empty(shape, dtype)
-            return np.memmap(self.path, dtype, "r", offset=start, shape=shape, order="F" if fortran else "C")
-        except (OSError, EOFError, ValueError, struct.error, zipfile.BadZipFile) as exc:
+            raise self.error(f"{self.path}: unreadable .npz entry '{key}' ({first_line(exc)})") from None
+        except (OSError, EOFError, zipfile.BadZipFile, struct.error) as exc:
             raise self.error(f"{self.path}: unreadable .npz entry '{key}' (truncated or corrupt: "
                              f"{first_line(exc)})") from None
 
@@ -215,27 +213,93 @@ class NpzArrays:
         """Every entry, read now."""
         return {key: self[key] for key in self.files}
 
+    def _info(self, key: str) -> zipfile.ZipInfo:
+        info = self._entries.get(key)
+        if info is None:
+            raise self.error(f"{self.path}: missing key '{key}'")
+        return info
+
+    @staticmethod
+    def _stored(info: zipfile.ZipInfo) -> bool:
+        return info.compress_type == zipfile.ZIP_STORED and not info.flag_bits & 0x1  # not encrypted
+
+    def _entry(self, info: zipfile.ZipInfo) -> memoryview:
+        """The stored bytes of an entry, in the map: after its local header (which gives its name's and
+        extra field's lengths)."""
+        at = info.header_offset
+        header = self._data[at:at + _LOCAL_HEADER_SIZE]
+        if len(header) < _LOCAL_HEADER_SIZE or header[:4] != ZIP_MAGIC:
+            raise zipfile.BadZipFile(f"no local header for {info.filename!r}")
+        name, extra = struct.unpack_from("<HH", header, _LOCAL_NAME_LENGTHS)
+        start = at + _LOCAL_HEADER_SIZE + name + extra
+        if start + info.file_size > len(self._data):
+            raise EOFError("the entry runs past the end of the file")
+        return memoryview(self._data)[start:start + info.file_size]
+
+    @staticmethod
+    def _array(info: zipfile.ZipInfo, data: memoryview) -> np.ndarray:
+        """The array of an entry's .npy bytes, a read-only view of them (object arrays refused)."""
+        if data[:len(_NPY_MAGIC)] != _NPY_MAGIC or tuple(data[6:8]) not in ((1, 0), (2, 0)):
+            raise ValueError(f"not a .npy entry of format 1.0 or 2.0 (starts {bytes(data[:8])!r})")
+        prefix = len(_NPY_MAGIC) + 2 + (2 if data[6] == 1 else 4)
+        end = prefix + int.from_bytes(data[8:prefix], "little")
+        shape, fortran, dtype = _npy_header(bytes(data[:end]), prefix)
+        if dtype.hasobject:
+            raise ValueError("Object arrays cannot be loaded when allow_pickle=False")
+        count = math.prod(shape)
+        if end + count * dtype.itemsize > len(data):
+            raise EOFError(f"{info.filename!r} holds less data than its shape {shape}")
+        arr = np.frombuffer(data, dtype, count, end)
+        return arr.reshape(shape[::-1]).T if fortran else arr.reshape(shape)
+
+
+_NPY_MAGIC = b"\x93NUMPY"
+# The header dictionary as numpy writes it for a plain dtype: ``{'descr': '<f8', 'fortran_order': False,
+# 'shape': (3, 4), }`` padded with spaces; any other header is parsed by numpy.
+_NPY_HEADER = re.compile(rb"\{'descr': '([<>|=]?[a-zA-Z]\d*)', 'fortran_order': (True|False), "
+                         rb"'shape': \(((?:\d+, )*\d+,?)?\), \} *\n")
+
+
+def _npy_header(head: bytes, prefix: int) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """(shape, Fortran order, dtype) of an .npy header (magic, length, dictionary): the dictionary
+    matched as numpy writes it (numpy's own parser, a Python literal evaluation, costs 30 us), any other
+    by numpy."""
+    match = _NPY_HEADER.fullmatch(head, prefix)
+    if match is None:
+        fp = io.BytesIO(head)
+        version = np.lib.format.read_magic(fp)
+        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+        return read(fp)
+    descr, fortran, dims = match.groups()
+    shape = tuple(int(d) for d in dims.split(b",") if d.strip()) if dims else ()
+    return shape, fortran == b"True", np.dtype(descr.decode())
+
 
 @contextmanager
 def open_npz(path: str | Path, error: type[IkmrError] = NpzReadError) -> Iterator[NpzArrays]:
     """An npz opened without pickle; a missing, non-zip, truncated or corrupt file raises ``error``
-    with one line naming the file."""
+    with one line naming the file. Arrays ``mapped`` from it keep the file's map as long as they live."""
     path = Path(path)
     try:
-        with path.open("rb") as f:
-            magic = f.read(len(ZIP_MAGIC))
+        f = path.open("rb")
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
     except OSError as exc:
         raise error(f"{path}: unreadable .npz ({exc.strerror or first_line(exc)})") from None
-    if magic != ZIP_MAGIC:
-        raise error(f"{path}: not an .npz archive (no zip header)")
-    try:
-        npz = np.load(path, allow_pickle=False)
-    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
-        raise error(f"{path}: unreadable .npz (truncated or corrupt: {first_line(exc)})") from None
-    with npz:
-        yield NpzArrays(path, npz, error)
+    with f:
+        try:
+            magic = f.read(len(ZIP_MAGIC))
+        except OSError as exc:
+            raise error(f"{path}: unreadable .npz ({exc.strerror or first_line(exc)})") from None
+        if magic != ZIP_MAGIC:
+            raise error(f"{path}: not an .npz archive (no zip header)")
+        try:
+            data = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+            zf = zipfile.ZipFile(f)
+        except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
+            raise error(f"{path}: unreadable .npz (truncated or corrupt: {first_line(exc)})") from None
+        with zf:
+            yield NpzArrays(path, zf, data, error)
 
 
 def append_jsonl(path: str | Path, value: object, fsync: bool = False) -> None:

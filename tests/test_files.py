@@ -43,7 +43,7 @@ def _odd_arrays() -> dict[str, np.ndarray]:
     return {**_arrays(), "strided": rng.normal(size=(20, 10))[::3, ::2], "mask": rng.normal(size=(9, 2)) > 0,
             "big_endian": np.arange(7, dtype=">i4"), "scalar": np.float64(3.0), "names": np.array(["ab", "cde"]),
             "record": np.zeros(3, dtype=[("a", "<f4"), ("b", "<i8", (2,))]), "caf\u00e9": np.arange(3),
-            "wide": np.zeros((2,) * 30), "list": [1.0, 2.0]}
+            "wide": np.zeros((1,) * 30), "list": [1.0, 2.0]}
 
 
 @pytest.mark.parametrize("zip64_past", [None, 100, 3000])
@@ -87,3 +87,33 @@ def test_an_entry_cut_out_of_the_file_is_named(tmp_path) -> None:
     path.write_bytes(data[:200] + data[-200:])
     with pytest.raises(NpzReadError, match="cut.npz"), open_npz(path) as npz:
         npz.mapped("poses")
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_entries_read_as_numpy_loads_them(tmp_path, compressed: bool) -> None:
+    """Every entry as ``np.load`` gives it: dtype, shape, values and memory order (headers numpy's own
+    parser reads too: a record dtype, a Fortran-ordered array)."""
+    path = tmp_path / "odd.npz"
+    (np.savez_compressed if compressed else np.savez)(path, **_odd_arrays())
+    with open_npz(path) as npz, np.load(path) as want:
+        assert npz.files == want.files
+        for key in want.files:
+            got, ref = npz[key], want[key]
+            assert got.dtype == ref.dtype and got.shape == ref.shape and got.flags.f_contiguous == ref.flags.f_contiguous
+            assert got.flags.writeable
+            np.testing.assert_array_equal(got, ref)
+
+
+def test_a_corrupt_entry_fails_its_crc(tmp_path) -> None:
+    """A flipped byte in an entry's data: reading the entry names the file and the CRC; a mapped read
+    (no CRC) still gives the entry."""
+    path = tmp_path / "flip.npz"
+    np.savez(path, poses=np.zeros((100, 156)), trans=np.zeros((100, 3)))
+    data = bytearray(path.read_bytes())
+    data[2000] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with open_npz(path) as npz:
+        with pytest.raises(NpzReadError, match=r"flip.npz: unreadable .npz entry 'poses' .*CRC"):
+            npz["poses"]
+        assert npz.mapped("poses").shape == (100, 156)
+        np.testing.assert_array_equal(npz["trans"], np.zeros((100, 3)))

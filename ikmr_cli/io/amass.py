@@ -70,8 +70,9 @@ def _body_pose(path: Path, npz: NpzArrays) -> tuple[list[tuple[str, np.ndarray, 
 
 def _read_pose(path: Path, parts: list[tuple[str, np.ndarray, int]], frames: np.ndarray | slice) -> np.ndarray:
     """Axis-angle (T, 66) of the body joints at ``frames``, from ``_body_pose``'s arrays: only these
-    frames and the body joints' columns are read and checked (hands, jaw and eyes may hold anything)."""
-    return np.concatenate([_finite(path, key, np.array(arr[frames, :cols])) for key, arr, cols in parts], axis=1)
+    frames and the body joints' columns are read and checked (hands, jaw and eyes may hold anything), and
+    copied once (by the concatenation)."""
+    return np.concatenate([_finite(path, key, arr[frames, :cols]) for key, arr, cols in parts], axis=1)
 
 
 def _fps(path: Path, npz: NpzArrays) -> float:
