@@ -214,20 +214,38 @@ def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) ->
     pelvis = canonical.pelvis_frame(pos)
     heading = _heading(pelvis, HUMAN_FORWARD_AXIS)
     height, tilt, vel, yaw_rate = _root_features(pos[:, 0], pelvis, HUMAN_FORWARD_AXIS, fps, heading)
-    heading_inv = heading[1]
-    # one (21, 3) @ (3, 3) product a frame (rows rotated by the transpose), not 21 matrix-vector ones
-    rel = ((pos[:, 1:] - pos[:, :1]) @ heading_inv.transpose(0, 2, 1)) / unit
-    bones = canonical.bone_directions(pos) @ pelvis
-    joints = np.empty((t, NUM_JOINTS, 6))
-    joints[:, 0] = _rot6d(tilt)
-    joints[:, 1:, :3], joints[:, 1:, 3:] = rel, bones
     out = np.empty((t, HUMAN_DIM))
-    out[:, H_ROT] = joints.reshape(t, -1)
+    out[:, :6] = _rot6d(tilt)
+    _joint_channels(pos, heading[1], pelvis, unit, canonical.PARENTS, out)
     # the floor fit's band is in leg lengths here, so that the length unit cannot change which windows count
     floor = source_floor(pos[:, KEY_JOINTS] / unit, fps, band=FLOOR_BAND / canonical.MEAN_LEG_M)
     out[:, H_HEIGHT] = height / unit - floor
     out[:, H_VEL], out[:, H_YAW_RATE] = vel / unit, yaw_rate
     return out.astype(np.float32), heading[0]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _joint_channels(pos: np.ndarray, heading_inv: np.ndarray, pelvis: np.ndarray, unit: float,
+                    parents: np.ndarray, out: np.ndarray) -> None:
+    """Each non-root joint's six channels into ``out`` (T, HUMAN_DIM) columns 6 j to 6 j + 6: its position
+    relative to the pelvis in the heading frame over ``unit``, ``(pos_j - pos_0) @ heading_inv^T / unit``,
+    and its bone's direction in the pelvis frame, ``canonical.bone_directions(pos) @ pelvis``; compiled
+    as numpy computes them (the bone's length as ``canonical.norm``, the (21, 3) @ (3, 3) products as
+    OpenBLAS's, one fused multiply-add a term after the first), without their many temporaries."""
+    for t in range(pos.shape[0]):
+        for j in range(1, pos.shape[1]):
+            d0, d1, d2 = pos[t, j, 0] - pos[t, 0, 0], pos[t, j, 1] - pos[t, 0, 1], pos[t, j, 2] - pos[t, 0, 2]
+            p = parents[j]
+            b0, b1, b2 = pos[t, j, 0] - pos[t, p, 0], pos[t, j, 1] - pos[t, p, 1], pos[t, j, 2] - pos[t, p, 2]
+            length = np.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+            if length > 1e-6:
+                b0, b1, b2 = b0 / length, b1 / length, b2 / length
+            else:
+                b0, b1, b2 = 0.0, 0.0, 0.0
+            for c in range(3):
+                h = heading_inv[t, c]
+                out[t, 6 * j + c] = fma(d2, h[2], fma(d1, h[1], d0 * h[0])) / unit
+                out[t, 6 * j + 3 + c] = fma(b2, pelvis[t, 2, c], fma(b1, pelvis[t, 1, c], b0 * pelvis[t, 0, c]))
 
 
 def human_inputs(motion: HumanMotion, kind: str = POSITIONS, pos: np.ndarray | None = None

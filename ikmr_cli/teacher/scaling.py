@@ -14,6 +14,7 @@ from functools import lru_cache
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
@@ -182,12 +183,29 @@ def scale_positions(
 ) -> np.ndarray:
     """Scaled keypoints (T, K, 3) from human keypoints (T, K, 3) and the pelvis position (T, 3); the root
     is scaled by the leg ratio and raised by ``shift`` (m, scalar or (T,), see ``ground_shift``)."""
+    dtype = np.asarray(human_pos).dtype
+    human_pos = np.asarray(human_pos, dtype=np.float64)
+    shift = np.broadcast_to(np.asarray(shift, dtype=np.float64), (len(human_pos),))
+    out = _scaled(human_pos, np.asarray(root_pos, dtype=np.float64), scaling.leg_ratio, shift,
+                  scaling.segment_ratio, KEY_PARENTS)
+    return out.astype(dtype, copy=False)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _scaled(human_pos: np.ndarray, root_pos: np.ndarray, leg_ratio: float, shift: np.ndarray,
+            ratio: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """``scale_positions``' chain (keypoints listed parents before children), each keypoint's
+    ``parent + ratio * (human - human parent)`` as numpy's whole-array steps round it, in one compiled
+    pass over the frames."""
     out = np.empty_like(human_pos)
-    out[:, 0] = root_pos * scaling.leg_ratio
-    out[:, 0, 2] += shift
-    for k in range(1, len(KEYPOINTS)):  # KEYPOINTS lists parents before children
-        p = KEY_PARENTS[k]
-        out[:, k] = out[:, p] + scaling.segment_ratio[k] * (human_pos[:, k] - human_pos[:, p])
+    for t in range(human_pos.shape[0]):
+        for c in range(3):
+            out[t, 0, c] = root_pos[t, c] * leg_ratio
+        out[t, 0, 2] += shift[t]
+        for k in range(1, human_pos.shape[1]):
+            p = parents[k]
+            for c in range(3):
+                out[t, k, c] = out[t, p, c] + ratio[k] * (human_pos[t, k, c] - human_pos[t, p, c])
     return out
 
 

@@ -123,3 +123,21 @@ def test_6d_rotations_decode_as_pytorch_kinematics_bit_for_bit():
                rng.normal(size=(500, 6)) * rng.choice([0.0, -0.0, 1e-13, 1e-6, 1.0, 100.0], size=(500, 6))):
         want = tf.rotation_6d_to_matrix(torch.from_numpy(np.asarray(d6, dtype=np.float64))).numpy()
         assert ft._from_rot6d(d6).tobytes() == want.tobytes()
+
+
+def test_joint_channels_are_numpys_products_bit_for_bit():
+    """The compiled joint channels: the heading-frame positions and pelvis-frame bone directions that
+    numpy's (21, 3) @ (3, 3) products (OpenBLAS's) give, bit for bit, a zero-length bone included."""
+    human, _ = _clip(3)
+    pos = canonical.joint_positions(human)
+    pos[:5, 15] = pos[:5, 12]  # the head on the neck: a bone of no length
+    unit = canonical.leg_length(human.offsets)
+    pelvis = canonical.pelvis_frame(pos)
+    heading_inv = ft._heading(pelvis, ft.HUMAN_FORWARD_AXIS)[1]
+    rel = ((pos[:, 1:] - pos[:, :1]) @ heading_inv.transpose(0, 2, 1)) / unit
+    bones = canonical.bone_directions(pos) @ pelvis
+    out = np.full((T, ft.HUMAN_DIM), np.nan)
+    ft._joint_channels(pos, heading_inv, pelvis, unit, canonical.PARENTS, out)
+    joints = out[:, 6:ft.H_HEIGHT].reshape(T, 21, 6)
+    assert np.array_equal(joints[..., :3], rel) and np.array_equal(joints[..., 3:], bones)
+    assert not joints[:5, 14, 3:].any()

@@ -89,3 +89,18 @@ def test_floor_lines_fits_each_track_as_alone():
     np.testing.assert_allclose(lines[:, 0], 0.08 + 0.05 * t / frames, atol=0.01)
     np.testing.assert_allclose(lines[:, 1], 0.0, atol=1e-12)
     assert np.all(lines[:, 2] == -0.5)
+
+
+def test_scale_positions_is_the_chain_of_whole_array_steps(model):
+    """The compiled chain: each keypoint its parent plus the scaled segment, rounded as numpy's
+    whole-array steps round them, the root raised by a per-frame shift."""
+    rng = np.random.default_rng(4)
+    human, root, shift = rng.normal(size=(40, len(KEY_NAMES), 3)), rng.normal(size=(40, 3)), rng.normal(size=40)
+    scaling = compute_scaling(rest_offsets(), model)
+    want = np.empty_like(human)
+    want[:, 0] = root * scaling.leg_ratio
+    want[:, 0, 2] += shift
+    for k in range(1, len(KEY_NAMES)):
+        p = KEY_PARENTS[k]
+        want[:, k] = want[:, p] + scaling.segment_ratio[k] * (human[:, k] - human[:, p])
+    assert np.array_equal(scale_positions(human, root, scaling, shift), want)
