@@ -86,6 +86,8 @@ _ZIP64_VERSION, _UNIX, _USER_RW = 45, 3, 0o600 << 16
 _ZIP64_LIMIT, _COUNT_LIMIT = (1 << 31) - 1, (1 << 16) - 1
 _DOS_TIME = ZIP_EPOCH[3] << 11 | ZIP_EPOCH[4] << 5 | ZIP_EPOCH[5] // 2
 _DOS_DATE = (ZIP_EPOCH[0] - 1980) << 9 | ZIP_EPOCH[1] << 5 | ZIP_EPOCH[2]
+_NPY_MAGIC = b"\x93NUMPY"
+_GROWTH_DIGITS = 21  # np.lib.format's GROWTH_AXIS_MAX_DIGITS
 
 
 def _npy_parts(value: np.ndarray) -> tuple[bytes, np.ndarray]:
@@ -95,14 +97,21 @@ def _npy_parts(value: np.ndarray) -> tuple[bytes, np.ndarray]:
     if arr.dtype.hasobject:
         raise ValueError("Object arrays cannot be saved when allow_pickle=False")
     meta = np.lib.format.header_data_from_array_1_0(arr)
-    header = io.BytesIO()
+    data = np.ascontiguousarray(arr.T if meta["fortran_order"] else arr).reshape(-1).view(np.uint8)
+    text = f"{{'descr': {meta['descr']!r}, 'fortran_order': {meta['fortran_order']!r}, 'shape': {arr.shape!r}, }}"
+    if arr.shape:  # numpy's room to grow the length of the first (Fortran: last) axis in place
+        text += " " * (_GROWTH_DIGITS - len(repr(arr.shape[-1 if meta["fortran_order"] else 0])))
+    length = len(text) + 1  # and a newline, after spaces up to the data's alignment
+    length += np.lib.format.ARRAY_ALIGN - (len(_NPY_MAGIC) + 4 + length) % np.lib.format.ARRAY_ALIGN
+    if isinstance(meta["descr"], str) and length <= 0xFFFF and text.isascii():
+        return _NPY_MAGIC + b"\x01\x00" + struct.pack("<H", length) + text.ljust(length - 1).encode() + b"\n", data
+    header = io.BytesIO()  # a record dtype's or a long header: numpy's own writer
     try:
         np.lib.format.write_array_header_1_0(header, meta)
     except ValueError:
         header = io.BytesIO()
         np.lib.format.write_array_header_2_0(header, meta)
-    data = np.ascontiguousarray(arr.T if meta["fortran_order"] else arr)
-    return header.getvalue(), data.reshape(-1).view(np.uint8)
+    return header.getvalue(), data
 
 
 def save_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
@@ -253,7 +262,6 @@ class NpzArrays:
         return arr.reshape(shape[::-1]).T if fortran else arr.reshape(shape)
 
 
-_NPY_MAGIC = b"\x93NUMPY"
 # The header dictionary as numpy writes it for a plain dtype: ``{'descr': '<f8', 'fortran_order': False,
 # 'shape': (3, 4), }`` padded with spaces; any other header is parsed by numpy.
 _NPY_HEADER = re.compile(rb"\{'descr': '([<>|=]?[a-zA-Z]\d*)', 'fortran_order': (True|False), "
