@@ -221,12 +221,12 @@ def keypoint_targets(joint_pos: np.ndarray, root_pos: np.ndarray, offsets: np.nd
                      model: mujoco.MjModel) -> np.ndarray:
     """The teacher's targets (T, K, 3) from the human's joint positions (T, 22, 3): keypoints scaled to
     the G1, the root raised so that a standing foot has the G1's ankle height, no ankle below it."""
-    pos = joint_pos[:, KEY_JOINTS]
+    pos = np.take(joint_pos, KEY_JOINTS, axis=1)  # take: a fraction of the time of indexing a middle axis
     scaling = compute_scaling(offsets, model)
     scaled = scale_positions(pos, root_pos, scaling, ground_shift(pos, fps, scaling, model))
     # The floor: a scaled ankle below the G1's ankle height would put the sole into the ground.
-    ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
-    scaled[:, ankles, 2] = np.maximum(scaled[:, ankles, 2], g1_ankle_height(model))
+    for ankle in (KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")):
+        np.maximum(scaled[:, ankle, 2], g1_ankle_height(model), out=scaled[:, ankle, 2])
     return scaled
 
 
