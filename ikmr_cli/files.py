@@ -307,7 +307,13 @@ def open_npz(path: str | Path, error: type[IkmrError] = NpzReadError) -> Iterato
         except (OSError, EOFError, ValueError, zipfile.BadZipFile) as exc:
             raise error(f"{path}: unreadable .npz (truncated or corrupt: {first_line(exc)})") from None
         with zf:
-            yield NpzArrays(path, zf, data, error)
+            try:
+                yield NpzArrays(path, zf, data, error)
+            finally:
+                try:
+                    data.close()
+                except BufferError:
+                    pass  # arrays mapped from it are alive: the map (and its descriptor) goes with the last
 
 
 def append_jsonl(path: str | Path, value: object, fsync: bool = False) -> None:
