@@ -1,10 +1,10 @@
 """Forward kinematics of the SMPL 22-joint body: world joint positions and global rotations.
 
 Batched over any leading dims (frames, windows, clips). Torch in: float32 or float64 on any device.
-numpy in gives numpy out (in the input's float dtype), computed in float64: scipy's local rotations,
-then the chain in one compiled pass over the frames (numba; on the CPU hot path, one clip's features
-in the converter, torch's per-op overhead on these small arrays cost 10x, numpy's whole-array
-products 3x).
+numpy in gives numpy out (in the input's float dtype), computed in float64: the local rotations as
+scipy gives them and the chain, each in one compiled pass over the frames (numba; on the CPU hot
+path, one clip's features in the converter, torch's per-op overhead on these small arrays cost 10x,
+numpy's whole-array products 3x).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import numpy as np
 import torch
 from numba import njit
 from pytorch_kinematics.transforms import quaternion_to_matrix
-from scipy.spatial.transform import Rotation
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS
 
@@ -73,22 +72,44 @@ def _human_fk_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray
 def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray, turned: np.ndarray):
     """The chain in float64: positions (N, 22, 3) and rotations (N, 22, 3, 3) of the N = prod(batch)
     poses (only the joints ``turned`` (22,) bool selects get their rotations), the batch shape and the
-    output dtype (the quaternions' float dtype). The local rotations are scipy's; the chain is one
-    compiled pass over the frames (``_chain``)."""
+    output dtype (the quaternions' float dtype). The local rotations are scipy's (``_local_matrices``);
+    the chain is one compiled pass over the frames (``_chain``)."""
     dtype = quats.dtype if np.issubdtype(quats.dtype, np.floating) else np.float64
     q = np.asarray(quats, dtype=np.float64)
     if q.shape[-2:] != (NUM_JOINTS, 4):
         raise ValueError(f"quats must be (..., {NUM_JOINTS}, 4), got {q.shape}")
     batch = q.shape[:-2]
     n = int(np.prod(batch))
-    # scipy's x, y, z, w order taken here (its scalar_first roll is a slower copy)
-    xyzw = np.take(q.reshape(-1, 4), [1, 2, 3, 0], axis=1)
-    local = Rotation(xyzw, normalize=True, copy=False).as_matrix().reshape(n, NUM_JOINTS, 3, 3)
+    local = _local_matrices(np.ascontiguousarray(q.reshape(-1, 4)))
+    if local is None:
+        raise ValueError("Found zero norm quaternions in `quat`.")
+    local = local.reshape(n, NUM_JOINTS, 3, 3)
     off = np.asarray(offsets, dtype=np.float64)
     off = off[None] if off.shape == (NUM_JOINTS, 3) else np.broadcast_to(off, (*batch, NUM_JOINTS, 3)).reshape(n, NUM_JOINTS, 3)
     root = np.broadcast_to(np.asarray(root_pos, dtype=np.float64), (*batch, 3)).reshape(n, 3)
     pos, rots = _chain(local, np.ascontiguousarray(root), np.ascontiguousarray(off), _PARENTS, turned)
     return pos, rots, batch, dtype
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _local_matrices(q: np.ndarray) -> np.ndarray | None:
+    """Rotation matrices (N, 3, 3) of wxyz quaternions (N, 4), normalised first: scipy's
+    ``Rotation(xyzw, normalize=True).as_matrix()`` bit for bit (its norm, a sum of the squares in x, y,
+    z, w order, and its products), without its copies; None where a quaternion has no length (which
+    scipy refuses)."""
+    out = np.empty((q.shape[0], 3, 3))
+    for i in range(q.shape[0]):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        norm = np.sqrt(x * x + y * y + z * z + w * w)
+        if norm == 0.0:
+            return None
+        x, y, z, w = x / norm, y / norm, z / norm, w / norm
+        x2, y2, z2, w2 = x * x, y * y, z * z, w * w
+        xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+        out[i, 0, 0], out[i, 0, 1], out[i, 0, 2] = x2 - y2 - z2 + w2, 2.0 * (xy - zw), 2.0 * (xz + yw)
+        out[i, 1, 0], out[i, 1, 1], out[i, 1, 2] = 2.0 * (xy + zw), -x2 + y2 - z2 + w2, 2.0 * (yz - xw)
+        out[i, 2, 0], out[i, 2, 1], out[i, 2, 2] = 2.0 * (xz - yw), 2.0 * (yz + xw), -x2 - y2 + z2 + w2
+    return out
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

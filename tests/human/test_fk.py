@@ -131,3 +131,16 @@ def test_joint_positions_are_the_chains_own_positions_to_the_bit() -> None:
         want_rot.append(g[:, :1] * local[j][0] + g[:, 1:2] * local[j][1] + g[:, 2:] * local[j][2])
     assert np.stack(want_pos).tobytes() == pos[1, 2].tobytes()
     assert np.stack(want_rot).tobytes() == rots[1, 2].tobytes()
+
+
+def test_local_rotations_are_scipys_bit_for_bit():
+    """The compiled local rotations: scipy's normalised quaternions' matrices, bit for bit (unit and
+    unnormalised quaternions); a quaternion of no length is refused as scipy refuses it."""
+    rng = np.random.default_rng(5)
+    quats = np.concatenate([rng.normal(size=(500, 4)), Rotation.random(500, rng=rng).as_quat(scalar_first=True)])
+    want = Rotation.from_quat(quats, scalar_first=True).as_matrix()
+    assert np.array_equal(fk._local_matrices(quats), want)
+    zero = np.tile(IDENTITY, (2, 1, 1))
+    zero[1, 3] = 0.0
+    with pytest.raises(ValueError, match="zero norm"):
+        fk.joint_positions(zero, np.zeros((2, 3)), rest_offsets())
