@@ -141,15 +141,8 @@ def floor_line(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.nd
 def floor_lines(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.ndarray:
     """``floor_line`` of each column of ``lower`` (T, M), M tracks' lines (T, M) from one pass over
     their windows; each column's line is the one ``floor_line`` gives it alone."""
-    window, (n, tracks) = max(1, int(round(fps))), lower.shape
-    count = -(-n // window)
-    rows = np.full((count * window, tracks), np.inf)  # one block of rows a window, the last one padded
-    rows[:n] = lower
-    rows = rows.reshape(count, window, tracks)
-    at = rows.argmin(axis=1)  # (count, M)
-    # each track's minima and their frames (M, count), a contiguous row a track as floor_line's own
-    minima = rows[np.arange(count)[:, None], at, np.arange(tracks)].T.copy()
-    at = (at + np.arange(count)[:, None] * window).T.astype(np.float64)
+    n, tracks = lower.shape
+    minima, at = _window_minima(np.asarray(lower, dtype=np.float64), max(1, int(round(fps))))
     out = np.empty((n, tracks))
     for m in range(tracks):
         lowest = minima[m].min()
@@ -165,6 +158,27 @@ def floor_lines(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.n
         slope = float(np.dot(dx, y - y_mean)) / float(np.dot(dx, dx))
         out[:, m] = y_mean + slope * (np.arange(n) - x_mean)
     return out
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _window_minima(lower: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each track's minimum over each ``window`` frames of ``lower`` (T, M) (the last window the frames
+    left) and the frame it falls on, as ``argmin`` picks it (the first lowest, the first NaN), as (M, W)
+    arrays, one contiguous row a track."""
+    n, tracks = lower.shape
+    count = -(-n // window)
+    minima, at = np.empty((tracks, count)), np.empty((tracks, count))
+    for m in range(tracks):
+        for w in range(count):
+            where = w * window
+            best = lower[where, m]
+            for i in range(where + 1, min(n, where + window)):
+                if np.isnan(best):
+                    break
+                if lower[i, m] < best or np.isnan(lower[i, m]):
+                    best, where = lower[i, m], i
+            minima[m, w], at[m, w] = best, where
+    return minima, at
 
 
 def ground_shift(human_pos: np.ndarray, fps: float, scaling: Scaling, model: mujoco.MjModel) -> np.ndarray:

@@ -104,3 +104,22 @@ def test_scale_positions_is_the_chain_of_whole_array_steps(model):
         p = KEY_PARENTS[k]
         want[:, k] = want[:, p] + scaling.segment_ratio[k] * (human[:, k] - human[:, p])
     assert np.array_equal(scale_positions(human, root, scaling, shift), want)
+
+
+def test_window_minima_are_argmins_pick():
+    """Each window's minimum and its frame as ``argmin`` picks them: the first lowest, the first NaN,
+    the last window short, infinities kept."""
+    from ikmr_cli.teacher.scaling import _window_minima
+
+    rng = np.random.default_rng(6)
+    lower = rng.integers(0, 4, size=(97, 3)).astype(np.float64)  # ties
+    lower[5, 0], lower[9, 0], lower[40:60, 1], lower[90, 2] = np.nan, np.nan, np.inf, -np.inf
+    window, count = 10, 10
+    rows = np.full((count * window, 3), np.inf)
+    rows[:97] = lower
+    rows = rows.reshape(count, window, 3)
+    at = rows.argmin(axis=1)
+    want = rows[np.arange(count)[:, None], at, np.arange(3)].T
+    minima, frames = _window_minima(lower, window)
+    np.testing.assert_array_equal(minima, want)
+    np.testing.assert_array_equal(frames, (at + np.arange(count)[:, None] * window).T)
