@@ -29,7 +29,7 @@ from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from ikmr_cli.errors import InputError
-from ikmr_cli.human import canonical
+from ikmr_cli.human import canonical, clavicle
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
 from ikmr_cli.jit import fma, fma_norm
 from ikmr_cli.robot import g1
@@ -204,9 +204,10 @@ def _check_rate(fps: float) -> None:
 def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """(T, HUMAN_DIM) float32 features and the pelvis frame's unwrapped heading yaw (T,) (``heading_yaw``)
     of joint world positions (T, 22, 3) at the model rate; ``offsets`` (22, 3) only give the leg length
-    (bone lengths)."""
+    (bone lengths). Collar bones outside the range a body holds them are held to it first
+    (``clavicle.held_clavicles``)."""
     _check_rate(fps)
-    pos = np.asarray(pos, dtype=np.float64)
+    pos = clavicle.held_clavicles(np.asarray(pos, dtype=np.float64))
     t = len(pos)
     unit = canonical.leg_length(offsets)
     if not unit > 1e-6:

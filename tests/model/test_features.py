@@ -127,7 +127,9 @@ def test_6d_rotations_decode_as_pytorch_kinematics_bit_for_bit():
 
 def test_joint_channels_are_numpys_products_bit_for_bit():
     """The compiled joint channels: the heading-frame positions and pelvis-frame bone directions that
-    numpy's (21, 3) @ (3, 3) products (OpenBLAS's) give, bit for bit, a zero-length bone included."""
+    numpy's (21, 3) @ (3, 3) products give, a zero-length bone included. Bit for bit where OpenBLAS sums
+    each product with fused multiply-adds, as the kernel does (on the development machine); another
+    CPU's BLAS kernel may round the last bit differently, hence the tolerance of a few ulp."""
     human, _ = _clip(3)
     pos = canonical.joint_positions(human)
     pos[:5, 15] = pos[:5, 12]  # the head on the neck: a bone of no length
@@ -139,5 +141,6 @@ def test_joint_channels_are_numpys_products_bit_for_bit():
     out = np.full((T, ft.HUMAN_DIM), np.nan)
     ft._joint_channels(pos, heading_inv, pelvis, unit, canonical.PARENTS, out)
     joints = out[:, 6:ft.H_HEIGHT].reshape(T, 21, 6)
-    assert np.array_equal(joints[..., :3], rel) and np.array_equal(joints[..., 3:], bones)
+    np.testing.assert_allclose(joints[..., :3], rel, rtol=4e-16, atol=1e-15)
+    np.testing.assert_allclose(joints[..., 3:], bones, rtol=4e-16, atol=1e-15)
     assert not joints[:5, 14, 3:].any()
