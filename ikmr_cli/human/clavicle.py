@@ -19,12 +19,10 @@ from functools import cache
 
 import numpy as np
 
-from ikmr_cli.human.canonical import MIRROR, dot, mean_offsets, norm, orthonormal_frame, unit
-from ikmr_cli.human.motion import SMPL_JOINTS
+from ikmr_cli.human.canonical import _J, MIRROR, dot, mean_offsets, norm, orthonormal_frame, unit
 from ikmr_cli.human.skeleton import rest_joints
 
 CONE_DEG = 35.0  # above the largest angle of any real capture measured (30.4 degrees)
-_J = {n: i for i, n in enumerate(SMPL_JOINTS)}
 # (collar, shoulder) of the left and the right side
 _BONES = ((_J["left_collar"], _J["left_shoulder"]), (_J["right_collar"], _J["right_shoulder"]))
 
