@@ -176,11 +176,10 @@ def _grounded_fk(motions: Sequence[RobotMotion], kin: G1Kinematics, contact_band
     if contact_band is None:
         dz = np.repeat(np.minimum.reduceat(lowest, np.cumsum(lengths) - lengths), lengths)
     else:
-        starts = np.cumsum(lengths) - lengths
         dz = np.concatenate([
-            grounding_shift(lowest[a:a + n], cat["root_pos"][a:a + n, 2], None if flight is None else flight[i],
+            grounding_shift(lowest[a:b], cat["root_pos"][a:b, 2], None if flight is None else flight[i],
                             motions[0].fps, contact_band)
-            for i, (a, n) in enumerate(zip(starts, lengths, strict=True))])
+            for i, (a, b) in enumerate(_spans(lengths))])
     pos[..., 2] -= dz[:, None].astype(pos.dtype)
     return lengths, cat, pos, quat, dz
 
