@@ -30,9 +30,6 @@ from ikmr_cli.errors import IkmrError, InputError, OutputError
 
 TEMP_SUFFIX = ".tmp"  # temporary files are ``.<name>.<random>.tmp``: a rerun removes stale ones
 ZIP_MAGIC = b"PK\x03\x04"
-# A zip local file header: 30 bytes, its name's and extra field's lengths (2 bytes each) the last four.
-_LOCAL_HEADER_SIZE = 30
-_LOCAL_NAME_LENGTHS = 26
 
 
 def first_line(exc: BaseException) -> str:
@@ -236,11 +233,11 @@ class NpzArrays:
         """The stored bytes of an entry, in the map: after its local header (which gives its name's and
         extra field's lengths)."""
         at = info.header_offset
-        header = self._data[at:at + _LOCAL_HEADER_SIZE]
-        if len(header) < _LOCAL_HEADER_SIZE or header[:4] != ZIP_MAGIC:
+        header = self._data[at:at + _LOCAL.size]
+        if len(header) < _LOCAL.size or header[:4] != ZIP_MAGIC:
             raise zipfile.BadZipFile(f"no local header for {info.filename!r}")
-        name, extra = struct.unpack_from("<HH", header, _LOCAL_NAME_LENGTHS)
-        start = at + _LOCAL_HEADER_SIZE + name + extra
+        *_, name, extra = _LOCAL.unpack(header)
+        start = at + _LOCAL.size + name + extra
         if start + info.file_size > len(self._data):
             raise EOFError("the entry runs past the end of the file")
         return memoryview(self._data)[start:start + info.file_size]
