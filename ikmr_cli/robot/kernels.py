@@ -55,6 +55,14 @@ def turned(rot: np.ndarray, f: int, b: int, i: int, v: np.ndarray, r: int) -> fl
     return rot[f, b, i, 0] * v[r, 0] + rot[f, b, i, 1] * v[r, 1] + rot[f, b, i, 2] * v[r, 2]
 
 
+@njit(**INLINE)
+def lane_turned(rot: np.ndarray, b: int, i: int, v: np.ndarray, r: int) -> tuple[float, ...]:
+    """Component i of ``rot[b] @ v[r]`` in every lane (``rot`` (B, 3, 3, L)), as ``turned``."""
+    return ln.add(ln.add(ln.mul(ln.load(rot, (b, i, 0)), ln.splat(v[r, 0])),
+                         ln.mul(ln.load(rot, (b, i, 1)), ln.splat(v[r, 1]))),
+                  ln.mul(ln.load(rot, (b, i, 2)), ln.splat(v[r, 2])))
+
+
 @njit(**JIT)
 def forward(frames: np.ndarray, root: np.ndarray, quat: np.ndarray, dof: np.ndarray, parent: np.ndarray,
             dof_of: np.ndarray, off_pos: np.ndarray, off_quat: np.ndarray,
@@ -86,9 +94,7 @@ def forward(frames: np.ndarray, root: np.ndarray, quat: np.ndarray, dof: np.ndar
         for b in range(1, nb):
             p = parent[b]
             for i in range(3):
-                turn = ln.add(ln.add(ln.mul(ln.load(lane_rot, (p, i, 0)), ln.splat(off_pos[b, 0])),
-                                     ln.mul(ln.load(lane_rot, (p, i, 1)), ln.splat(off_pos[b, 1]))),
-                              ln.mul(ln.load(lane_rot, (p, i, 2)), ln.splat(off_pos[b, 2])))
+                turn = lane_turned(lane_rot, p, i, off_pos, b)
                 ln.store(lane_pos, (b, i), ln.add(ln.load(lane_pos, (p, i)), turn))
             bw, bx = ln.splat(off_quat[b, 0]), ln.splat(off_quat[b, 1])
             by, bz = ln.splat(off_quat[b, 2]), ln.splat(off_quat[b, 3])

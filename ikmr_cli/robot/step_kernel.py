@@ -29,7 +29,7 @@ from numba import njit
 
 from ikmr_cli.robot import cholesky
 from ikmr_cli.robot import lanes as ln
-from ikmr_cli.robot.kernels import INLINE, JIT
+from ikmr_cli.robot.kernels import INLINE, JIT, lane_turned
 
 L = ln.LANES
 
@@ -68,14 +68,6 @@ def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.nda
             h = ln.add(ln.add(ln.mul(p, ln.load(right, (0, b))), ln.mul(q, ln.load(right, (1, b)))),
                        ln.mul(r, ln.load(right, (2, b))))
             ln.store(hess, (ca, cb), ln.add(ln.load(hess, (ca, cb)), h))
-
-
-@njit(**INLINE)
-def _turned(rot: np.ndarray, b: int, i: int, v: np.ndarray, r: int) -> tuple[float, ...]:
-    """Component i of ``rot[b] @ v[r]`` in every lane (``rot`` (B, 3, 3, L)), as ``kernels.turned``."""
-    return ln.add(ln.add(ln.mul(ln.load(rot, (b, i, 0)), ln.splat(v[r, 0])),
-                         ln.mul(ln.load(rot, (b, i, 1)), ln.splat(v[r, 1]))),
-                  ln.mul(ln.load(rot, (b, i, 2)), ln.splat(v[r, 2])))
 
 
 @njit(**INLINE)
@@ -248,7 +240,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
         for jj in range(nj):  # each joint's world axis a and a x o (o: its body's origin)
             b = joint_body[jj]
             for i in range(3):
-                ln.store(axes, (jj, i), _turned(body_rot, b, i, axis, jj))
+                ln.store(axes, (jj, i), lane_turned(body_rot, b, i, axis, jj))
             a0, a1, a2 = ln.load(axes, (jj, 0)), ln.load(axes, (jj, 1)), ln.load(axes, (jj, 2))
             o0, o1, o2 = ln.load(body_pos, (b, 0)), ln.load(body_pos, (b, 1)), ln.load(body_pos, (b, 2))
             ln.store(moment, (jj, 0), ln.sub(ln.mul(a1, o2), ln.mul(a2, o1)))
@@ -281,9 +273,9 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 for c in range(3):
                     ln.store(mom, (a, c), zero)
             for s in range(start, stop):
-                px = ln.add(ln.load(body_pos, (b, 0)), _turned(body_rot, b, 0, sole_local, s))
-                py = ln.add(ln.load(body_pos, (b, 1)), _turned(body_rot, b, 1, sole_local, s))
-                pz = ln.add(ln.load(body_pos, (b, 2)), _turned(body_rot, b, 2, sole_local, s))
+                px = ln.add(ln.load(body_pos, (b, 0)), lane_turned(body_rot, b, 0, sole_local, s))
+                py = ln.add(ln.load(body_pos, (b, 1)), lane_turned(body_rot, b, 1, sole_local, s))
+                pz = ln.add(ln.load(body_pos, (b, 2)), lane_turned(body_rot, b, 2, sole_local, s))
                 height = ln.sub(pz, ln.splat(sole_radius[s]))
                 st, up = ln.load(side_stance, sole_side[s]), ln.load(side_lifted, sole_side[s])
                 below = ln.where_less(height, ln.splat(clear_swing), unit, zero)
@@ -313,7 +305,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             b = geom_body[g]
             for e in range(2):
                 for i in range(3):
-                    end = ln.add(ln.load(body_pos, (b, i)), _turned(body_rot, b, i, geom_ends, 2 * g + e))
+                    end = ln.add(ln.load(body_pos, (b, i)), lane_turned(body_rot, b, i, geom_ends, 2 * g + e))
                     ln.store(ends, (g, e, i), end)
             span = zero
             for i in range(3):  # each capsule's centre and half length
