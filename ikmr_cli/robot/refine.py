@@ -165,7 +165,8 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
     coarse = _Coarse.of(lengths, cfg.coarse_stride, kin.device) if cfg.coarse_stride > 1 else None
     lower, upper = t(kin.spec.lower), t(kin.spec.upper)
     prior = t(step_prior(kin, cfg))
-    sharp_extra = t(sharp_diagonal(kin, cfg))
+    diagonal = prior + cfg.damping  # what the smoothed steps add to their normal equations' diagonal
+    sharp = diagonal + t(sharp_diagonal(kin, cfg))  # and the last steps
     total = torch.zeros(len(dof), NUM_VARS, dtype=kin.dtype, device=kin.device)  # change from the network
     reach = t(arm_reach(kin, cfg))
     fk = None  # FK of the current pose, when already known
@@ -177,7 +178,7 @@ def _iterate(clips: Problem, kin: G1Kinematics, cfg: RefineConfig,
             pick = sub.pick if sub is not None else (lambda x: x)
             hess, grad, deepest = _normal_equations(pick(root), (pick(fk[0]), pick(fk[1])), pick(goal), pick(stance),
                                            pick(lifted), weight, key_body, groups, s, cfg)
-            hess = hess + torch.diag_embed(prior + cfg.damping + (0.0 if smoothed else sharp_extra))
+            hess = hess + torch.diag_embed(diagonal if smoothed else sharp)
             grad = grad + prior * pick(total)
             step = -torch.cholesky_solve(grad[..., None], torch.linalg.cholesky_ex(hess)[0])[..., 0]
             step = sub.spread(step) if sub is not None else step
