@@ -103,7 +103,7 @@ class G1Kinematics:
             self.device, self.dtype
         )
         # The same constants as numpy arrays for ``poses`` (on the CPU, in this dtype).
-        self._np = {"parent": np.array(parents), "dof": self._dof.cpu().numpy(),
+        self._np = {"parent": parent, "dof": self._dof.cpu().numpy(),
                     "compose": self._compose.cpu().numpy(), "rotate": self._rotate.cpu().numpy()}
 
     def body_index(self, name: str) -> int:
