@@ -71,6 +71,13 @@ def _add_rows(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, rows: np.nda
 
 
 @njit(**INLINE)
+def _cross(a0: tuple, a1: tuple, a2: tuple, b0: tuple, b1: tuple, b2: tuple) -> tuple:
+    """a x b in every lane (3 vectors)."""
+    return (ln.sub(ln.mul(a1, b2), ln.mul(a2, b1)), ln.sub(ln.mul(a2, b0), ln.mul(a0, b2)),
+            ln.sub(ln.mul(a0, b1), ln.mul(a1, b0)))
+
+
+@njit(**INLINE)
 def _height_basis(root: np.ndarray, axes: np.ndarray, moment: np.ndarray, chain: np.ndarray, b: int,
                   count: int, cols: np.ndarray, basis: np.ndarray) -> int:
     """The height row of a point (x, y, z) on body b is u0 + x u1 + y u2 (``_key_rows``' third row):
@@ -157,9 +164,10 @@ def _key_rows(pos: np.ndarray, root: np.ndarray, axes: np.ndarray, moment: np.nd
         cols[c] = jj
         a0, a1, a2 = ln.load(axes, (jj, 0)), ln.load(axes, (jj, 1)), ln.load(axes, (jj, 2))
         m0, m1, m2 = ln.load(moment, (jj, 0)), ln.load(moment, (jj, 1)), ln.load(moment, (jj, 2))
-        ln.store(rows, (0, c), ln.mul(ln.sub(ln.sub(ln.mul(a1, p2), ln.mul(a2, p1)), m0), w0))
-        ln.store(rows, (1, c), ln.mul(ln.sub(ln.sub(ln.mul(a2, p0), ln.mul(a0, p2)), m1), w1))
-        ln.store(rows, (2, c), ln.mul(ln.sub(ln.sub(ln.mul(a0, p1), ln.mul(a1, p0)), m2), w2))
+        x0, x1, x2 = _cross(a0, a1, a2, p0, p1, p2)
+        ln.store(rows, (0, c), ln.mul(ln.sub(x0, m0), w0))
+        ln.store(rows, (1, c), ln.mul(ln.sub(x1, m1), w1))
+        ln.store(rows, (2, c), ln.mul(ln.sub(x2, m2), w2))
     nj, zero = axes.shape[0], ln.splat(0.0)
     for c in range(6):
         cols[count + c] = nj + c
@@ -243,9 +251,10 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 ln.store(axes, (jj, i), lane_turned(body_rot, b, i, axis, jj))
             a0, a1, a2 = ln.load(axes, (jj, 0)), ln.load(axes, (jj, 1)), ln.load(axes, (jj, 2))
             o0, o1, o2 = ln.load(body_pos, (b, 0)), ln.load(body_pos, (b, 1)), ln.load(body_pos, (b, 2))
-            ln.store(moment, (jj, 0), ln.sub(ln.mul(a1, o2), ln.mul(a2, o1)))
-            ln.store(moment, (jj, 1), ln.sub(ln.mul(a2, o0), ln.mul(a0, o2)))
-            ln.store(moment, (jj, 2), ln.sub(ln.mul(a0, o1), ln.mul(a1, o0)))
+            m0, m1, m2 = _cross(a0, a1, a2, o0, o1, o2)
+            ln.store(moment, (jj, 0), m0)
+            ln.store(moment, (jj, 1), m1)
+            ln.store(moment, (jj, 2), m2)
         # Key bodies toward their targets: a body's three rows in one update.
         for k in range(key_body.shape[0]):
             b = key_body[k]
@@ -342,14 +351,10 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             # (p1 - p2) x n.
             m = pair_count[p]
             lever = ln.splat(-scale)
-            turn = (ln.sub(ln.mul(d1, n2), ln.mul(d2, n1)), ln.sub(ln.mul(d2, n0), ln.mul(d0, n2)),
-                    ln.sub(ln.mul(d0, n1), ln.mul(d1, n0)))
+            turn = _cross(d0, d1, d2, n0, n1, n2)
             for i in range(3):
                 ln.store(vals, m + i, ln.where_less(zero, gate, ln.mul(lever, turn[i]), zero))
-            x1 = (ln.sub(ln.mul(c11, n2), ln.mul(c12, n1)), ln.sub(ln.mul(c12, n0), ln.mul(c10, n2)),
-                  ln.sub(ln.mul(c10, n1), ln.mul(c11, n0)))
-            x2 = (ln.sub(ln.mul(c21, n2), ln.mul(c22, n1)), ln.sub(ln.mul(c22, n0), ln.mul(c20, n2)),
-                  ln.sub(ln.mul(c20, n1), ln.mul(c21, n0)))
+            x1, x2 = _cross(c10, c11, c12, n0, n1, n2), _cross(c20, c21, c22, n0, n1, n2)
             for c in range(m):
                 jj = pair_cols[p, c]
                 one, two = ln.splat(pair_one[p, c]), ln.splat(pair_two[p, c])
