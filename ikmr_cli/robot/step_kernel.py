@@ -330,11 +330,12 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             reach = ln.add(ln.add(ln.load(half, ga), ln.load(half, gb)), ln.splat(geom_radius[ga]))
             reach = ln.add(ln.add(reach, ln.splat(geom_radius[gb])), ln.splat(clearance))
             reach = ln.add(ln.add(reach, ln.splat(activation)), ln.splat(1e-6))
+            reach2 = ln.mul(reach, reach)
             far = zero
             for i in range(3):
                 gap = ln.sub(ln.load(centre, (ga, i)), ln.load(centre, (gb, i)))
                 far = ln.add(far, ln.mul(gap, gap))
-            if not ln.any_le(far, ln.mul(reach, reach)):
+            if not ln.any_le(far, reach2):
                 continue
             (c10, c11, c12), (c20, c21, c22) = _closest(ends, ga, gb)
             d0, d1, d2 = ln.sub(c10, c20), ln.sub(c11, c21), ln.sub(c12, c22)
@@ -342,7 +343,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                               ln.splat(1e-9))
             overlap = ln.sub(ln.splat(geom_radius[ga] + geom_radius[gb] + clearance), dist)
             # 1 in the lanes where the pair is near and live, else 0
-            gate = ln.where_less(ln.mul(reach, reach), far, zero,
+            gate = ln.where_less(reach2, far, zero,
                                  ln.where_less(ln.splat(-activation), overlap, unit, zero))
             if not ln.nonzero(gate):
                 continue
