@@ -370,9 +370,9 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 cols[c] = jj
             res = ln.mul(ln.splat(scale), ln.maximum(overlap, zero))
             ln.store(resid, (), ln.where_less(zero, gate, res, zero))
-            for lane in range(L):  # the deepest overlap of each joint's live pairs
+            for lane in range(min(L, count - first)):  # the deepest overlap of each joint's live pairs
                 if gate[lane] > 0.0:
-                    row = min(first + lane, count - 1)
+                    row = first + lane
                     for c in range(m):
                         if pair_one[p, c] != pair_two[p, c]:
                             jj = pair_cols[p, c]
