@@ -107,14 +107,23 @@ def _frame_axes(pos: np.ndarray) -> np.ndarray:
 
 
 @cache
-def _rest_frame() -> np.ndarray:
-    """The (left, up, forward) frame of the mean SMPL skeleton at rest, in SMPL's body frame (near
-    identity). The skeleton is made left-right symmetric first (the mean shape's sides differ by up to
-    1 cm, which tilts the frame by 2 degrees): otherwise a mirrored clip's frame would not be the mirror
-    image of the clip's, and mirrored training pairs would carry a heading offset."""
+def symmetric_rest_joints() -> np.ndarray:
+    """The mean SMPL skeleton's rest joints (22, 3) in SMPL's body frame, made left-right symmetric (the
+    mean shape's sides differ by up to 1 cm): frames and directions taken from it give a mirrored clip
+    the mirror image of the clip's. Read-only."""
     joints = rest_joints(np.array(mean_offsets()))
     symmetric = 0.5 * (joints + joints[MIRROR] * np.array([-1.0, 1.0, 1.0]))
-    frame = _frame_axes(symmetric)
+    symmetric.flags.writeable = False
+    return symmetric
+
+
+@cache
+def _rest_frame() -> np.ndarray:
+    """The (left, up, forward) frame of the mean SMPL skeleton at rest, in SMPL's body frame (near
+    identity), from the symmetric skeleton (the mean shape's asymmetry tilts the frame by 2 degrees):
+    otherwise a mirrored clip's frame would not be the mirror image of the clip's, and mirrored training
+    pairs would carry a heading offset."""
+    frame = _frame_axes(symmetric_rest_joints())
     frame.flags.writeable = False
     return frame
 

@@ -19,8 +19,7 @@ from functools import cache
 
 import numpy as np
 
-from ikmr_cli.human.canonical import _J, MIRROR, dot, mean_offsets, norm, orthonormal_frame, unit
-from ikmr_cli.human.skeleton import rest_joints
+from ikmr_cli.human.canonical import _J, dot, norm, orthonormal_frame, symmetric_rest_joints, unit
 
 CONE_DEG = 35.0  # above the largest angle of any real capture measured (30.4 degrees)
 # (collar, shoulder) of the left and the right side
@@ -39,8 +38,7 @@ def chest_frame(pos: np.ndarray) -> np.ndarray:
 def rest_directions() -> np.ndarray:
     """Unit collar bones (2, 3) of the mean SMPL skeleton at rest in its chest frame, left then right;
     made left-right symmetric first, so that the rule gives a mirrored clip the mirror image."""
-    joints = rest_joints(np.array(mean_offsets()))
-    symmetric = 0.5 * (joints + joints[MIRROR] * np.array([-1.0, 1.0, 1.0]))
+    symmetric = symmetric_rest_joints()
     frame = chest_frame(symmetric)
     dirs = np.stack([unit(symmetric[s] - symmetric[c]) @ frame for c, s in _BONES])
     dirs.flags.writeable = False
