@@ -36,10 +36,9 @@ L = ln.LANES
 
 @njit(**INLINE)
 def _accumulate(hess: np.ndarray, grad: np.ndarray, cols: np.ndarray, vals: np.ndarray, m: int,
-                res: np.ndarray) -> None:
+                r: tuple[float, ...]) -> None:
     """J^T J and J^T r of one row in each lane (``vals`` (m, L) on the ascending columns ``cols``, residuals
-    ``res`` (L,)): upper triangle."""
-    r = ln.load(res, ())
+    ``r`` (a lanes vector)): upper triangle."""
     for a in range(m):
         va = ln.load(vals, a)
         if not ln.nonzero(va):
@@ -216,7 +215,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     side_stance, side_lifted = np.empty((sides, L)), np.empty((sides, L))
     hess, grad, solved = np.empty((nv, nv, L)), np.empty((nv, L)), np.empty((nv, L))
     axes, moment = np.empty((nj, 3, L)), np.empty((nj, 3, L))
-    cols, vals, resid = np.empty(nv, dtype=np.int64), np.empty((nv, L)), np.empty(L)
+    cols, vals = np.empty(nv, dtype=np.int64), np.empty((nv, L))
     rows, res3 = np.empty((3, nv, L)), np.empty((3, L))
     mom, spread = np.empty((3, 3, L)), np.empty((3, nv, L))
     live_cols, live_count = np.empty((nv, nv), dtype=np.int64), np.empty(nv, dtype=np.int64)
@@ -368,8 +367,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 entry = ln.mul(lever, ln.sub(arm, ln.mul(nm, ln.splat(pair_one[p, c] - pair_two[p, c]))))
                 ln.store(vals, c, ln.where_less(zero, gate, entry, zero))
                 cols[c] = jj
-            res = ln.mul(ln.splat(scale), ln.maximum(overlap, zero))
-            ln.store(resid, (), ln.where_less(zero, gate, res, zero))
+            res = ln.where_less(zero, gate, ln.mul(ln.splat(scale), ln.maximum(overlap, zero)), zero)
             for lane in range(min(L, count - first)):  # the deepest overlap of each joint's live pairs
                 if gate[lane] > 0.0:
                     row = first + lane
@@ -378,7 +376,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                             jj = pair_cols[p, c]
                             deepest[row, 6 + jj] = max(deepest[row, 6 + jj], overlap[lane] - clearance)
             cols[m], cols[m + 1], cols[m + 2] = nj + 3, nj + 4, nj + 5
-            _accumulate(hess, grad, cols, vals, m + 3, resid)
+            _accumulate(hess, grad, cols, vals, m + 3, res)
         for lane in range(L):
             f = lane_frame[lane]
             for c in range(nv):
