@@ -4,8 +4,15 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from numba import config, njit
 from numba.extending import intrinsic
+
+# numba leaves LLVM's SLP vectoriser off by default; it packs the straight-line float work of the
+# package's kernels (read at each compilation; it does not reorder float operations). Set here, where
+# every kernel module takes its options from, so that no kernel's code depends on import order.
+config.SLP_VECTORIZE = 1
+# The options of every kernel: cached on disk, the GIL released, numpy's float error rules.
+JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 
 
 @intrinsic

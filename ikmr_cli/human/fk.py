@@ -15,6 +15,7 @@ from numba import njit
 from pytorch_kinematics.transforms import quaternion_to_matrix
 
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS
+from ikmr_cli.jit import JIT
 
 Array = np.ndarray | torch.Tensor
 
@@ -91,7 +92,7 @@ def _chain_numpy(quats: np.ndarray, root_pos: np.ndarray, offsets: np.ndarray, t
     return pos, rots, batch, dtype
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _local_matrices(q: np.ndarray) -> np.ndarray | None:
     """Rotation matrices (N, 3, 3) of wxyz quaternions (N, 4), normalised first: scipy's
     ``Rotation(xyzw, normalize=True).as_matrix()`` bit for bit (its norm, a sum of the squares in x, y,
@@ -112,7 +113,7 @@ def _local_matrices(q: np.ndarray) -> np.ndarray | None:
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _chain(local: np.ndarray, root: np.ndarray, off: np.ndarray, parents: np.ndarray, turned: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray]:
     """Joint positions (N, 22, 3) and rotations (N, 22, 3, 3) of local rotations (N, 22, 3, 3), root

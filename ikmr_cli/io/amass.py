@@ -18,7 +18,7 @@ from ikmr_cli.human.motion import NUM_JOINTS, SMPL_JOINTS, HumanMotion
 from ikmr_cli.human.resample import exact_frames
 from ikmr_cli.human.skeleton import BodyModelError, normalize_gender, rest_offsets
 from ikmr_cli.io.read_errors import MotionReadError, NotAMotion, is_shape_file
-from ikmr_cli.jit import fma_norm
+from ikmr_cli.jit import JIT, fma_norm
 
 MAX_FPS = 1000.0
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate", "fps")
@@ -153,7 +153,7 @@ def axis_angle_quaternions(axis_angle: np.ndarray) -> np.ndarray:
     return _assemble(vec, angle, sin, cos).reshape(*np.shape(axis_angle)[:-1], 4)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _norms(vec: np.ndarray) -> np.ndarray:
     """Lengths (N,) of vectors (N, 3): ``torch.linalg.vector_norm``'s sqrt(fma(z, z, fma(y, y, x x)))."""
     out = np.empty(vec.shape[0])
@@ -162,7 +162,7 @@ def _norms(vec: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _assemble(vec: np.ndarray, angle: np.ndarray, sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
     """(cos, vec sin / angle) (N, 4) from the half angles' sines and cosines; under an angle of 1e-6 the
     series 1/2 - angle^2 / 48 stands for sin(angle / 2) / angle."""

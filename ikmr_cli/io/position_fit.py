@@ -36,6 +36,7 @@ from ikmr_cli.human.motion import NUM_JOINTS, SMPL_PARENTS, SMPL_REST_TO_WORLD
 from ikmr_cli.human.skeleton import rest_joints
 from ikmr_cli.io.naming import JOINT_INDEX
 from ikmr_cli.io.rest_alignment import shortest_rotations
+from ikmr_cli.jit import JIT
 
 _J = JOINT_INDEX
 PARENTS = np.asarray(SMPL_PARENTS)
@@ -212,7 +213,7 @@ def steady_lengths(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.transpose(joints, (2, 0, 1)))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _sweeps(p: np.ndarray, a: np.ndarray, b: np.ndarray, share_a: np.ndarray, share_b: np.ndarray,
             target: np.ndarray, sweeps: int, tol: float) -> None:
     """``steady_lengths``' sweeps on joints ``p`` (22, 3, T) in place, compiled: each edge e (joints a[e]

@@ -31,7 +31,7 @@ from scipy.spatial.transform import Rotation
 from ikmr_cli.errors import InputError
 from ikmr_cli.human import canonical, clavicle
 from ikmr_cli.human.motion import NUM_JOINTS, HumanMotion
-from ikmr_cli.jit import fma, fma_norm
+from ikmr_cli.jit import JIT, fma, fma_norm
 from ikmr_cli.robot import g1
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.teacher.scaling import FLOOR_BAND, KEY_JOINTS, compute_scaling, source_floor
@@ -135,7 +135,7 @@ def _from_rot6d(d6: np.ndarray) -> np.ndarray:
     return _gram_schmidt(np.asarray(d6, dtype=np.float64), 1e-12)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _gram_schmidt(d6: np.ndarray, eps: float) -> np.ndarray:
     """Rows (b1, b2, b1 x b2) of each 6D rotation (a1, a2): b1 = a1 / |a1|, b2 = the part of a2 normal to
     b1, normalised (norms floored at ``eps``), compiled with torch's operations in torch's order
@@ -225,7 +225,7 @@ def features_from_positions(pos: np.ndarray, offsets: np.ndarray, fps: float) ->
     return out.astype(np.float32), heading[0]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _joint_channels(pos: np.ndarray, heading_inv: np.ndarray, pelvis: np.ndarray, unit: float,
                     parents: np.ndarray, out: np.ndarray) -> None:
     """Each non-root joint's six channels into ``out`` (T, HUMAN_DIM) columns 6 j to 6 j + 6: its position

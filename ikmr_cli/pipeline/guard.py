@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numba import njit
 
+from ikmr_cli.jit import JIT
 from ikmr_cli.model.features import FeatureNorm
 from ikmr_cli.teacher.scaling import KEY_LINKS
 
@@ -71,7 +72,7 @@ def outlier_share(xa: np.ndarray, norm: FeatureNorm, z_limit: float) -> float:
     return np.float64(_beyond(xa.reshape(len(xa), -1), norm.mean_a, norm.std_a, z_limit) / xa.size)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _beyond(x: np.ndarray, mean: np.ndarray, std: np.ndarray, limit: float) -> int:
     """How many values of x (T, C) lie more than ``limit`` stds ``std`` (C,) from ``mean`` (C,), in float64."""
     count = 0
@@ -90,7 +91,7 @@ def key_body_distance(body_pos_w: np.ndarray, body_names: tuple[str, ...] | list
     return float(out.mean())
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _distances(pos: np.ndarray, index: np.ndarray, targets: np.ndarray, out: np.ndarray) -> None:
     """Distances ``out`` (T, K) between the bodies ``index`` (K,) of ``pos`` (T, B, 3) and ``targets``
     (T, K, 3): the length of their difference summed as ``human.canonical.norm`` sums it (x^2 + y^2 + z^2),

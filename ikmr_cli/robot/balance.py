@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ikmr_cli.jit import fma
+from ikmr_cli.jit import JIT, fma
 from ikmr_cli.robot import g1, kernels
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.flight import GRAVITY
@@ -93,7 +93,7 @@ def balance_shift(error: np.ndarray, weight: np.ndarray, height: float | np.ndar
     return np.clip(shift, -cfg.max_shift, cfg.max_shift)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _solve_clips(bands: np.ndarray, rhs: np.ndarray, weight: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """Each clip's solution (N, C) of its symmetric positive definite band system (lower bands (K + 1, N):
     ``bands[k, j]`` = ``lhs[j + k, j]``; right-hand sides ``rhs`` (N, C)), zero on clips without a positive

@@ -36,7 +36,7 @@ from pytorch_kinematics import transforms as tf
 
 from ikmr_cli import paths
 from ikmr_cli.errors import InputError
-from ikmr_cli.jit import fma
+from ikmr_cli.jit import JIT, fma
 from ikmr_cli.robot.g1 import G1Spec, load_mj_model, spec_from_model
 
 
@@ -153,7 +153,7 @@ class G1Kinematics:
                 np.ascontiguousarray(quat.transpose(2, 0, 1)).reshape(*lead, bodies, 4))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _poses(root_pos: np.ndarray, root_quat: np.ndarray, cos: np.ndarray, sin: np.ndarray, parent: np.ndarray,
            compose: np.ndarray, rotate: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Body positions (B, 3, N) and wxyz orientations (B, 4, N) of root poses (3, N), (4, N) and the

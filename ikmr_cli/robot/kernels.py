@@ -12,16 +12,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import config, njit
+from numba import njit
 
+from ikmr_cli.jit import JIT
 from ikmr_cli.robot import lanes as ln
 
-# numba leaves LLVM's SLP vectoriser off by default; it packs the straight-line float work of the kernels
-# here and elsewhere in the package (read at each compilation; the lane kernels, ``robot.lanes``, are
-# vectors without it).
-config.SLP_VECTORIZE = 1
-
-JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 # Helpers are inlined and take whole arrays with indices: a call or an array view per row would cost a
 # reference count update each (more than the row's arithmetic).
 INLINE = {**JIT, "inline": "always"}

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from numba import njit
 
-from ikmr_cli.jit import fma_norm
+from ikmr_cli.jit import JIT, fma_norm
 from ikmr_cli.robot.fk import G1Kinematics, rotation_quadratic
 from ikmr_cli.robot.flight import grounding_shift
 from ikmr_cli.robot.g1 import NUM_DOF, G1Spec
@@ -59,7 +59,7 @@ def _lowest_sole(pos: np.ndarray, quat: np.ndarray, kin: G1Kinematics) -> np.nda
     return _lowest_point(pos, base, _pair_products(quat, feet) @ height_rows, radius)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _pair_products(quat: np.ndarray, feet: np.ndarray) -> np.ndarray:
     """Per frame the pairwise products q_i q_k (i-major, float64) of the bodies ``feet``' quaternions
     (T, B, 4), foot after foot: (T, F * 16)."""
@@ -73,7 +73,7 @@ def _pair_products(quat: np.ndarray, feet: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _lowest_point(pos: np.ndarray, base: np.ndarray, rise: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """Per frame the lowest of the points' heights: their bodies' (``base``, K) origin heights (float64)
     plus their ``rise`` (T, K) above them, less their ``radius`` (K,)."""
@@ -209,7 +209,7 @@ def linear_velocity(x: np.ndarray, fps: float, lengths: Sequence[int] | None = N
     return _differences(x.reshape(len(x), math.prod(x.shape[1:])), nxt, prv, span).reshape(x.shape)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _differences(x: np.ndarray, nxt: np.ndarray, prv: np.ndarray, span: np.ndarray) -> np.ndarray:
     """(x[nxt[t]] - x[prv[t]]) / span[t] per row of x (T, C): the difference in x's dtype, the quotient
     float64."""
@@ -245,7 +245,7 @@ def _angular_velocity(quat: np.ndarray, fps: float, lengths: Sequence[int] | Non
     return _rotation_vectors(rel, half, sin, span.astype(quat.dtype), consts).reshape(*quat.shape[:-1], 3)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit q[nxt[t]] times the inverse of unit q[prv[t]], standardised to w >= 0, of quaternions (T, B, 4)
     in their dtype, and its half angle (T * B,): atan2 of the vector part's norm and w. Each quaternion is
@@ -274,7 +274,7 @@ def _relative_turns(quat: np.ndarray, nxt: np.ndarray, prv: np.ndarray) -> tuple
     return out, half
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _rotation_vectors(rel: np.ndarray, half: np.ndarray, sin: np.ndarray, span: np.ndarray, consts: np.ndarray
                       ) -> np.ndarray:
     """Rotation vectors over ``span`` (T,) of relative rotations (T, B, 4) from their half angles and

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli.jit import JIT
 from ikmr_cli.robot import kernels
 
 
@@ -38,7 +39,7 @@ def _gaussian_weights(sigma: float, truncate: float = 4.0) -> np.ndarray:
     return (phi / phi.sum())[radius:]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _gaussian_rows(x: np.ndarray, lengths: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Rows (N, C) of clips of ``lengths`` laid end to end, each column of each clip correlated with the
     symmetric kernel of centre and side ``weights`` (R + 1,), edges held (scipy's "nearest"), summed as

@@ -16,6 +16,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
+from ikmr_cli.jit import JIT
 from ikmr_cli.metrics import foot_contact
 from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift, run_bounds
 from ikmr_cli.teacher.scaling import FLOOR_BAND, floor_lines
@@ -248,7 +249,7 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = N
     return line[:, :n].transpose(1, 0, 2).copy(), contact
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _blend(flat: np.ndarray, start: np.ndarray, stop: np.ndarray, held: np.ndarray, ramp: int, n: int,
            row: int) -> None:
     """``plant_feet``'s blends in place: each frame of each foot's line (``row`` frames a foot, the first

@@ -19,6 +19,7 @@ from numba import njit
 from ikmr_cli.human.fk import human_fk
 from ikmr_cli.human.motion import SMPL_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.human.skeleton import rest_joints
+from ikmr_cli.jit import JIT
 from ikmr_cli.robot.g1 import KEY_BODIES
 
 FLOOR_BAND = 0.1  # m: a window whose lowest ankle is this far above the clip's lowest is off the floor
@@ -160,7 +161,7 @@ def floor_lines(lower: np.ndarray, fps: float, band: float = FLOOR_BAND) -> np.n
     return out
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _window_minima(lower: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
     """Each track's minimum over each ``window`` frames of ``lower`` (T, M) (the last window the frames
     left) and the frame it falls on, as ``argmin`` picks it (the first lowest, the first NaN), as (M, W)
@@ -205,7 +206,7 @@ def scale_positions(
     return out.astype(dtype, copy=False)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(**JIT)
 def _scaled(human_pos: np.ndarray, root_pos: np.ndarray, leg_ratio: float, shift: np.ndarray,
             ratio: np.ndarray, parents: np.ndarray) -> np.ndarray:
     """``scale_positions``' chain (keypoints listed parents before children), each keypoint's
