@@ -2,7 +2,7 @@
 and a checkpoint through the converter's default path (dev script; docs/evaluation/vertical.md).
 
 Every figure is ``evaluate.vertical``'s, the same as ``ikmr eval``'s (definitions in its docstring):
-pelvis height range (1st-99th percentile) and its ratio over the scaled source's (floor-line relative),
+pelvis height range (1st-99th percentile) and its ratio over the scaled source's (the height its standing legs give; over its floor line beside it),
 flight frames (no sole within 2 cm), the ballistic residual |a_z + g| / g of the centre of mass over the
 flight frames, the pelvis height error's 95th percentile and the key bodies' mean distance to the
 teacher's (world and pelvis frame).
@@ -42,6 +42,11 @@ CLIPS = {  # clip id -> (kind, held out)
     "amass_like__cmu_02_04_poses": ("jump", True),
     "amass_like__cmu_02_01_walk_poses": ("walk", True),
     "amass_like__cmu_07_03_poses": ("walk", True),
+    "amass_like__cmu_07_05_poses": ("walk", True),
+    "amass_like__cmu_02_02_poses": ("walk", True),
+    "amass_like__cmu_131_11_poses": ("walk", True),
+    "amass_like__cmu_131_13_poses": ("walk", True),
+    **{f"cmu_cc3_bvh__007_{i:02d}": ("walk", True) for i in (1, 2, 4, 6, 7, 8, 9, 10, 11, 12)},
     "amass_like__cmu_09_06_poses": ("run", False),
     "amass_like__amp_humanoid_run_poses": ("run", False),
     "amass_like__amp_humanoid_hop_poses": ("hop", False),
@@ -53,14 +58,14 @@ def measure(clips, outs: dict, kin: G1Kinematics) -> dict:
     """Per clip: the source's figures and each method's (``outs``: name -> outputs; "teacher" first)."""
     table = {}
     for i, clip in enumerate(clips):
-        src_z, src_flight = source_track(clip.motion)
+        src = source_track(clip.motion)
         row = {"kind": CLIPS[clip.id][0], "held_out": CLIPS[clip.id][1], "frames": clip.motion.num_frames,
-               "source": source_measures(src_z, src_flight, clip.motion.fps)}
+               "source": source_measures(src, clip.motion.fps)}
         teacher = outs["teacher"][i]
         for name, out in ((n, o[i]) for n, o in outs.items()):
             series = check_trajectory(out).series
             other = None if name == "teacher" else teacher
-            row[name] = vertical_measures(out, series, src_z, other)
+            row[name] = vertical_measures(out, series, src, other)
             if other is not None:
                 row[name] |= key_body_distances(out, teacher, kin)
         table[clip.id] = row
@@ -72,7 +77,8 @@ def _num(v: float | None, fmt: str) -> str:
 
 
 def _fmt(d: dict) -> str:
-    s = (f"{d['pelvis_range_m']:.3f} ({_num(d['pelvis_range_ratio'], '.2f')}x) / {d['flight_frames']}"
+    s = (f"{d['pelvis_range_m']:.3f} ({_num(d['pelvis_range_ratio'], '.2f')}x;"
+         f" {_num(d.get('floor_range_ratio'), '.2f')}x over the floor line) / {d['flight_frames']}"
          f" / {_num(d['ballistic_residual_g'], '.2f')}")
     if "key_body_world_cm" in d:
         s += (f" / {d['pelvis_height_err_p95_cm']:.1f} / {d['key_body_pelvis_cm']:.1f}"

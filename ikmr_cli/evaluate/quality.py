@@ -17,7 +17,7 @@ import numpy as np
 from ikmr_cli import metrics
 from ikmr_cli.evaluate.robustness import pooled
 from ikmr_cli.evaluate.runner import IK, Clip, Method, retarget
-from ikmr_cli.evaluate.vertical import vertical_measures
+from ikmr_cli.evaluate.vertical import SourceTrack, vertical_measures
 from ikmr_cli.physics.checks import PASS, CheckReport, CheckThresholds, check_trajectory
 from ikmr_cli.physics.curate import CurationThresholds, curate
 from ikmr_cli.physics.tracker import TrackerConfig, TrackStats, track
@@ -127,10 +127,11 @@ RANGE_BAND = (0.8, 1.25)  # pelvis height range over the scaled source's that co
 def vertical_summary(per_clip: dict[str, dict], outputs: list[RobotMotion],
                      teacher: list[RobotMotion] | None) -> dict[str, float | int | None]:
     """Pooled vertical figures: flight frames, the ballistic residual (weighted by its frames), the share
-    of clips whose pelvis height range is within ``RANGE_BAND`` x the scaled source's, the smallest and
-    largest ratio, and (against a teacher) the 95th percentile pelvis height error over every frame."""
+    of clips whose pelvis height range is within ``RANGE_BAND`` x the scaled source's (and x its range
+    above the floor line), the smallest and largest ratio, and (against a teacher) the 95th percentile pelvis height error over every frame."""
     clips = list(per_clip.values())
     ratios = [c["pelvis_range_ratio"] for c in clips if c["pelvis_range_ratio"] is not None]
+    floor = [c["floor_range_ratio"] for c in clips if c["floor_range_ratio"] is not None]
     weighted = [(c["ballistic_residual_g"], c["ballistic_frames"]) for c in clips if c["ballistic_frames"]]
     out = {
         "flight_frames": sum(c["flight_frames"] for c in clips),
@@ -141,6 +142,8 @@ def vertical_summary(per_clip: dict[str, dict], outputs: list[RobotMotion],
         if ratios else None,
         "range_ratio_min": min(ratios, default=None),
         "range_ratio_max": max(ratios, default=None),
+        "floor_range_ratio_within": float(np.mean([RANGE_BAND[0] <= r <= RANGE_BAND[1] for r in floor]))
+        if floor else None,
         "pelvis_height_err_p95_cm": None,
     }
     if teacher is not None:
@@ -151,16 +154,16 @@ def vertical_summary(per_clip: dict[str, dict], outputs: list[RobotMotion],
 
 def quality(method: Method, clips: list[Clip], outputs: list[RobotMotion], seconds: float,
             teacher: list[RobotMotion], window: WindowSpec, kin: G1Kinematics,
-            curation: CurationThresholds, source_z: list[np.ndarray],
+            curation: CurationThresholds, sources: list[SourceTrack],
             tracker: TrackerConfig = TrackerConfig()) -> Quality:
-    """Every clean-output figure of ``method`` (``teacher``: the IK outputs of the same clips; ``source_z``:
-    each clip's scaled source pelvis height, ``vertical.source_pelvis_heights``)."""
+    """Every clean-output figure of ``method`` (``teacher``: the IK outputs of the same clips; ``sources``:
+    each clip's scaled source pelvis heights, ``vertical.source_tracks``)."""
     spec = kin.spec
     frames = [c.frames for c in clips]
     per_clip: dict[str, dict] = {}
     stats, reports, seams = [], [], []
     guards = method.guard if method.kind != IK else [None] * len(clips)
-    for clip, out, teach, guard, src in zip(clips, outputs, teacher, guards, source_z, strict=True):
+    for clip, out, teach, guard, src in zip(clips, outputs, teacher, guards, sources, strict=True):
         report, st = check_trajectory(out), _track_stats(out, tracker)
         ratio = seam_ratio(out, window)
         reports.append(report)

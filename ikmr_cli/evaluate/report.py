@@ -153,13 +153,16 @@ def _residual(clips: list[dict]) -> float | None:
     return float(np.average([r for r, _ in pairs], weights=[n for _, n in pairs])) if pairs else None
 
 
+def _share(x: float | None) -> str:
+    return _num(None if x is None else 100 * x, ".0f") + " %"
+
+
 def vertical_rows(ev: Evaluation) -> list[str]:
     """The vertical-motion section: per method, per source kind and per clip, method beside the teacher."""
     teacher = ev.quality[0]
     band = f"{RANGE_BAND[0]:g}-{RANGE_BAND[1]:g}x"
     kinds = sorted({source_kind(c["id"]) for c in ev.clips})
-    pooled = [[r.method, _num(None if r.vertical["range_ratio_within"] is None else 100 * r.vertical["range_ratio_within"],
-                              ".0f") + " %",
+    pooled = [[r.method, _share(r.vertical["range_ratio_within"]), _share(r.vertical["floor_range_ratio_within"]),
                _span([r.vertical["range_ratio_min"], r.vertical["range_ratio_max"]]),
                str(r.vertical["flight_frames"]), _num(r.vertical["pelvis_height_err_p95_cm"], ".1f"),
                _num(r.vertical["ballistic_residual_g"], ".2f"), str(r.vertical["ballistic_frames"])]
@@ -185,13 +188,15 @@ def vertical_rows(ev: Evaluation) -> list[str]:
         "## Vertical motion",
         "",
         "Does a run still rise and a jump still leave the floor (evaluate/vertical.py)? Pelvis height range "
-        "(1st to 99th percentile) over the scaled source's (the teacher's pelvis target: the human pelvis "
-        f"times the leg ratio), and the share of clips within {band}; flight frames: no foot geom within "
+        "(1st to 99th percentile) over the scaled source's (the pelvis height its standing legs give, times "
+        "the leg ratio: in stance the pelvis with its lowest foot part on the floor, in a flight its own arc), "
+        f"and the share of clips within {band}, also of the range above the source's floor line (the "
+        "teacher's pelvis target, which counts a whole body rising and falling with its feet); flight frames: no foot geom within "
         "2 cm of the floor (MuJoCo kinematics); the per-frame pelvis height error against the teacher (95th "
         "percentile over every frame); the ballistic residual: |a_z + g| / g of the whole-body centre of mass "
         "over the flight frames between flight frames (0: a free fall; 1: a body held up in the air).",
         "",
-        _table(["method", f"clips within {band}", "range ratio", "flight frames", "pelvis height error p95 (cm)",
+        _table(["method", f"clips within {band}", "the same above the floor line", "range ratio", "flight frames", "pelvis height error p95 (cm)",
                 "ballistic residual (g)", "over frames"], pooled),
         "",
         "By source kind (method / teacher where two figures share a cell; the height error is the largest "

@@ -21,7 +21,7 @@ from ikmr_cli.errors import UsageError
 from ikmr_cli.evaluate.quality import Quality, quality, timed_retarget
 from ikmr_cli.evaluate.robustness import RobustnessPoint, robustness
 from ikmr_cli.evaluate.runner import Clip, Method, MotionCache, checkpoint_method, ik_method, load_clips
-from ikmr_cli.evaluate.vertical import source_pelvis_heights
+from ikmr_cli.evaluate.vertical import source_tracks
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.features import PairClip
 from ikmr_cli.model.latent import LatentReport, latent_correlation
@@ -126,13 +126,13 @@ def evaluate(checkpoints: list[Path], data: Path, cfg: EvalConfig = EvalConfig()
     window = next((m.window for m in methods if m.path), WindowSpec())
     clean: dict[str, list[RobotMotion]] = {}
     results: list[Quality] = []
-    source_z = source_pelvis_heights([c.motion for c in clips])
+    sources = source_tracks([c.motion for c in clips])
     for method in methods:
         outputs, seconds = timed_retarget(method, clips, kin)
         clean[method.name] = outputs
         teacher = clean[methods[0].name]
         results.append(quality(method, clips, outputs, seconds, teacher, method.window if method.path else window,
-                               kin, cfg.curation, source_z))
+                               kin, cfg.curation, sources))
     points = robustness(methods, clips, clean, list(cfg.noises), kin, MotionCache(cfg.cache), cfg.seed, cfg.progress)
     latent = {}
     if len(clips) >= 2:

@@ -7,10 +7,14 @@ Per clip:
 - pelvis height range: the 1st to 99th percentile of the pelvis height (``pipeline.guard.height_range``,
   the guard's own range: one glitch frame does not set it, while a 0.6 s flight's apex spans far more
   than 1 % of a clip's frames), of the output and of the scaled source, and their ratio. The scaled
-  source is the teacher's pelvis target: the human pelvis's height above the source's floor line
-  (``teacher.scaling.source_floor``, a line through each 1 s window's lowest ankle: mocap floors drift by
-  a few cm over a walk, which a raw range would count as vertical motion) times the leg ratio, raised so
-  that a standing foot has the G1's ankle height;
+  source's height is the one its standing legs give (``SourceTrack.height``): in stance the pelvis with
+  its lowest foot part on the floor (``teacher.contact.source_vertical``, the refinement's goal), over a
+  flight the source's own arc above the ground from take-off to landing, times the leg ratio. A robot
+  on a flat floor stands on its soles, so its pelvis height is its legs' height too. The ratio over the
+  teacher's pelvis target (the pelvis above the source's floor line, ``teacher.scaling.source_floor``)
+  is kept beside it (``floor_range_ratio``): where the source's whole body rises and falls with its
+  feet (a rig that holds the root still and moves the feet, a floor that is not flat) that range counts
+  motion which no body standing on a flat floor makes;
 - flight frames: no foot within ``FLIGHT_CLEARANCE_M`` of the floor, a foot's height being its lowest
   sole point (the collision capsules), from MuJoCo kinematics (``CheckReport.series["sole_height"]``, the
   heights every contact check reads); the source's flights are the ones the converter finds
@@ -31,6 +35,8 @@ Per clip:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -40,6 +46,7 @@ from ikmr_cli.physics.checks import free_fall_error
 from ikmr_cli.pipeline.guard import height_range
 from ikmr_cli.pipeline.infer import prepare_clip
 from ikmr_cli.robot.fk import G1Kinematics
+from ikmr_cli.robot.flight import contact_runs
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses
 
@@ -60,7 +67,31 @@ def ballistic_residual(com_z: np.ndarray, flight: np.ndarray, fps: float) -> tup
     return (float(err[inner].mean()), int(inner.sum())) if inner.any() else (None, 0)
 
 
-def vertical_measures(out: RobotMotion, series: dict[str, np.ndarray], source_z: np.ndarray,
+@dataclass(frozen=True)
+class SourceTrack:
+    """A clip's scaled source pelvis height (T,) m as its standing legs give it (the module docstring),
+    the same above its floor line (T,) m (the teacher's pelvis target) and its flights (T,) bool."""
+
+    height: np.ndarray
+    floor_height: np.ndarray
+    flight: np.ndarray
+
+
+def standing_height(floor_z: np.ndarray, legs_z: np.ndarray, flight: np.ndarray) -> np.ndarray:
+    """``SourceTrack.height`` (T,): ``legs_z`` (the goals' pelvis height, T) outside the flights; in a
+    flight the pelvis above the floor line (``floor_z``, T) moved by the two heights' difference
+    interpolated from the take-off frame to the landing frame (the goals' free fall is not the source's
+    arc)."""
+    z = np.array(legs_z, dtype=np.float64)
+    gap = z - floor_z
+    last = len(z) - 1
+    for start, stop in contact_runs(flight):
+        a, b = max(start - 1, 0), min(stop, last)
+        z[start:stop] = floor_z[start:stop] + np.interp(np.arange(start, stop), [a, b], gap[[a, b]])
+    return z
+
+
+def vertical_measures(out: RobotMotion, series: dict[str, np.ndarray], source: SourceTrack,
                       teacher: RobotMotion | None) -> dict:
     """The per-clip figures of the module docstring from the output's check series
     (``CheckReport.series``: sole and centre of mass heights; ``teacher`` None: the output is the
@@ -68,11 +99,12 @@ def vertical_measures(out: RobotMotion, series: dict[str, np.ndarray], source_z:
     z = out.root_pos[:, 2]
     flight = flight_frames(series["sole_height"])
     residual, frames = ballistic_residual(series["com_height"], flight, out.fps) if flight.any() else (None, 0)
-    src_range = height_range(source_z)
+    rng, src_range, floor_range = height_range(z), height_range(source.height), height_range(source.floor_height)
     record = {
-        "pelvis_range_m": height_range(z),
+        "pelvis_range_m": rng,
         "source_pelvis_range_m": src_range,
-        "pelvis_range_ratio": height_range(z) / src_range if src_range > 0 else None,
+        "pelvis_range_ratio": rng / src_range if src_range > 0 else None,
+        "floor_range_ratio": rng / floor_range if floor_range > 0 else None,
         "flight_frames": int(flight.sum()),
         "ballistic_residual_g": residual,
         "ballistic_frames": frames,
@@ -82,24 +114,25 @@ def vertical_measures(out: RobotMotion, series: dict[str, np.ndarray], source_z:
     return record
 
 
-def source_track(motion: HumanMotion) -> tuple[np.ndarray, np.ndarray]:
-    """The scaled source pelvis height (T,) of a clip and its flights (T,) bool, as the converter reads
-    them (``pipeline.infer.prepare_clip``: the teacher's pelvis target, ``ClipInput.flight``)."""
+def source_track(motion: HumanMotion) -> SourceTrack:
+    """The scaled source's pelvis heights and flights of a clip, as the converter reads them
+    (``pipeline.infer.prepare_clip``: the goals' and the teacher's pelvis targets, ``ClipInput.flight``)."""
     clip = prepare_clip(motion)
-    return clip.targets[:, 0, 2], clip.flight
+    floor_z = clip.targets[:, 0, 2]
+    return SourceTrack(standing_height(floor_z, clip.goals[:, 0, 2], clip.flight), floor_z, clip.flight)
 
 
-def source_measures(z: np.ndarray, flight: np.ndarray, fps: float) -> dict:
-    """The scaled source's own figures from its ``source_track``: pelvis height range, flight frames and
-    the ballistic residual of its scaled pelvis over its flights."""
-    residual, frames = ballistic_residual(z, flight, fps)
-    return {"pelvis_range_m": height_range(z), "flight_frames": int(flight.sum()),
+def source_measures(source: SourceTrack, fps: float) -> dict:
+    """The scaled source's own figures: pelvis height range (``SourceTrack.height``), flight frames and the
+    ballistic residual of its scaled pelvis over its flights."""
+    residual, frames = ballistic_residual(source.height, source.flight, fps)
+    return {"pelvis_range_m": height_range(source.height), "flight_frames": int(source.flight.sum()),
             "ballistic_residual_g": residual, "ballistic_frames": frames}
 
 
-def source_pelvis_heights(motions: list[HumanMotion]) -> list[np.ndarray]:
-    """(T,) scaled source pelvis height of each clip (``source_track``)."""
-    return [source_track(m)[0] for m in motions]
+def source_tracks(motions: list[HumanMotion]) -> list[SourceTrack]:
+    """``source_track`` of each clip."""
+    return [source_track(m) for m in motions]
 
 
 def _key_bodies(motion: RobotMotion, kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray]:

@@ -38,6 +38,7 @@ from ikmr_cli.robot.post import (
     grounded_body_positions,
 )
 from ikmr_cli.robot.refine import RefineConfig, refine
+from ikmr_cli.robot.temporal import smooth_clips
 from ikmr_cli.teacher import contact
 from ikmr_cli.teacher.contact import plant_feet, source_vertical, stance_and_heel
 from ikmr_cli.teacher.scaling import KEY_NAMES, keypoint_targets
@@ -61,10 +62,19 @@ class ClipInput:
     planted: np.ndarray  # (T, 2) bool: heel down, the feet the refinement holds flat and still
     flight: np.ndarray  # (T,) bool: both source feet off the floor (no contact, nothing planted)
     goals: np.ndarray  # (T, K, 3) the refinement's targets: ``targets`` on a smooth root, ankles planted
+    jittery: bool = False  # joint positions whose jitter the reader filtered (``PositionSource.smoothed_s``)
 
     @property
     def num_frames(self) -> int:
         return self.root.num_frames
+
+    @property
+    def toes(self) -> np.ndarray:
+        """(T, 2) bool: the feet whose sole's front the refinement holds on the floor, a heel or a toe down
+        (``contacts``); on jittery keypoints the planted feet only, as every sole point: the split between a
+        heel and a toe down rests on the two joints' heights within 3 cm of the floor, and such keypoints
+        came with centimetres of jitter."""
+        return self.planted if self.jittery else self.contacts
 
 
 @dataclass(frozen=True)
@@ -116,7 +126,8 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     contacts, planted = stance_and_heel(steady, motion.fps, leg)
     contacts, planted = contacts & ~airborne[:, None], planted & ~airborne[:, None]
     goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)[0]
-    return ClipInput(root, xa, targets, contacts, planted, airborne, goals)
+    jittery = motion.positions is not None and motion.positions.smoothed_s > 0
+    return ClipInput(root, xa, targets, contacts, planted, airborne, goals, jittery)
 
 
 # Windows per network call on each device. Every call has exactly this many (the last chunk of a batch
@@ -188,7 +199,8 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
         judged = [grounded_body_positions([r], kin, CONTACT_BAND_M, [c.flight])[0]
                   for r, c in zip(robots, clips, strict=True)]
         goals = [levelled_goals(c, j, r.fps, kin, refinement) for r, c, j in zip(robots, clips, judged, strict=True)]
-        robots = refine(robots, goals, [c.planted for c in clips], KEY_NAMES, kin, refinement)
+        robots = refine(robots, goals, [c.planted for c in clips], KEY_NAMES, kin, refinement,
+                        toes=[c.toes for c in clips])
     robots = [replace(r, contacts=c.contacts) for r, c in zip(robots, clips, strict=True)]
     out = []
     grounded = [ground_aligned_arrays([r], kin, contact_band=CONTACT_BAND_M, flight=[c.flight])[0]
@@ -203,10 +215,15 @@ def finish_clips(robots: Sequence[RobotMotion], clips: Sequence[ClipInput], norm
 def levelled_goals(clip: ClipInput, body_pos: np.ndarray, fps: float, kin: G1Kinematics,
                     refinement: RefineConfig) -> np.ndarray:
     """The clip's goals with the pelvis's height at the level of the network's grounded pelvis (``body_pos``,
-    T x B x 3): ``robot.flight.levelled``."""
+    T x B x 3): ``robot.flight.levelled``. The refinement keeps that height's motion
+    (``RefineConfig.height_smooth``); on keypoints the reader found jittery, what its filter left is in the
+    legs' height too, so there it is low-passed over ``goal_smooth`` frames as the other targets are."""
     goals = clip.goals.copy()
     z = body_pos[:, kin.body_index(g1.KEY_BODIES["pelvis"]), 2]
-    goals[:, PELVIS, 2] = flight.levelled(goals[:, PELVIS, 2], z, clip.flight, fps, refinement.goal_level_s)
+    height = flight.levelled(goals[:, PELVIS, 2], z, clip.flight, fps, refinement.goal_level_s)
+    if clip.jittery:
+        height = smooth_clips(height, [len(height)], refinement.goal_smooth)
+    goals[:, PELVIS, 2] = height
     return goals
 
 

@@ -118,7 +118,8 @@ def _timed(run: _Run, files: Sequence[Path], out_dir: Path, clock: _Clock) -> in
         rs, cs = [robots[i] for i in group], [clips[i] for i in group]
         if run.refinement is not None:  # alone, then within the whole finish: post is the difference
             with clock.stage("refine"):
-                refine(rs, [c.goals for c in cs], [c.planted for c in cs], KEY_NAMES, kin, run.refinement)
+                refine(rs, [c.goals for c in cs], [c.planted for c in cs], KEY_NAMES, kin, run.refinement,
+                       toes=[c.toes for c in cs])
             clock.seconds["post"] -= clock.last
         with clock.stage("post"):
             done += finish_clips(rs, cs, run.norm, kin, refinement=run.refinement)

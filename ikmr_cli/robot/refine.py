@@ -8,7 +8,9 @@ equations of the root (translation, rotation) and the 29 joints, for all frames 
 - key bodies toward their targets (the scaled human keypoints with planted ankles), each axis's row
   weighted by ``RefineConfig.axis_weights`` where listed (the pelvis's height more than its horizontal
   position: the goals' height comes from the source's standing legs);
-- in stance (the human's foot contacts), every sole point of that foot at floor height: flat on z = 0;
+- in stance (the human's heel down), every sole point of that foot at floor height: flat on z = 0; while
+  only the toes are down (a push-off, a forefoot stance, a toe stand) the sole's front points alone, so
+  the heel rises with the ankle's target instead of the whole foot;
 - in swing, where the human's ankle is clearly up, no sole point below ``clearance_swing`` (a foot
   skimming the floor drags: the validator counts it as a sliding contact);
 - listed capsule pairs (``g1.ARM_GEOMS`` against ``g1.BODY_GEOMS``, arm against arm, leg against leg)
@@ -124,16 +126,18 @@ class _Coarse:
 
 def refine(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contacts: Sequence[np.ndarray],
            key_names: Sequence[str], kin: G1Kinematics, cfg: RefineConfig = RefineConfig(),
-           compiled: bool | None = None) -> list[RobotMotion]:
+           compiled: bool | None = None, toes: Sequence[np.ndarray] | None = None) -> list[RobotMotion]:
     """Refined copies of ``motions`` (one rate): ``targets`` (T, K, 3) per clip for the key bodies
-    ``key_names`` (``g1.KEY_BODIES`` keys), ``contacts`` (T, 2) left/right stance per clip.
+    ``key_names`` (``g1.KEY_BODIES`` keys), ``contacts`` (T, 2) left/right stance per clip (the planted
+    feet: the whole sole on the floor) and ``toes`` (T, 2) the feet whose front points stay on it (a heel
+    or a toe down; None: ``contacts``).
 
     ``compiled``: the compiled CPU kernels (``robot.refine_cpu``, float64, each frame on its own: a clip's
     result does not depend on the clips beside it), or the torch path in the kinematics' dtype and device;
     None: compiled where the kinematics are on the CPU."""
     if not motions or cfg.iterations < 1:
         return list(motions)
-    clips = problem(motions, targets, contacts, key_names, kin, cfg)
+    clips = problem(motions, targets, contacts, key_names, kin, cfg, toes)
     if compiled is None:
         compiled = kin.device.type == "cpu"
     s = structure(kin)

@@ -20,6 +20,8 @@ from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.temporal import smooth_clips, spread_share
 
 NUM_VARS = 6 + len(g1.DOF_ORDER)  # root translation, root rotation (world axis-angle), joints
+TOE_X = 0.11  # m forward of the ankle-roll link's origin: the sole's front points, which stay on the floor
+# while the heel is up (a foot pushing off, a forefoot stance, a toe stand)
 
 # Key-body weights (per m^2 of error), those of the IK teacher's position tasks (teacher/ik.py) but for
 # the ankles, 1.5x the teacher's: they hold a standing foot where it is planted against the joints'
@@ -36,7 +38,7 @@ KEY_WEIGHTS: dict[str, float] = {
 # at the pelvis's weight of 1 the prior on the joints kept the network's own bob, about 1 cm more on
 # walks (pelvis range 1.2-1.45x the scaled source's; 1.05-1.2x at 20, its planted feet sliding a little
 # more: docs/evaluation/vertical.md).
-AXIS_WEIGHTS: dict[str, tuple[float, float]] = {"pelvis": (1.0, 20.0)}
+AXIS_WEIGHTS: dict[str, tuple[float, float]] = {"pelvis": (1.0, 60.0), "left_ankle": (12.0, 6.0), "right_ankle": (12.0, 6.0)}
 
 
 @dataclass(frozen=True)
@@ -63,6 +65,9 @@ class RefineConfig:
     activation: float = 0.03  # m: a pair's row is live from this far outside the clearance (see _linearise)
     smooth_frames: float = 2.0  # Gaussian std (frames) of each step's update over time; 0: off
     goal_smooth: float = 2.0  # Gaussian std (frames) of the key targets over time (mocap jitter); 0: off
+    height_smooth: float = 0.0  # the same for the pelvis's height target, which is rebuilt from the standing
+    # legs (``teacher.contact.source_vertical``: the root's noise is not in it); at ``goal_smooth``'s 2 frames a
+    # walk's 2 Hz bob kept 70 % of its amplitude
     contact_ramp_frames: float = 2.0  # Gaussian std (frames) of the stance weights' rise and fall
     sharp_iterations: int = 1  # the last steps are solved on every frame and smoothed only in part (see
     # ``sharp_share``), so that short collisions are resolved and the standing feet stay put
@@ -99,7 +104,8 @@ class Structure:
     geom_radius: torch.Tensor  # (G,)
     pairs: torch.Tensor  # (P, 2) geom rows of the capsule pairs kept apart
     sole_body: torch.Tensor  # (S,) foot body of every sole point
-    sole_side: torch.Tensor  # (S,) 0 left, 1 right
+    sole_side: torch.Tensor  # (S,) the stance column of each sole point: 0 left, 1 right; front points
+    # (``TOE_X``) 2 left, 3 right
     sole_local: torch.Tensor  # (S, 3)
     sole_radius: torch.Tensor  # (S,)
 
@@ -150,7 +156,7 @@ def structure(kin: G1Kinematics) -> Structure:
         pairs=torch.as_tensor([[row[a], row[b]] for a, b in pair_names], device=kin.device),
         sole_body=torch.as_tensor(np.concatenate([np.full(len(s.points), bid[s.body]) for s in soles]),
                                   device=kin.device),
-        sole_side=torch.as_tensor(np.concatenate([np.full(len(s.points), i) for i, s in enumerate(soles)]),
+        sole_side=torch.as_tensor(np.concatenate([i + 2 * (s.points[:, 0] > TOE_X) for i, s in enumerate(soles)]),
                                   device=kin.device),
         sole_local=t(np.concatenate([s.points for s in soles])),
         sole_radius=t(np.concatenate([s.radius for s in soles])),
@@ -168,8 +174,10 @@ class Problem:
     quat: np.ndarray  # (N, 4) wxyz
     dof: np.ndarray  # (N, J)
     goal: np.ndarray  # (N, K, 3) targets of the live key bodies
-    lifted: np.ndarray  # (N, 2) swing weights' ramp by the ankle target's height
-    stance: np.ndarray  # (N, 2) stance weights (ramped)
+    lifted: np.ndarray  # (N, 4) swing weights' ramp by the ankle target's height (``Structure.sole_side``'s
+    # columns: left, right, and again for the front points)
+    stance: np.ndarray  # (N, 4) stance weights (ramped): the planted feet's (heel down), then the front
+    # points' (heel or toe down)
     planted: np.ndarray  # (N, 2) bool: what balance judges single support by
     share: np.ndarray  # (K,) how much of a balance shift each key target takes
     weight: np.ndarray  # (K, 3) square roots of the key weights, per axis (x, y, z)
@@ -177,22 +185,31 @@ class Problem:
 
 
 def problem(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], contacts: Sequence[np.ndarray],
-             key_names: Sequence[str], kin: G1Kinematics, cfg: RefineConfig) -> Problem:
+             key_names: Sequence[str], kin: G1Kinematics, cfg: RefineConfig,
+             toes: Sequence[np.ndarray] | None = None) -> Problem:
+    """``contacts`` (T, 2) per clip: the planted feet, every sole point held on the floor; ``toes`` (T, 2): the
+    feet whose front points are (a heel or a toe down; None: ``contacts``)."""
     lengths = [m.num_frames for m in motions]
-    goals = smooth_clips(np.concatenate(targets).astype(np.float64), lengths, cfg.goal_smooth)
+    raw = np.concatenate(targets).astype(np.float64)
+    goals = smooth_clips(raw, lengths, cfg.goal_smooth)
+    if cfg.height_smooth != cfg.goal_smooth:
+        pelvis = list(key_names).index("pelvis")
+        goals[:, pelvis, 2] = smooth_clips(raw[:, pelvis, 2], lengths, cfg.height_smooth)
     # A swing sole is kept above the floor where the human's own foot is clearly up (its ankle target).
     ankles = [list(key_names).index(k) for k in ("left_ankle", "right_ankle")]
     lo, hi = cfg.swing_lift
     # Stance weights ramp in and out over a few frames, so a foot is not pulled flat in one frame.
     contact = np.concatenate(contacts)
+    front = contact if toes is None else np.concatenate(toes)
     live = [i for i, k in enumerate(key_names) if cfg.key_weights.get(k, 0.0) > 0]
     return Problem(
         lengths=lengths, fps=motions[0].fps,
         root=np.concatenate([m.root_pos for m in motions]).astype(np.float64),
         quat=np.concatenate([m.root_quat for m in motions]).astype(np.float64),
         dof=np.concatenate([m.dof_pos for m in motions]).astype(np.float64),
-        goal=goals[:, live], lifted=np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0),
-        stance=smooth_clips(contact.astype(np.float64), lengths, cfg.contact_ramp_frames),
+        goal=goals[:, live], lifted=np.tile(np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0), 2),
+        stance=smooth_clips(np.concatenate([contact, front], axis=1).astype(np.float64), lengths,
+                            cfg.contact_ramp_frames),
         planted=contact.astype(bool),
         share=np.array([0.0 if "ankle" in key_names[i] else 0.5 if "knee" in key_names[i] else 1.0 for i in live]),
         weight=np.sqrt(np.reshape([_axis_weights(cfg, key_names[i]) for i in live], (-1, 3))),
@@ -237,12 +254,13 @@ LEG_COLUMNS = tuple(np.array([6 + j for j, n in enumerate(g1.DOF_ORDER)
 def sharp_share(deepest: np.ndarray, stance: np.ndarray, lengths: Sequence[int], cfg: RefineConfig) -> np.ndarray:
     """How much of a last step (N, V) is kept as solved, per frame and variable, the rest low-passed: all of
     it on the joints that separate an interpenetrating capsule pair (``deepest`` > 0, (N, V)), on its frames
-    and partly around them; on a standing foot's leg (the ramped ``stance`` (N, 2)) and the root's rotation;
+    and partly around them; on a standing foot's leg (the ramped ``stance`` (N, 4), ``Problem.stance``) and the root's rotation;
     and ``sharp_stance_root`` of the root's horizontal step while a foot stands. Held-out clips (53), sharp
     everywhere -> this, without the last step's joint damping and with the ankles at 4: joint jerk 377 -> 295 rad/s^3, stance sliding 2.49 -> 2.46 cm/s, self-collision
     frames 1.44 -> 1.42 %, residual 0.0166 -> 0.0164 BW. The root's horizontal step is the trade: low-passed
     too, sliding 2.93 cm/s and residual 0.0144 BW; all sharp, 2.47 and 0.0169 (stance taken as > 0.5)."""
     keep = spread_share(deepest > 0.0, lengths, cfg.sharp_spread_frames)
+    stance = stance.reshape(len(stance), -1, 2).max(axis=1)  # a foot stands on its heel or on its toes
     standing = stance.max(1)
     for side, cols in enumerate(LEG_COLUMNS):
         keep[:, cols] = np.maximum(keep[:, cols], stance[:, side:side + 1])

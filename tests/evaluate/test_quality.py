@@ -5,7 +5,7 @@ import numpy as np
 from ikmr_cli import metrics
 from ikmr_cli.evaluate.quality import key_bodies, quality, seam_ratio, timed_retarget
 from ikmr_cli.evaluate.runner import ik_method
-from ikmr_cli.evaluate.vertical import flight_frames, source_pelvis_heights
+from ikmr_cli.evaluate.vertical import flight_frames, source_tracks
 from ikmr_cli.physics.checks import check_trajectory
 from ikmr_cli.physics.curate import CurationThresholds
 from ikmr_cli.physics.tracker import track
@@ -27,9 +27,9 @@ def test_figures_are_the_metrics_on_the_outputs(clips, seeded_method):
     teacher, ik_s = timed_retarget(ik, clips, KIN)
     outputs, s = timed_retarget(seeded_method, clips, KIN)
     keep_all = CurationThresholds(*(1e9,) * 5)
-    source_z = source_pelvis_heights([c.motion for c in clips])
-    q = quality(seeded_method, clips, outputs, s, teacher, seeded_method.window, KIN, keep_all, source_z)
-    qi = quality(ik, clips, teacher, ik_s, teacher, seeded_method.window, KIN, keep_all, source_z)
+    sources = source_tracks([c.motion for c in clips])
+    q = quality(seeded_method, clips, outputs, s, teacher, seeded_method.window, KIN, keep_all, sources)
+    qi = quality(ik, clips, teacher, ik_s, teacher, seeded_method.window, KIN, keep_all, sources)
     assert q.frames == 118 and q.frames_per_s == 118 / s and qi.key_body_mean_cm is None
     for clip, out in zip(clips, outputs, strict=True):
         per = q.per_clip[clip.id]
@@ -38,7 +38,9 @@ def test_figures_are_the_metrics_on_the_outputs(clips, seeded_method):
         assert per["checks_passed"] == report.passed and per["stance_share"] == report.stance_share
         # vertical motion: MuJoCo's sole heights, the source's pelvis track, the teacher's pelvis
         assert per["flight_frames"] == flight_frames(report.series["sole_height"]).sum()
-        assert per["source_pelvis_range_m"] == height_range(source_z[clips.index(clip)])
+        src = sources[clips.index(clip)]
+        assert per["source_pelvis_range_m"] == height_range(src.height)
+        assert per["floor_range_ratio"] == height_range(out.root_pos[:, 2]) / height_range(src.floor_height)
         assert per["pelvis_range_ratio"] == height_range(out.root_pos[:, 2]) / per["source_pelvis_range_m"]
         assert "pelvis_height_err_p95_cm" not in qi.per_clip[clip.id]
         stats = track(out).stats().to_dict()

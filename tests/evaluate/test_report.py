@@ -30,7 +30,8 @@ def test_a_finetuned_method_is_judged_against_its_parent_run_the_same_way():
 
 
 def _clip(ratio: float, flight: int, residual: float | None, err: float | None = None) -> dict:
-    out = {"source_pelvis_range_m": 0.2, "pelvis_range_ratio": ratio, "flight_frames": flight,
+    out = {"source_pelvis_range_m": 0.2, "pelvis_range_ratio": ratio, "floor_range_ratio": 1.5 * ratio,
+           "flight_frames": flight,
            "ballistic_residual_g": residual, "ballistic_frames": flight - 2 if residual is not None else 0}
     return out if err is None else out | {"pelvis_height_err_p95_cm": err}
 
@@ -46,6 +47,7 @@ def test_vertical_rows_put_the_method_beside_the_teacher_per_kind_and_clip():
     quality = [SimpleNamespace(method=n, per_clip=p, vertical=vertical_summary(p, [], None))
                for n, p in (("IK (mink)", teacher), ("net", ours))]
     assert quality[1].vertical["range_ratio_within"] == 1 / 3 and quality[1].vertical["flight_frames"] == 12
+    assert quality[1].vertical["floor_range_ratio_within"] == 1 / 3  # 0.9, 0.45, 1.35
     assert quality[0].vertical["ballistic_residual_g"] == (0.1 * 18 + 0.3 * 10) / 28
     text = "\n".join(vertical_rows(SimpleNamespace(clips=clips, quality=quality)))
     assert "| net | cmu | 2 | 0.20 | 0.30-0.60 | 1.10-1.20 | 12 / 32 | 6.0 | 0.50 / 0.17 |" in text

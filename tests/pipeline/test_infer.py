@@ -51,7 +51,7 @@ def test_retarget_clips_is_the_stages_by_hand(checkpoint: Path, motions_dir: Pat
     decoded = decode_clip(windows, clip, spec, KIN)
     network = grounded_body_positions([decoded], KIN, CONTACT_BAND_M, [clip.flight])[0]
     goals = levelled_goals(clip, network, decoded.fps, KIN, RefineConfig())
-    refined = refine([decoded], [goals], [clip.planted], KEY_NAMES, KIN)[0]
+    refined = refine([decoded], [goals], [clip.planted], KEY_NAMES, KIN, toes=[clip.toes])[0]
     motion, arrays = ground_aligned_arrays([replace(refined, contacts=clip.contacts)], KIN, CONTACT_BAND_M,
                                            [clip.flight])[0]
     # float32 solves batched with other clips' frames round differently, and a capsule pair at the edge

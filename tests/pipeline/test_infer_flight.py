@@ -10,12 +10,15 @@ import pytest
 
 from ikmr_cli import paths
 from ikmr_cli.human import canonical
+from ikmr_cli.io.position_layouts import positions_array
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import load_checkpoint
-from ikmr_cli.pipeline.infer import prepare_clip, retarget_clips
+from ikmr_cli.pipeline.infer import PELVIS, levelled_goals, prepare_clip, retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.post import sole_heights
+from ikmr_cli.robot.refine import RefineConfig
+from ikmr_cli.robot.temporal import smooth_clips
 from ikmr_cli.teacher.scaling import KEY_JOINTS, KEY_NAMES, source_floor
 
 KIN = G1Kinematics()
@@ -62,3 +65,25 @@ def test_the_shipped_checkpoint_jumps_and_walks(jump, motions_dir: Path) -> None
     acc = (z[inside + 1] - 2 * z[inside] + z[inside - 1]) * ft.MODEL_FPS ** 2
     np.testing.assert_allclose(acc, -9.81, atol=0.5)
     assert not (sole_heights(out_walk, KIN) > 0.02).any()
+
+
+def test_the_legs_height_is_low_passed_only_on_jittery_keypoints(motions_dir: Path, tmp_path: Path) -> None:
+    """A walk's pelvis height goal keeps its motion, read from the file or as clean joint positions; as
+    joint positions with 2 cm of jitter (which the reader filters) it is low-passed over ``goal_smooth``
+    frames as the other targets are, and the soles' fronts are held down only where the heel is."""
+    walk = read_motion(motions_dir / WALK, fps=20.0)
+    arr = positions_array(walk, "smpl22")
+    np.save(tmp_path / "clean.npy", arr)
+    np.save(tmp_path / "jitter.npy", arr + np.random.default_rng(0).normal(0.0, 0.02, arr.shape))
+    cfg = RefineConfig()
+    for name, jittery in (("clean.npy", False), ("jitter.npy", True)):
+        clip = prepare_clip(read_motion(tmp_path / name, fps=ft.MODEL_FPS))
+        assert clip.jittery is jittery
+        assert clip.toes is (clip.planted if jittery else clip.contacts)
+        body = np.zeros((clip.num_frames, len(KIN.body_names), 3))
+        body[:, KIN.body_index("pelvis"), 2] = clip.goals[:, PELVIS, 2]  # the network at the goals' level
+        height = levelled_goals(clip, body, ft.MODEL_FPS, KIN, cfg)[:, PELVIS, 2]
+        want = smooth_clips(clip.goals[:, PELVIS, 2], [clip.num_frames], cfg.goal_smooth) if jittery \
+            else clip.goals[:, PELVIS, 2]
+        np.testing.assert_allclose(height, want, atol=1e-12)
+    assert not prepare_clip(read_motion(motions_dir / WALK, fps=ft.MODEL_FPS)).jittery

@@ -9,7 +9,7 @@ import pytest
 import torch
 from pytorch_kinematics import transforms as tf
 
-from ikmr_cli.robot import g1, jacobians, refine
+from ikmr_cli.robot import g1, jacobians, refine, refine_setup
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import body_poses, ground_align, sole_heights
@@ -78,6 +78,38 @@ def test_planted_soles_are_put_flat_on_the_floor() -> None:
     lowest = (pos[:, s.sole_body] + (rot[:, s.sole_body] @ s.sole_local[..., None])[..., 0])[..., 2] - s.sole_radius
     assert np.abs(lowest.numpy()).max() < 0.005  # every sole point of both feet on the floor: flat
     assert sole_heights(motion, KIN).min() > 0.005  # it started off the floor
+
+
+def _sole_point_heights(kin: G1Kinematics, motion: RobotMotion) -> tuple[np.ndarray, refine.Structure]:
+    """Every sole point's lowest height (T, S) and the structure that lists them."""
+    s, _, pos, _, _ = _structure_terms(kin, motion)
+    rot = tf.quaternion_to_matrix(kin.forward(*(kin.tensor(x) for x in (motion.root_pos, motion.root_quat,
+                                                                         motion.dof_pos)))[1])
+    points = pos[:, s.sole_body] + (rot[:, s.sole_body] @ s.sole_local[..., None])[..., 0]
+    return (points[..., 2] - s.sole_radius).numpy(), s
+
+
+def test_a_foot_on_its_toes_keeps_its_front_on_the_floor() -> None:
+    """Both feet flat on the floor, the left ankle's target 4 cm up: with only the toes down the sole's
+    front points stay on the floor and the heel rises; with no foot down its front rises with it."""
+    motion = ground_align(_home(), KIN64)
+    keys = _key_positions(motion)
+    keys[:, NAMES.index("left_ankle"), 2] += 0.04
+    none, toes = np.zeros((T, 2), bool), np.zeros((T, 2), bool)
+    toes[:, 0] = True
+    cfg = refine.RefineConfig(balance=None, iterations=4, swing=0.0)
+    heights = {}
+    for name, front in (("toes", toes), ("free", None)):
+        out = refine.refine([motion], [keys], [none], NAMES, KIN64, cfg, toes=None if front is None else [front])[0]
+        heights[name], s = _sole_point_heights(KIN64, out)
+    left = s.sole_side.numpy() % 2 == 0
+    front = s.sole_side.numpy() >= 2
+    assert front[left].sum() == 5 and (s.sole_local.numpy()[front, 0] > refine_setup.TOE_X).all()
+    on_toes = heights["toes"]
+    assert np.abs(on_toes[:, left & front]).max() < 0.006  # the toes stay down
+    heel = s.sole_local.numpy()[:, 0] < 0.0
+    assert on_toes[:, left & heel].min() > 0.025  # the heel is up
+    assert heights["free"][:, left & front].min() > on_toes[:, left & front].max() + 0.003  # free: the front rises too
 
 
 def test_a_hand_inside_the_hip_is_pushed_out() -> None:
@@ -183,6 +215,29 @@ def test_a_height_weight_holds_the_pelvis_to_its_goal_height_alone() -> None:
         off[len(hw)] = np.abs(body_poses(out, KIN64)[0][:, pelvis] - goal[:, 0]).mean(axis=0)
     assert off[1][2] < 0.75 * off[0][2]
     assert abs(off[1][0] - off[0][0]) < 0.3 * off[0][0]
+
+
+def test_the_pelvis_height_target_keeps_its_motion() -> None:
+    """The key targets are low-passed over ``goal_smooth`` frames (a 2 Hz bob keeps 70 % at 2 frames); the
+    pelvis's height target over ``height_smooth`` (0, the default: as given), its horizontal position as the
+    others are."""
+    frames = 90
+    motion = _home(frames)
+    goal = _key_positions(motion)
+    bob = 0.02 * np.sin(2.0 * np.pi * 2.0 * np.arange(frames) / 30.0)
+    goal[:, :, :] += bob[:, None, None]
+    cfg = refine.RefineConfig()
+    live = [k for k in NAMES if cfg.key_weights.get(k, 0.0) > 0]
+    pelvis, wrist = live.index("pelvis"), live.index("left_wrist")
+    p = refine_setup.problem([motion], [goal], [np.ones((frames, 2), bool)], NAMES, KIN64, cfg)
+    assert p.goal[:, pelvis, 2].tolist() == goal[:, NAMES.index("pelvis"), 2].tolist()
+    inner = slice(10, -10)
+    assert np.ptp(p.goal[inner, wrist, 2]) == pytest.approx(0.70 * np.ptp(goal[inner, 0, 2]), rel=0.05)
+    assert np.ptp(p.goal[inner, pelvis, 0]) == pytest.approx(np.ptp(p.goal[inner, wrist, 2]), rel=1e-9)
+    same = refine_setup.problem([motion], [goal], [np.ones((frames, 2), bool)], NAMES, KIN64,
+                                replace(cfg, height_smooth=cfg.goal_smooth))
+    np.testing.assert_allclose(same.goal[:, pelvis, 2] - goal[:, NAMES.index("pelvis"), 2],
+                               same.goal[:, pelvis, 0] - goal[:, NAMES.index("pelvis"), 0], atol=1e-12)
 
 
 def _moving(frames: int, seed: int) -> tuple[RobotMotion, np.ndarray, np.ndarray]:

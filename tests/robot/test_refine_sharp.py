@@ -67,7 +67,7 @@ def test_the_last_step_is_smoother_but_still_pushes_a_short_collision_out() -> N
     out = {}
     for sigma in (0.0, 0.7):
         cfg = refine.RefineConfig(sharp_smooth_frames=sigma, sole=0.0, goal_smooth=0.0, sharp_damping=0.0,
-                                  sharp_leg_damping=0.0)  # the low-pass alone
+                                  sharp_leg_damping=0.0, axis_weights={})  # the low-pass alone
         out[sigma] = refine.refine([motion], [keys], [np.zeros((60, 2), bool)], NAMES, KIN, cfg)[0]
     jerk = {s: np.abs(np.diff(m.dof_pos, 3, axis=0)).mean() for s, m in out.items()}
     assert jerk[0.7] < 0.8 * jerk[0.0]
