@@ -36,6 +36,7 @@ from ikmr_cli.robot.post import (
     clamp_to_limits,
     ground_aligned_arrays,
     grounded_body_positions,
+    straight_height,
 )
 from ikmr_cli.robot.refine import RefineConfig, refine
 from ikmr_cli.robot.temporal import smooth_clips
@@ -217,13 +218,18 @@ def levelled_goals(clip: ClipInput, body_pos: np.ndarray, fps: float, kin: G1Kin
     """The clip's goals with the pelvis's height at the level of the network's grounded pelvis (``body_pos``,
     T x B x 3): ``robot.flight.levelled``. The refinement keeps that height's motion
     (``RefineConfig.height_smooth``); on keypoints the reader found jittery, what its filter left is in the
-    legs' height too, so there it is low-passed over ``goal_smooth`` frames as the other targets are."""
+    legs' height too, so there it is low-passed over ``goal_smooth`` frames as the other targets are. Where
+    a heel is planted it is no higher than the robot's straight legs reach (``post.straight_height``)."""
     goals = clip.goals.copy()
     z = body_pos[:, kin.body_index(g1.KEY_BODIES["pelvis"]), 2]
     height = flight.levelled(goals[:, PELVIS, 2], z, clip.flight, fps, refinement.goal_level_s)
     if clip.jittery:
         height = smooth_clips(height, [len(height)], refinement.goal_smooth)
-    goals[:, PELVIS, 2] = height
+    # Over a planted heel the pelvis stands at most as high as straight legs hold it. The level's 3 s
+    # low-pass can lift a stretch of standing between deep crouches above that, and a height row that
+    # cannot be met drags the planted feet (a squat's ankles slid at 8 cm/s).
+    down = clip.planted.any(axis=1) & ~clip.flight
+    goals[:, PELVIS, 2] = np.where(down, np.minimum(height, straight_height(kin)), height)
     return goals
 
 

@@ -102,6 +102,15 @@ def _sole_points(kin: G1Kinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray,
             np.concatenate([sole.radius for sole in soles]))
 
 
+@lru_cache(maxsize=8)
+def straight_height(kin: G1Kinematics) -> float:
+    """Height (m) of the pelvis over its lowest sole point, upright with every joint at zero: as high as a
+    pelvis stands over a flat foot (0.79 m on the G1)."""
+    upright = RobotMotion(30.0, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0, 0.0]]),
+                          np.zeros((1, len(kin.spec.joint_names))))
+    return float(1.0 - sole_heights(upright, kin)[0])
+
+
 def sole_heights(motion: RobotMotion, kin: G1Kinematics) -> np.ndarray:
     """Height (T,) of the lowest point of either foot's collision capsules in each frame."""
     return _lowest_sole(*_fk(motion, kin), kin)

@@ -16,7 +16,7 @@ from ikmr_cli.model import features as ft
 from ikmr_cli.model.checkpoint import load_checkpoint
 from ikmr_cli.pipeline.infer import PELVIS, levelled_goals, prepare_clip, retarget_clips
 from ikmr_cli.robot.fk import G1Kinematics
-from ikmr_cli.robot.post import sole_heights
+from ikmr_cli.robot.post import sole_heights, straight_height
 from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.robot.temporal import smooth_clips
 from ikmr_cli.teacher.scaling import KEY_JOINTS, KEY_NAMES, source_floor
@@ -87,3 +87,20 @@ def test_the_legs_height_is_low_passed_only_on_jittery_keypoints(motions_dir: Pa
             else clip.goals[:, PELVIS, 2]
         np.testing.assert_allclose(height, want, atol=1e-12)
     assert not prepare_clip(read_motion(motions_dir / WALK, fps=ft.MODEL_FPS)).jittery
+
+
+def test_over_a_planted_heel_the_height_target_is_no_higher_than_straight_legs(jump) -> None:
+    """A network 10 cm above the jump's goals lifts their level past what the G1's straight legs reach
+    (0.79 m): where a heel is planted the target stops there; in the flight and where no heel is down
+    it keeps the level."""
+    clip = prepare_clip(jump)
+    body = np.zeros((clip.num_frames, len(KIN.body_names), 3))
+    raised = clip.goals[:, PELVIS, 2] + 0.1
+    body[:, KIN.body_index("pelvis"), 2] = raised
+    height = levelled_goals(clip, body, ft.MODEL_FPS, KIN, RefineConfig())[:, PELVIS, 2]
+    top = straight_height(KIN)
+    assert 0.78 < top < 0.80
+    down = clip.planted.any(axis=1)
+    assert (raised[down] > top).sum() > 10 and (~down).sum() > clip.flight.sum() > 10
+    np.testing.assert_allclose(height[down], np.minimum(raised[down], top), atol=1e-9)
+    np.testing.assert_allclose(height[~down], raised[~down], atol=1e-9)
