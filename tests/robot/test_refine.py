@@ -110,6 +110,8 @@ def test_a_foot_on_its_toes_keeps_its_front_on_the_floor() -> None:
     heel = s.sole_local.numpy()[:, 0] < 0.0
     assert on_toes[:, left & heel].min() > 0.025  # the heel is up
     assert heights["free"][:, left & front].min() > on_toes[:, left & front].max() + 0.003  # free: the front rises too
+    torch_path = refine.refine([motion], [keys], [none], NAMES, KIN64, cfg, compiled=False, toes=[toes])[0]
+    np.testing.assert_allclose(_sole_point_heights(KIN64, torch_path)[0], on_toes, atol=1e-6)
 
 
 def test_a_hand_inside_the_hip_is_pushed_out() -> None:
