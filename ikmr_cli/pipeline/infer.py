@@ -39,6 +39,7 @@ from ikmr_cli.robot.post import (
     straight_height,
 )
 from ikmr_cli.robot.refine import RefineConfig, refine
+from ikmr_cli.robot.refine_setup import TOE_X
 from ikmr_cli.robot.temporal import smooth_clips
 from ikmr_cli.teacher import contact
 from ikmr_cli.teacher.contact import plant_feet, source_vertical, stance_and_heel
@@ -96,7 +97,9 @@ def inference_settings(refinement: RefineConfig | None) -> str:
                 "flight": [contact.FLIGHT_HEIGHT, contact.FLIGHT_SMOOTH_S, contact.FLIGHT_MIN_FRAMES,
                            contact.FLIGHT_RISE, contact.NOISY_ROOT_M, contact.STEADY_S, contact.NOISY_SMOOTH_S,
                            contact.NOISE_MARGIN, flight.GRAVITY, flight.FLIGHT_MAX_S],
-                "refine": asdict(refinement) if refinement is not None else None}
+                "refine": asdict(refinement) if refinement is not None else None,
+                "soles": {"toe_x": TOE_X, "toes_on_jittery_keypoints": False},
+                "height_target": {"jittery_smooth": True, "cap": "straight legs over a planted heel"}}
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
 
 
