@@ -2,7 +2,8 @@
 and a checkpoint through the converter's default path (dev script; docs/evaluation/vertical.md).
 
 Every figure is ``evaluate.vertical``'s, the same as ``ikmr eval``'s (definitions in its docstring):
-pelvis height range (1st-99th percentile) and its ratio over the scaled source's (the height its standing legs give; over its floor line beside it),
+pelvis height range (1st-99th percentile) and its ratio over the scaled source's (the height its standing
+legs give; over its floor line beside it),
 flight frames (no sole within 2 cm), the ballistic residual |a_z + g| / g of the centre of mass over the
 flight frames, the pelvis height error's 95th percentile and the key bodies' mean distance to the
 teacher's (world and pelvis frame).

@@ -128,7 +128,8 @@ def vertical_summary(per_clip: dict[str, dict], outputs: list[RobotMotion],
                      teacher: list[RobotMotion] | None) -> dict[str, float | int | None]:
     """Pooled vertical figures: flight frames, the ballistic residual (weighted by its frames), the share
     of clips whose pelvis height range is within ``RANGE_BAND`` x the scaled source's (and x its range
-    above the floor line), the smallest and largest ratio, and (against a teacher) the 95th percentile pelvis height error over every frame."""
+    above the floor line), the smallest and largest ratio, and (against a teacher) the 95th percentile
+    pelvis height error over every frame."""
     clips = list(per_clip.values())
     ratios = [c["pelvis_range_ratio"] for c in clips if c["pelvis_range_ratio"] is not None]
     floor = [c["floor_range_ratio"] for c in clips if c["floor_range_ratio"] is not None]

@@ -191,13 +191,13 @@ def vertical_rows(ev: Evaluation) -> list[str]:
         "(1st to 99th percentile) over the scaled source's (the pelvis height its standing legs give, times "
         "the leg ratio: in stance the pelvis with its lowest foot part on the floor, in a flight its own arc), "
         f"and the share of clips within {band}, also of the range above the source's floor line (the "
-        "teacher's pelvis target, which counts a whole body rising and falling with its feet); flight frames: no foot geom within "
-        "2 cm of the floor (MuJoCo kinematics); the per-frame pelvis height error against the teacher (95th "
+        "teacher's pelvis target, which counts a whole body rising and falling with its feet); flight "
+        "frames: no foot geom within 2 cm of the floor (MuJoCo kinematics); the per-frame pelvis height error against the teacher (95th "
         "percentile over every frame); the ballistic residual: |a_z + g| / g of the whole-body centre of mass "
         "over the flight frames between flight frames (0: a free fall; 1: a body held up in the air).",
         "",
-        _table(["method", f"clips within {band}", "the same above the floor line", "range ratio", "flight frames", "pelvis height error p95 (cm)",
-                "ballistic residual (g)", "over frames"], pooled),
+        _table(["method", f"clips within {band}", "the same above the floor line", "range ratio", "flight frames",
+                "pelvis height error p95 (cm)", "ballistic residual (g)", "over frames"], pooled),
         "",
         "By source kind (method / teacher where two figures share a cell; the height error is the largest "
         "clip's):",

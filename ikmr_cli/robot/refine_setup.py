@@ -34,11 +34,14 @@ KEY_WEIGHTS: dict[str, float] = {
 }  # fmt: skip
 # Key bodies whose horizontal and height rows weigh other than ``KEY_WEIGHTS`` says: (horizontal, height)
 # per m^2. The goals' pelvis height is rebuilt from the source's standing legs
-# (``teacher.contact.source_vertical``) at the level of the network's (``RefineConfig.goal_level_s``);
-# at the pelvis's weight of 1 the prior on the joints kept the network's own bob, about 1 cm more on
-# walks (pelvis range 1.2-1.45x the scaled source's; 1.05-1.2x at 20, its planted feet sliding a little
-# more: docs/evaluation/vertical.md).
-AXIS_WEIGHTS: dict[str, tuple[float, float]] = {"pelvis": (1.0, 60.0), "left_ankle": (12.0, 6.0), "right_ankle": (12.0, 6.0)}
+# (``teacher.contact.source_vertical``) at the level of the network's (``RefineConfig.goal_level_s``). Its
+# row outweighs the prior on the joints, which would keep the network's own bob (2.6 times the source's
+# on cmu_02_01); the ankles' horizontal rows hold the planted feet while the legs take that height
+# (docs/evaluation/vertical.md: held-out walks within 0.8-1.25x of the source's range 28 of 28 at these
+# weights, 20 of 28 with the pelvis's height at 20 and the ankles at 6).
+AXIS_WEIGHTS: dict[str, tuple[float, float]] = {
+    "pelvis": (1.0, 60.0), "left_ankle": (12.0, 6.0), "right_ankle": (12.0, 6.0),
+}
 
 
 @dataclass(frozen=True)
@@ -254,9 +257,10 @@ LEG_COLUMNS = tuple(np.array([6 + j for j, n in enumerate(g1.DOF_ORDER)
 def sharp_share(deepest: np.ndarray, stance: np.ndarray, lengths: Sequence[int], cfg: RefineConfig) -> np.ndarray:
     """How much of a last step (N, V) is kept as solved, per frame and variable, the rest low-passed: all of
     it on the joints that separate an interpenetrating capsule pair (``deepest`` > 0, (N, V)), on its frames
-    and partly around them; on a standing foot's leg (the ramped ``stance`` (N, 4), ``Problem.stance``) and the root's rotation;
-    and ``sharp_stance_root`` of the root's horizontal step while a foot stands. Held-out clips (53), sharp
-    everywhere -> this, without the last step's joint damping and with the ankles at 4: joint jerk 377 -> 295 rad/s^3, stance sliding 2.49 -> 2.46 cm/s, self-collision
+    and partly around them; on a standing foot's leg (the ramped ``stance`` (N, 4), ``Problem.stance``: on its
+    heel or on its toes) and the root's rotation; and ``sharp_stance_root`` of the root's horizontal step
+    while a foot stands. Held-out clips (53), sharp everywhere -> this, without the last step's joint
+    damping and with the ankles at 4: joint jerk 377 -> 295 rad/s^3, stance sliding 2.49 -> 2.46 cm/s, self-collision
     frames 1.44 -> 1.42 %, residual 0.0166 -> 0.0164 BW. The root's horizontal step is the trade: low-passed
     too, sliding 2.93 cm/s and residual 0.0144 BW; all sharp, 2.47 and 0.0169 (stance taken as > 0.5)."""
     keep = spread_share(deepest > 0.0, lengths, cfg.sharp_spread_frames)
