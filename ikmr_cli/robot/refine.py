@@ -240,7 +240,7 @@ def _normal_equations(root, fk, goal, planted, lifted, weight, key_body, groups:
     point = pos.index_select(1, s.sole_body) + rotate(rot.index_select(1, s.sole_body), s.sole_local)  # (N, S, 3)
     height = point[..., 2] - s.sole_radius
     stance = planted.index_select(1, s.sole_side)
-    swing = cfg.swing * (1.0 - stance) * lifted.index_select(1, s.sole_side) * (height < cfg.clearance_swing)
+    swing = cfg.swing * (1.0 - stance) * lifted.index_select(1, s.sole_side % 2) * (height < cfg.clearance_swing)
     w = torch.sqrt(cfg.sole * stance + swing)  # (N, S)
     sole_res = (cfg.sole * stance * height + swing * (height - cfg.clearance_swing)) / w.clamp_min(1e-12)
     for g in groups:

@@ -177,8 +177,8 @@ class Problem:
     quat: np.ndarray  # (N, 4) wxyz
     dof: np.ndarray  # (N, J)
     goal: np.ndarray  # (N, K, 3) targets of the live key bodies
-    lifted: np.ndarray  # (N, 4) swing weights' ramp by the ankle target's height (``Structure.sole_side``'s
-    # columns: left, right, and again for the front points)
+    lifted: np.ndarray  # (N, 2) swing weights' ramp by the ankle target's height (a sole point's foot:
+    # ``Structure.sole_side`` % 2)
     stance: np.ndarray  # (N, 4) stance weights (ramped): the planted feet's (heel down), then the front
     # points' (heel or toe down)
     planted: np.ndarray  # (N, 2) bool: what balance judges single support by
@@ -210,7 +210,7 @@ def problem(motions: Sequence[RobotMotion], targets: Sequence[np.ndarray], conta
         root=np.concatenate([m.root_pos for m in motions]).astype(np.float64),
         quat=np.concatenate([m.root_quat for m in motions]).astype(np.float64),
         dof=np.concatenate([m.dof_pos for m in motions]).astype(np.float64),
-        goal=goals[:, live], lifted=np.tile(np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0), 2),
+        goal=goals[:, live], lifted=np.clip((goals[:, ankles, 2] - lo) / (hi - lo), 0.0, 1.0),
         stance=smooth_clips(np.concatenate([contact, front], axis=1).astype(np.float64), lengths,
                             cfg.contact_ramp_frames),
         planted=contact.astype(bool),

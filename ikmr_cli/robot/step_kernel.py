@@ -212,7 +212,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
     # repeats its last frame): their poses (``body_pos``, ``body_rot``, ``body_root``), feet's stance and
     # lift taken into lanes first.
     body_pos, body_rot, body_root = np.empty((nb, 3, L)), np.empty((nb, 3, 3, L)), np.empty((3, L))
-    side_stance, side_lifted = np.empty((sides, L)), np.empty((sides, L))
+    side_stance, side_lifted = np.empty((sides, L)), np.empty((lifted.shape[1], L))
     hess, grad, solved = np.empty((nv, nv, L)), np.empty((nv, L)), np.empty((nv, L))
     axes, moment = np.empty((nj, 3, L)), np.empty((nj, 3, L))
     cols, vals = np.empty(nv, dtype=np.int64), np.empty((nv, L))
@@ -243,7 +243,9 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
             for i in range(3):
                 body_root[i, lane] = root[f, i]
             for side in range(sides):
-                side_stance[side, lane], side_lifted[side, lane] = stance[f, side], lifted[f, side]
+                side_stance[side, lane] = stance[f, side]
+            for side in range(lifted.shape[1]):
+                side_lifted[side, lane] = lifted[f, side]
         for jj in range(nj):  # each joint's world axis a and a x o (o: its body's origin)
             b = joint_body[jj]
             for i in range(3):
@@ -285,7 +287,7 @@ def steps(frames: np.ndarray, root: np.ndarray, pos: np.ndarray, rot: np.ndarray
                 py = ln.add(ln.load(body_pos, (b, 1)), lane_turned(body_rot, b, 1, sole_local, s))
                 pz = ln.add(ln.load(body_pos, (b, 2)), lane_turned(body_rot, b, 2, sole_local, s))
                 height = ln.sub(pz, ln.splat(sole_radius[s]))
-                st, up = ln.load(side_stance, sole_side[s]), ln.load(side_lifted, sole_side[s])
+                st, up = ln.load(side_stance, sole_side[s]), ln.load(side_lifted, sole_side[s] % 2)
                 below = ln.where_less(height, ln.splat(clear_swing), unit, zero)
                 sw = ln.mul(ln.mul(ln.mul(ln.splat(swing_w), ln.sub(unit, st)), up), below)
                 w = ln.sqrt(ln.add(ln.mul(ln.splat(sole_w), st), sw))
