@@ -31,6 +31,7 @@ from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.refine import RefineConfig
 from ikmr_cli.teacher import retarget_ik
+from ikmr_cli.teacher.ik import ik_settings
 from ikmr_cli.teacher.pairs import clip_id
 
 IK = "ik"
@@ -108,7 +109,7 @@ class Method:
 
 
 def ik_method() -> Method:
-    return Method(name="IK (mink)", kind=IK, key=f"ik-{__version__}")
+    return Method(name="IK (mink)", kind=IK, key=f"ik-{__version__}-{ik_settings()}")
 
 
 def checkpoint_method(path: Path | str, refine: bool = True) -> Method:

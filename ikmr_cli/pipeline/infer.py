@@ -129,7 +129,7 @@ def prepare_clip(motion: HumanMotion, kind: str = ft.POSITIONS) -> ClipInput:
     goals = keypoint_targets(steady, smooth_root, root.offsets, motion.fps, model)
     contacts, planted = stance_and_heel(steady, motion.fps, leg)
     contacts, planted = contacts & ~airborne[:, None], planted & ~airborne[:, None]
-    goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)[0]
+    goals[:, ANKLES] = plant_feet(goals[:, ANKLES], motion.fps, planted)
     jittery = motion.positions is not None and motion.positions.smoothed_s > 0
     return ClipInput(root, xa, targets, contacts, planted, airborne, goals, jittery)
 

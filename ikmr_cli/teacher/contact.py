@@ -1,11 +1,12 @@
 """Foot contact on the scaled targets: feet the source plants stay planted and on the floor.
 
-Contact comes from the scaled source (``metrics.foot_contact`` on each ankle's height above its
-lowest point in the clip). During a contact run the ankle target holds the run's mean horizontal
-position (the source's own drift is not copied) and the clip's lowest height, i.e. the floor (no
-bobbing, and no stance foot left hovering where the source's floor is uneven); a short
-linear ramp on both sides of a run blends into the free target, so the target never jumps. No ankle
-target is lower than the clip's lowest planted height, so a foot is never asked to sink.
+Contact comes from the source: the refinement plants the source's heels down and slow
+(``source_contacts``), the IK teacher its low ankles that do not shuffle (``teacher.ik.planted_feet``).
+During a planted run the ankle target holds the run's mean horizontal position (the source's own drift is
+not copied) and the clip's lowest height, i.e. the floor (no bobbing, and no stance foot left hovering
+where the source's floor is uneven); a short linear ramp on both sides of a run blends into the free
+target, so the target never jumps. No ankle target is lower than the clip's lowest planted height, so a
+foot is never asked to sink.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ from scipy.ndimage import gaussian_filter1d
 from ikmr_cli.human import canonical
 from ikmr_cli.human.motion import SMPL_JOINTS, HumanMotion
 from ikmr_cli.jit import JIT
-from ikmr_cli.metrics import foot_contact
 from ikmr_cli.robot.flight import GRAVITY, contact_runs, grounding_shift, run_bounds
 from ikmr_cli.teacher.scaling import FLOOR_BAND, floor_lines
 
@@ -210,6 +210,23 @@ def _speed(pos: np.ndarray, fps: float) -> np.ndarray:
     return np.sqrt(vel[:, 0] + vel[:, 1] + vel[:, 2]).T
 
 
+def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
+    """Horizontal speed (T, F) of points (T, F, 3), low-passed as ``_speed``'s."""
+    return _speed(points * np.array([1.0, 1.0, 0.0]), fps)
+
+
+def between(mask: np.ndarray, anchor: np.ndarray, within: np.ndarray) -> np.ndarray:
+    """Frames (T, F) of ``mask`` with an ``anchor`` frame both before and after them in the same run of
+    ``within`` (all (T, F) bool; ``mask`` and ``anchor`` inside ``within``), along axis 0."""
+    t = np.arange(len(mask)).reshape((-1,) + (1,) * (mask.ndim - 1))
+    run_start = np.maximum.accumulate(np.where(~within, t, -1), axis=0)  # last frame outside a run
+    last = np.maximum.accumulate(np.where(anchor, t, -1), axis=0)
+    late = len(mask)
+    nxt = np.flip(np.minimum.accumulate(np.flip(np.where(anchor, t, late), axis=0), axis=0), axis=0)
+    run_stop = np.flip(np.minimum.accumulate(np.flip(np.where(~within, t, late), axis=0), axis=0), axis=0)
+    return mask & (last > run_start) & (nxt < run_stop)
+
+
 def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
     """On from a frame where ``enter`` holds until the first frame where ``stay`` does not (``enter``
     implies ``stay``), along axis 0; vectorised: on where the last enter is later than the last exit."""
@@ -219,9 +236,8 @@ def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
     return last_in > last_out
 
 
-def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Planted ankle targets (T, F, 3) and the contact mask (T, F) from scaled ankles (T, F, 3); the mask
-    is ``contact`` when given, else ``metrics.foot_contact`` on the ankles' heights (the teacher's).
+def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray) -> np.ndarray:
+    """Planted ankle targets (T, F, 3) from scaled ankles (T, F, 3) and the planted mask (T, F).
 
     Each run's target is blended in, one run after the other, with its weight: 1 inside the run, falling
     linearly to 0 over ``RAMP_S`` on each side. A frame within reach of several runs' ramps (runs closer
@@ -233,8 +249,6 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = N
     line = np.zeros((feet, row, 3), ankle_pos.dtype)
     line[:, :n] = ankle_pos.transpose(1, 0, 2)
     lowest = line[:, :n, 2].min(axis=1)
-    if contact is None:
-        contact = foot_contact(ankle_pos[..., 2] - lowest, fps)
     down = np.zeros((feet, row), bool)
     down[:, :n] = contact.T
     start, stop = run_bounds(down.ravel())
@@ -246,7 +260,7 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray | None = N
         _blend(flat, start, stop, held, ramp, n, row)
     z = line[:, :n, 2]
     np.maximum(z, lowest[:, None], out=z)
-    return line[:, :n].transpose(1, 0, 2).copy(), contact
+    return line[:, :n].transpose(1, 0, 2).copy()
 
 
 @njit(**JIT)

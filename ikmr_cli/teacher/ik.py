@@ -16,7 +16,9 @@ rotation ``R_j`` to the G1 link target ``R_j C_b``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import hashlib
+import json
+from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import mink
@@ -24,11 +26,13 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ikmr_cli import metrics
 from ikmr_cli.human.motion import NUM_JOINTS, SMPL_REST_TO_WORLD, HumanMotion
 from ikmr_cli.robot.fk import G1Kinematics
 from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS, load_mj_model, load_spec
 from ikmr_cli.robot.motion import RobotMotion
 from ikmr_cli.robot.post import clamp_to_limits, ground_align
+from ikmr_cli.teacher import contact
 from ikmr_cli.teacher.contact import plant_feet
 from ikmr_cli.teacher.floor import FloorLimit
 from ikmr_cli.teacher.scaling import (
@@ -58,6 +62,9 @@ TASK_COSTS: dict[str, tuple[float, float]] = {
     "left_wrist": (1.0, 0.1),
     "right_wrist": (1.0, 0.1),
 }
+# m/s: a low ankle faster than this between two slower frames is stepping, not standing
+# (``planted_feet``); the source contacts' own exit speed (``contact.EXIT``)
+SHUFFLE_SPEED = 0.8
 # Rest pose: the trunk's orientation cost, high enough that the heavy ankle tasks cannot tilt it.
 REST_UPRIGHT_COST = 10.0
 
@@ -228,6 +235,25 @@ def flat_feet(rot: np.ndarray) -> np.ndarray:
     return Rotation.from_euler("z", yaw.reshape(-1, 1)).as_matrix().reshape(rot.shape)
 
 
+def ik_settings(cfg: IKConfig = IKConfig()) -> str:
+    """A short key of every setting the teacher's output depends on (cached outputs are keyed on it)."""
+    settings = {"config": asdict(cfg), "tasks": TASK_COSTS, "upright": REST_UPRIGHT_COST,
+                "planted": [SHUFFLE_SPEED, contact.SPEED_SMOOTH_S, contact.RAMP_S]}
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
+
+
+def planted_feet(ankles: np.ndarray, fps: float) -> np.ndarray:
+    """(T, 2) bool: the feet the teacher holds planted and flat, from the scaled ankles (T, 2, 3): an ankle
+    within 3 cm of its lowest height and slow vertically (``metrics.foot_contact``), but for the frames
+    in which it moves faster than ``SHUFFLE_SPEED`` between two slower frames of the same run. Such
+    a foot shuffles low along the floor from one stance to the next: it steps, and each stance is held
+    where it is (cmu_131_08's left foot moves about 80 cm in its first second within 1.5 cm of its standing
+    height)."""
+    low = metrics.foot_contact(ankles[..., 2] - ankles[..., 2].min(axis=0), fps)
+    fast = contact.horizontal_speed(ankles, fps) > SHUFFLE_SPEED
+    return low & ~contact.between(fast & low, low & ~fast, low)
+
+
 def retarget_ik(motion: HumanMotion, cfg: IKConfig = IKConfig()) -> RobotMotion:
     """G1 trajectory at the motion's fps: IK on the scaled keypoints (planted feet held, see
     ``contact``), then joint limits and the per-clip ground (lowest sole point on z = 0)."""
@@ -236,8 +262,9 @@ def retarget_ik(motion: HumanMotion, cfg: IKConfig = IKConfig()) -> RobotMotion:
     solver = ik_solver(cfg)
     pos, rot = ik_targets(motion, solver)
     ankles = [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]
-    pos[:, ankles], contact = plant_feet(pos[:, ankles], motion.fps)
-    rot[:, ankles] = np.where(contact[..., None, None], flat_feet(rot[:, ankles]), rot[:, ankles])
+    planted = planted_feet(pos[:, ankles], motion.fps)
+    pos[:, ankles] = plant_feet(pos[:, ankles], motion.fps, planted)
+    rot[:, ankles] = np.where(planted[..., None, None], flat_feet(rot[:, ankles]), rot[:, ankles])
     qpos = np.empty((motion.num_frames, solver.model.nq))
     solver.start(pos[0, 0], rot[0, 0])
     qpos[0] = solver.solve(pos[0], rot[0], cfg.first_iters, None)

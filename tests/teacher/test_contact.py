@@ -7,7 +7,16 @@ import numpy as np
 from ikmr_cli.human import canonical
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.robot.flight import run_bounds
-from ikmr_cli.teacher.contact import RAMP_S, _median, contact_runs, hysteresis, plant_feet, source_contacts
+from ikmr_cli.teacher.contact import (
+    RAMP_S,
+    _median,
+    between,
+    contact_runs,
+    horizontal_speed,
+    hysteresis,
+    plant_feet,
+    source_contacts,
+)
 
 FPS = 30.0
 
@@ -54,8 +63,7 @@ def test_plant_feet_blends_close_runs_in_their_order_on_both_feet() -> None:
     contact[[0, 1, 3, 7, 8, 9, 40, 42, 44, 79], 0] = True
     contact[10:30, 1] = contact[33:60, 1] = contact[61:80, 1] = True
     contact[:, 3] = True
-    out, mask = plant_feet(ankles, FPS, contact)
-    assert mask is contact
+    out = plant_feet(ankles, FPS, contact)
     np.testing.assert_array_equal(out, _planted_run_by_run(ankles, contact, round(RAMP_S * FPS)))
     np.testing.assert_array_equal(out[:, 2], ankles[:, 2])  # never down: untouched
 
@@ -69,9 +77,10 @@ def test_median_is_numpys() -> None:
 
 def test_planted_foot_holds_still_and_never_sinks():
     src = _stepping_foot()
-    out, contact = plant_feet(src, FPS)
+    contact = np.zeros((60, 1), bool)
+    contact[:30] = True
+    out = plant_feet(src, FPS, contact)
     run = contact[:, 0]
-    assert run[2:25].all() and not run[40:50].any()
     inside = np.flatnonzero(run)[3:-3]
     speed = np.linalg.norm(np.diff(out[inside, 0, :2], axis=0), axis=-1) * FPS
     assert speed.max() < 1e-9  # the source drifts 30 cm/s there
@@ -79,6 +88,24 @@ def test_planted_foot_holds_still_and_never_sinks():
     # ramps: the 15 cm the source drifted is caught up over 3 frames, never in one jump
     assert np.abs(np.diff(out[:, 0, 0])).max() < 0.08
     np.testing.assert_allclose(out[45:, 0], src[45:, 0])  # far from contact the source is untouched
+
+
+def test_between_keeps_only_frames_with_an_anchor_on_both_sides_in_their_run() -> None:
+    within = np.array([1, 1, 1, 1, 1, 0, 1, 1, 1], bool)
+    anchor = np.array([1, 0, 0, 1, 0, 0, 0, 0, 1], bool)
+    mask = np.array([0, 1, 1, 0, 1, 0, 1, 1, 0], bool)
+    assert between(mask, anchor, within).tolist() == [False, True, True] + [False] * 6
+    # per column, as the feet are
+    two = between(np.stack([mask, mask], 1), np.stack([anchor, ~within], 1), np.stack([within, within], 1))
+    assert two[:, 0].tolist() == between(mask, anchor, within).tolist() and not two[:, 1].any()
+
+
+def test_horizontal_speed_ignores_height() -> None:
+    t = np.arange(30) / FPS
+    pts = np.zeros((30, 1, 3))
+    pts[:, 0, 0] = 0.5 * t
+    pts[:, 0, 2] = 0.3 * np.sin(4 * t)
+    np.testing.assert_allclose(horizontal_speed(pts, FPS)[8:-8, 0], 0.5, atol=1e-6)  # the ends are low-passed
 
 
 def test_hysteresis_enters_on_enter_and_leaves_when_stay_fails() -> None:

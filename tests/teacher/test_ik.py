@@ -16,12 +16,13 @@ from ikmr_cli.human.skeleton import rest_offsets
 from ikmr_cli.io.readers import read_motion
 from ikmr_cli.robot.g1 import ARM_GEOMS, BODY_GEOMS
 from ikmr_cli.robot.post import body_poses, sole_heights
-from ikmr_cli.teacher.contact import plant_feet
 from ikmr_cli.teacher.ik import (
     IKConfig,
     ik_kinematics,
     ik_solver,
+    ik_settings,
     ik_targets,
+    planted_feet,
     retarget_ik,
 )
 from ikmr_cli.teacher.scaling import KEY_LINKS, KEY_NAMES
@@ -92,8 +93,7 @@ def test_planted_feet_lie_flat_on_the_floor(walk, walk_robot):
     """In most of the source's stance frames every sole point of the planted foot is within 1 cm of z = 0."""
     solver = ik_solver()
     target, _ = ik_targets(walk, solver)
-    ankles = target[:, [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]]
-    _, contact = plant_feet(ankles, walk.fps)
+    contact = planted_feet(target[:, [KEY_NAMES.index("left_ankle"), KEY_NAMES.index("right_ankle")]], walk.fps)
     data = mujoco.MjData(solver.model)
     per_foot = len(solver.floor.radius) // 2  # FloorLimit lists the left sole's points, then the right's
     highest = np.empty((walk_robot.num_frames, 2))
@@ -115,6 +115,29 @@ def test_planted_feet_do_not_skate_more_than_the_source(walk, walk_robot):
         return metrics.foot_skating(p, metrics.foot_contact(h, walk.fps), walk.fps)
 
     assert skating(_key_positions(walk_robot)[:, ankles]) <= skating(target[:, ankles]) + 1.0
+
+
+def test_a_foot_shuffling_low_along_the_floor_steps_with_the_source(motions_dir):
+    """cmu_131_08's left foot moves about 80 cm in its first second with its ankle within 1.5 cm of its standing
+    height: a step between two stances, not one stance. Held at one place (the run's mean), the foot would
+    be 30-40 cm from the source's at either end; the teacher's goes with it."""
+    clip = resample(read_motion(motions_dir / "amass_like" / "cmu_131_08_poses.npz"), 30.0)
+    clip = dataclasses.replace(clip, root_pos=clip.root_pos[:40], quats=clip.quats[:40])
+    target, _ = ik_targets(clip, ik_solver())
+    left = KEY_NAMES.index("left_ankle")
+    ankles = target[:, [left, KEY_NAMES.index("right_ankle")]]
+    planted = planted_feet(ankles, clip.fps)
+    assert metrics.foot_contact(ankles[..., 2] - ankles[..., 2].min(axis=0), clip.fps)[:40, 0].all()  # low
+    assert planted[:6, 0].all() and not planted[9:22, 0].any() and planted[25:40, 0].all()
+    step = np.linalg.norm(target[30, left, :2] - target[0, left, :2])
+    assert step > 0.7
+    robot = _key_positions(retarget_ik(clip))[:, left]
+    assert np.linalg.norm(robot[[0, 30], :2] - target[[0, 30], left, :2], axis=-1).max() < 0.06
+
+
+def test_the_settings_key_follows_the_config():
+    assert ik_settings() == ik_settings(IKConfig())
+    assert ik_settings(IKConfig(max_iters=5)) != ik_settings()
 
 
 def test_a_clip_starting_facing_away_converges_on_its_first_frame(walk):
