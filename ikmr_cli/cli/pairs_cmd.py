@@ -39,6 +39,10 @@ def pairs(
         typer.echo(f"skipped: {path}: {reason}", err=True)
     for path, reason in summary.failed:
         typer.echo(f"failed: {path}: {reason}", err=True)
+    if summary.other_teacher:
+        typer.echo(f"note: {summary.other_teacher} clips already in {out_dir} were labelled by a teacher with other "
+                   "settings (their index lines' \"teacher\"); they are kept. Write to a new OUT_DIR to relabel them.",
+                   err=True)
     typer.echo(
         f"pairs: {summary.clips} clips, {summary.frames} frames in {summary.seconds:.1f} s "
         f"({summary.frames_per_s:.0f} frames/s), {summary.skipped + len(summary.broken)} skipped, {len(summary.failed)} failed"

@@ -14,7 +14,7 @@ from ikmr_cli.errors import InputNotFound
 from ikmr_cli.files import append_jsonl, open_npz, read_jsonl, save_npz
 from ikmr_cli.io.readers import ReadOptions, scan_motion_files
 from ikmr_cli.parallel import ClipFailure
-from ikmr_cli.teacher.ik import retarget_ik
+from ikmr_cli.teacher.ik import ik_settings, retarget_ik
 
 INDEX = "index.jsonl"
 
@@ -39,6 +39,7 @@ class PairsSummary:
     frames: int = 0
     seconds: float = 0.0
     skipped: int = 0
+    other_teacher: int = 0  # clips already in the index, labelled by a teacher with other settings
     failed: list[tuple[Path, str]] = field(default_factory=list)
     broken: list[tuple[Path, str]] = field(default_factory=list)
 
@@ -65,10 +66,15 @@ def is_synth(path: Path) -> bool:
 
 def finished_ids(out_dir: Path) -> set[str]:
     """Ids in ``index.jsonl`` whose npz exists (a line cut short by a crash is ignored)."""
+    return set(finished_records(out_dir))
+
+
+def finished_records(out_dir: Path) -> dict[str, dict]:
+    """``finished_ids``' index records, by id."""
     index = out_dir / INDEX
     if not index.is_file():
-        return set()
-    return {rec["id"] for _, rec in read_jsonl(index) if (out_dir / f"{rec['id']}.npz").is_file()}
+        return {}
+    return {rec["id"]: rec for _, rec in read_jsonl(index) if (out_dir / f"{rec['id']}.npz").is_file()}
 
 
 def label_clip(job: PairJob) -> dict:
@@ -95,6 +101,7 @@ def label_clip(job: PairJob) -> dict:
         "fps": job.fps,
         "seconds": motion.num_frames / job.fps,
         "kind": "synth" if is_synth(job.path) else "real",
+        "teacher": ik_settings(),
     }
 
 
@@ -111,7 +118,8 @@ def build_pairs(src: Path, out_dir: Path, *, fps: float, workers: int = 1, limit
     out_dir.mkdir(parents=True, exist_ok=True)
     tree = scan_motion_files(src)
     summary = PairsSummary(broken=tree.broken)
-    done = finished_ids(out_dir)
+    done = finished_records(out_dir)
+    summary.other_teacher = sum(rec.get("teacher") != ik_settings() for rec in done.values())
     jobs = []
     for path in tree.files:
         cid = clip_id(path, src)

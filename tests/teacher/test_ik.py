@@ -19,8 +19,8 @@ from ikmr_cli.robot.post import body_poses, sole_heights
 from ikmr_cli.teacher.ik import (
     IKConfig,
     ik_kinematics,
-    ik_solver,
     ik_settings,
+    ik_solver,
     ik_targets,
     planted_feet,
     retarget_ik,

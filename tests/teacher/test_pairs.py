@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ikmr_cli.teacher.ik import ik_settings
 from ikmr_cli.teacher.pairs import build_pairs, clip_id, is_synth
 
 
@@ -43,7 +44,8 @@ def test_pairs_layout_kinds_failures_and_resume(dataset, tmp_path):
     kinds = {rec["id"]: rec["kind"] for rec in index}
     assert kinds == {"real__walk_poses": "real", "synth__s1_poses": "synth", "other__tagged_poses": "synth"}
     rec = index[0]
-    assert set(rec) == {"id", "source", "frames", "fps", "seconds", "kind"}
+    assert set(rec) == {"id", "source", "frames", "fps", "seconds", "kind", "teacher"}
+    assert rec["teacher"] == ik_settings()
     assert rec["frames"] == 12 and rec["seconds"] == pytest.approx(0.4)
     with np.load(out / f"{rec['id']}.npz", allow_pickle=False) as d:
         assert float(d["fps"]) == 30.0 and str(d["source"]) == rec["source"]
@@ -52,7 +54,13 @@ def test_pairs_layout_kinds_failures_and_resume(dataset, tmp_path):
         assert d["robot_root_pos"].shape == (12, 3) and d["robot_root_quat"].shape == (12, 4)
     assert not list(out.glob(".*tmp"))  # no temp files left behind
     again = build_pairs(dataset, out, workers=1, fps=30.0)
-    assert again.clips == 0 and again.skipped == 3 and len(again.failed) == 1
+    assert again.clips == 0 and again.skipped == 3 and len(again.failed) == 1 and again.other_teacher == 0
+    # a clip labelled by other teacher settings is kept, and counted
+    lines = (out / "index.jsonl").read_text().splitlines()
+    lines[0] = json.dumps({**json.loads(lines[0]), "teacher": "another"})
+    (out / "index.jsonl").write_text("\n".join(lines) + "\n")
+    kept = build_pairs(dataset, out, workers=1, fps=30.0)
+    assert kept.clips == 0 and kept.skipped == 3 and kept.other_teacher == 1
 
 
 def test_limit_and_ids(dataset, tmp_path):
