@@ -236,7 +236,7 @@ def hysteresis(enter: np.ndarray, stay: np.ndarray) -> np.ndarray:
     return last_in > last_out
 
 
-def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray) -> np.ndarray:
+def plant_feet(ankle_pos: np.ndarray, fps: float, planted: np.ndarray) -> np.ndarray:
     """Planted ankle targets (T, F, 3) from scaled ankles (T, F, 3) and the planted mask (T, F).
 
     Each run's target is blended in, one run after the other, with its weight: 1 inside the run, falling
@@ -250,7 +250,7 @@ def plant_feet(ankle_pos: np.ndarray, fps: float, contact: np.ndarray) -> np.nda
     line[:, :n] = ankle_pos.transpose(1, 0, 2)
     lowest = line[:, :n, 2].min(axis=1)
     down = np.zeros((feet, row), bool)
-    down[:, :n] = contact.T
+    down[:, :n] = planted.T
     start, stop = run_bounds(down.ravel())
     flat = line.reshape(-1, 3)
     if len(start):

@@ -235,8 +235,10 @@ def flat_feet(rot: np.ndarray) -> np.ndarray:
     return Rotation.from_euler("z", yaw.reshape(-1, 1)).as_matrix().reshape(rot.shape)
 
 
+@lru_cache(maxsize=4)
 def ik_settings(cfg: IKConfig = IKConfig()) -> str:
-    """A short key of every setting the teacher's output depends on (cached outputs are keyed on it)."""
+    """A short key of every setting the teacher's output depends on (cached outputs and the pairs' index
+    lines are keyed on it); computed once per config."""
     settings = {"config": asdict(cfg), "tasks": TASK_COSTS, "upright": REST_UPRIGHT_COST,
                 "planted": [SHUFFLE_SPEED, contact.SPEED_SMOOTH_S, contact.RAMP_S]}
     return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]

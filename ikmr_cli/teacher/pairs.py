@@ -119,7 +119,8 @@ def build_pairs(src: Path, out_dir: Path, *, fps: float, workers: int = 1, limit
     tree = scan_motion_files(src)
     summary = PairsSummary(broken=tree.broken)
     done = finished_records(out_dir)
-    summary.other_teacher = sum(rec.get("teacher") != ik_settings() for rec in done.values())
+    teacher = ik_settings()
+    summary.other_teacher = sum(rec.get("teacher") != teacher for rec in done.values())
     jobs = []
     for path in tree.files:
         cid = clip_id(path, src)
